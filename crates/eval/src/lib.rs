@@ -1,1 +1,22 @@
-//! placeholder
+//! # mmgrasp-eval: the GraspNet-1Billion AP protocol
+//!
+//! A faithful, fast re-implementation of graspnetAPI 1.2.11's evaluator: per frame, width clipping,
+//! NMS, object assignment, top-K pooling, the gripper collision / emptiness check, dex-net force closure
+//! and precision@k; per dataset, AP / AP0.8 / AP0.4 per split. Its numbers are checked bit for bit
+//! against the official tool's outputs (`tests/oracle.rs`).
+//!
+//! Where the official code is nondeterministic, the default reproduces its behaviour with a seed, and
+//! [`EvalOptions::deterministic`] switches to exact, documented alternatives (see `docs` on each field).
+
+pub mod aggregate;
+
+pub mod frame;
+pub mod precision;
+pub mod protocol;
+pub mod table;
+
+pub use aggregate::{ApSummary, Split};
+
+pub use frame::{evaluate_frame, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
+pub use precision::PrecisionMatrix;
+pub use protocol::EvalOptions;

@@ -1,0 +1,158 @@
+//! One frame of the protocol (graspnetAPI `eval_grasp` + the precision loop of `eval_scene`).
+
+use std::sync::Arc;
+
+use mmgrasp_geometry::force_closure::{grasp_friction_score, FAILED_SCORE};
+use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
+use mmgrasp_geometry::{Grasp, GraspGroup, Matrix4, Point3, Sdf, Vector3};
+use nalgebra::Unit;
+
+use crate::precision::PrecisionMatrix;
+use crate::protocol::{EvalOptions, TOP_K, TOP_PER_OBJECT, WIDTH_RANGE_M, WORKSPACE_MARGIN_M};
+use crate::table::{transform_point, transform_points};
+
+/// An object as the evaluator sees it: voxel-sampled model points and the SDF, both in the object frame.
+#[derive(Debug, Clone)]
+pub struct EvalObject {
+    /// Dataset object id (`models/%03d`).
+    pub id: u32,
+    /// Model points after voxel downsampling at [`EVAL_VOXEL_M`].
+    pub points: Vec<Point3<f64>>,
+    /// The object's signed distance field.
+    pub sdf: Sdf,
+}
+
+impl EvalObject {
+    /// Builds the object from its raw model points (`nontextured.ply`), downsampling them.
+    pub fn from_model_points(id: u32, model_points: &[Point3<f64>], sdf: Sdf) -> Self {
+        Self { id, points: voxel_downsample(model_points, EVAL_VOXEL_M), sdf }
+    }
+}
+
+/// What one frame is evaluated against.
+#[derive(Debug, Clone)]
+pub struct FrameScene {
+    /// The scene's objects.
+    pub objects: Vec<Arc<EvalObject>>,
+    /// Object → camera pose of each object in this frame.
+    pub poses: Vec<Matrix4<f64>>,
+    /// Table slab points in this frame's camera coordinates.
+    pub table: Vec<Point3<f64>>,
+}
+
+/// One evaluated grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvaluatedGrasp {
+    /// The grasp as kept (widths clipped).
+    pub grasp: Grasp,
+    /// Index into [`FrameScene::objects`] of the object it was assigned to.
+    pub object: usize,
+    /// Smallest friction coefficient that holds, or -1.
+    pub score: f64,
+    /// Failed the collision or the emptiness check.
+    pub collision: bool,
+    /// Failed the emptiness check.
+    pub empty: bool,
+}
+
+/// The result of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameEval {
+    /// Evaluated grasps, sorted by predicted score (highest first; ties keep object order).
+    pub grasps: Vec<EvaluatedGrasp>,
+    /// Precision@k for k = 1..50 and the six friction coefficients.
+    pub precision: PrecisionMatrix,
+}
+
+/// Index of the nearest point, first on ties (numpy `argmin` over Euclidean norms).
+fn nearest(points: &[Point3<f64>], q: &Point3<f64>) -> usize {
+    let mut best = (f64::INFINITY, 0);
+    for (i, p) in points.iter().enumerate() {
+        let d = (p - q).norm();
+        if d < best.0 {
+            best = (d, i);
+        }
+    }
+    best.1
+}
+
+/// Evaluates one frame's predictions.
+pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &EvalOptions) -> FrameEval {
+    let mut group = predictions.clone();
+    group.clip_widths(WIDTH_RANGE_M.0, WIDTH_RANGE_M.1);
+    let group = group.nms(
+        mmgrasp_geometry::group::NMS_TRANSLATION_M,
+        mmgrasp_geometry::group::NMS_ROTATION_DEG.to_radians(),
+    );
+
+    // Posed sampled models, concatenated with their owner index.
+    let posed: Vec<Vec<Point3<f64>>> =
+        scene.objects.iter().zip(&scene.poses).map(|(o, t)| transform_points(&o.points, t)).collect();
+    let all: Vec<Point3<f64>> = posed.iter().flatten().copied().collect();
+    let owner: Vec<usize> = posed.iter().enumerate().flat_map(|(i, p)| std::iter::repeat_n(i, p.len())).collect();
+
+    // Assign, keep each object's ten best, then pool: keep those scoring at least the 50th best.
+    let mut per_object: Vec<Vec<Grasp>> = vec![Vec::new(); scene.objects.len()];
+    if !all.is_empty() {
+        for g in &group.grasps {
+            per_object[owner[nearest(&all, &g.translation)]].push(*g);
+        }
+    }
+    for list in &mut per_object {
+        // graspnetAPI sorts ascending and reverses, so equal scores come out in reverse file order.
+        list.reverse();
+        list.sort_by(|a, b| b.score.total_cmp(&a.score));
+        list.truncate(TOP_PER_OBJECT);
+    }
+    let mut pooled: Vec<f64> = per_object.iter().flatten().map(|g| g.score).collect();
+    if pooled.is_empty() {
+        return FrameEval { grasps: Vec::new(), precision: PrecisionMatrix::default() };
+    }
+    pooled.sort_by(|a, b| b.total_cmp(a));
+    let min_score = pooled[(TOP_K - 1).min(pooled.len() - 1)];
+    for list in &mut per_object {
+        list.retain(|g| g.score >= min_score);
+    }
+
+    let scene_points: Vec<Point3<f64>> = all.iter().chain(&scene.table).copied().collect();
+    let mut evaluated = Vec::new();
+    for (i, grasps) in per_object.iter().enumerate() {
+        if grasps.is_empty() {
+            continue;
+        }
+        let workspace = crop_to_box(&scene_points, &posed[i], WORKSPACE_MARGIN_M);
+        let object = &scene.objects[i];
+        let pose = &scene.poses[i];
+        let inverse = pose.try_inverse().unwrap_or_else(Matrix4::identity);
+        for g in grasps {
+            let check = options.gripper.check(g, &workspace);
+            let score = if check.failed() { FAILED_SCORE } else { object_frame_score(g, object, pose, &inverse, options) };
+            evaluated.push(EvaluatedGrasp { grasp: *g, object: i, score, collision: check.failed(), empty: check.empty });
+        }
+    }
+    evaluated.sort_by(|a, b| b.grasp.score.total_cmp(&a.grasp.score));
+    let scores: Vec<f64> = evaluated.iter().map(|e| e.score).collect();
+    FrameEval { grasps: evaluated, precision: PrecisionMatrix::from_ranked_scores(&scores) }
+}
+
+/// Scene points strictly inside the box of `model` grown by `margin`.
+fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Vec<Point3<f64>> {
+    let Some(first) = model.first() else { return Vec::new() };
+    let (mut lo, mut hi) = (first.coords, first.coords);
+    for p in model {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    let lo = lo - Vector3::repeat(margin);
+    let hi = hi + Vector3::repeat(margin);
+    points.iter().filter(|p| (0..3).all(|a| p[a] > lo[a] && p[a] < hi[a])).copied().collect()
+}
+
+/// Force-closure score of a camera-frame grasp on its object: the jaw centre and closing axis are moved
+/// into the object frame as graspnetAPI does before handing them to dex-net.
+fn object_frame_score(g: &Grasp, object: &EvalObject, pose: &Matrix4<f64>, inverse: &Matrix4<f64>, options: &EvalOptions) -> f64 {
+    let center = transform_point(&g.jaw_center(), inverse);
+    let r_obj = pose.fixed_view::<3, 3>(0, 0).transpose() * g.rotation;
+    let Some(axis) = Unit::try_new(r_obj.column(1).into_owned(), 0.0) else { return FAILED_SCORE };
+    grasp_friction_score(&object.sdf, &center, &axis, g.width, options.contact)
+}
