@@ -1,0 +1,221 @@
+//! Triangle meshes and model point sets: OBJ (`textured.obj`) and PLY (`nontextured.ply`).
+//!
+//! PLY goes through `ply-rs-bw`. OBJ is parsed here: only `v` and `f` records matter for geometry,
+//! and a dozen lines cover them (faces with `v/vt/vn` forms and polygons, fan-triangulated).
+
+use std::io::{BufReader, BufWriter, Write};
+use std::path::Path;
+
+use mmgrasp_geometry::Point3;
+use ply_rs_bw::parser::Parser;
+use ply_rs_bw::ply::{
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+};
+use ply_rs_bw::writer::Writer;
+
+use crate::error::DataError;
+
+/// A triangle mesh in the object frame, m.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles as vertex indices (counter-clockwise seen from outside).
+    pub faces: Vec<[u32; 3]>,
+}
+
+impl TriMesh {
+    /// Checks indices and finiteness; `path` names the source in errors.
+    pub fn validate(&self, path: &Path) -> Result<(), DataError> {
+        if let Some(i) = self.vertices.iter().position(|v| !v.coords.iter().all(|c| c.is_finite())) {
+            return Err(DataError::format(path, format!("vertex {i} is not finite")));
+        }
+        let n = self.vertices.len() as u32;
+        if let Some(i) = self.faces.iter().position(|f| f.iter().any(|&v| v >= n)) {
+            return Err(DataError::format(path, format!("face {i} indexes past the {n} vertices")));
+        }
+        Ok(())
+    }
+}
+
+/// Reads an OBJ mesh (`v x y z`, `f a b c …` with 1-based or negative indices).
+pub fn read_obj(path: &Path) -> Result<TriMesh, DataError> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let mut mesh = TriMesh::default();
+    for (n, line) in text.lines().enumerate() {
+        let bad = |m: &str| DataError::format(path, format!("line {}: {m}: {line:?}", n + 1));
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f64> = it.take(3).map(str::parse).collect::<Result<_, _>>().map_err(|_| bad("bad vertex"))?;
+                if c.len() != 3 {
+                    return Err(bad("vertex needs 3 coordinates"));
+                }
+                mesh.vertices.push(Point3::new(c[0], c[1], c[2]));
+            }
+            Some("f") => {
+                let nv = mesh.vertices.len() as i64;
+                let idx: Vec<u32> = it
+                    .map(|t| {
+                        let i: i64 = t.split('/').next().unwrap_or("").parse().map_err(|_| bad("bad face index"))?;
+                        let i = if i < 0 { nv + i } else { i - 1 };
+                        u32::try_from(i).map_err(|_| bad("face index out of range"))
+                    })
+                    .collect::<Result<_, _>>()?;
+                if idx.len() < 3 {
+                    return Err(bad("face needs at least 3 vertices"));
+                }
+                for k in 1..idx.len() - 1 {
+                    mesh.faces.push([idx[0], idx[k], idx[k + 1]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// Writes an OBJ mesh.
+pub fn write_obj(path: &Path, mesh: &TriMesh) -> Result<(), DataError> {
+    let io = |e| DataError::io(path, e);
+    let mut w = BufWriter::new(std::fs::File::create(path).map_err(io)?);
+    for v in &mesh.vertices {
+        writeln!(w, "v {:.8} {:.8} {:.8}", v.x, v.y, v.z).map_err(io)?;
+    }
+    for f in &mesh.faces {
+        writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1).map_err(io)?;
+    }
+    w.flush().map_err(io)
+}
+
+fn scalar(p: &Property) -> Option<f64> {
+    Some(match *p {
+        Property::Float(v) => f64::from(v),
+        Property::Double(v) => v,
+        Property::Char(v) => f64::from(v),
+        Property::UChar(v) => f64::from(v),
+        Property::Short(v) => f64::from(v),
+        Property::UShort(v) => f64::from(v),
+        Property::Int(v) => f64::from(v),
+        Property::UInt(v) => f64::from(v),
+        _ => return None,
+    })
+}
+
+/// Reads a PLY mesh or point cloud (ASCII or binary): vertices, and faces when present.
+pub fn read_ply(path: &Path) -> Result<TriMesh, DataError> {
+    let f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let ply = Parser::<DefaultElement>::new()
+        .read_ply(&mut BufReader::new(f))
+        .map_err(|e| DataError::format(path, format!("not a PLY file: {e}")))?;
+    let vertices = ply.payload.get("vertex").ok_or_else(|| DataError::format(path, "no vertex element"))?;
+    let mut mesh = TriMesh::default();
+    for (i, v) in vertices.iter().enumerate() {
+        let c = |k: &str| v.get(k).and_then(scalar).ok_or_else(|| DataError::format(path, format!("vertex {i} lacks a numeric {k}")));
+        mesh.vertices.push(Point3::new(c("x")?, c("y")?, c("z")?));
+    }
+    for (i, f) in ply.payload.get("face").into_iter().flatten().enumerate() {
+        let list = f
+            .get("vertex_indices")
+            .or_else(|| f.get("vertex_index"))
+            .and_then(|p| p.to_u32_list())
+            .ok_or_else(|| DataError::format(path, format!("face {i} has no vertex_indices list")))?;
+        for k in 1..list.len().saturating_sub(1) {
+            mesh.faces.push([list[0], list[k], list[k + 1]]);
+        }
+    }
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// Writes a binary little-endian PLY with double vertices and, if any, triangle faces.
+pub fn write_ply(path: &Path, mesh: &TriMesh) -> Result<(), DataError> {
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    let mut vdef = ElementDef::new("vertex".to_string());
+    for k in ["x", "y", "z"] {
+        vdef.properties.add(PropertyDef::new(k.to_string(), PropertyType::Scalar(ScalarType::Double)));
+    }
+    ply.header.elements.add(vdef);
+    let mut verts = Vec::with_capacity(mesh.vertices.len());
+    for v in &mesh.vertices {
+        let mut e = DefaultElement::new();
+        e.insert("x".into(), Property::Double(v.x));
+        e.insert("y".into(), Property::Double(v.y));
+        e.insert("z".into(), Property::Double(v.z));
+        verts.push(e);
+    }
+    ply.payload.insert("vertex".into(), verts);
+    if !mesh.faces.is_empty() {
+        let mut fdef = ElementDef::new("face".to_string());
+        fdef.properties.add(PropertyDef::new(
+            "vertex_indices".to_string(),
+            PropertyType::List(ScalarType::UChar, ScalarType::UInt),
+        ));
+        ply.header.elements.add(fdef);
+        let faces = mesh
+            .faces
+            .iter()
+            .map(|f| {
+                let mut e = DefaultElement::new();
+                e.insert("vertex_indices".into(), Property::ListUInt(f.to_vec()));
+                e
+            })
+            .collect();
+        ply.payload.insert("face".into(), faces);
+    }
+    let io = |e| DataError::io(path, e);
+    let mut w = BufWriter::new(std::fs::File::create(path).map_err(io)?);
+    Writer::new().write_ply(&mut w, &mut ply).map_err(io)?;
+    w.flush().map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetra() -> TriMesh {
+        TriMesh {
+            vertices: vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(0.1, 0.0, 0.0),
+                Point3::new(0.0, 0.1, 0.0),
+                Point3::new(0.0, 0.0, 0.1),
+            ],
+            faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        }
+    }
+
+    #[test]
+    fn obj_and_ply_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let (o, p) = (dir.path().join("m.obj"), dir.path().join("m.ply"));
+        write_obj(&o, &tetra()).unwrap();
+        write_ply(&p, &tetra()).unwrap();
+        assert_eq!(read_obj(&o).unwrap(), tetra());
+        assert_eq!(read_ply(&p).unwrap(), tetra());
+    }
+
+    #[test]
+    fn obj_polygons_and_slashes() {
+        let dir = tempfile::tempdir().unwrap();
+        let o = dir.path().join("q.obj");
+        std::fs::write(&o, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1/1 2/2/2 3/3/3 -1\n").unwrap();
+        assert_eq!(read_obj(&o).unwrap().faces, vec![[0, 1, 2], [0, 2, 3]]);
+        std::fs::write(&o, "v 0 0 0\nf 1 2 3\n").unwrap();
+        let err = read_obj(&o).unwrap_err().to_string();
+        assert!(err.contains("face 0 indexes past"), "{err}");
+        std::fs::write(&o, "v 0 zero 0\n").unwrap();
+        assert!(read_obj(&o).unwrap_err().to_string().contains("line 1"));
+    }
+
+    #[test]
+    fn corrupt_ply_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.ply");
+        std::fs::write(&p, b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n").unwrap();
+        let err = read_ply(&p).unwrap_err().to_string();
+        assert!(err.contains("bad.ply"), "{err}");
+    }
+}
