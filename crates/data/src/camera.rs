@@ -1,6 +1,6 @@
 //! Pinhole intrinsics and depth → point cloud (OpenCV camera frame).
 
-use mmgrasp_geometry::{Matrix3, Point3};
+use mmgrasp_geometry::{Matrix3, Matrix4, Point3, Vector3};
 
 use crate::image::DepthImage;
 
@@ -46,6 +46,18 @@ impl Intrinsics {
     }
 }
 
+/// Camera → world pose of an OpenCV camera at `eye` looking at `target` (z forward, y down, x right),
+/// with `up` pointing up in the image. `None` when `up` is parallel to the viewing direction.
+pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Option<Matrix4<f64>> {
+    let z = (target - eye).try_normalize(1e-12)?;
+    let x = z.cross(up).try_normalize(1e-9)?;
+    let y = z.cross(&x);
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::from_columns(&[x, y, z]));
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&eye.coords);
+    Some(m)
+}
+
 /// The point of every pixel with a depth reading, row-major, with its pixel index.
 pub fn depth_to_cloud(depth: &DepthImage, k: &Intrinsics, factor_depth: f64) -> Vec<(usize, Point3<f64>)> {
     let w = depth.width as usize;
@@ -62,6 +74,16 @@ pub fn depth_to_cloud(depth: &DepthImage, k: &Intrinsics, factor_depth: f64) -> 
 mod tests {
     use super::*;
     use crate::image::Image;
+
+    #[test]
+    fn look_at_points_z_at_target_with_y_down() {
+        let m = look_at(&Point3::new(0.5, 0.0, 0.5), &Point3::origin(), &Vector3::z()).unwrap();
+        let z = m.fixed_view::<3, 1>(0, 2).into_owned();
+        assert!((z - Vector3::new(-1.0, 0.0, -1.0).normalize()).norm() < 1e-12);
+        assert!(m[(2, 1)] < 0.0, "image y must point down");
+        assert!((m.fixed_view::<3, 3>(0, 0).determinant() - 1.0).abs() < 1e-12);
+        assert!(look_at(&Point3::new(0.0, 0.0, 1.0), &Point3::origin(), &Vector3::z()).is_none());
+    }
 
     #[test]
     fn depth_unprojects_and_projects_back() {

@@ -13,6 +13,7 @@ pub mod image;
 pub mod layout;
 pub mod mesh;
 pub mod npy;
+pub mod writer;
 
 pub use annotation::ObjectPose;
 pub use camera::Intrinsics;

@@ -6,7 +6,8 @@
 use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;
 
-use mmgrasp_geometry::Point3;
+use mmgrasp_geometry::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{
     Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
@@ -25,6 +26,60 @@ pub struct TriMesh {
 }
 
 impl TriMesh {
+    /// An axis-aligned box centred at the origin with half extents `half` (12 outward-facing triangles).
+    pub fn cuboid(half: Vector3<f64>) -> Self {
+        let vertices = (0..8)
+            .map(|i| Point3::new(
+                if i & 1 == 0 { -half.x } else { half.x },
+                if i & 2 == 0 { -half.y } else { half.y },
+                if i & 4 == 0 { -half.z } else { half.z },
+            ))
+            .collect();
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let faces = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+        Self { vertices, faces }
+    }
+
+    /// Surface area of each triangle, m².
+    pub fn face_areas(&self) -> Vec<f64> {
+        self.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|i| self.vertices[i as usize]);
+                0.5 * (b - a).cross(&(c - a)).norm()
+            })
+            .collect()
+    }
+
+    /// `n` points uniformly distributed over the surface (area-weighted triangles, uniform barycentric
+    /// coordinates), drawn from `seed`.
+    pub fn sample_surface(&self, n: usize, seed: u64) -> Vec<Point3<f64>> {
+        let areas = self.face_areas();
+        let total: f64 = areas.iter().sum();
+        if self.faces.is_empty() || total <= 0.0 {
+            return Vec::new();
+        }
+        let mut cumulative = Vec::with_capacity(areas.len());
+        let mut acc = 0.0;
+        for a in &areas {
+            acc += a / total;
+            cumulative.push(acc);
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let r: f64 = rng.random();
+                let f = cumulative.partition_point(|&c| c < r).min(self.faces.len() - 1);
+                let [a, b, c] = self.faces[f].map(|i| self.vertices[i as usize]);
+                let (mut u, mut v): (f64, f64) = (rng.random(), rng.random());
+                if u + v > 1.0 {
+                    (u, v) = (1.0 - u, 1.0 - v);
+                }
+                a + u * (b - a) + v * (c - a)
+            })
+            .collect()
+    }
+
     /// Checks indices and finiteness; `path` names the source in errors.
     pub fn validate(&self, path: &Path) -> Result<(), DataError> {
         if let Some(i) = self.vertices.iter().position(|v| !v.coords.iter().all(|c| c.is_finite())) {
@@ -185,6 +240,25 @@ mod tests {
             ],
             faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
         }
+    }
+
+    #[test]
+    fn cuboid_faces_point_outward_and_samples_lie_on_it() {
+        let h = Vector3::new(0.03, 0.02, 0.05);
+        let m = TriMesh::cuboid(h);
+        for f in &m.faces {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            let n = (b - a).cross(&(c - a));
+            let centroid = (a.coords + b.coords + c.coords) / 3.0;
+            assert!(n.dot(&centroid) > 0.0, "inward face {f:?}");
+        }
+        let area: f64 = m.face_areas().iter().sum();
+        assert!((area - 8.0 * (h.x * h.y + h.y * h.z + h.x * h.z)).abs() < 1e-12);
+        for p in m.sample_surface(500, 1) {
+            let q = p.coords.abs() - h;
+            assert!(q.max().abs() < 1e-12, "{p} off the surface");
+        }
+        assert_eq!(m.sample_surface(10, 4), m.sample_surface(10, 4));
     }
 
     #[test]

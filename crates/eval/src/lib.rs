@@ -9,14 +9,14 @@
 //! [`EvalOptions::deterministic`] switches to exact, documented alternatives (see `docs` on each field).
 
 pub mod aggregate;
-
+pub mod dataset;
 pub mod frame;
 pub mod precision;
 pub mod protocol;
 pub mod table;
 
 pub use aggregate::{ApSummary, Split};
-
+pub use dataset::{evaluate_dataset, DatasetEval, EvalError, EvalRequest, FrameReport, SceneReport};
 pub use frame::{evaluate_frame, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
 pub use precision::PrecisionMatrix;
 pub use protocol::EvalOptions;

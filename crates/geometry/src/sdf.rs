@@ -105,6 +105,41 @@ impl Sdf {
         Ok(Self { dims, origin, resolution, data, surface_thresh, out_of_grid_pool })
     }
 
+    /// Samples `f` (object frame → signed distance, m) at every voxel of a grid.
+    pub fn from_fn(
+        dims: [usize; 3],
+        origin: Vector3<f64>,
+        resolution: f64,
+        mut f: impl FnMut(&Point3<f64>) -> f64,
+        out_of_grid: OutOfGrid,
+    ) -> Result<Self, String> {
+        let mut data = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    data.push(f(&Point3::from(origin + resolution * Vector3::new(i as f64, j as f64, k as f64))));
+                }
+            }
+        }
+        Self::new(dims, origin, resolution, data, out_of_grid)
+    }
+
+    /// An axis-aligned box centred at the origin with half extents `half`, on a grid reaching `margin`
+    /// beyond it, plus uniform noise of amplitude `noise` (m) drawn from `seed`. A little noise (1e-6 m)
+    /// keeps the official zero-crossing quirk from rejecting contacts on its flat faces.
+    pub fn cuboid(half: Vector3<f64>, resolution: f64, margin: f64, noise: f64, seed: u64, out_of_grid: OutOfGrid) -> Result<Self, String> {
+        let origin = -(half + Vector3::repeat(margin));
+        let dims = [0, 1, 2].map(|a| ((2.0 * (half[a] + margin)) / resolution).round() as usize + 1);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let exact = |p: &Point3<f64>| {
+            let q = p.coords.abs() - half;
+            q.map(|v| v.max(0.0)).norm() + q.max().min(0.0)
+        };
+        Self::from_fn(dims, origin, resolution, |p| {
+            exact(p) + if noise > 0.0 { noise * rng.random_range(-1.0..1.0) } else { 0.0 }
+        }, out_of_grid)
+    }
+
     /// Reads the official text format: `nx ny nz` / `ox oy oz` / `resolution` / `nx·ny·nz` values, `k`
     /// outermost and `i` innermost.
     pub fn read_text(path: &Path, out_of_grid: OutOfGrid) -> Result<Self, GeometryError> {
@@ -299,22 +334,7 @@ pub(crate) mod tests {
 
     /// Exact SDF of an axis-aligned box with half extents `h`, sampled on a grid with `margin` around it.
     pub fn box_sdf(h: Vector3<f64>, res: f64, margin: f64, noise: f64, seed: u64) -> Sdf {
-        let origin = -(h + Vector3::repeat(margin));
-        let dims = [0, 1, 2].map(|a| ((2.0 * (h[a] + margin)) / res).round() as usize + 1);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut data = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
-        for k in 0..dims[2] {
-            for j in 0..dims[1] {
-                for i in 0..dims[0] {
-                    let p = origin + res * Vector3::new(i as f64, j as f64, k as f64);
-                    let q = p.abs() - h;
-                    let outside = q.map(|v| v.max(0.0)).norm();
-                    let inside = q.max().min(0.0);
-                    data.push(outside + inside + noise * rng.random_range(-1.0..1.0));
-                }
-            }
-        }
-        Sdf::new(dims, origin, res, data, OutOfGrid::AllSurface).unwrap()
+        Sdf::cuboid(h, res, margin, noise, seed, OutOfGrid::AllSurface).unwrap()
     }
 
     #[test]
