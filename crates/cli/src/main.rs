@@ -1,1 +1,145 @@
-fn main() {}
+//! The `mmgrasp` command line.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use mmgrasp::data::Camera;
+use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
+use mmgrasp::example::write_example;
+use mmgrasp::scene_list::parse_scene_list;
+
+#[derive(Parser)]
+#[command(name = "mmgrasp", version, about = "Instruction-conditioned 6-DoF grasping, and the GraspNet-1Billion evaluator")]
+struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum CameraArg {
+    Realsense,
+    Kinect,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SplitArg {
+    Seen,
+    Similar,
+    Novel,
+    All,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Evaluate a graspnetAPI-style dump (dump/scene_%04d/<camera>/%04d.npy) with the official protocol.
+    Eval {
+        /// Dataset root in the GraspNet-1Billion layout (scenes/, models/).
+        #[arg(long)]
+        root: PathBuf,
+        /// Prediction dump folder.
+        #[arg(long)]
+        dump: PathBuf,
+        /// Camera whose frames are evaluated.
+        #[arg(long, value_enum, default_value = "realsense")]
+        camera: CameraArg,
+        /// Test split: seen (100-129), similar (130-159), novel (160-189) or all.
+        #[arg(long, value_enum, default_value = "all")]
+        split: SplitArg,
+        /// Scenes to evaluate instead of the split's, e.g. 100,101,120-125.
+        #[arg(long)]
+        scenes: Option<String>,
+        /// Write the results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Cache folder for finished scenes (default: DUMP/.mmgrasp-cache).
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// Do not read or write the cache.
+        #[arg(long)]
+        no_cache: bool,
+        /// Exact, deterministic alternatives to the official quirks (out-of-grid SDF lookups over all
+        /// surface voxels; linear zero crossings on planar SDFs). Default: official behaviour.
+        #[arg(long)]
+        deterministic: bool,
+    },
+    /// Run the built-in example end to end (until the network lands: the evaluator on a box scene).
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "mmgrasp-demo")]
+        out: PathBuf,
+        /// Camera views of the example scene.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Seed of every random choice.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up worker threads")?;
+    }
+    match cli.command {
+        Command::Eval { root, dump, camera, split, scenes, json, cache, no_cache, deterministic } => {
+            let scenes = match scenes {
+                Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
+                None => match split {
+                    SplitArg::Seen => Split::Seen.scenes().collect(),
+                    SplitArg::Similar => Split::Similar.scenes().collect(),
+                    SplitArg::Novel => Split::Novel.scenes().collect(),
+                    SplitArg::All => (100..190).collect(),
+                },
+            };
+            if !root.join("scenes").is_dir() {
+                bail!("{}: not a GraspNet root (no scenes/ folder)", root.display());
+            }
+            let camera = match camera {
+                CameraArg::Realsense => Camera::Realsense,
+                CameraArg::Kinect => Camera::Kinect,
+            };
+            let cache_dir = (!no_cache).then(|| cache.unwrap_or_else(|| dump.join(".mmgrasp-cache")));
+            let options = if deterministic { EvalOptions::deterministic() } else { EvalOptions::default() };
+            let req = EvalRequest { root, dump, camera, scenes, options, cache_dir, progress: true };
+            run_eval(&req, json.as_deref())
+        }
+        Command::Demo { out, frames, seed } => {
+            if frames == 0 {
+                bail!("--frames must be at least 1");
+            }
+            println!("writing the built-in example ({frames} frames, seed {seed}) to {}", out.display());
+            let ex = write_example(&out, frames, seed)?;
+            let req = EvalRequest {
+                root: ex.root.clone(),
+                dump: ex.dump.clone(),
+                camera: ex.camera,
+                scenes: vec![ex.scene],
+                options: EvalOptions::default(),
+                cache_dir: None,
+                progress: true,
+            };
+            run_eval(&req, Some(&out.join("eval.json")))
+        }
+    }
+}
+
+fn run_eval(req: &EvalRequest, json: Option<&std::path::Path>) -> Result<()> {
+    let start = std::time::Instant::now();
+    let result = evaluate_dataset(req)?;
+    println!("camera {}, evaluated in {:.2} s", req.camera, start.elapsed().as_secs_f64());
+    print!("{}", result.table());
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_vec_pretty(&result)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("results written to {}", path.display());
+    }
+    Ok(())
+}
