@@ -13,5 +13,5 @@ pub use mmgrasp_data as data;
 pub use mmgrasp_eval as eval;
 pub use mmgrasp_geometry as geometry;
 
-pub mod example;
+pub mod bench;
 pub mod scene_list;

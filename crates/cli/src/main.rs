@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use mmgrasp::data::Camera;
 use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
-use mmgrasp::example::write_example;
+use mmgrasp::eval::boxes::BoxScene;
 use mmgrasp::scene_list::parse_scene_list;
 
 #[derive(Parser)]
@@ -66,6 +66,12 @@ enum Command {
         #[arg(long)]
         deterministic: bool,
     },
+    /// Measure the evaluator against the official tool's figures and print a table.
+    Bench {
+        /// Fewer repetitions (for a smoke run).
+        #[arg(long)]
+        quick: bool,
+    },
     /// Run the built-in example end to end (until the network lands: the evaluator on a box scene).
     Demo {
         /// Output folder.
@@ -112,12 +118,17 @@ fn main() -> Result<()> {
             let req = EvalRequest { root, dump, camera, scenes, options, cache_dir, progress: true };
             run_eval(&req, json.as_deref())
         }
+        Command::Bench { quick } => {
+            println!("benchmarking the evaluator (peer figures: graspnetAPI 1.2.11 on a 2-core machine)");
+            print!("{}", mmgrasp::bench::table(&mmgrasp::bench::run_eval_bench(quick)?));
+            Ok(())
+        }
         Command::Demo { out, frames, seed } => {
             if frames == 0 {
                 bail!("--frames must be at least 1");
             }
             println!("writing the built-in example ({frames} frames, seed {seed}) to {}", out.display());
-            let ex = write_example(&out, frames, seed)?;
+            let ex = BoxScene::demo(frames, seed).write(&out)?;
             let req = EvalRequest {
                 root: ex.root.clone(),
                 dump: ex.dump.clone(),

@@ -5,6 +5,7 @@ use std::sync::Arc;
 use mmgrasp_geometry::force_closure::{grasp_friction_score, FAILED_SCORE};
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, GraspGroup, Matrix4, Point3, Sdf, Vector3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Unit;
 
 use crate::precision::PrecisionMatrix;
@@ -64,16 +65,30 @@ pub struct FrameEval {
     pub precision: PrecisionMatrix,
 }
 
-/// Index of the nearest point, first on ties (numpy `argmin` over Euclidean norms).
-fn nearest(points: &[Point3<f64>], q: &Point3<f64>) -> usize {
-    let mut best = (f64::INFINITY, 0);
-    for (i, p) in points.iter().enumerate() {
-        let d = (p - q).norm();
-        if d < best.0 {
-            best = (d, i);
-        }
+/// Grasp-point × model-point pairs up to which assignment is a plain scan (numpy `argmin`, first index
+/// on ties); past it a k-d tree answers, which may break exact distance ties differently.
+const BRUTE_FORCE_PAIRS: usize = 200_000;
+
+/// Index of the nearest point to each query.
+fn nearest_points(points: &[Point3<f64>], queries: &[Point3<f64>]) -> Vec<usize> {
+    if points.len() * queries.len() <= BRUTE_FORCE_PAIRS {
+        return queries
+            .iter()
+            .map(|q| {
+                let mut best = (f64::INFINITY, 0);
+                for (i, p) in points.iter().enumerate() {
+                    let d = (p - q).norm();
+                    if d < best.0 {
+                        best = (d, i);
+                    }
+                }
+                best.1
+            })
+            .collect();
     }
-    best.1
+    let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
+    queries.iter().map(|q| tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).item as usize).collect()
 }
 
 /// Evaluates one frame's predictions.
@@ -94,8 +109,9 @@ pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &Ev
     // Assign, keep each object's ten best, then pool: keep those scoring at least the 50th best.
     let mut per_object: Vec<Vec<Grasp>> = vec![Vec::new(); scene.objects.len()];
     if !all.is_empty() {
-        for g in &group.grasps {
-            per_object[owner[nearest(&all, &g.translation)]].push(*g);
+        let queries: Vec<Point3<f64>> = group.grasps.iter().map(|g| g.translation).collect();
+        for (g, i) in group.grasps.iter().zip(nearest_points(&all, &queries)) {
+            per_object[owner[i]].push(*g);
         }
     }
     for list in &mut per_object {
@@ -155,4 +171,25 @@ fn object_frame_score(g: &Grasp, object: &EvalObject, pose: &Matrix4<f64>, inver
     let r_obj = pose.fixed_view::<3, 3>(0, 0).transpose() * g.rotation;
     let Some(axis) = Unit::try_new(r_obj.column(1).into_owned(), 0.0) else { return FAILED_SCORE };
     grasp_friction_score(&object.sdf, &center, &axis, g.width, options.contact)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kd_tree_and_scan_agree() {
+        let pts: Vec<Point3<f64>> = (0..700).map(|i| {
+            let t = i as f64 * 0.37;
+            Point3::new(t.sin() * 0.2, (1.3 * t).cos() * 0.2, (0.7 * t).sin() * 0.1)
+        }).collect();
+        let queries: Vec<Point3<f64>> = (0..400).map(|i| {
+            let t = i as f64 * 1.11;
+            Point3::new(t.cos() * 0.25, t.sin() * 0.25, (0.3 * t).cos() * 0.1)
+        }).collect();
+        assert!(pts.len() * queries.len() > BRUTE_FORCE_PAIRS);
+        let tree = nearest_points(&pts, &queries);
+        let scan: Vec<usize> = queries.iter().map(|q| nearest_points(&pts, std::slice::from_ref(q))[0]).collect();
+        assert_eq!(tree, scan);
+    }
 }

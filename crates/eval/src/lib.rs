@@ -9,6 +9,7 @@
 //! [`EvalOptions::deterministic`] switches to exact, documented alternatives (see `docs` on each field).
 
 pub mod aggregate;
+pub mod boxes;
 pub mod dataset;
 pub mod frame;
 pub mod precision;
