@@ -5,12 +5,16 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use mmgrasp::data::Camera;
-use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
 use mmgrasp::eval::boxes::BoxScene;
+use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
 use mmgrasp::scene_list::parse_scene_list;
 
 #[derive(Parser)]
-#[command(name = "mmgrasp", version, about = "Instruction-conditioned 6-DoF grasping, and the GraspNet-1Billion evaluator")]
+#[command(
+    name = "mmgrasp",
+    version,
+    about = "Instruction-conditioned 6-DoF grasping, and the GraspNet-1Billion evaluator"
+)]
 struct Cli {
     /// Worker threads (default: all cores).
     #[arg(long, global = true)]
@@ -88,15 +92,30 @@ enum Command {
 
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up worker threads")?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("setting up worker threads")?;
     }
     match cli.command {
-        Command::Eval { root, dump, camera, split, scenes, json, cache, no_cache, deterministic } => {
+        Command::Eval {
+            root,
+            dump,
+            camera,
+            split,
+            scenes,
+            json,
+            cache,
+            no_cache,
+            deterministic,
+        } => {
             let scenes = match scenes {
                 Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
                 None => match split {
@@ -107,27 +126,51 @@ fn main() -> Result<()> {
                 },
             };
             if !root.join("scenes").is_dir() {
-                bail!("{}: not a GraspNet root (no scenes/ folder)", root.display());
+                bail!(
+                    "{}: not a GraspNet root (no scenes/ folder)",
+                    root.display()
+                );
             }
             let camera = match camera {
                 CameraArg::Realsense => Camera::Realsense,
                 CameraArg::Kinect => Camera::Kinect,
             };
-            let cache_dir = (!no_cache).then(|| cache.unwrap_or_else(|| dump.join(".mmgrasp-cache")));
-            let options = if deterministic { EvalOptions::deterministic() } else { EvalOptions::default() };
-            let req = EvalRequest { root, dump, camera, scenes, options, cache_dir, progress: true };
+            let cache_dir =
+                (!no_cache).then(|| cache.unwrap_or_else(|| dump.join(".mmgrasp-cache")));
+            let options = if deterministic {
+                EvalOptions::deterministic()
+            } else {
+                EvalOptions::default()
+            };
+            let req = EvalRequest {
+                root,
+                dump,
+                camera,
+                scenes,
+                options,
+                cache_dir,
+                progress: true,
+            };
             run_eval(&req, json.as_deref())
         }
         Command::Bench { quick } => {
-            println!("benchmarking the evaluator (peer figures: graspnetAPI 1.2.11 on a 2-core machine)");
-            print!("{}", mmgrasp::bench::table(&mmgrasp::bench::run_eval_bench(quick)?));
+            println!(
+                "benchmarking the evaluator (peer figures: graspnetAPI 1.2.11 on a 2-core machine)"
+            );
+            print!(
+                "{}",
+                mmgrasp::bench::table(&mmgrasp::bench::run_eval_bench(quick)?)
+            );
             Ok(())
         }
         Command::Demo { out, frames, seed } => {
             if frames == 0 {
                 bail!("--frames must be at least 1");
             }
-            println!("writing the built-in example ({frames} frames, seed {seed}) to {}", out.display());
+            println!(
+                "writing the built-in example ({frames} frames, seed {seed}) to {}",
+                out.display()
+            );
             let ex = BoxScene::demo(frames, seed).write(&out)?;
             let req = EvalRequest {
                 root: ex.root.clone(),
@@ -146,10 +189,15 @@ fn main() -> Result<()> {
 fn run_eval(req: &EvalRequest, json: Option<&std::path::Path>) -> Result<()> {
     let start = std::time::Instant::now();
     let result = evaluate_dataset(req)?;
-    println!("camera {}, evaluated in {:.2} s", req.camera, start.elapsed().as_secs_f64());
+    println!(
+        "camera {}, evaluated in {:.2} s",
+        req.camera,
+        start.elapsed().as_secs_f64()
+    );
     print!("{}", result.table());
     if let Some(path) = json {
-        std::fs::write(path, serde_json::to_vec_pretty(&result)?).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, serde_json::to_vec_pretty(&result)?)
+            .with_context(|| format!("writing {}", path.display()))?;
         println!("results written to {}", path.display());
     }
     Ok(())

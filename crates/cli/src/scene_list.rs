@@ -4,7 +4,11 @@
 pub fn parse_scene_list(s: &str) -> Result<Vec<u32>, String> {
     let mut out: Vec<u32> = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        let num = |t: &str| t.trim().parse::<u32>().map_err(|_| format!("bad scene id {t:?} in {s:?}"));
+        let num = |t: &str| {
+            t.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("bad scene id {t:?} in {s:?}"))
+        };
         let ids: Vec<u32> = match part.split_once('-') {
             Some((a, b)) => {
                 let (a, b) = (num(a)?, num(b)?);
@@ -33,10 +37,15 @@ mod tests {
 
     #[test]
     fn lists_and_ranges() {
-        assert_eq!(parse_scene_list("100,101,120-123").unwrap(), vec![100, 101, 120, 121, 122, 123]);
+        assert_eq!(
+            parse_scene_list("100,101,120-123").unwrap(),
+            vec![100, 101, 120, 121, 122, 123]
+        );
         assert_eq!(parse_scene_list("5, 5,4-5").unwrap(), vec![5, 4]);
         assert!(parse_scene_list("9-3").unwrap_err().contains("empty range"));
-        assert!(parse_scene_list("12,x").unwrap_err().contains("bad scene id \"x\""));
+        assert!(parse_scene_list("12,x")
+            .unwrap_err()
+            .contains("bad scene id \"x\""));
         assert!(parse_scene_list("").is_err());
     }
 }

@@ -34,9 +34,15 @@ pub fn quat_to_matrix(q: [f64; 4]) -> Matrix3<f64> {
     let (xx, xy, xz) = (x * xs, x * ys, x * zs);
     let (yy, yz, zz) = (y * ys, y * zs, z * zs);
     Matrix3::new(
-        1.0 - (yy + zz), xy - wz, xz + wy,
-        xy + wz, 1.0 - (xx + zz), yz - wx,
-        xz - wy, yz + wx, 1.0 - (xx + yy),
+        1.0 - (yy + zz),
+        xy - wz,
+        xz + wy,
+        xy + wz,
+        1.0 - (xx + zz),
+        yz - wx,
+        xz - wy,
+        yz + wx,
+        1.0 - (xx + yy),
     )
 }
 
@@ -54,10 +60,15 @@ pub fn read_annotation(path: &Path) -> Result<Vec<ObjectPose>, DataError> {
 }
 
 fn parse_numbers(text: &str, n: usize, what: &str) -> Result<Vec<f64>, String> {
-    let v: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .map(str::parse)
+        .collect::<Result<_, _>>()
         .map_err(|e| format!("<{what}> {text:?}: {e}"))?;
     if v.len() != n || v.iter().any(|x| !x.is_finite()) {
-        return Err(format!("<{what}> must hold {n} finite numbers, found {text:?}"));
+        return Err(format!(
+            "<{what}> must hold {n} finite numbers, found {text:?}"
+        ));
     }
     Ok(v)
 }
@@ -69,7 +80,10 @@ pub fn parse_annotation(text: &str) -> Result<Vec<ObjectPose>, String> {
     let (mut tag, mut id, mut pos, mut ori) = (String::new(), None, None, None);
     let mut in_obj = false;
     loop {
-        match reader.read_event().map_err(|e| format!("XML error at byte {}: {e}", reader.buffer_position()))? {
+        match reader
+            .read_event()
+            .map_err(|e| format!("XML error at byte {}: {e}", reader.buffer_position()))?
+        {
             Event::Start(e) => {
                 tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
                 if tag == "obj" {
@@ -78,9 +92,17 @@ pub fn parse_annotation(text: &str) -> Result<Vec<ObjectPose>, String> {
                 }
             }
             Event::Text(t) => {
-                let s = std::str::from_utf8(&t).map_err(|e| e.to_string())?.trim().to_owned();
+                let s = std::str::from_utf8(&t)
+                    .map_err(|e| e.to_string())?
+                    .trim()
+                    .to_owned();
                 match tag.as_str() {
-                    "obj_id" => id = Some(s.parse::<u32>().map_err(|e| format!("<obj_id> {s:?}: {e}"))?),
+                    "obj_id" => {
+                        id = Some(
+                            s.parse::<u32>()
+                                .map_err(|e| format!("<obj_id> {s:?}: {e}"))?,
+                        )
+                    }
                     "pos_in_world" => pos = Some(parse_numbers(&s, 3, "pos_in_world")?),
                     "ori_in_world" => ori = Some(parse_numbers(&s, 4, "ori_in_world")?),
                     _ => {}
@@ -91,19 +113,28 @@ pub fn parse_annotation(text: &str) -> Result<Vec<ObjectPose>, String> {
                     in_obj = false;
                     let n = objects.len();
                     let id = id.take().ok_or(format!("object {n} has no <obj_id>"))?;
-                    let p = pos.take().ok_or(format!("object {id} has no <pos_in_world>"))?;
-                    let q = ori.take().ok_or(format!("object {id} has no <ori_in_world>"))?;
+                    let p = pos
+                        .take()
+                        .ok_or(format!("object {id} has no <pos_in_world>"))?;
+                    let q = ori
+                        .take()
+                        .ok_or(format!("object {id} has no <ori_in_world>"))?;
                     let r = quat_to_matrix([q[0], q[1], q[2], q[3]]);
                     let mut pose = Matrix4::identity();
                     pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
                     pose[(0, 3)] = p[0];
                     pose[(1, 3)] = p[1];
                     pose[(2, 3)] = p[2];
-                    objects.push(ObjectPose { object_id: id, pose: pose.map(|v| f64::from(v as f32)) });
+                    objects.push(ObjectPose {
+                        object_id: id,
+                        pose: pose.map(|v| f64::from(v as f32)),
+                    });
                 }
                 tag.clear();
             }
-            Event::Eof if in_obj => return Err(format!("truncated: object {} is not closed", objects.len())),
+            Event::Eof if in_obj => {
+                return Err(format!("truncated: object {} is not closed", objects.len()))
+            }
             Event::Eof => break,
             _ => {}
         }
@@ -137,7 +168,8 @@ mod tests {
         let r = Rotation3::from_euler_angles(0.3, -0.2, 1.1).into_inner();
         let mut pose = Matrix4::identity();
         pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        pose.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(0.1, -0.05, 0.6));
+        pose.fixed_view_mut::<3, 1>(0, 3)
+            .copy_from(&Vector3::new(0.1, -0.05, 0.6));
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("0000.xml");
         write_annotation(&path, &[ObjectPose { object_id: 7, pose }]).unwrap();
@@ -152,16 +184,25 @@ mod tests {
         let xml = "<scene><obj><obj_id>0</obj_id><obj_name>000.ply</obj_name><obj_path>x</obj_path>\
                    <pos_in_world>0.0100 0.0200 0.5000</pos_in_world><ori_in_world>1.0000 0.0000 0.0000 0.0000</ori_in_world></obj></scene>";
         let o = parse_annotation(xml).unwrap();
-        assert_eq!(o[0].pose.fixed_view::<3, 3>(0, 0).into_owned(), Matrix3::identity());
+        assert_eq!(
+            o[0].pose.fixed_view::<3, 3>(0, 0).into_owned(),
+            Matrix3::identity()
+        );
         assert_eq!(o[0].pose[(2, 3)], f64::from(0.5f32));
     }
 
     #[test]
     fn broken_annotations_say_what_is_wrong() {
-        let missing = "<scene><obj><obj_id>4</obj_id><pos_in_world>0 0 0</pos_in_world></obj></scene>";
-        assert!(parse_annotation(missing).unwrap_err().contains("object 4 has no <ori_in_world>"));
-        let nan = "<scene><obj><obj_id>4</obj_id><pos_in_world>0 nan 0</pos_in_world></obj></scene>";
+        let missing =
+            "<scene><obj><obj_id>4</obj_id><pos_in_world>0 0 0</pos_in_world></obj></scene>";
+        assert!(parse_annotation(missing)
+            .unwrap_err()
+            .contains("object 4 has no <ori_in_world>"));
+        let nan =
+            "<scene><obj><obj_id>4</obj_id><pos_in_world>0 nan 0</pos_in_world></obj></scene>";
         assert!(parse_annotation(nan).unwrap_err().contains("finite"));
-        assert!(parse_annotation("<scene><obj><obj_id>1</obj_id>").unwrap_err().contains("truncated"));
+        assert!(parse_annotation("<scene><obj><obj_id>1</obj_id>")
+            .unwrap_err()
+            .contains("truncated"));
     }
 }

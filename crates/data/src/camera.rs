@@ -23,9 +23,17 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// From a `camK` matrix `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
     pub fn from_matrix(k: &Matrix3<f64>) -> Result<Self, String> {
-        let i = Self { fx: k[(0, 0)], fy: k[(1, 1)], cx: k[(0, 2)], cy: k[(1, 2)] };
+        let i = Self {
+            fx: k[(0, 0)],
+            fy: k[(1, 1)],
+            cx: k[(0, 2)],
+            cy: k[(1, 2)],
+        };
         if !(i.fx > 0.0 && i.fy > 0.0 && i.cx.is_finite() && i.cy.is_finite()) {
-            return Err(format!("intrinsics need positive focal lengths, found fx={} fy={}", i.fx, i.fy));
+            return Err(format!(
+                "intrinsics need positive focal lengths, found fx={} fy={}",
+                i.fx, i.fy
+            ));
         }
         Ok(i)
     }
@@ -53,20 +61,30 @@ pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Op
     let x = z.cross(up).try_normalize(1e-9)?;
     let y = z.cross(&x);
     let mut m = Matrix4::identity();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::from_columns(&[x, y, z]));
+    m.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&Matrix3::from_columns(&[x, y, z]));
     m.fixed_view_mut::<3, 1>(0, 3).copy_from(&eye.coords);
     Some(m)
 }
 
 /// The point of every pixel with a depth reading, row-major, with its pixel index.
-pub fn depth_to_cloud(depth: &DepthImage, k: &Intrinsics, factor_depth: f64) -> Vec<(usize, Point3<f64>)> {
+pub fn depth_to_cloud(
+    depth: &DepthImage,
+    k: &Intrinsics,
+    factor_depth: f64,
+) -> Vec<(usize, Point3<f64>)> {
     let w = depth.width as usize;
     depth
         .data
         .iter()
         .enumerate()
         .filter(|(_, &d)| d > 0)
-        .map(|(i, &d)| (i, k.unproject((i % w) as f64, (i / w) as f64, f64::from(d) / factor_depth)))
+        .map(|(i, &d)| {
+            (
+                i,
+                k.unproject((i % w) as f64, (i / w) as f64, f64::from(d) / factor_depth),
+            )
+        })
         .collect()
 }
 
@@ -77,18 +95,37 @@ mod tests {
 
     #[test]
     fn look_at_points_z_at_target_with_y_down() {
-        let m = look_at(&Point3::new(0.5, 0.0, 0.5), &Point3::origin(), &Vector3::z()).unwrap();
+        let m = look_at(
+            &Point3::new(0.5, 0.0, 0.5),
+            &Point3::origin(),
+            &Vector3::z(),
+        )
+        .unwrap();
         let z = m.fixed_view::<3, 1>(0, 2).into_owned();
         assert!((z - Vector3::new(-1.0, 0.0, -1.0).normalize()).norm() < 1e-12);
         assert!(m[(2, 1)] < 0.0, "image y must point down");
         assert!((m.fixed_view::<3, 3>(0, 0).determinant() - 1.0).abs() < 1e-12);
-        assert!(look_at(&Point3::new(0.0, 0.0, 1.0), &Point3::origin(), &Vector3::z()).is_none());
+        assert!(look_at(
+            &Point3::new(0.0, 0.0, 1.0),
+            &Point3::origin(),
+            &Vector3::z()
+        )
+        .is_none());
     }
 
     #[test]
     fn depth_unprojects_and_projects_back() {
-        let k = Intrinsics { fx: 631.5, fy: 631.2, cx: 638.4, cy: 366.5 };
-        let img = Image { width: 4, height: 2, data: vec![0, 500, 0, 0, 0, 0, 0, 1000] };
+        let k = Intrinsics {
+            fx: 631.5,
+            fy: 631.2,
+            cx: 638.4,
+            cy: 366.5,
+        };
+        let img = Image {
+            width: 4,
+            height: 2,
+            data: vec![0, 500, 0, 0, 0, 0, 0, 1000],
+        };
         let c = depth_to_cloud(&img, &k, GRASPNET_FACTOR_DEPTH);
         assert_eq!(c.len(), 2);
         assert_eq!(c[0].0, 1);

@@ -39,14 +39,29 @@ fn decode(path: &Path) -> Result<Decoded, DataError> {
     decoder.set_transformations(Transformations::EXPAND);
     let bad = |e: png::DecodingError| DataError::format(path, format!("not a readable PNG: {e}"));
     let mut reader = decoder.read_info().map_err(bad)?;
-    let size = reader.output_buffer_size().ok_or_else(|| DataError::format(path, "PNG too large"))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| DataError::format(path, "PNG too large"))?;
     let mut bytes = vec![0; size];
     let info = reader.next_frame(&mut bytes).map_err(bad)?;
     bytes.truncate(info.buffer_size());
-    Ok(Decoded { width: info.width, height: info.height, color: info.color_type, depth: info.bit_depth, bytes })
+    Ok(Decoded {
+        width: info.width,
+        height: info.height,
+        color: info.color_type,
+        depth: info.bit_depth,
+        bytes,
+    })
 }
 
-fn encode(path: &Path, width: u32, height: u32, color: ColorType, depth: BitDepth, bytes: &[u8]) -> Result<(), DataError> {
+fn encode(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: ColorType,
+    depth: BitDepth,
+    bytes: &[u8],
+) -> Result<(), DataError> {
     let f = std::fs::File::create(path).map_err(|e| DataError::io(path, e))?;
     let mut enc = png::Encoder::new(BufWriter::new(f), width, height);
     enc.set_color(color);
@@ -61,30 +76,68 @@ fn encode(path: &Path, width: u32, height: u32, color: ColorType, depth: BitDept
 pub fn read_depth(path: &Path) -> Result<DepthImage, DataError> {
     let d = decode(path)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Sixteen {
-        return Err(DataError::format(path, format!("depth must be 16-bit grayscale, found {:?} {:?}", d.color, d.depth)));
+        return Err(DataError::format(
+            path,
+            format!(
+                "depth must be 16-bit grayscale, found {:?} {:?}",
+                d.color, d.depth
+            ),
+        ));
     }
-    let data = d.bytes.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
-    Ok(Image { width: d.width, height: d.height, data })
+    let data = d
+        .bytes
+        .chunks_exact(2)
+        .map(|b| u16::from_be_bytes([b[0], b[1]]))
+        .collect();
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        data,
+    })
 }
 
 /// Writes a 16-bit depth PNG.
 pub fn write_depth(path: &Path, img: &DepthImage) -> Result<(), DataError> {
     let bytes: Vec<u8> = img.data.iter().flat_map(|v| v.to_be_bytes()).collect();
-    encode(path, img.width, img.height, ColorType::Grayscale, BitDepth::Sixteen, &bytes)
+    encode(
+        path,
+        img.width,
+        img.height,
+        ColorType::Grayscale,
+        BitDepth::Sixteen,
+        &bytes,
+    )
 }
 
 /// Reads an 8-bit single-channel label PNG.
 pub fn read_label(path: &Path) -> Result<LabelImage, DataError> {
     let d = decode(path)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Eight {
-        return Err(DataError::format(path, format!("label must be 8-bit grayscale, found {:?} {:?}", d.color, d.depth)));
+        return Err(DataError::format(
+            path,
+            format!(
+                "label must be 8-bit grayscale, found {:?} {:?}",
+                d.color, d.depth
+            ),
+        ));
     }
-    Ok(Image { width: d.width, height: d.height, data: d.bytes })
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        data: d.bytes,
+    })
 }
 
 /// Writes an 8-bit label PNG.
 pub fn write_label(path: &Path, img: &LabelImage) -> Result<(), DataError> {
-    encode(path, img.width, img.height, ColorType::Grayscale, BitDepth::Eight, &img.data)
+    encode(
+        path,
+        img.width,
+        img.height,
+        ColorType::Grayscale,
+        BitDepth::Eight,
+        &img.data,
+    )
 }
 
 /// Reads an 8-bit RGB (or RGBA, alpha dropped) PNG.
@@ -92,15 +145,35 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
     let d = decode(path)?;
     let data = match (d.color, d.depth) {
         (ColorType::Rgb, BitDepth::Eight) => d.bytes,
-        (ColorType::Rgba, BitDepth::Eight) => d.bytes.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
-        (c, b) => return Err(DataError::format(path, format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}"))),
+        (ColorType::Rgba, BitDepth::Eight) => d
+            .bytes
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        (c, b) => {
+            return Err(DataError::format(
+                path,
+                format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}"),
+            ))
+        }
     };
-    Ok(Image { width: d.width, height: d.height, data })
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        data,
+    })
 }
 
 /// Writes an 8-bit RGB PNG.
 pub fn write_rgb(path: &Path, img: &RgbImage) -> Result<(), DataError> {
-    encode(path, img.width, img.height, ColorType::Rgb, BitDepth::Eight, &img.data)
+    encode(
+        path,
+        img.width,
+        img.height,
+        ColorType::Rgb,
+        BitDepth::Eight,
+        &img.data,
+    )
 }
 
 #[cfg(test)]
@@ -110,17 +183,31 @@ mod tests {
     #[test]
     fn pngs_round_trip_and_kinds_are_checked() {
         let dir = tempfile::tempdir().unwrap();
-        let d = Image { width: 3, height: 2, data: vec![0u16, 1, 500, 1000, 65535, 7] };
+        let d = Image {
+            width: 3,
+            height: 2,
+            data: vec![0u16, 1, 500, 1000, 65535, 7],
+        };
         let p = dir.path().join("d.png");
         write_depth(&p, &d).unwrap();
         assert_eq!(read_depth(&p).unwrap(), d);
-        let rgb = Image { width: 2, height: 1, data: vec![255u8, 0, 0, 0, 255, 0] };
+        let rgb = Image {
+            width: 2,
+            height: 1,
+            data: vec![255u8, 0, 0, 0, 255, 0],
+        };
         let q = dir.path().join("c.png");
         write_rgb(&q, &rgb).unwrap();
         assert_eq!(read_rgb(&q).unwrap(), rgb);
         let err = read_depth(&q).unwrap_err().to_string();
-        assert!(err.contains("16-bit grayscale") && err.contains("c.png"), "{err}");
+        assert!(
+            err.contains("16-bit grayscale") && err.contains("c.png"),
+            "{err}"
+        );
         std::fs::write(&q, b"garbage").unwrap();
-        assert!(read_label(&q).unwrap_err().to_string().contains("not a readable PNG"));
+        assert!(read_label(&q)
+            .unwrap_err()
+            .to_string()
+            .contains("not a readable PNG"));
     }
 }

@@ -50,7 +50,9 @@ impl FromStr for Camera {
         match s {
             "realsense" => Ok(Camera::Realsense),
             "kinect" => Ok(Camera::Kinect),
-            _ => Err(format!("unknown camera {s:?}: expected realsense or kinect")),
+            _ => Err(format!(
+                "unknown camera {s:?}: expected realsense or kinect"
+            )),
         }
     }
 }
@@ -83,8 +85,17 @@ impl GraspNetRoot {
     }
 
     /// A per-frame file `scenes/scene_%04d/<camera>/<kind>/%04d.<ext>`.
-    pub fn frame_file(&self, scene: u32, camera: Camera, kind: &str, frame: usize, ext: &str) -> PathBuf {
-        self.camera_dir(scene, camera).join(kind).join(format!("{frame:04}.{ext}"))
+    pub fn frame_file(
+        &self,
+        scene: u32,
+        camera: Camera,
+        kind: &str,
+        frame: usize,
+        ext: &str,
+    ) -> PathBuf {
+        self.camera_dir(scene, camera)
+            .join(kind)
+            .join(format!("{frame:04}.{ext}"))
     }
 
     /// `models/%03d`.
@@ -94,12 +105,17 @@ impl GraspNetRoot {
 
     /// `grasp_label/%03d_labels.npz`.
     pub fn grasp_label_path(&self, object: u32) -> PathBuf {
-        self.root.join("grasp_label").join(format!("{object:03}_labels.npz"))
+        self.root
+            .join("grasp_label")
+            .join(format!("{object:03}_labels.npz"))
     }
 
     /// `collision_label/scene_%04d/collision_labels.npz`.
     pub fn collision_label_path(&self, scene: u32) -> PathBuf {
-        self.root.join("collision_label").join(format!("scene_{scene:04}")).join("collision_labels.npz")
+        self.root
+            .join("collision_label")
+            .join(format!("scene_{scene:04}"))
+            .join("collision_labels.npz")
     }
 
     /// Camera poses of every frame w.r.t. frame 0, `(F, 4, 4)`.
@@ -118,7 +134,12 @@ impl GraspNetRoot {
     }
 
     /// Object poses in a frame's camera coordinates.
-    pub fn annotation(&self, scene: u32, camera: Camera, frame: usize) -> Result<Vec<ObjectPose>, DataError> {
+    pub fn annotation(
+        &self,
+        scene: u32,
+        camera: Camera,
+        frame: usize,
+    ) -> Result<Vec<ObjectPose>, DataError> {
         read_annotation(&self.frame_file(scene, camera, "annotations", frame, "xml"))
     }
 
@@ -127,7 +148,14 @@ impl GraspNetRoot {
         let dir = self.root.join("scenes");
         let mut ids: Vec<u32> = std::fs::read_dir(&dir)
             .map_err(|e| DataError::io(&dir, e))?
-            .filter_map(|e| e.ok()?.file_name().to_str()?.strip_prefix("scene_")?.parse().ok())
+            .filter_map(|e| {
+                e.ok()?
+                    .file_name()
+                    .to_str()?
+                    .strip_prefix("scene_")?
+                    .parse()
+                    .ok()
+            })
             .collect();
         ids.sort_unstable();
         Ok(ids)
@@ -136,5 +164,7 @@ impl GraspNetRoot {
 
 /// `dump/scene_%04d/<camera>/%04d.npy`: where graspnetAPI looks for a frame's predictions.
 pub fn dump_path(dump: &Path, scene: u32, camera: Camera, frame: usize) -> PathBuf {
-    dump.join(format!("scene_{scene:04}")).join(camera.as_str()).join(format!("{frame:04}.npy"))
+    dump.join(format!("scene_{scene:04}"))
+        .join(camera.as_str())
+        .join(format!("{frame:04}.npy"))
 }

@@ -7,12 +7,13 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;
 
 use mmgrasp_geometry::{Point3, Vector3};
-use rand::{Rng, SeedableRng};
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{
-    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType,
+    ScalarType,
 };
 use ply_rs_bw::writer::Writer;
+use rand::{Rng, SeedableRng};
 
 use crate::error::DataError;
 
@@ -29,14 +30,26 @@ impl TriMesh {
     /// An axis-aligned box centred at the origin with half extents `half` (12 outward-facing triangles).
     pub fn cuboid(half: Vector3<f64>) -> Self {
         let vertices = (0..8)
-            .map(|i| Point3::new(
-                if i & 1 == 0 { -half.x } else { half.x },
-                if i & 2 == 0 { -half.y } else { half.y },
-                if i & 4 == 0 { -half.z } else { half.z },
-            ))
+            .map(|i| {
+                Point3::new(
+                    if i & 1 == 0 { -half.x } else { half.x },
+                    if i & 2 == 0 { -half.y } else { half.y },
+                    if i & 4 == 0 { -half.z } else { half.z },
+                )
+            })
             .collect();
-        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-        let faces = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let faces = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
         Self { vertices, faces }
     }
 
@@ -69,7 +82,9 @@ impl TriMesh {
         (0..n)
             .map(|_| {
                 let r: f64 = rng.random();
-                let f = cumulative.partition_point(|&c| c < r).min(self.faces.len() - 1);
+                let f = cumulative
+                    .partition_point(|&c| c < r)
+                    .min(self.faces.len() - 1);
                 let [a, b, c] = self.faces[f].map(|i| self.vertices[i as usize]);
                 let (mut u, mut v): (f64, f64) = (rng.random(), rng.random());
                 if u + v > 1.0 {
@@ -82,12 +97,19 @@ impl TriMesh {
 
     /// Checks indices and finiteness; `path` names the source in errors.
     pub fn validate(&self, path: &Path) -> Result<(), DataError> {
-        if let Some(i) = self.vertices.iter().position(|v| !v.coords.iter().all(|c| c.is_finite())) {
+        if let Some(i) = self
+            .vertices
+            .iter()
+            .position(|v| !v.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(DataError::format(path, format!("vertex {i} is not finite")));
         }
         let n = self.vertices.len() as u32;
         if let Some(i) = self.faces.iter().position(|f| f.iter().any(|&v| v >= n)) {
-            return Err(DataError::format(path, format!("face {i} indexes past the {n} vertices")));
+            return Err(DataError::format(
+                path,
+                format!("face {i} indexes past the {n} vertices"),
+            ));
         }
         Ok(())
     }
@@ -102,7 +124,11 @@ pub fn read_obj(path: &Path) -> Result<TriMesh, DataError> {
         let mut it = line.split_whitespace();
         match it.next() {
             Some("v") => {
-                let c: Vec<f64> = it.take(3).map(str::parse).collect::<Result<_, _>>().map_err(|_| bad("bad vertex"))?;
+                let c: Vec<f64> = it
+                    .take(3)
+                    .map(str::parse)
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| bad("bad vertex"))?;
                 if c.len() != 3 {
                     return Err(bad("vertex needs 3 coordinates"));
                 }
@@ -112,7 +138,12 @@ pub fn read_obj(path: &Path) -> Result<TriMesh, DataError> {
                 let nv = mesh.vertices.len() as i64;
                 let idx: Vec<u32> = it
                     .map(|t| {
-                        let i: i64 = t.split('/').next().unwrap_or("").parse().map_err(|_| bad("bad face index"))?;
+                        let i: i64 = t
+                            .split('/')
+                            .next()
+                            .unwrap_or("")
+                            .parse()
+                            .map_err(|_| bad("bad face index"))?;
                         let i = if i < 0 { nv + i } else { i - 1 };
                         u32::try_from(i).map_err(|_| bad("face index out of range"))
                     })
@@ -164,10 +195,17 @@ pub fn read_ply(path: &Path) -> Result<TriMesh, DataError> {
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut BufReader::new(f))
         .map_err(|e| DataError::format(path, format!("not a PLY file: {e}")))?;
-    let vertices = ply.payload.get("vertex").ok_or_else(|| DataError::format(path, "no vertex element"))?;
+    let vertices = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| DataError::format(path, "no vertex element"))?;
     let mut mesh = TriMesh::default();
     for (i, v) in vertices.iter().enumerate() {
-        let c = |k: &str| v.get(k).and_then(scalar).ok_or_else(|| DataError::format(path, format!("vertex {i} lacks a numeric {k}")));
+        let c = |k: &str| {
+            v.get(k)
+                .and_then(scalar)
+                .ok_or_else(|| DataError::format(path, format!("vertex {i} lacks a numeric {k}")))
+        };
         mesh.vertices.push(Point3::new(c("x")?, c("y")?, c("z")?));
     }
     for (i, f) in ply.payload.get("face").into_iter().flatten().enumerate() {
@@ -175,7 +213,9 @@ pub fn read_ply(path: &Path) -> Result<TriMesh, DataError> {
             .get("vertex_indices")
             .or_else(|| f.get("vertex_index"))
             .and_then(|p| p.to_u32_list())
-            .ok_or_else(|| DataError::format(path, format!("face {i} has no vertex_indices list")))?;
+            .ok_or_else(|| {
+                DataError::format(path, format!("face {i} has no vertex_indices list"))
+            })?;
         for k in 1..list.len().saturating_sub(1) {
             mesh.faces.push([list[0], list[k], list[k + 1]]);
         }
@@ -190,7 +230,10 @@ pub fn write_ply(path: &Path, mesh: &TriMesh) -> Result<(), DataError> {
     ply.header.encoding = Encoding::BinaryLittleEndian;
     let mut vdef = ElementDef::new("vertex".to_string());
     for k in ["x", "y", "z"] {
-        vdef.properties.add(PropertyDef::new(k.to_string(), PropertyType::Scalar(ScalarType::Double)));
+        vdef.properties.add(PropertyDef::new(
+            k.to_string(),
+            PropertyType::Scalar(ScalarType::Double),
+        ));
     }
     ply.header.elements.add(vdef);
     let mut verts = Vec::with_capacity(mesh.vertices.len());
@@ -275,7 +318,11 @@ mod tests {
     fn obj_polygons_and_slashes() {
         let dir = tempfile::tempdir().unwrap();
         let o = dir.path().join("q.obj");
-        std::fs::write(&o, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1/1 2/2/2 3/3/3 -1\n").unwrap();
+        std::fs::write(
+            &o,
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1/1 2/2/2 3/3/3 -1\n",
+        )
+        .unwrap();
         assert_eq!(read_obj(&o).unwrap().faces, vec![[0, 1, 2], [0, 2, 3]]);
         std::fs::write(&o, "v 0 0 0\nf 1 2 3\n").unwrap();
         let err = read_obj(&o).unwrap_err().to_string();
@@ -288,7 +335,11 @@ mod tests {
     fn corrupt_ply_is_a_clear_error() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.ply");
-        std::fs::write(&p, b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n").unwrap();
+        std::fs::write(
+            &p,
+            b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n",
+        )
+        .unwrap();
         let err = read_ply(&p).unwrap_err().to_string();
         assert!(err.contains("bad.ply"), "{err}");
     }

@@ -21,12 +21,26 @@ pub fn read_f64_array(path: &Path) -> Result<ArrayD<f64>, DataError> {
 }
 
 fn expect_shape(path: &Path, a: &ArrayD<f64>, shape: &[Option<usize>]) -> Result<(), DataError> {
-    let ok = a.ndim() == shape.len() && a.shape().iter().zip(shape).all(|(&n, s)| s.is_none_or(|s| s == n));
+    let ok = a.ndim() == shape.len()
+        && a.shape()
+            .iter()
+            .zip(shape)
+            .all(|(&n, s)| s.is_none_or(|s| s == n));
     if ok {
         return Ok(());
     }
-    let want: Vec<String> = shape.iter().map(|s| s.map_or("N".into(), |n| n.to_string())).collect();
-    Err(DataError::format(path, format!("expected shape ({}), found {:?}", want.join(", "), a.shape())))
+    let want: Vec<String> = shape
+        .iter()
+        .map(|s| s.map_or("N".into(), |n| n.to_string()))
+        .collect();
+    Err(DataError::format(
+        path,
+        format!(
+            "expected shape ({}), found {:?}",
+            want.join(", "),
+            a.shape()
+        ),
+    ))
 }
 
 /// A `(4, 4)` homogeneous transform.
@@ -47,12 +61,15 @@ pub fn read_matrix3(path: &Path) -> Result<Matrix3<f64>, DataError> {
 pub fn read_poses(path: &Path) -> Result<Vec<Matrix4<f64>>, DataError> {
     let a = read_f64_array(path)?;
     expect_shape(path, &a, &[None, Some(4), Some(4)])?;
-    Ok((0..a.shape()[0]).map(|i| Matrix4::from_fn(|r, c| a[IxDyn(&[i, r, c])])).collect())
+    Ok((0..a.shape()[0])
+        .map(|i| Matrix4::from_fn(|r, c| a[IxDyn(&[i, r, c])]))
+        .collect())
 }
 
 fn write<A: WriteNpyExt>(path: &Path, a: &A) -> Result<(), DataError> {
     let f = std::fs::File::create(path).map_err(|e| DataError::io(path, e))?;
-    a.write_npy(std::io::BufWriter::new(f)).map_err(|e| DataError::format(path, e.to_string()))
+    a.write_npy(std::io::BufWriter::new(f))
+        .map_err(|e| DataError::format(path, e.to_string()))
 }
 
 /// Writes a `(4, 4)` float64 matrix.
@@ -67,7 +84,10 @@ pub fn write_matrix3(path: &Path, m: &Matrix3<f64>) -> Result<(), DataError> {
 
 /// Writes a `(N, 4, 4)` float64 stack.
 pub fn write_poses(path: &Path, poses: &[Matrix4<f64>]) -> Result<(), DataError> {
-    write(path, &Array3::from_shape_fn((poses.len(), 4, 4), |(i, r, c)| poses[i][(r, c)]))
+    write(
+        path,
+        &Array3::from_shape_fn((poses.len(), 4, 4), |(i, r, c)| poses[i][(r, c)]),
+    )
 }
 
 #[cfg(test)]
@@ -78,11 +98,17 @@ mod tests {
     fn matrices_round_trip_and_shapes_are_checked() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("poses.npy");
-        let poses = vec![Matrix4::identity(), Matrix4::new_translation(&mmgrasp_geometry::Vector3::new(0.1, 0.2, 0.3))];
+        let poses = vec![
+            Matrix4::identity(),
+            Matrix4::new_translation(&mmgrasp_geometry::Vector3::new(0.1, 0.2, 0.3)),
+        ];
         write_poses(&p, &poses).unwrap();
         assert_eq!(read_poses(&p).unwrap(), poses);
         let err = read_matrix4(&p).unwrap_err().to_string();
-        assert!(err.contains("expected shape (4, 4)") && err.contains("poses.npy"), "{err}");
+        assert!(
+            err.contains("expected shape (4, 4)") && err.contains("poses.npy"),
+            "{err}"
+        );
         let q = dir.path().join("m.npy");
         write_matrix3(&q, &Matrix3::identity()).unwrap();
         assert_eq!(read_matrix3(&q).unwrap(), Matrix3::identity());

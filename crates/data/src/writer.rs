@@ -33,12 +33,21 @@ fn mkdir(p: &Path) -> Result<(), DataError> {
 impl GraspNetRoot {
     /// Writes `models/%03d/`: `textured.obj` (the mesh), `nontextured.ply` (the mesh with `points` as
     /// vertices when given, as GraspNet's dense model clouds) and `textured.sdf`.
-    pub fn write_model(&self, id: u32, mesh: &TriMesh, points: Option<&[Point3<f64>]>, sdf: &Sdf) -> Result<(), DataError> {
+    pub fn write_model(
+        &self,
+        id: u32,
+        mesh: &TriMesh,
+        points: Option<&[Point3<f64>]>,
+        sdf: &Sdf,
+    ) -> Result<(), DataError> {
         let dir = self.model_dir(id);
         mkdir(&dir)?;
         write_obj(&dir.join("textured.obj"), mesh)?;
         let cloud = match points {
-            Some(p) => TriMesh { vertices: p.to_vec(), faces: Vec::new() },
+            Some(p) => TriMesh {
+                vertices: p.to_vec(),
+                faces: Vec::new(),
+            },
             None => mesh.clone(),
         };
         write_ply(&dir.join("nontextured.ply"), &cloud)?;
@@ -52,7 +61,11 @@ impl GraspNetRoot {
         if files.camera_poses.len() != files.annotations.len() {
             return Err(DataError::format(
                 self.camera_dir(scene, files.camera),
-                format!("{} camera poses but {} annotations", files.camera_poses.len(), files.annotations.len()),
+                format!(
+                    "{} camera poses but {} annotations",
+                    files.camera_poses.len(),
+                    files.annotations.len()
+                ),
             ));
         }
         let dir = self.camera_dir(scene, files.camera);
@@ -61,9 +74,18 @@ impl GraspNetRoot {
         write_matrix4(&dir.join("cam0_wrt_table.npy"), &files.cam0_wrt_table)?;
         write_poses(&dir.join("camera_poses.npy"), files.camera_poses)?;
         for (f, objects) in files.annotations.iter().enumerate() {
-            write_annotation(&self.frame_file(scene, files.camera, "annotations", f, "xml"), objects)?;
+            write_annotation(
+                &self.frame_file(scene, files.camera, "annotations", f, "xml"),
+                objects,
+            )?;
         }
-        let ids: String = files.annotations.first().into_iter().flatten().map(|o| format!("{}\n", o.object_id)).collect();
+        let ids: String = files
+            .annotations
+            .first()
+            .into_iter()
+            .flatten()
+            .map(|o| format!("{}\n", o.object_id))
+            .collect();
         let list = self.scene_dir(scene).join("object_id_list.txt");
         std::fs::write(&list, ids).map_err(|e| DataError::io(&list, e))
     }

@@ -12,12 +12,16 @@ fn one_frame(c: &mut Criterion) {
     let fs = scene.frame_scene(0).expect("fixture");
     let preds = scene.predictions(0);
     let options = EvalOptions::default();
-    c.bench_function("frame_50_collision_free_grasps_5_objects", |b| b.iter(|| evaluate_frame(&preds, &fs, &options)));
+    c.bench_function("frame_50_collision_free_grasps_5_objects", |b| {
+        b.iter(|| evaluate_frame(&preds, &fs, &options))
+    });
 }
 
 fn whole_scene(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temp dir");
-    let written = BoxScene::benchmark(256, 0).write(dir.path()).expect("fixture");
+    let written = BoxScene::benchmark(256, 0)
+        .write(dir.path())
+        .expect("fixture");
     let req = EvalRequest {
         root: written.root,
         dump: written.dump,
@@ -29,7 +33,9 @@ fn whole_scene(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("scene");
     g.sample_size(10);
-    g.bench_function("scene_256_frames_from_disk", |b| b.iter(|| evaluate_dataset(&req).expect("eval")));
+    g.bench_function("scene_256_frames_from_disk", |b| {
+        b.iter(|| evaluate_dataset(&req).expect("eval"))
+    });
     g.finish();
 }
 

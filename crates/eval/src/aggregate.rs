@@ -71,7 +71,11 @@ impl ApSummary {
             return sum;
         }
         let scale = 100.0 / n as f64;
-        ApSummary { ap: sum.ap * scale, ap_08: sum.ap_08 * scale, ap_04: sum.ap_04 * scale }
+        ApSummary {
+            ap: sum.ap * scale,
+            ap_08: sum.ap_08 * scale,
+            ap_04: sum.ap_04 * scale,
+        }
     }
 }
 

@@ -112,7 +112,12 @@ struct ModelCache {
 }
 
 impl ModelCache {
-    fn get(&self, root: &GraspNetRoot, id: u32, options: &EvalOptions) -> Result<Arc<EvalObject>, DataError> {
+    fn get(
+        &self,
+        root: &GraspNetRoot,
+        id: u32,
+        options: &EvalOptions,
+    ) -> Result<Arc<EvalObject>, DataError> {
         if let Some(m) = self.models.lock().expect("model cache poisoned").get(&id) {
             return Ok(m.clone());
         }
@@ -120,7 +125,10 @@ impl ModelCache {
         let points = read_ply(&dir.join("nontextured.ply"))?.vertices;
         let sdf = Sdf::read_text(&dir.join("textured.sdf"), options.out_of_grid)?;
         let obj = Arc::new(EvalObject::from_model_points(id, &points, sdf));
-        self.models.lock().expect("model cache poisoned").insert(id, obj.clone());
+        self.models
+            .lock()
+            .expect("model cache poisoned")
+            .insert(id, obj.clone());
         Ok(obj)
     }
 }
@@ -140,7 +148,8 @@ fn fingerprint(req: &EvalRequest, scene: u32, frames: usize) -> String {
 }
 
 fn cache_path(dir: &Path, camera: Camera, scene: u32) -> PathBuf {
-    dir.join(camera.as_str()).join(format!("scene_{scene:04}.json"))
+    dir.join(camera.as_str())
+        .join(format!("scene_{scene:04}.json"))
 }
 
 /// Reads a frame's predictions: `Ok(None)` when the file is missing or empty.
@@ -151,7 +160,10 @@ fn read_predictions(path: &Path) -> Result<Option<GraspGroup>, DataError> {
     }
     let g = GraspGroup::read_npy(path)?;
     if g.is_empty() {
-        tracing::warn!("{}: empty prediction file, frame scores zero", path.display());
+        tracing::warn!(
+            "{}: empty prediction file, frame scores zero",
+            path.display()
+        );
         return Ok(None);
     }
     Ok(Some(g))
@@ -167,7 +179,8 @@ fn eval_dataset_frame(
     camera_pose: &mmgrasp_geometry::Matrix4<f64>,
     cam0_wrt_table: &mmgrasp_geometry::Matrix4<f64>,
 ) -> Result<(PrecisionMatrix, bool), EvalError> {
-    let Some(predictions) = read_predictions(&dump_path(&req.dump, scene, req.camera, frame))? else {
+    let Some(predictions) = read_predictions(&dump_path(&req.dump, scene, req.camera, frame))?
+    else {
         return Ok((PrecisionMatrix::default(), true));
     };
     let annotation = root.annotation(scene, req.camera, frame)?;
@@ -180,19 +193,40 @@ fn eval_dataset_frame(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let table = table_in_camera(cam0_wrt_table, camera_pose)
-        .ok_or_else(|| EvalError::Scene { scene, message: format!("frame {frame}: camera pose is singular") })?;
-    let fs = FrameScene { objects: objects.to_vec(), poses, table };
-    Ok((evaluate_frame(&predictions, &fs, &req.options).precision, false))
+    let table = table_in_camera(cam0_wrt_table, camera_pose).ok_or_else(|| EvalError::Scene {
+        scene,
+        message: format!("frame {frame}: camera pose is singular"),
+    })?;
+    let fs = FrameScene {
+        objects: objects.to_vec(),
+        poses,
+        table,
+    };
+    Ok((
+        evaluate_frame(&predictions, &fs, &req.options).precision,
+        false,
+    ))
 }
 
-fn eval_scene(req: &EvalRequest, root: &GraspNetRoot, models: &ModelCache, scene: u32, bar: &ProgressBar) -> Result<SceneReport, EvalError> {
+fn eval_scene(
+    req: &EvalRequest,
+    root: &GraspNetRoot,
+    models: &ModelCache,
+    scene: u32,
+    bar: &ProgressBar,
+) -> Result<SceneReport, EvalError> {
     let camera_poses = root.camera_poses(scene, req.camera)?;
     let frames = camera_poses.len();
     let key = fingerprint(req, scene, frames);
-    let cached = req.cache_dir.as_ref().map(|d| cache_path(d, req.camera, scene));
+    let cached = req
+        .cache_dir
+        .as_ref()
+        .map(|d| cache_path(d, req.camera, scene));
     if let Some(path) = &cached {
-        if let Some(c) = std::fs::read(path).ok().and_then(|b| serde_json::from_slice::<SceneCache>(&b).ok()) {
+        if let Some(c) = std::fs::read(path)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<SceneCache>(&b).ok())
+        {
             if c.version == CACHE_VERSION && c.fingerprint == key && c.frames.len() == frames {
                 bar.inc(frames as u64);
                 return Ok(report(scene, c.frames, c.missing_predictions));
@@ -208,7 +242,15 @@ fn eval_scene(req: &EvalRequest, root: &GraspNetRoot, models: &ModelCache, scene
     let results: Vec<(PrecisionMatrix, bool)> = (0..frames)
         .into_par_iter()
         .map(|f| {
-            let r = eval_dataset_frame(req, root, scene, f, &objects, &camera_poses[f], &cam0_wrt_table);
+            let r = eval_dataset_frame(
+                req,
+                root,
+                scene,
+                f,
+                &objects,
+                &camera_poses[f],
+                &cam0_wrt_table,
+            );
             bar.inc(1);
             r
         })
@@ -216,7 +258,12 @@ fn eval_scene(req: &EvalRequest, root: &GraspNetRoot, models: &ModelCache, scene
     let missing = results.iter().filter(|r| r.1).count();
     let precision: Vec<PrecisionMatrix> = results.into_iter().map(|r| r.0).collect();
     if let Some(path) = &cached {
-        let c = SceneCache { version: CACHE_VERSION, fingerprint: key, missing_predictions: missing, frames: precision.clone() };
+        let c = SceneCache {
+            version: CACHE_VERSION,
+            fingerprint: key,
+            missing_predictions: missing,
+            frames: precision.clone(),
+        };
         write_cache(path, &c).map_err(|e| DataError::io(path, e))?;
     }
     Ok(report(scene, precision, missing))
@@ -235,9 +282,18 @@ fn report(scene: u32, precision: Vec<PrecisionMatrix>, missing: usize) -> SceneR
     let frames = precision
         .iter()
         .enumerate()
-        .map(|(frame, m)| FrameReport { frame, summary: ApSummary::of_frames([m]) })
+        .map(|(frame, m)| FrameReport {
+            frame,
+            summary: ApSummary::of_frames([m]),
+        })
         .collect();
-    SceneReport { scene, summary: ApSummary::of_frames(&precision), frames, missing_predictions: missing, precision }
+    SceneReport {
+        scene,
+        summary: ApSummary::of_frames(&precision),
+        frames,
+        missing_predictions: missing,
+        precision,
+    }
 }
 
 /// Evaluates every requested scene and aggregates AP per split.
@@ -248,11 +304,17 @@ pub fn evaluate_dataset(req: &EvalRequest) -> Result<DatasetEval, EvalError> {
     for &s in &req.scenes {
         total += root.frame_count(s, req.camera)? as u64;
     }
-    let bar = if req.progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    let bar = if req.progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta}) {msg}")
-            .expect("static template")
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta}) {msg}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
     );
     let mut scenes = Vec::with_capacity(req.scenes.len());
     for &s in &req.scenes {
@@ -267,13 +329,19 @@ pub fn evaluate_dataset(req: &EvalRequest) -> Result<DatasetEval, EvalError> {
 pub fn aggregate(scenes: Vec<SceneReport>) -> DatasetEval {
     let mut splits = BTreeMap::new();
     for split in Split::ALL {
-        let frames: Vec<&PrecisionMatrix> =
-            scenes.iter().filter(|s| Split::of_scene(s.scene) == Some(split)).flat_map(|s| &s.precision).collect();
+        let frames: Vec<&PrecisionMatrix> = scenes
+            .iter()
+            .filter(|s| Split::of_scene(s.scene) == Some(split))
+            .flat_map(|s| &s.precision)
+            .collect();
         if !frames.is_empty() {
             splits.insert(split.name().to_string(), ApSummary::of_frames(frames));
         }
     }
-    splits.insert("all".into(), ApSummary::of_frames(scenes.iter().flat_map(|s| &s.precision)));
+    splits.insert(
+        "all".into(),
+        ApSummary::of_frames(scenes.iter().flat_map(|s| &s.precision)),
+    );
     DatasetEval { splits, scenes }
 }
 
@@ -282,12 +350,18 @@ impl DatasetEval {
     pub fn table(&self) -> String {
         let frames: usize = self.scenes.iter().map(|s| s.frames.len()).sum();
         let missing: usize = self.scenes.iter().map(|s| s.missing_predictions).sum();
-        let mut s = format!("{} scenes, {frames} frames ({missing} without predictions)\n", self.scenes.len());
+        let mut s = format!(
+            "{} scenes, {frames} frames ({missing} without predictions)\n",
+            self.scenes.len()
+        );
         s += &format!("{:<8} {:>8} {:>8} {:>8}\n", "split", "AP", "AP0.8", "AP0.4");
         let order = ["seen", "similar", "novel", "all"];
         for name in order {
             if let Some(a) = self.splits.get(name) {
-                s += &format!("{name:<8} {:>8.3} {:>8.3} {:>8.3}\n", a.ap, a.ap_08, a.ap_04);
+                s += &format!(
+                    "{name:<8} {:>8.3} {:>8.3} {:>8.3}\n",
+                    a.ap, a.ap_08, a.ap_04
+                );
             }
         }
         s

@@ -2,10 +2,10 @@
 
 use std::sync::Arc;
 
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::force_closure::{grasp_friction_score, FAILED_SCORE};
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, GraspGroup, Matrix4, Point3, Sdf, Vector3};
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Unit;
 
 use crate::precision::PrecisionMatrix;
@@ -26,7 +26,11 @@ pub struct EvalObject {
 impl EvalObject {
     /// Builds the object from its raw model points (`nontextured.ply`), downsampling them.
     pub fn from_model_points(id: u32, model_points: &[Point3<f64>], sdf: Sdf) -> Self {
-        Self { id, points: voxel_downsample(model_points, EVAL_VOXEL_M), sdf }
+        Self {
+            id,
+            points: voxel_downsample(model_points, EVAL_VOXEL_M),
+            sdf,
+        }
     }
 }
 
@@ -88,11 +92,18 @@ fn nearest_points(points: &[Point3<f64>], queries: &[Point3<f64>]) -> Vec<usize>
     }
     let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
-    queries.iter().map(|q| tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).item as usize).collect()
+    queries
+        .iter()
+        .map(|q| tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).item as usize)
+        .collect()
 }
 
 /// Evaluates one frame's predictions.
-pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &EvalOptions) -> FrameEval {
+pub fn evaluate_frame(
+    predictions: &GraspGroup,
+    scene: &FrameScene,
+    options: &EvalOptions,
+) -> FrameEval {
     let mut group = predictions.clone();
     group.clip_widths(WIDTH_RANGE_M.0, WIDTH_RANGE_M.1);
     let group = group.nms(
@@ -101,10 +112,18 @@ pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &Ev
     );
 
     // Posed sampled models, concatenated with their owner index.
-    let posed: Vec<Vec<Point3<f64>>> =
-        scene.objects.iter().zip(&scene.poses).map(|(o, t)| transform_points(&o.points, t)).collect();
+    let posed: Vec<Vec<Point3<f64>>> = scene
+        .objects
+        .iter()
+        .zip(&scene.poses)
+        .map(|(o, t)| transform_points(&o.points, t))
+        .collect();
     let all: Vec<Point3<f64>> = posed.iter().flatten().copied().collect();
-    let owner: Vec<usize> = posed.iter().enumerate().flat_map(|(i, p)| std::iter::repeat_n(i, p.len())).collect();
+    let owner: Vec<usize> = posed
+        .iter()
+        .enumerate()
+        .flat_map(|(i, p)| std::iter::repeat_n(i, p.len()))
+        .collect();
 
     // Assign, keep each object's ten best, then pool: keep those scoring at least the 50th best.
     let mut per_object: Vec<Vec<Grasp>> = vec![Vec::new(); scene.objects.len()];
@@ -122,7 +141,10 @@ pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &Ev
     }
     let mut pooled: Vec<f64> = per_object.iter().flatten().map(|g| g.score).collect();
     if pooled.is_empty() {
-        return FrameEval { grasps: Vec::new(), precision: PrecisionMatrix::default() };
+        return FrameEval {
+            grasps: Vec::new(),
+            precision: PrecisionMatrix::default(),
+        };
     }
     pooled.sort_by(|a, b| b.total_cmp(a));
     let min_score = pooled[(TOP_K - 1).min(pooled.len() - 1)];
@@ -142,18 +164,33 @@ pub fn evaluate_frame(predictions: &GraspGroup, scene: &FrameScene, options: &Ev
         let inverse = pose.try_inverse().unwrap_or_else(Matrix4::identity);
         for g in grasps {
             let check = options.gripper.check(g, &workspace);
-            let score = if check.failed() { FAILED_SCORE } else { object_frame_score(g, object, pose, &inverse, options) };
-            evaluated.push(EvaluatedGrasp { grasp: *g, object: i, score, collision: check.failed(), empty: check.empty });
+            let score = if check.failed() {
+                FAILED_SCORE
+            } else {
+                object_frame_score(g, object, pose, &inverse, options)
+            };
+            evaluated.push(EvaluatedGrasp {
+                grasp: *g,
+                object: i,
+                score,
+                collision: check.failed(),
+                empty: check.empty,
+            });
         }
     }
     evaluated.sort_by(|a, b| b.grasp.score.total_cmp(&a.grasp.score));
     let scores: Vec<f64> = evaluated.iter().map(|e| e.score).collect();
-    FrameEval { grasps: evaluated, precision: PrecisionMatrix::from_ranked_scores(&scores) }
+    FrameEval {
+        grasps: evaluated,
+        precision: PrecisionMatrix::from_ranked_scores(&scores),
+    }
 }
 
 /// Scene points strictly inside the box of `model` grown by `margin`.
 fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Vec<Point3<f64>> {
-    let Some(first) = model.first() else { return Vec::new() };
+    let Some(first) = model.first() else {
+        return Vec::new();
+    };
     let (mut lo, mut hi) = (first.coords, first.coords);
     for p in model {
         lo = lo.inf(&p.coords);
@@ -161,15 +198,27 @@ fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Ve
     }
     let lo = lo - Vector3::repeat(margin);
     let hi = hi + Vector3::repeat(margin);
-    points.iter().filter(|p| (0..3).all(|a| p[a] > lo[a] && p[a] < hi[a])).copied().collect()
+    points
+        .iter()
+        .filter(|p| (0..3).all(|a| p[a] > lo[a] && p[a] < hi[a]))
+        .copied()
+        .collect()
 }
 
 /// Force-closure score of a camera-frame grasp on its object: the jaw centre and closing axis are moved
 /// into the object frame as graspnetAPI does before handing them to dex-net.
-fn object_frame_score(g: &Grasp, object: &EvalObject, pose: &Matrix4<f64>, inverse: &Matrix4<f64>, options: &EvalOptions) -> f64 {
+fn object_frame_score(
+    g: &Grasp,
+    object: &EvalObject,
+    pose: &Matrix4<f64>,
+    inverse: &Matrix4<f64>,
+    options: &EvalOptions,
+) -> f64 {
     let center = transform_point(&g.jaw_center(), inverse);
     let r_obj = pose.fixed_view::<3, 3>(0, 0).transpose() * g.rotation;
-    let Some(axis) = Unit::try_new(r_obj.column(1).into_owned(), 0.0) else { return FAILED_SCORE };
+    let Some(axis) = Unit::try_new(r_obj.column(1).into_owned(), 0.0) else {
+        return FAILED_SCORE;
+    };
     grasp_friction_score(&object.sdf, &center, &axis, g.width, options.contact)
 }
 
@@ -179,17 +228,24 @@ mod tests {
 
     #[test]
     fn kd_tree_and_scan_agree() {
-        let pts: Vec<Point3<f64>> = (0..700).map(|i| {
-            let t = i as f64 * 0.37;
-            Point3::new(t.sin() * 0.2, (1.3 * t).cos() * 0.2, (0.7 * t).sin() * 0.1)
-        }).collect();
-        let queries: Vec<Point3<f64>> = (0..400).map(|i| {
-            let t = i as f64 * 1.11;
-            Point3::new(t.cos() * 0.25, t.sin() * 0.25, (0.3 * t).cos() * 0.1)
-        }).collect();
+        let pts: Vec<Point3<f64>> = (0..700)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                Point3::new(t.sin() * 0.2, (1.3 * t).cos() * 0.2, (0.7 * t).sin() * 0.1)
+            })
+            .collect();
+        let queries: Vec<Point3<f64>> = (0..400)
+            .map(|i| {
+                let t = i as f64 * 1.11;
+                Point3::new(t.cos() * 0.25, t.sin() * 0.25, (0.3 * t).cos() * 0.1)
+            })
+            .collect();
         assert!(pts.len() * queries.len() > BRUTE_FORCE_PAIRS);
         let tree = nearest_points(&pts, &queries);
-        let scan: Vec<usize> = queries.iter().map(|q| nearest_points(&pts, std::slice::from_ref(q))[0]).collect();
+        let scan: Vec<usize> = queries
+            .iter()
+            .map(|q| nearest_points(&pts, std::slice::from_ref(q))[0])
+            .collect();
         assert_eq!(tree, scan);
     }
 }

@@ -17,7 +17,9 @@ pub mod protocol;
 pub mod table;
 
 pub use aggregate::{ApSummary, Split};
-pub use dataset::{evaluate_dataset, DatasetEval, EvalError, EvalRequest, FrameReport, SceneReport};
+pub use dataset::{
+    evaluate_dataset, DatasetEval, EvalError, EvalRequest, FrameReport, SceneReport,
+};
 pub use frame::{evaluate_frame, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
 pub use precision::PrecisionMatrix;
 pub use protocol::EvalOptions;

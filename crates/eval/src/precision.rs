@@ -20,7 +20,9 @@ impl TryFrom<Vec<[f64; 6]>> for PrecisionMatrix {
     type Error = String;
     fn try_from(rows: Vec<[f64; 6]>) -> Result<Self, String> {
         let n = rows.len();
-        rows.try_into().map(PrecisionMatrix).map_err(|_| format!("precision matrix needs {TOP_K} rows, found {n}"))
+        rows.try_into()
+            .map(PrecisionMatrix)
+            .map_err(|_| format!("precision matrix needs {TOP_K} rows, found {n}"))
     }
 }
 

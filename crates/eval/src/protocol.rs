@@ -36,7 +36,9 @@ impl EvalOptions {
     pub fn deterministic() -> Self {
         Self {
             out_of_grid: OutOfGrid::AllSurface,
-            contact: ContactOptions { reject_planar_zero_crossing: false },
+            contact: ContactOptions {
+                reject_planar_zero_crossing: false,
+            },
             gripper: GripperModel::default(),
         }
     }

@@ -14,7 +14,9 @@ fn linspace(stop: f64, n: usize) -> Vec<f64> {
         return vec![0.0];
     }
     let step = stop / (n - 1) as f64;
-    (0..n).map(|i| if i == n - 1 { stop } else { i as f64 * step }).collect()
+    (0..n)
+        .map(|i| if i == n - 1 { stop } else { i as f64 * step })
+        .collect()
 }
 
 /// graspnetAPI's `create_table_points(1.0, 1.0, 0.05, dx=-0.5, dy=-0.5, dz=-0.05, grid_size=0.008)`, in the
@@ -26,7 +28,11 @@ pub fn table_points() -> Vec<Point3<f64>> {
     for y in &ys {
         for x in &xs {
             for z in &zs {
-                pts.push(Point3::new(x + TABLE_OFFSET_M[0], y + TABLE_OFFSET_M[1], z + TABLE_OFFSET_M[2]));
+                pts.push(Point3::new(
+                    x + TABLE_OFFSET_M[0],
+                    y + TABLE_OFFSET_M[1],
+                    z + TABLE_OFFSET_M[2],
+                ));
             }
         }
     }
@@ -45,7 +51,10 @@ pub fn transform_point(p: &Point3<f64>, t: &Matrix4<f64>) -> Point3<f64> {
 }
 
 /// The slab in a frame's camera coordinates: `inv(cam0_wrt_table · camera_pose) · table`.
-pub fn table_in_camera(cam0_wrt_table: &Matrix4<f64>, camera_pose: &Matrix4<f64>) -> Option<Vec<Point3<f64>>> {
+pub fn table_in_camera(
+    cam0_wrt_table: &Matrix4<f64>,
+    camera_pose: &Matrix4<f64>,
+) -> Option<Vec<Point3<f64>>> {
     let cam_to_table = cam0_wrt_table * camera_pose;
     let inv = cam_to_table.try_inverse()?;
     Some(transform_points(&table_points(), &inv))

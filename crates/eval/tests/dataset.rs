@@ -16,29 +16,48 @@ use ndarray_npy::NpzReader;
 fn oracle_dir() -> PathBuf {
     std::env::var_os("MMGRASP_ORACLE_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/oracle/graspnetapi-box"))
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/oracle/graspnetapi-box")
+        })
 }
 
 /// Writes the oracle scene as scene 100 with two frames; predictions only for frame 0.
 fn write_oracle_dataset(root: &Path, dump: &Path) {
     let dir = oracle_dir();
-    let mut npz = NpzReader::new(std::fs::File::open(dir.join("golden_eval_grasp.npz")).expect("oracle npz")).unwrap();
+    let mut npz =
+        NpzReader::new(std::fs::File::open(dir.join("golden_eval_grasp.npz")).expect("oracle npz"))
+            .unwrap();
     let poses: Array3<f64> = npz.by_name("poses_cam").unwrap();
     let model: Array2<f64> = npz.by_name("model_pts").unwrap();
     let grasps: Array2<f64> = npz.by_name("grasps_in").unwrap();
-    let points: Vec<Point3<f64>> = model.rows().into_iter().map(|r| Point3::new(r[0], r[1], r[2])).collect();
+    let points: Vec<Point3<f64>> = model
+        .rows()
+        .into_iter()
+        .map(|r| Point3::new(r[0], r[1], r[2]))
+        .collect();
     let mesh: TriMesh = read_obj(&dir.join("textured.obj")).unwrap();
     let sdf = Sdf::read_text(&dir.join("textured.sdf"), OutOfGrid::AllSurface).unwrap();
     let ds = GraspNetRoot::new(root);
     for id in [0, 1] {
         ds.write_model(id, &mesh, Some(&points), &sdf).unwrap();
     }
-    let objects: Vec<ObjectPose> =
-        (0..2).map(|i| ObjectPose { object_id: i as u32, pose: Matrix4::from_fn(|r, c| poses[(i, r, c)]) }).collect();
-    let cam_to_table = Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.6, 0.0, 0.0, 0.0, 1.0);
+    let objects: Vec<ObjectPose> = (0..2)
+        .map(|i| ObjectPose {
+            object_id: i as u32,
+            pose: Matrix4::from_fn(|r, c| poses[(i, r, c)]),
+        })
+        .collect();
+    let cam_to_table = Matrix4::new(
+        1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.6, 0.0, 0.0, 0.0, 1.0,
+    );
     let files = SceneFiles {
         camera: Camera::Realsense,
-        intrinsics: Intrinsics { fx: 631.5, fy: 631.2, cx: 638.4, cy: 366.5 },
+        intrinsics: Intrinsics {
+            fx: 631.5,
+            fy: 631.2,
+            cx: 638.4,
+            cy: 366.5,
+        },
         cam0_wrt_table: cam_to_table,
         camera_poses: &[Matrix4::identity(), Matrix4::identity()],
         annotations: &[objects.clone(), objects],
@@ -46,7 +65,10 @@ fn write_oracle_dataset(root: &Path, dump: &Path) {
     ds.write_scene(100, &files).unwrap();
     let p = dump_path(dump, 100, Camera::Realsense, 0);
     std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-    GraspGroup::from_array(&grasps, &p).unwrap().write_npy(&p).unwrap();
+    GraspGroup::from_array(&grasps, &p)
+        .unwrap()
+        .write_npy(&p)
+        .unwrap();
 }
 
 fn request(root: &Path, dump: &Path, cache: Option<PathBuf>) -> EvalRequest {
@@ -68,7 +90,11 @@ fn dataset_on_disk_gives_the_official_ap() {
     write_oracle_dataset(&root, &dump);
     let out = evaluate_dataset(&request(&root, &dump, None)).unwrap();
     let scene = &out.scenes[0];
-    assert_eq!(scene.frames.len(), 2, "frame count comes from camera_poses.npy");
+    assert_eq!(
+        scene.frames.len(),
+        2,
+        "frame count comes from camera_poses.npy"
+    );
     assert_eq!(scene.missing_predictions, 1);
     let r3 = |x: f64| (x * 1000.0).round() / 1000.0;
     assert_eq!(r3(scene.frames[0].summary.ap), 24.521);
@@ -89,7 +115,11 @@ fn dataset_on_disk_gives_the_official_ap() {
 #[test]
 fn finished_scenes_are_cached_and_invalidated_by_a_new_dump() {
     let tmp = tempfile::tempdir().unwrap();
-    let (root, dump, cache) = (tmp.path().join("root"), tmp.path().join("dump"), tmp.path().join("cache"));
+    let (root, dump, cache) = (
+        tmp.path().join("root"),
+        tmp.path().join("dump"),
+        tmp.path().join("cache"),
+    );
     write_oracle_dataset(&root, &dump);
     let first = evaluate_dataset(&request(&root, &dump, Some(cache.clone()))).unwrap();
     let file = cache.join("realsense").join("scene_0100.json");
@@ -105,7 +135,10 @@ fn finished_scenes_are_cached_and_invalidated_by_a_new_dump() {
     let p1 = dump_path(&dump, 100, Camera::Realsense, 1);
     std::fs::copy(&p0, &p1).unwrap();
     let third = evaluate_dataset(&request(&root, &dump, Some(cache))).unwrap();
-    assert_eq!(third.scenes[0].frames[1].summary, first.scenes[0].frames[0].summary);
+    assert_eq!(
+        third.scenes[0].frames[1].summary,
+        first.scenes[0].frames[0].summary
+    );
 }
 
 #[test]
@@ -115,7 +148,9 @@ fn malformed_predictions_are_an_error_naming_the_file() {
     write_oracle_dataset(&root, &dump);
     let p = dump_path(&dump, 100, Camera::Realsense, 1);
     std::fs::write(&p, b"\x93NUMPY garbage").unwrap();
-    let err = evaluate_dataset(&request(&root, &dump, None)).unwrap_err().to_string();
+    let err = evaluate_dataset(&request(&root, &dump, None))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("0001.npy"), "{err}");
     // An empty array is a warning and a zero, not an error.
     GraspGroup::default().write_npy(&p).unwrap();

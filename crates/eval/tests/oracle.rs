@@ -14,10 +14,16 @@ use ndarray::{Array1, Array2, Array3};
 use ndarray_npy::NpzReader;
 
 fn oracle_dir() -> PathBuf {
-    let dir = std::env::var_os("MMGRASP_ORACLE_DIR").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/oracle/graspnetapi-box")
-    });
-    assert!(dir.join("golden_eval_grasp.npz").exists(), "oracle files not found in {} (set MMGRASP_ORACLE_DIR)", dir.display());
+    let dir = std::env::var_os("MMGRASP_ORACLE_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/oracle/graspnetapi-box")
+        });
+    assert!(
+        dir.join("golden_eval_grasp.npz").exists(),
+        "oracle files not found in {} (set MMGRASP_ORACLE_DIR)",
+        dir.display()
+    );
     dir
 }
 
@@ -32,14 +38,20 @@ struct Golden {
 }
 
 fn points(a: &Array2<f64>) -> Vec<Point3<f64>> {
-    a.rows().into_iter().map(|r| Point3::new(r[0], r[1], r[2])).collect()
+    a.rows()
+        .into_iter()
+        .map(|r| Point3::new(r[0], r[1], r[2]))
+        .collect()
 }
 
 fn golden() -> Golden {
     let dir = oracle_dir();
-    let mut npz = NpzReader::new(std::fs::File::open(dir.join("golden_eval_grasp.npz")).unwrap()).unwrap();
+    let mut npz =
+        NpzReader::new(std::fs::File::open(dir.join("golden_eval_grasp.npz")).unwrap()).unwrap();
     let poses: Array3<f64> = npz.by_name("poses_cam").unwrap();
-    let poses = (0..poses.shape()[0]).map(|i| Matrix4::from_fn(|r, c| poses[(i, r, c)])).collect();
+    let poses = (0..poses.shape()[0])
+        .map(|i| Matrix4::from_fn(|r, c| poses[(i, r, c)]))
+        .collect();
     let grasps_in: Array2<f64> = npz.by_name("grasps_in").unwrap();
     Golden {
         poses,
@@ -59,7 +71,11 @@ fn box_object(options: &EvalOptions) -> Arc<EvalObject> {
 
 fn scene(g: &Golden, options: &EvalOptions) -> FrameScene {
     let obj = box_object(options);
-    FrameScene { objects: vec![obj.clone(), obj], poses: g.poses.clone(), table: g.table.clone() }
+    FrameScene {
+        objects: vec![obj.clone(), obj],
+        poses: g.poses.clone(),
+        table: g.table.clone(),
+    }
 }
 
 #[test]
@@ -98,7 +114,9 @@ fn deterministic_options_agree_on_the_oracle_scene() {
 #[test]
 fn table_slab_matches_the_official_points() {
     let g = golden();
-    let cam_to_table = Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.6, 0.0, 0.0, 0.0, 1.0);
+    let cam_to_table = Matrix4::new(
+        1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.6, 0.0, 0.0, 0.0, 1.0,
+    );
     let ours = table_in_camera(&cam_to_table, &Matrix4::identity()).unwrap();
     assert_eq!(ours.len(), g.table.len());
     for (a, b) in ours.iter().zip(&g.table) {
@@ -111,11 +129,30 @@ fn table_slab_matches_the_official_points() {
 #[test]
 fn force_closure_sweep_matches() {
     let sdf = Sdf::read_text(&oracle_dir().join("textured.sdf"), OutOfGrid::default()).unwrap();
-    let sweep = [(0, 0.2), (5, 0.2), (10, 0.2), (15, 0.4), (20, 0.4), (25, 0.6), (30, 0.6), (35, 0.8), (40, 1.0), (50, 1.2), (60, 0.6), (80, 0.2)];
+    let sweep = [
+        (0, 0.2),
+        (5, 0.2),
+        (10, 0.2),
+        (15, 0.4),
+        (20, 0.4),
+        (25, 0.6),
+        (30, 0.6),
+        (35, 0.8),
+        (40, 1.0),
+        (50, 1.2),
+        (60, 0.6),
+        (80, 0.2),
+    ];
     for (deg, expected) in sweep {
         let t = f64::from(deg).to_radians();
         let axis = Unit::new_normalize(Vector3::new(-t.sin(), t.cos(), 0.0));
-        let score = grasp_friction_score(&sdf, &Point3::new(0.0, 0.0, 0.02), &axis, 0.1, ContactOptions::default());
+        let score = grasp_friction_score(
+            &sdf,
+            &Point3::new(0.0, 0.0, 0.02),
+            &axis,
+            0.1,
+            ContactOptions::default(),
+        );
         assert_eq!(score, expected, "tilt {deg}°");
     }
 }
@@ -134,11 +171,23 @@ fn collision_cases_match() {
         evaluate_frame(&GraspGroup::new(vec![grasp]), &sc, &options).grasps[0]
     };
     let good = case(0.06, 0.5);
-    assert!(!good.collision && !good.empty && good.score == 0.2, "{good:?}");
+    assert!(
+        !good.collision && !good.empty && good.score == 0.2,
+        "{good:?}"
+    );
     let narrow = case(0.03, 0.5);
-    assert!(narrow.collision && !narrow.empty && narrow.score == -1.0, "{narrow:?}");
+    assert!(
+        narrow.collision && !narrow.empty && narrow.score == -1.0,
+        "{narrow:?}"
+    );
     let deep = case(0.06, 0.525);
-    assert!(deep.collision && !deep.empty && deep.score == -1.0, "{deep:?}");
+    assert!(
+        deep.collision && !deep.empty && deep.score == -1.0,
+        "{deep:?}"
+    );
     let above = case(0.06, 0.45);
-    assert!(above.collision && above.empty && above.score == -1.0, "{above:?}");
+    assert!(
+        above.collision && above.empty && above.score == -1.0,
+        "{above:?}"
+    );
 }

@@ -29,7 +29,9 @@ pub struct ContactOptions {
 
 impl Default for ContactOptions {
     fn default() -> Self {
-        Self { reject_planar_zero_crossing: true }
+        Self {
+            reject_planar_zero_crossing: true,
+        }
     }
 }
 
@@ -64,7 +66,13 @@ pub fn close_jaws(
 }
 
 /// Grid points a jaw passes from `start` along `dir` over `width/2` (numpy `linspace` spacing).
-fn line_of_action(sdf: &Sdf, start: &Point3<f64>, dir: &Vector3<f64>, width: f64, num_samples: usize) -> Vec<GridPoint> {
+fn line_of_action(
+    sdf: &Sdf,
+    start: &Point3<f64>,
+    dir: &Vector3<f64>,
+    width: f64,
+    num_samples: usize,
+) -> Vec<GridPoint> {
     let n = num_samples.max(MIN_LINE_SAMPLES);
     let stop = width / 2.0;
     let step = stop / (n - 1) as f64;
@@ -139,12 +147,20 @@ fn find_contact(sdf: &Sdf, line: &[GridPoint], options: ContactOptions) -> Optio
     if in_direction.dot(&normal) > 0.0 {
         normal = -normal;
     }
-    Some(Contact { point, normal: Unit::try_new(normal, 0.0)?, in_direction })
+    Some(Contact {
+        point,
+        normal: Unit::try_new(normal, 0.0)?,
+        in_direction,
+    })
 }
 
 /// dex-net `find_zero_crossing_quadratic(x1, y1, x2, y2, x3, y3, eps=1)`: fits `y = a t² + b t + c`
 /// along the line through three samples (t in grid units from the first) and returns the root it picks.
-fn quadratic_zero_crossing(x: [&GridPoint; 3], y: [f64; 3], options: ContactOptions) -> Option<GridPoint> {
+fn quadratic_zero_crossing(
+    x: [&GridPoint; 3],
+    y: [f64; 3],
+    options: ContactOptions,
+) -> Option<GridPoint> {
     let d = x[1].0 - x[0].0;
     let v = d / d.norm();
     let axis = (0..3).find(|&a| v[a] != 0.0)?;
@@ -209,8 +225,9 @@ fn solve3(mut m: [[f64; 3]; 3], mut y: [f64; 3]) -> Option<[f64; 3]> {
         let inv = 1.0 / m[col][col];
         for r in col + 1..3 {
             let f = m[r][col] * inv;
-            for c in col..3 {
-                m[r][c] -= f * m[col][c];
+            let pivot_row = m[col];
+            for (v, p) in m[r].iter_mut().zip(pivot_row).skip(col) {
+                *v -= f * p;
             }
             y[r] -= f * y[col];
         }
@@ -240,8 +257,15 @@ mod tests {
 
     #[test]
     fn solve3_solves() {
-        let x = solve3([[0.0, 0.0, 1.0], [0.25, 0.5, 1.0], [1.0, 1.0, 1.0]], [1.0, 2.0, 5.0]).unwrap();
-        assert!((x[0] - 4.0).abs() < 1e-12 && x[1].abs() < 1e-12 && (x[2] - 1.0).abs() < 1e-12, "{x:?}");
+        let x = solve3(
+            [[0.0, 0.0, 1.0], [0.25, 0.5, 1.0], [1.0, 1.0, 1.0]],
+            [1.0, 2.0, 5.0],
+        )
+        .unwrap();
+        assert!(
+            (x[0] - 4.0).abs() < 1e-12 && x[1].abs() < 1e-12 && (x[2] - 1.0).abs() < 1e-12,
+            "{x:?}"
+        );
     }
 
     #[test]
@@ -249,7 +273,14 @@ mod tests {
         let h = Vector3::new(0.03, 0.02, 0.05);
         let sdf = box_sdf(h, 0.0015, 0.01, 1e-6, 7);
         let axis = Unit::new_normalize(Vector3::y());
-        let (c1, c2) = close_jaws(&sdf, &Point3::new(0.0, 0.0, 0.03), &axis, 0.08, ContactOptions::default()).unwrap();
+        let (c1, c2) = close_jaws(
+            &sdf,
+            &Point3::new(0.0, 0.0, 0.03),
+            &axis,
+            0.08,
+            ContactOptions::default(),
+        )
+        .unwrap();
         assert!((c1.point.y + 0.02).abs() < 2e-4, "{}", c1.point);
         assert!((c2.point.y - 0.02).abs() < 2e-4, "{}", c2.point);
         assert!(c1.normal.dot(&-Vector3::y()) > 0.999);
@@ -262,7 +293,9 @@ mod tests {
         let axis = Unit::new_normalize(Vector3::y());
         let center = Point3::new(0.0, 0.0, 0.03);
         assert!(close_jaws(&sdf, &center, &axis, 0.08, ContactOptions::default()).is_none());
-        let fixed = ContactOptions { reject_planar_zero_crossing: false };
+        let fixed = ContactOptions {
+            reject_planar_zero_crossing: false,
+        };
         assert!(close_jaws(&sdf, &center, &axis, 0.08, fixed).is_some());
     }
 
@@ -270,6 +303,13 @@ mod tests {
     fn jaws_in_free_space_find_nothing() {
         let sdf = box_sdf(Vector3::new(0.03, 0.02, 0.05), 0.0015, 0.01, 1e-6, 7);
         let axis = Unit::new_normalize(Vector3::y());
-        assert!(close_jaws(&sdf, &Point3::new(0.0, 0.0, 0.09), &axis, 0.08, ContactOptions::default()).is_none());
+        assert!(close_jaws(
+            &sdf,
+            &Point3::new(0.0, 0.0, 0.09),
+            &axis,
+            0.08,
+            ContactOptions::default()
+        )
+        .is_none());
     }
 }

@@ -10,7 +10,12 @@ pub enum GeometryError {
     GraspShape { path: PathBuf, shape: Vec<usize> },
     /// A grasp row with a NaN or infinite entry.
     #[error("grasp array {path}: row {row} column {column} is not finite ({value})")]
-    NonFinite { path: PathBuf, row: usize, column: usize, value: f64 },
+    NonFinite {
+        path: PathBuf,
+        row: usize,
+        column: usize,
+        value: f64,
+    },
     /// The `.npy` file could not be read or parsed.
     #[error("cannot read grasp array {path}: {message}")]
     Npy { path: PathBuf, message: String },
@@ -19,5 +24,8 @@ pub enum GeometryError {
     Sdf { path: PathBuf, message: String },
     /// Plain I/O failure with the path that failed.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }

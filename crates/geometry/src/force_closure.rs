@@ -22,7 +22,10 @@ pub fn antipodal_angles(c1: &Contact, c2: &Contact) -> Option<[f64; 2]> {
         let proj = inward.dot(&diff).abs() / inward.norm();
         (proj / diff.norm()).acos()
     };
-    Some([angle(&c1.normal, &c1.point, &c2.point), angle(&c2.normal, &c2.point, &c1.point)])
+    Some([
+        angle(&c1.normal, &c1.point, &c2.point),
+        angle(&c2.normal, &c2.point, &c1.point),
+    ])
 }
 
 /// True when both contacts' friction cones of coefficient `mu` contain the line between them.
@@ -35,7 +38,9 @@ pub fn in_force_closure(angles: &[f64; 2], mu: f64) -> bool {
 /// The official score of a grasp given its antipodal angles: the smallest μ in [`FRICTION_LIST`] that still
 /// holds when testing from 1.2 down and stopping at the first failure; [`FAILED_SCORE`] if 1.2 fails.
 pub fn friction_score(angles: Option<[f64; 2]>) -> f64 {
-    let Some(angles) = angles else { return FAILED_SCORE };
+    let Some(angles) = angles else {
+        return FAILED_SCORE;
+    };
     let mut score = FAILED_SCORE;
     for mu in FRICTION_LIST {
         if !in_force_closure(&angles, mu) {

@@ -1,6 +1,8 @@
 //! One parallel-jaw grasp in the GraspNet 17-column layout.
 
-use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
 
 /// Number of columns of a GraspNet grasp row.
 pub const GRASP_COLUMNS: usize = 17;
@@ -116,7 +118,8 @@ impl Grasp {
     pub fn to_matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.rotation);
-        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.translation.coords);
+        m.fixed_view_mut::<3, 1>(0, 3)
+            .copy_from(&self.translation.coords);
         m
     }
 
@@ -133,14 +136,28 @@ impl Grasp {
     }
 
     /// Builds a grasp from a quaternion orientation.
-    pub fn from_quaternion(q: &UnitQuaternion<f64>, translation: Point3<f64>, width: f64, depth: f64) -> Self {
-        Self::new(q.to_rotation_matrix().into_inner(), translation, width, depth)
+    pub fn from_quaternion(
+        q: &UnitQuaternion<f64>,
+        translation: Point3<f64>,
+        width: f64,
+        depth: f64,
+    ) -> Self {
+        Self::new(
+            q.to_rotation_matrix().into_inner(),
+            translation,
+            width,
+            depth,
+        )
     }
 
     /// The same grasp expressed in another frame: `T · grasp` where `T` maps this frame to the new one.
     pub fn transformed(&self, transform: &Isometry3<f64>) -> Self {
         let r = transform.rotation.to_rotation_matrix().into_inner();
-        Self { rotation: r * self.rotation, translation: transform * self.translation, ..*self }
+        Self {
+            rotation: r * self.rotation,
+            translation: transform * self.translation,
+            ..*self
+        }
     }
 
     /// True when every column is a finite number.
@@ -161,7 +178,8 @@ mod tests {
     use proptest::prelude::*;
 
     fn arb_rotation() -> impl Strategy<Value = Rotation3<f64>> {
-        (-3.0..3.0f64, -1.5..1.5f64, -3.0..3.0f64).prop_map(|(r, p, y)| Rotation3::from_euler_angles(r, p, y))
+        (-3.0..3.0f64, -1.5..1.5f64, -3.0..3.0f64)
+            .prop_map(|(r, p, y)| Rotation3::from_euler_angles(r, p, y))
     }
 
     proptest! {

@@ -26,7 +26,12 @@ pub struct GripperModel {
 impl Default for GripperModel {
     /// graspnetAPI's `collision_detection`: height 0.02, finger width 0.01, depth base 0.02, 10 points.
     fn default() -> Self {
-        Self { height: 0.02, finger_width: 0.01, depth_base: 0.02, empty_thresh: 10 }
+        Self {
+            height: 0.02,
+            finger_width: 0.01,
+            depth_base: 0.02,
+            empty_thresh: 10,
+        }
     }
 }
 
@@ -69,15 +74,18 @@ impl GripperModel {
             let along_fingers = x > -self.depth_base && x < d;
             let left = y > -y_out && y < -y_in;
             let right = y < y_out && y > y_in;
-            if along_fingers && (left || right) {
+            let in_finger = along_fingers && (left || right);
+            let in_palm = x > palm_back && x < -self.depth_base && y > -y_out && y < y_out;
+            if in_finger || in_palm {
                 collision = true;
-            } else if x > palm_back && x < -self.depth_base && y > -y_out && y < y_out {
-                collision = true;
-            } else if along_fingers && !(y < -y_in) && !(y > y_in) {
+            } else if along_fingers && y >= -y_in && y <= y_in {
                 inner += 1;
             }
         }
-        GraspCheck { collision, empty: inner < self.empty_thresh }
+        GraspCheck {
+            collision,
+            empty: inner < self.empty_thresh,
+        }
     }
 }
 
@@ -99,7 +107,11 @@ mod tests {
         for i in 0..=n(0) {
             for j in 0..=n(1) {
                 for k in 0..=n(2) {
-                    v.push(Point3::new(lo[0] + 0.002 * i as f64, lo[1] + 0.002 * j as f64, lo[2] + 0.002 * k as f64));
+                    v.push(Point3::new(
+                        lo[0] + 0.002 * i as f64,
+                        lo[1] + 0.002 * j as f64,
+                        lo[2] + 0.002 * k as f64,
+                    ));
                 }
             }
         }
@@ -112,7 +124,13 @@ mod tests {
         // An object 4 cm wide in y, from z = 0.001 to 0.05 below the grasp point.
         let obj = block([-0.01, -0.02, 0.001], [0.01, 0.02, 0.05]);
         let good = m.check(&top_down(0.06, 0.02), &obj);
-        assert_eq!(good, GraspCheck { collision: false, empty: false });
+        assert_eq!(
+            good,
+            GraspCheck {
+                collision: false,
+                empty: false
+            }
+        );
         let narrow = m.check(&top_down(0.03, 0.02), &obj);
         assert!(narrow.collision && !narrow.empty);
         // Grasp point 3 cm inside the object: the palm (x in (-0.03, -0.02)) meets it.
@@ -122,19 +140,40 @@ mod tests {
         // Grasp 5 cm above the object: nothing between the fingers.
         let mut above = top_down(0.06, 0.02);
         above.translation.z = -0.05;
-        assert_eq!(m.check(&above, &obj), GraspCheck { collision: false, empty: true });
+        assert_eq!(
+            m.check(&above, &obj),
+            GraspCheck {
+                collision: false,
+                empty: true
+            }
+        );
     }
 
     #[test]
     fn boundaries_are_strict() {
-        let m = GripperModel { empty_thresh: 1, ..GripperModel::default() };
+        let m = GripperModel {
+            empty_thresh: 1,
+            ..GripperModel::default()
+        };
         let g = top_down(0.04, 0.02);
         // Exactly on the inner finger face |y| = w/2: inner, not collision.
         let on_face = [Point3::new(0.0, 0.02, 0.01)];
-        assert_eq!(m.check(&g, &on_face), GraspCheck { collision: false, empty: false });
+        assert_eq!(
+            m.check(&g, &on_face),
+            GraspCheck {
+                collision: false,
+                empty: false
+            }
+        );
         // Exactly at the finger tip x = depth: neither.
         let tip = [Point3::new(0.0, 0.025, 0.02)];
-        assert_eq!(m.check(&g, &tip), GraspCheck { collision: false, empty: true });
+        assert_eq!(
+            m.check(&g, &tip),
+            GraspCheck {
+                collision: false,
+                empty: true
+            }
+        );
         // Just inside the finger.
         let inside = [Point3::new(0.0, 0.025, 0.019)];
         assert!(m.check(&g, &inside).collision);

@@ -51,14 +51,22 @@ impl GraspGroup {
     /// Reads an `[N, 17]` array; `source` names it in errors. Rejects NaN and infinite entries.
     pub fn from_array(a: &Array2<f64>, source: &Path) -> Result<Self, GeometryError> {
         if a.ncols() != GRASP_COLUMNS {
-            return Err(GeometryError::GraspShape { path: source.into(), shape: a.shape().to_vec() });
+            return Err(GeometryError::GraspShape {
+                path: source.into(),
+                shape: a.shape().to_vec(),
+            });
         }
         let mut grasps = Vec::with_capacity(a.nrows());
         for (i, r) in a.rows().into_iter().enumerate() {
             let mut row = [0.0; GRASP_COLUMNS];
             for (j, v) in r.iter().enumerate() {
                 if !v.is_finite() {
-                    return Err(GeometryError::NonFinite { path: source.into(), row: i, column: j, value: *v });
+                    return Err(GeometryError::NonFinite {
+                        path: source.into(),
+                        row: i,
+                        column: j,
+                        value: *v,
+                    });
                 }
                 row[j] = *v;
             }
@@ -70,20 +78,31 @@ impl GraspGroup {
     /// Reads a `.npy` file as numpy's `np.save(gg.grasp_group_array)` writes it (float64 or float32).
     /// An empty array (shape `(0,)` or `(0, 17)`) gives an empty group.
     pub fn read_npy(path: &Path) -> Result<Self, GeometryError> {
-        let bytes = std::fs::read(path).map_err(|source| GeometryError::Io { path: path.into(), source })?;
-        let npy_err = |e: ReadNpyError| GeometryError::Npy { path: path.into(), message: e.to_string() };
+        let bytes = std::fs::read(path).map_err(|source| GeometryError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let npy_err = |e: ReadNpyError| GeometryError::Npy {
+            path: path.into(),
+            message: e.to_string(),
+        };
         match Array2::<f64>::read_npy(bytes.as_slice()) {
             Ok(a) => Self::from_array(&a, path),
-            Err(ReadNpyError::WrongDescriptor(_)) => match Array2::<f32>::read_npy(bytes.as_slice()) {
-                Ok(a) => Self::from_array(&a.mapv(f64::from), path),
-                Err(e) => Err(npy_err(e)),
-            },
+            Err(ReadNpyError::WrongDescriptor(_)) => {
+                match Array2::<f32>::read_npy(bytes.as_slice()) {
+                    Ok(a) => Self::from_array(&a.mapv(f64::from), path),
+                    Err(e) => Err(npy_err(e)),
+                }
+            }
             Err(ReadNpyError::WrongNdim(_, 1)) => {
                 let a = ndarray::Array1::<f64>::read_npy(bytes.as_slice()).map_err(npy_err)?;
                 if a.is_empty() {
                     Ok(Self::default())
                 } else {
-                    Err(GeometryError::GraspShape { path: path.into(), shape: vec![a.len()] })
+                    Err(GeometryError::GraspShape {
+                        path: path.into(),
+                        shape: vec![a.len()],
+                    })
                 }
             }
             Err(e) => Err(npy_err(e)),
@@ -92,11 +111,17 @@ impl GraspGroup {
 
     /// Writes the group as a C-order `float64 (N, 17)` `.npy` that numpy and graspnetAPI load unchanged.
     pub fn write_npy(&self, path: &Path) -> Result<(), GeometryError> {
-        let io = |source| GeometryError::Io { path: path.into(), source };
+        let io = |source| GeometryError::Io {
+            path: path.into(),
+            source,
+        };
         let file = std::fs::File::create(path).map_err(io)?;
         self.to_array()
             .write_npy(std::io::BufWriter::new(file))
-            .map_err(|e| GeometryError::Npy { path: path.into(), message: e.to_string() })
+            .map_err(|e| GeometryError::Npy {
+                path: path.into(),
+                message: e.to_string(),
+            })
     }
 
     /// Sorts by score, highest first; equal scores keep their order (stable).
@@ -131,7 +156,9 @@ impl GraspGroup {
             'search: for dx in -1..=1 {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
-                        let Some(ids) = grid.get(&[cx + dx, cy + dy, cz + dz]) else { continue };
+                        let Some(ids) = grid.get(&[cx + dx, cy + dy, cz + dz]) else {
+                            continue;
+                        };
                         for &k in ids {
                             let other = &kept[k];
                             if (other.translation - g.translation).norm() < translation_thresh
@@ -170,7 +197,9 @@ mod tests {
         order.sort_by(|a, b| b.score.total_cmp(&a.score));
         let mut kept: Vec<Grasp> = Vec::new();
         for g in order {
-            if !kept.iter().any(|k| (k.translation - g.translation).norm() < tt && k.rotation_angle_to(&g) < rt) {
+            if !kept.iter().any(|k| {
+                (k.translation - g.translation).norm() < tt && k.rotation_angle_to(&g) < rt
+            }) {
                 kept.push(g);
             }
         }
@@ -182,9 +211,9 @@ mod tests {
         let rt = NMS_ROTATION_DEG.to_radians();
         let g = GraspGroup::new(vec![
             grasp_at(0.0, 0.0, 0.9),
-            grasp_at(0.01, 0.1, 0.8),  // close and similar: suppressed
-            grasp_at(0.02, 1.0, 0.7),  // close but rotated 57°: kept
-            grasp_at(0.05, 0.0, 0.6),  // far: kept
+            grasp_at(0.01, 0.1, 0.8), // close and similar: suppressed
+            grasp_at(0.02, 1.0, 0.7), // close but rotated 57°: kept
+            grasp_at(0.05, 0.0, 0.6), // far: kept
         ]);
         let kept = g.nms(NMS_TRANSLATION_M, rt);
         let scores: Vec<f64> = kept.grasps.iter().map(|g| g.score).collect();
@@ -208,11 +237,20 @@ mod tests {
         let err = GraspGroup::read_npy(&path).unwrap_err().to_string();
         assert!(err.contains("bad.npy"), "{err}");
         let a = Array2::<f64>::zeros((3, 5));
-        let err = GraspGroup::from_array(&a, Path::new("x.npy")).unwrap_err().to_string();
+        let err = GraspGroup::from_array(&a, Path::new("x.npy"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("(N, 17)") && err.contains("x.npy"), "{err}");
         let mut a = GraspGroup::new(vec![grasp_at(0.0, 0.0, 1.0)]).to_array();
         a[(0, 13)] = f64::NAN;
-        assert!(matches!(GraspGroup::from_array(&a, Path::new("n.npy")), Err(GeometryError::NonFinite { row: 0, column: 13, .. })));
+        assert!(matches!(
+            GraspGroup::from_array(&a, Path::new("n.npy")),
+            Err(GeometryError::NonFinite {
+                row: 0,
+                column: 13,
+                ..
+            })
+        ));
     }
 
     proptest! {

@@ -69,10 +69,15 @@ impl Sdf {
     ) -> Result<Self, String> {
         let n = dims[0] * dims[1] * dims[2];
         if dims.iter().any(|&d| d < 2) {
-            return Err(format!("grid dims {dims:?} must be at least 2 in every axis"));
+            return Err(format!(
+                "grid dims {dims:?} must be at least 2 in every axis"
+            ));
         }
         if data.len() != n {
-            return Err(format!("expected {n} values for dims {dims:?}, found {}", data.len()));
+            return Err(format!(
+                "expected {n} values for dims {dims:?}, found {}",
+                data.len()
+            ));
         }
         if !(resolution.is_finite() && resolution > 0.0) {
             return Err(format!("resolution must be positive, found {resolution}"));
@@ -99,10 +104,19 @@ impl Sdf {
             OutOfGrid::AllSurface => surface,
             OutOfGrid::SampledSurface { seed } => {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                (0..OUT_OF_GRID_SAMPLES).map(|_| surface[rng.random_range(0..surface.len())]).collect()
+                (0..OUT_OF_GRID_SAMPLES)
+                    .map(|_| surface[rng.random_range(0..surface.len())])
+                    .collect()
             }
         };
-        Ok(Self { dims, origin, resolution, data, surface_thresh, out_of_grid_pool })
+        Ok(Self {
+            dims,
+            origin,
+            resolution,
+            data,
+            surface_thresh,
+            out_of_grid_pool,
+        })
     }
 
     /// Samples `f` (object frame → signed distance, m) at every voxel of a grid.
@@ -117,7 +131,9 @@ impl Sdf {
         for k in 0..dims[2] {
             for j in 0..dims[1] {
                 for i in 0..dims[0] {
-                    data.push(f(&Point3::from(origin + resolution * Vector3::new(i as f64, j as f64, k as f64))));
+                    data.push(f(&Point3::from(
+                        origin + resolution * Vector3::new(i as f64, j as f64, k as f64),
+                    )));
                 }
             }
         }
@@ -127,24 +143,49 @@ impl Sdf {
     /// An axis-aligned box centred at the origin with half extents `half`, on a grid reaching `margin`
     /// beyond it, plus uniform noise of amplitude `noise` (m) drawn from `seed`. A little noise (1e-6 m)
     /// keeps the official zero-crossing quirk from rejecting contacts on its flat faces.
-    pub fn cuboid(half: Vector3<f64>, resolution: f64, margin: f64, noise: f64, seed: u64, out_of_grid: OutOfGrid) -> Result<Self, String> {
+    pub fn cuboid(
+        half: Vector3<f64>,
+        resolution: f64,
+        margin: f64,
+        noise: f64,
+        seed: u64,
+        out_of_grid: OutOfGrid,
+    ) -> Result<Self, String> {
         let origin = -(half + Vector3::repeat(margin));
-        let dims = [0, 1, 2].map(|a| ((2.0 * (half[a] + margin)) / resolution).round() as usize + 1);
+        let dims =
+            [0, 1, 2].map(|a| ((2.0 * (half[a] + margin)) / resolution).round() as usize + 1);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let exact = |p: &Point3<f64>| {
             let q = p.coords.abs() - half;
             q.map(|v| v.max(0.0)).norm() + q.max().min(0.0)
         };
-        Self::from_fn(dims, origin, resolution, |p| {
-            exact(p) + if noise > 0.0 { noise * rng.random_range(-1.0..1.0) } else { 0.0 }
-        }, out_of_grid)
+        Self::from_fn(
+            dims,
+            origin,
+            resolution,
+            |p| {
+                exact(p)
+                    + if noise > 0.0 {
+                        noise * rng.random_range(-1.0..1.0)
+                    } else {
+                        0.0
+                    }
+            },
+            out_of_grid,
+        )
     }
 
     /// Reads the official text format: `nx ny nz` / `ox oy oz` / `resolution` / `nx·ny·nz` values, `k`
     /// outermost and `i` innermost.
     pub fn read_text(path: &Path, out_of_grid: OutOfGrid) -> Result<Self, GeometryError> {
-        let text = std::fs::read_to_string(path).map_err(|source| GeometryError::Io { path: path.into(), source })?;
-        Self::parse_text(&text, out_of_grid).map_err(|message| GeometryError::Sdf { path: path.into(), message })
+        let text = std::fs::read_to_string(path).map_err(|source| GeometryError::Io {
+            path: path.into(),
+            source,
+        })?;
+        Self::parse_text(&text, out_of_grid).map_err(|message| GeometryError::Sdf {
+            path: path.into(),
+            message,
+        })
     }
 
     /// Parses the text format (see [`Sdf::read_text`]).
@@ -155,16 +196,26 @@ impl Sdf {
             Ok((n + 1, l.split_whitespace().collect()))
         };
         let (ln, dims) = header("dims")?;
-        let dims: Vec<usize> = dims.iter().map(|s| s.parse::<usize>()).collect::<Result<_, _>>()
+        let dims: Vec<usize> = dims
+            .iter()
+            .map(|s| s.parse::<usize>())
+            .collect::<Result<_, _>>()
             .map_err(|e| format!("line {ln}: bad dims: {e}"))?;
         let (ln, origin) = header("origin")?;
-        let origin: Vec<f64> = origin.iter().map(|s| s.parse::<f64>()).collect::<Result<_, _>>()
+        let origin: Vec<f64> = origin
+            .iter()
+            .map(|s| s.parse::<f64>())
+            .collect::<Result<_, _>>()
             .map_err(|e| format!("line {ln}: bad origin: {e}"))?;
         let (ln, res) = header("resolution")?;
         if dims.len() != 3 || origin.len() != 3 || res.len() != 1 {
-            return Err(format!("header must be 3 dims, 3 origin values and 1 resolution (near line {ln})"));
+            return Err(format!(
+                "header must be 3 dims, 3 origin values and 1 resolution (near line {ln})"
+            ));
         }
-        let resolution: f64 = res[0].parse().map_err(|e| format!("line {ln}: bad resolution: {e}"))?;
+        let resolution: f64 = res[0]
+            .parse()
+            .map_err(|e| format!("line {ln}: bad resolution: {e}"))?;
         let n = dims[0] * dims[1] * dims[2];
         let mut data = Vec::with_capacity(n);
         for (i, l) in lines {
@@ -172,18 +223,35 @@ impl Sdf {
             if l.is_empty() {
                 continue;
             }
-            data.push(l.parse::<f64>().map_err(|e| format!("line {}: bad value {l:?}: {e}", i + 1))?);
+            data.push(
+                l.parse::<f64>()
+                    .map_err(|e| format!("line {}: bad value {l:?}: {e}", i + 1))?,
+            );
         }
-        Self::new([dims[0], dims[1], dims[2]], Vector3::new(origin[0], origin[1], origin[2]), resolution, data, out_of_grid)
+        Self::new(
+            [dims[0], dims[1], dims[2]],
+            Vector3::new(origin[0], origin[1], origin[2]),
+            resolution,
+            data,
+            out_of_grid,
+        )
     }
 
     /// Writes the official text format (9 decimals, as graspnetAPI's files).
     pub fn write_text(&self, path: &Path) -> Result<(), GeometryError> {
-        let io = |source| GeometryError::Io { path: path.into(), source };
+        let io = |source| GeometryError::Io {
+            path: path.into(),
+            source,
+        };
         let mut w = BufWriter::new(std::fs::File::create(path).map_err(io)?);
         let [nx, ny, nz] = self.dims;
         let o = self.origin;
-        write!(w, "{nx} {ny} {nz}\n{:.6} {:.6} {:.6}\n{:.6}\n", o.x, o.y, o.z, self.resolution).map_err(io)?;
+        write!(
+            w,
+            "{nx} {ny} {nz}\n{:.6} {:.6} {:.6}\n{:.6}\n",
+            o.x, o.y, o.z, self.resolution
+        )
+        .map_err(io)?;
         for v in &self.data {
             writeln!(w, "{v:.9}").map_err(io)?;
         }
@@ -258,8 +326,13 @@ impl Sdf {
         let mut sd = 0.0;
         for hi in HI {
             let p = Vector3::from_fn(|a, _| if hi[a] { lo[a] + 1.0 } else { lo[a] });
-            let v = if self.is_out_of_bounds(&p) { 0.0 } else { self.at(p.x as usize, p.y as usize, p.z as usize) };
-            let w = (1.0 - (p.x - b.x).abs()) * (1.0 - (p.y - b.y).abs()) * (1.0 - (p.z - b.z).abs());
+            let v = if self.is_out_of_bounds(&p) {
+                0.0
+            } else {
+                self.at(p.x as usize, p.y as usize, p.z as usize)
+            };
+            let w =
+                (1.0 - (p.x - b.x).abs()) * (1.0 - (p.y - b.y).abs()) * (1.0 - (p.z - b.z).abs());
             sd += w * v;
         }
         sd
@@ -346,7 +419,11 @@ pub(crate) mod tests {
         assert!((sdf.value(&mid) - 0.5 * (sdf.at(5, 6, 7) + sdf.at(6, 6, 7))).abs() < 1e-15);
         // Upper face: clamped to the last voxel, missing corners count zero.
         let [nx, ny, nz] = sdf.dims();
-        let top = GridPoint(Vector3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64));
+        let top = GridPoint(Vector3::new(
+            (nx - 1) as f64,
+            (ny - 1) as f64,
+            (nz - 1) as f64,
+        ));
         assert!((sdf.value(&top) - sdf.at(nx - 1, ny - 1, nz - 1)).abs() < 1e-15);
     }
 
@@ -380,7 +457,9 @@ pub(crate) mod tests {
             let got = sdf.surface_normal(&sdf.to_grid(&p)).unwrap();
             assert!(got.dot(&n) > 0.999, "{p}: {got}");
         }
-        assert!(sdf.surface_normal(&sdf.to_grid(&Point3::origin())).is_none());
+        assert!(sdf
+            .surface_normal(&sdf.to_grid(&Point3::origin()))
+            .is_none());
     }
 
     #[test]
@@ -391,7 +470,11 @@ pub(crate) mod tests {
         sdf.write_text(&path).unwrap();
         let back = Sdf::read_text(&path, OutOfGrid::AllSurface).unwrap();
         assert_eq!(back.dims(), sdf.dims());
-        assert!(back.data.iter().zip(&sdf.data).all(|(a, b)| (a - b).abs() < 1e-9));
+        assert!(back
+            .data
+            .iter()
+            .zip(&sdf.data)
+            .all(|(a, b)| (a - b).abs() < 1e-9));
         let err = Sdf::parse_text("2 2 2\n0 0 0\n0.1\n1\nx\n", OutOfGrid::AllSurface).unwrap_err();
         assert!(err.contains("line 5"), "{err}");
         let err = Sdf::parse_text("2 2 2\n0 0 0\n0.1\n1\n", OutOfGrid::AllSurface).unwrap_err();

@@ -122,9 +122,17 @@ impl ViewGrid {
             }
         }
         let depth_index = (0..DEPTHS_M.len())
-            .min_by(|&i, &j| (DEPTHS_M[i] - depth).abs().total_cmp(&(DEPTHS_M[j] - depth).abs()))
+            .min_by(|&i, &j| {
+                (DEPTHS_M[i] - depth)
+                    .abs()
+                    .total_cmp(&(DEPTHS_M[j] - depth).abs())
+            })
             .unwrap_or(0);
-        GraspParam { view, angle: best.1, depth: depth_index }
+        GraspParam {
+            view,
+            angle: best.1,
+            depth: depth_index,
+        }
     }
 }
 

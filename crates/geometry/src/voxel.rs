@@ -28,7 +28,10 @@ pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>> 
         e.0 += p.coords;
         e.1 += 1;
     }
-    cells.into_values().map(|(sum, n)| Point3::from(sum / n as f64)).collect()
+    cells
+        .into_values()
+        .map(|(sum, n)| Point3::from(sum / n as f64))
+        .collect()
 }
 
 #[cfg(test)]
