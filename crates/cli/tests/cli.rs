@@ -1,0 +1,47 @@
+//! The `mmgrasp` binary end to end: demo, eval on a dataset written in the GraspNet layout, and the
+//! errors a user sees for bad input.
+
+use std::process::Command;
+
+fn mmgrasp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mmgrasp")).args(args).output().expect("binary runs")
+}
+
+#[test]
+fn demo_then_eval_with_json_and_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = mmgrasp(&["demo", "--out", out.to_str().unwrap(), "--frames", "3"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("seen") && stdout.contains("AP0.8"), "{stdout}");
+    assert!(out.join("eval.json").exists());
+
+    let json = tmp.path().join("r.json");
+    let (root, dump) = (out.join("dataset"), out.join("dump"));
+    let args = ["eval", "--root", root.to_str().unwrap(), "--dump", dump.to_str().unwrap(), "--scenes", "100", "--json", json.to_str().unwrap()];
+    let o = mmgrasp(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let demo: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(v["splits"], demo["splits"], "eval of the written example reproduces the demo's figures");
+    assert_eq!(v["scenes"][0]["frames"].as_array().unwrap().len(), 3);
+    assert!(dump.join(".mmgrasp-cache/realsense/scene_0100.json").exists(), "scene cached for resume");
+    // A second run resumes from the cache and reports the same.
+    let o = mmgrasp(&args);
+    assert!(o.status.success());
+    let again: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(again, v);
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let o = mmgrasp(&["eval", "--root", "/nonexistent/graspnet", "--dump", "/tmp", "--scenes", "100"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a GraspNet root"));
+    let o = mmgrasp(&["eval", "--root", "/tmp", "--dump", "/tmp", "--scenes", "1x0"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad scene id"));
+    let o = mmgrasp(&["eval", "--root", "/tmp", "--dump", "/tmp", "--camera", "webcam"]);
+    assert!(!o.status.success());
+}

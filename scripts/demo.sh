@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Sets up mmgrasp on a fresh machine and runs the main job on its built-in default.
+# Today: the GraspNet evaluator on the built-in box scene (the network arrives with issues 4-5).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "mmgrasp needs a Rust toolchain (cargo); install it with rustup first" >&2
+  exit 1
+fi
+cargo run --release --locked -p mmgrasp -- demo "$@"
