@@ -4,7 +4,10 @@
 use std::process::Command;
 
 fn mmgrasp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mmgrasp")).args(args).output().expect("binary runs")
+    Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
+        .args(args)
+        .output()
+        .expect("binary runs")
 }
 
 #[test]
@@ -13,20 +16,45 @@ fn demo_then_eval_with_json_and_resume() {
     let out = tmp.path().join("demo");
     let o = mmgrasp(&["demo", "--out", out.to_str().unwrap(), "--frames", "3"]);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("seen") && stdout.contains("AP0.8"), "{stdout}");
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("seen") && stdout.contains("AP0.8"),
+        "{stdout}"
+    );
     assert!(out.join("eval.json").exists());
 
     let json = tmp.path().join("r.json");
     let (root, dump) = (out.join("dataset"), out.join("dump"));
-    let args = ["eval", "--root", root.to_str().unwrap(), "--dump", dump.to_str().unwrap(), "--scenes", "100", "--json", json.to_str().unwrap()];
+    let args = [
+        "eval",
+        "--root",
+        root.to_str().unwrap(),
+        "--dump",
+        dump.to_str().unwrap(),
+        "--scenes",
+        "100",
+        "--json",
+        json.to_str().unwrap(),
+    ];
     let o = mmgrasp(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    let demo: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
-    assert_eq!(v["splits"], demo["splits"], "eval of the written example reproduces the demo's figures");
+    let demo: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(
+        v["splits"], demo["splits"],
+        "eval of the written example reproduces the demo's figures"
+    );
     assert_eq!(v["scenes"][0]["frames"].as_array().unwrap().len(), 3);
-    assert!(dump.join(".mmgrasp-cache/realsense/scene_0100.json").exists(), "scene cached for resume");
+    assert!(
+        dump.join(".mmgrasp-cache/realsense/scene_0100.json")
+            .exists(),
+        "scene cached for resume"
+    );
     // A second run resumes from the cache and reports the same.
     let o = mmgrasp(&args);
     assert!(o.status.success());
@@ -36,12 +64,24 @@ fn demo_then_eval_with_json_and_resume() {
 
 #[test]
 fn bad_input_is_a_clear_error() {
-    let o = mmgrasp(&["eval", "--root", "/nonexistent/graspnet", "--dump", "/tmp", "--scenes", "100"]);
+    let o = mmgrasp(&[
+        "eval",
+        "--root",
+        "/nonexistent/graspnet",
+        "--dump",
+        "/tmp",
+        "--scenes",
+        "100",
+    ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a GraspNet root"));
-    let o = mmgrasp(&["eval", "--root", "/tmp", "--dump", "/tmp", "--scenes", "1x0"]);
+    let o = mmgrasp(&[
+        "eval", "--root", "/tmp", "--dump", "/tmp", "--scenes", "1x0",
+    ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("bad scene id"));
-    let o = mmgrasp(&["eval", "--root", "/tmp", "--dump", "/tmp", "--camera", "webcam"]);
+    let o = mmgrasp(&[
+        "eval", "--root", "/tmp", "--dump", "/tmp", "--camera", "webcam",
+    ]);
     assert!(!o.status.success());
 }
