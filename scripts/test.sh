@@ -1,6 +1,12 @@
 #!/usr/bin/env bash
 # Runs the whole test suite (under 15 minutes on 2 cores). The oracle tests read ../shared/oracle
-# (beside the checkout) or $MMGRASP_ORACLE_DIR.
+# (beside the checkout) or $MMGRASP_ORACLE_DIR. Ends with one summary line over every test binary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo test --workspace --locked "$@"
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+status=0
+cargo test --workspace --locked "$@" 2>&1 | tee "$log" || status=$?
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+exit "$status"
