@@ -1,0 +1,7 @@
+//! # mmgrasp-synth: a synthetic GraspNet
+//!
+//! Procedural objects with semantic attributes, cluttered scenes settled with rapier, ray-cast
+//! RGB-D and segmentation, and dense GraspNet-style labels computed with the evaluator's own gripper,
+//! collision and force-closure code, all written in the GraspNet on-disk layout.
+
+pub mod objects;

@@ -1,0 +1,155 @@
+//! The fixed object set of a benchmark (GraspNet has 88 objects; ours is generated from a seed).
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::category::{Category, ObjectSplit, PALETTE};
+use super::object::Object;
+
+/// Seen-split parameter range of `scale` and `aspect`.
+pub const SEEN_RANGE: (f64, f64) = (0.9, 1.1);
+/// Similar-split ranges, below and above the Seen range.
+pub const SIMILAR_RANGES: [(f64, f64); 2] = [(0.72, 0.85), (1.15, 1.28)];
+
+/// How many instances of each category.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LibraryConfig {
+    /// Seen instances per training category.
+    pub seen_per_category: usize,
+    /// Similar instances per training category.
+    pub similar_per_category: usize,
+    /// Unknown instances per unknown category.
+    pub unknown_per_category: usize,
+}
+
+impl Default for LibraryConfig {
+    /// 36 Seen + 24 Similar + 20 Unknown = 80 objects (GraspNet: 88).
+    fn default() -> Self {
+        Self { seen_per_category: 3, similar_per_category: 2, unknown_per_category: 4 }
+    }
+}
+
+impl LibraryConfig {
+    /// The `--quick` library: one instance of each.
+    pub fn quick() -> Self {
+        Self { seen_per_category: 1, similar_per_category: 1, unknown_per_category: 1 }
+    }
+}
+
+/// One object of the library with its attributes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObjectInfo {
+    /// `models/%03d` id.
+    pub id: u32,
+    /// Category.
+    pub category: Category,
+    /// Split.
+    pub split: ObjectSplit,
+    /// Colour name from [`PALETTE`].
+    pub colour: String,
+    /// Colour RGB.
+    pub rgb: [u8; 3],
+    /// Size multiplier drawn for the split.
+    pub scale: f64,
+    /// Main-axis stretch drawn for the split.
+    pub aspect: f64,
+    /// Seed the shape parameters were drawn from.
+    pub shape_seed: u64,
+    /// Mass from volume and density, kg.
+    pub mass: f64,
+}
+
+impl ObjectInfo {
+    /// Rebuilds the geometry.
+    pub fn object(&self) -> Object {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.shape_seed);
+        self.category.build(self.scale, self.aspect, &mut rng)
+    }
+}
+
+/// All objects of a benchmark.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObjectLibrary {
+    /// Objects, id = index.
+    pub objects: Vec<ObjectInfo>,
+}
+
+fn draw(split: ObjectSplit, rng: &mut impl Rng) -> f64 {
+    let (lo, hi) = match split {
+        ObjectSplit::Similar => SIMILAR_RANGES[rng.random_range(0..2)],
+        _ => SEEN_RANGE,
+    };
+    rng.random_range(lo..hi)
+}
+
+impl ObjectLibrary {
+    /// Generates the library: Seen, then Similar, then Unknown instances, category by category.
+    pub fn generate(config: &LibraryConfig, seed: u64) -> Self {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut plan: Vec<(Category, ObjectSplit)> = Vec::new();
+        for (split, n, cats) in [
+            (ObjectSplit::Seen, config.seen_per_category, &Category::TRAINING[..]),
+            (ObjectSplit::Similar, config.similar_per_category, &Category::TRAINING[..]),
+            (ObjectSplit::Unknown, config.unknown_per_category, &Category::UNKNOWN[..]),
+        ] {
+            for &c in cats {
+                plan.extend(std::iter::repeat_n((c, split), n));
+            }
+        }
+        let objects = plan
+            .into_iter()
+            .enumerate()
+            .map(|(id, (category, split))| {
+                let scale = draw(split, &mut rng);
+                let aspect = draw(split, &mut rng);
+                let colours = category.colours();
+                let colour = colours[rng.random_range(0..colours.len())];
+                let rgb = PALETTE.iter().find(|p| p.0 == colour).map(|p| p.1).unwrap_or([128, 128, 128]);
+                let shape_seed = rng.random();
+                let mut info = ObjectInfo { id: id as u32, category, split, colour: colour.into(), rgb, scale, aspect, shape_seed, mass: 0.0 };
+                info.mass = info.object().volume() * category.density();
+                info
+            })
+            .collect();
+        Self { objects }
+    }
+
+    /// Ids of one split's objects.
+    pub fn ids(&self, split: ObjectSplit) -> Vec<u32> {
+        self.objects.iter().filter(|o| o.split == split).map(|o| o.id).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn library_is_deterministic_and_split_as_specified() {
+        let a = ObjectLibrary::generate(&LibraryConfig::default(), 7);
+        let b = ObjectLibrary::generate(&LibraryConfig::default(), 7);
+        assert_eq!(a.objects.len(), 80);
+        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        for o in &a.objects {
+            let in_seen = (SEEN_RANGE.0..SEEN_RANGE.1).contains(&o.scale);
+            match o.split {
+                ObjectSplit::Seen => assert!(in_seen && Category::TRAINING.contains(&o.category)),
+                ObjectSplit::Similar => assert!(!in_seen && Category::TRAINING.contains(&o.category)),
+                ObjectSplit::Unknown => assert!(Category::UNKNOWN.contains(&o.category)),
+            }
+        }
+    }
+
+    #[test]
+    fn every_category_has_realistic_size_and_mass() {
+        let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 1);
+        for o in lib.objects.iter().filter(|o| o.split != ObjectSplit::Similar) {
+            let (lo, hi) = o.object().bounds();
+            let ext = hi - lo;
+            let (min, max) = (ext.min(), ext.max());
+            assert!((0.01..=0.09).contains(&min), "{:?}: thinnest extent {min}", o.category);
+            assert!((0.03..=0.25).contains(&max), "{:?}: longest extent {max}", o.category);
+            assert!(o.mass > 0.005 && o.mass < 1.5, "{:?}: mass {}", o.category, o.mass);
+        }
+    }
+}
