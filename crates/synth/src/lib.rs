@@ -5,3 +5,5 @@
 //! collision and force-closure code, all written in the GraspNet on-disk layout.
 
 pub mod objects;
+pub mod render;
+pub mod scene;
