@@ -9,6 +9,9 @@
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
+use std::sync::Arc;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
 use rand::{Rng, SeedableRng};
 
@@ -56,6 +59,8 @@ pub struct Sdf {
     surface_thresh: f64,
     /// Surface voxels that answer out-of-grid lookups.
     out_of_grid_pool: Vec<[usize; 3]>,
+    /// k-d tree over the pool (the same nearest voxel as a scan, found in logarithmic time).
+    pool_tree: Arc<ImmutableKdTree<f64, 3>>,
 }
 
 impl Sdf {
@@ -109,14 +114,9 @@ impl Sdf {
                     .collect()
             }
         };
-        Ok(Self {
-            dims,
-            origin,
-            resolution,
-            data,
-            surface_thresh,
-            out_of_grid_pool,
-        })
+        let coords: Vec<[f64; 3]> = out_of_grid_pool.iter().map(|s| s.map(|v| v as f64)).collect();
+        let pool_tree = Arc::new(ImmutableKdTree::new_from_slice(&coords));
+        Ok(Self { dims, origin, resolution, data, surface_thresh, out_of_grid_pool, pool_tree })
     }
 
     /// Samples `f` (object frame → signed distance, m) at every voxel of a grid.
@@ -339,14 +339,8 @@ impl Sdf {
     }
 
     fn out_of_grid_value(&self, g: &GridPoint) -> f64 {
-        let mut best = (f64::INFINITY, self.out_of_grid_pool[0]);
-        for &s in &self.out_of_grid_pool {
-            let d = (Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64) - g.0).norm();
-            if d < best.0 {
-                best = (d, s);
-            }
-        }
-        let s = best.1;
+        let q = [g.0.x, g.0.y, g.0.z];
+        let s = self.out_of_grid_pool[self.pool_tree.nearest_one::<SquaredEuclidean>(&q).item as usize];
         let surface = GridPoint(Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64));
         (self.to_object(&surface) - self.to_object(g)).norm() + self.at(s[0], s[1], s[2])
     }

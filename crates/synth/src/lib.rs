@@ -4,6 +4,8 @@
 //! RGB-D and segmentation, and dense GraspNet-style labels computed with the evaluator's own gripper,
 //! collision and force-closure code, all written in the GraspNet on-disk layout.
 
+pub mod atomic;
+pub mod labels;
 pub mod objects;
 pub mod render;
 pub mod scene;
