@@ -18,7 +18,7 @@ use nalgebra::{Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 
 use crate::frame::{EvalObject, FrameScene};
-use crate::table::table_in_camera;
+use mmgrasp_geometry::table::table_in_camera;
 
 /// Scene id of the example (the first Seen test scene, so it reports under "seen").
 pub const BOX_SCENE: u32 = 100;

@@ -20,7 +20,7 @@ use crate::aggregate::{ApSummary, Split};
 use crate::frame::{evaluate_frame, EvalObject, FrameScene};
 use crate::precision::PrecisionMatrix;
 use crate::protocol::EvalOptions;
-use crate::table::table_in_camera;
+use mmgrasp_geometry::table::table_in_camera;
 
 /// Bumped whenever cached results would no longer be valid.
 const CACHE_VERSION: u32 = 1;

@@ -10,7 +10,7 @@ use nalgebra::Unit;
 
 use crate::precision::PrecisionMatrix;
 use crate::protocol::{EvalOptions, TOP_K, TOP_PER_OBJECT, WIDTH_RANGE_M, WORKSPACE_MARGIN_M};
-use crate::table::{transform_point, transform_points};
+use mmgrasp_geometry::table::{transform_point, transform_points};
 
 /// An object as the evaluator sees it: voxel-sampled model points and the SDF, both in the object frame.
 #[derive(Debug, Clone)]

@@ -14,7 +14,7 @@ pub mod dataset;
 pub mod frame;
 pub mod precision;
 pub mod protocol;
-pub mod table;
+pub use mmgrasp_geometry::table;
 
 pub use aggregate::{ApSummary, Split};
 pub use dataset::{

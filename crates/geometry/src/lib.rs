@@ -26,6 +26,7 @@ pub mod gripper;
 pub mod group;
 pub mod sampling;
 pub mod sdf;
+pub mod table;
 pub mod views;
 pub mod voxel;
 

@@ -9,9 +9,16 @@ pub fn farthest_point_sampling(points: &[Point3<f64>], max: usize, min_spacing: 
         return Vec::new();
     }
     let mut chosen = vec![0usize];
-    let mut dist: Vec<f64> = points.iter().map(|p| (p - points[0]).norm_squared()).collect();
+    let mut dist: Vec<f64> = points
+        .iter()
+        .map(|p| (p - points[0]).norm_squared())
+        .collect();
     while chosen.len() < max {
-        let (i, d) = dist.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &d)| if d > b.1 { (i, d) } else { b });
+        let (i, d) =
+            dist.iter().enumerate().fold(
+                (0, f64::NEG_INFINITY),
+                |b, (i, &d)| if d > b.1 { (i, d) } else { b },
+            );
         if d.sqrt() < min_spacing {
             break;
         }
@@ -30,7 +37,9 @@ mod tests {
 
     #[test]
     fn spreads_points_and_respects_spacing() {
-        let pts: Vec<Point3<f64>> = (0..100).map(|i| Point3::new(i as f64 * 0.001, 0.0, 0.0)).collect();
+        let pts: Vec<Point3<f64>> = (0..100)
+            .map(|i| Point3::new(i as f64 * 0.001, 0.0, 0.0))
+            .collect();
         let idx = farthest_point_sampling(&pts, 3, 0.0);
         assert_eq!(idx, vec![0, 99, 49]);
         let spaced = farthest_point_sampling(&pts, 1000, 0.01);

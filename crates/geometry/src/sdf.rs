@@ -114,9 +114,20 @@ impl Sdf {
                     .collect()
             }
         };
-        let coords: Vec<[f64; 3]> = out_of_grid_pool.iter().map(|s| s.map(|v| v as f64)).collect();
+        let coords: Vec<[f64; 3]> = out_of_grid_pool
+            .iter()
+            .map(|s| s.map(|v| v as f64))
+            .collect();
         let pool_tree = Arc::new(ImmutableKdTree::new_from_slice(&coords));
-        Ok(Self { dims, origin, resolution, data, surface_thresh, out_of_grid_pool, pool_tree })
+        Ok(Self {
+            dims,
+            origin,
+            resolution,
+            data,
+            surface_thresh,
+            out_of_grid_pool,
+            pool_tree,
+        })
     }
 
     /// Samples `f` (object frame → signed distance, m) at every voxel of a grid.
@@ -340,7 +351,8 @@ impl Sdf {
 
     fn out_of_grid_value(&self, g: &GridPoint) -> f64 {
         let q = [g.0.x, g.0.y, g.0.z];
-        let s = self.out_of_grid_pool[self.pool_tree.nearest_one::<SquaredEuclidean>(&q).item as usize];
+        let s =
+            self.out_of_grid_pool[self.pool_tree.nearest_one::<SquaredEuclidean>(&q).item as usize];
         let surface = GridPoint(Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64));
         (self.to_object(&surface) - self.to_object(g)).norm() + self.at(s[0], s[1], s[2])
     }

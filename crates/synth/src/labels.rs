@@ -7,6 +7,7 @@
 
 use std::path::Path;
 
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_data::DataError;
 use mmgrasp_geometry::contact::{close_jaws, ContactOptions};
 use mmgrasp_geometry::force_closure::{antipodal_angles, in_force_closure};
@@ -15,7 +16,6 @@ use mmgrasp_geometry::sampling::farthest_point_sampling;
 use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, Isometry3, Point3, Sdf, Vector3};
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use ndarray::{Array2, Array4, Array5};
 use ndarray_npy::{NpzWriter, WriteNpyExt};
 use rayon::prelude::*;
@@ -51,7 +51,10 @@ pub struct LabelConfig {
 
 impl Default for LabelConfig {
     fn default() -> Self {
-        Self { max_points: 96, spacing_m: 0.005 }
+        Self {
+            max_points: 96,
+            spacing_m: 0.005,
+        }
     }
 }
 
@@ -78,9 +81,21 @@ pub fn label_index(point: usize, view: usize, angle: usize, depth: usize) -> usi
 pub const PER_POINT: usize = NUM_VIEWS * NUM_ANGLES * 4;
 
 /// The label grasp of a cell, in the object frame.
-pub fn label_grasp(labels: &ObjectLabels, grid: &ViewGrid, point: usize, view: usize, angle: usize, depth: usize) -> Grasp {
+pub fn label_grasp(
+    labels: &ObjectLabels,
+    grid: &ViewGrid,
+    point: usize,
+    view: usize,
+    angle: usize,
+    depth: usize,
+) -> Grasp {
     let i = label_index(point, view, angle, depth);
-    Grasp::new(*grid.rotation(view, angle), labels.points[point], f64::from(labels.width[i]), DEPTHS_M[depth])
+    Grasp::new(
+        *grid.rotation(view, angle),
+        labels.points[point],
+        f64::from(labels.width[i]),
+        DEPTHS_M[depth],
+    )
 }
 
 fn normal_at(object: &Object, p: &Point3<f64>) -> Vector3<f64> {
@@ -95,17 +110,29 @@ fn normal_at(object: &Object, p: &Point3<f64>) -> Vector3<f64> {
 
 /// Labels an object. `sdf` is its grid SDF (the one written to `textured.sdf`), `surface` its dense
 /// surface samples (the `nontextured.ply` points).
-pub fn label_object(object: &Object, sdf: &Sdf, surface: &[Point3<f64>], config: &LabelConfig) -> ObjectLabels {
+pub fn label_object(
+    object: &Object,
+    sdf: &Sdf,
+    surface: &[Point3<f64>],
+    config: &LabelConfig,
+) -> ObjectLabels {
     let grid = ViewGrid::default();
     let gripper = GripperModel::default();
     let eval_points = voxel_downsample(surface, EVAL_VOXEL_M);
     let points: Vec<Point3<f64>> =
-        farthest_point_sampling(surface, config.max_points, config.spacing_m).into_iter().map(|i| surface[i]).collect();
+        farthest_point_sampling(surface, config.max_points, config.spacing_m)
+            .into_iter()
+            .map(|i| surface[i])
+            .collect();
     let per_point: Vec<(Vec<f32>, Vec<f32>)> = points
         .par_iter()
         .map(|p| {
             let n = normal_at(object, p);
-            let local: Vec<Point3<f64>> = eval_points.iter().filter(|q| (*q - p).norm() < GRIPPER_REACH_M).copied().collect();
+            let local: Vec<Point3<f64>> = eval_points
+                .iter()
+                .filter(|q| (*q - p).norm() < GRIPPER_REACH_M)
+                .copied()
+                .collect();
             let mut width = vec![0.0f32; PER_POINT];
             let mut mu = vec![INVALID; PER_POINT];
             for v in 0..NUM_VIEWS {
@@ -117,9 +144,20 @@ pub fn label_object(object: &Object, sdf: &Sdf, surface: &[Point3<f64>], config:
                     let axis = nalgebra::Unit::new_normalize(r.column(1).into_owned());
                     for (d, &depth) in DEPTHS_M.iter().enumerate() {
                         let center = p + depth * r.column(0);
-                        let Some((c1, c2)) = close_jaws(sdf, &center, &axis, MAX_WIDTH_M, ContactOptions::default()) else { continue };
-                        let Some(angles) = antipodal_angles(&c1, &c2) else { continue };
-                        let Some(&m) = LABEL_FRICTIONS.iter().find(|&&m| in_force_closure(&angles, m)) else { continue };
+                        let Some((c1, c2)) =
+                            close_jaws(sdf, &center, &axis, MAX_WIDTH_M, ContactOptions::default())
+                        else {
+                            continue;
+                        };
+                        let Some(angles) = antipodal_angles(&c1, &c2) else {
+                            continue;
+                        };
+                        let Some(&m) = LABEL_FRICTIONS
+                            .iter()
+                            .find(|&&m| in_force_closure(&angles, m))
+                        else {
+                            continue;
+                        };
                         let w = ((c1.point - c2.point).norm() + WIDTH_MARGIN_M).min(MAX_WIDTH_M);
                         let g = Grasp::new(*r, *p, w, depth);
                         if gripper.check(&g, &local).collision {
@@ -137,7 +175,12 @@ pub fn label_object(object: &Object, sdf: &Sdf, surface: &[Point3<f64>], config:
     let width: Vec<f32> = per_point.iter().flat_map(|x| x.0.iter().copied()).collect();
     let mu: Vec<f32> = per_point.iter().flat_map(|x| x.1.iter().copied()).collect();
     let tolerance = tolerance_labels(&grid, points.len(), &mu);
-    ObjectLabels { points, width, mu, tolerance }
+    ObjectLabels {
+        points,
+        width,
+        mu,
+        tolerance,
+    }
 }
 
 /// The seed paper's tolerance T: for each good grasp, the largest angle on the view sphere within which
@@ -147,7 +190,11 @@ fn tolerance_labels(grid: &ViewGrid, num_points: usize, mu: &[f32]) -> Vec<f32> 
     let neighbours: Vec<Vec<(usize, f32)>> = views
         .iter()
         .map(|v| {
-            let mut n: Vec<(usize, f32)> = views.iter().enumerate().map(|(j, w)| (j, v.dot(w).clamp(-1.0, 1.0).acos() as f32)).collect();
+            let mut n: Vec<(usize, f32)> = views
+                .iter()
+                .enumerate()
+                .map(|(j, w)| (j, v.dot(w).clamp(-1.0, 1.0).acos() as f32))
+                .collect();
             n.sort_by(|a, b| a.1.total_cmp(&b.1));
             n.into_iter().skip(1).take(TOLERANCE_NEIGHBOURS).collect()
         })
@@ -205,7 +252,10 @@ pub fn collision_labels(
                 .map(|(pi, p)| {
                     let c = pose * p;
                     let local: Vec<Point3<f64>> = tree
-                        .within_unsorted::<SquaredEuclidean>(&[c.x, c.y, c.z], GRIPPER_REACH_M * GRIPPER_REACH_M)
+                        .within_unsorted::<SquaredEuclidean>(
+                            &[c.x, c.y, c.z],
+                            GRIPPER_REACH_M * GRIPPER_REACH_M,
+                        )
                         .into_iter()
                         .filter(|nn| owner[nn.item as usize] != i)
                         .map(|nn| scene[nn.item as usize])
@@ -237,11 +287,14 @@ pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Resul
     let np = labels.points.len();
     let points = Array2::from_shape_fn((np, 3), |(i, c)| labels.points[i][c] as f32);
     let shape = (np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len());
-    let offsets = Array5::from_shape_fn((np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len(), 3), |(p, v, a, d, c)| match c {
-        0 => mmgrasp_geometry::views::angle_of(a) as f32,
-        1 => DEPTHS_M[d] as f32,
-        _ => labels.width[label_index(p, v, a, d)],
-    });
+    let offsets = Array5::from_shape_fn(
+        (np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len(), 3),
+        |(p, v, a, d, c)| match c {
+            0 => mmgrasp_geometry::views::angle_of(a) as f32,
+            1 => DEPTHS_M[d] as f32,
+            _ => labels.width[label_index(p, v, a, d)],
+        },
+    );
     let scores = Array4::from_shape_vec(shape, labels.mu.clone()).expect("label sizes");
     let tolerance = Array4::from_shape_vec(shape, labels.tolerance.clone()).expect("label sizes");
     let dir = root.join("grasp_label");
@@ -263,15 +316,52 @@ pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Resul
     })
 }
 
+/// Reads `grasp_label/%03d_labels.npz` back (points, widths, μ; tolerance left empty).
+pub fn read_object_labels(root: &Path, id: u32) -> Result<ObjectLabels, DataError> {
+    let path = root.join("grasp_label").join(format!("{id:03}_labels.npz"));
+    let f = std::fs::File::open(&path).map_err(|e| DataError::io(&path, e))?;
+    let bad = |e: ndarray_npy::ReadNpzError| DataError::format(&path, e.to_string());
+    let mut npz = ndarray_npy::NpzReader::new(f).map_err(bad)?;
+    let points: Array2<f32> = npz.by_name("points").map_err(bad)?;
+    let offsets: Array5<f32> = npz.by_name("offsets").map_err(bad)?;
+    let scores: Array4<f32> = npz.by_name("scores").map_err(bad)?;
+    let np = points.nrows();
+    if offsets.shape() != [np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len(), 3]
+        || scores.shape() != [np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len()]
+    {
+        return Err(DataError::format(
+            &path,
+            format!("label arrays do not match {np} points x 300 x 12 x 4"),
+        ));
+    }
+    Ok(ObjectLabels {
+        points: points
+            .rows()
+            .into_iter()
+            .map(|r| Point3::new(f64::from(r[0]), f64::from(r[1]), f64::from(r[2])))
+            .collect(),
+        width: offsets.iter().skip(2).step_by(3).copied().collect(),
+        mu: scores.iter().copied().collect(),
+        tolerance: Vec::new(),
+    })
+}
+
 /// Writes `collision_label/scene_%04d/collision_labels.npz` with one `arr_i` `[Np_i, 300, 12, 4]` bool
 /// array per object, in annotation order.
-pub fn write_collision_labels(root: &Path, scene: u32, labels: &[(usize, Vec<bool>)]) -> Result<(), DataError> {
-    let dir = root.join("collision_label").join(format!("scene_{scene:04}"));
+pub fn write_collision_labels(
+    root: &Path,
+    scene: u32,
+    labels: &[(usize, Vec<bool>)],
+) -> Result<(), DataError> {
+    let dir = root
+        .join("collision_label")
+        .join(format!("scene_{scene:04}"));
     std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
     crate::atomic::write_with(&dir.join("collision_labels.npz"), |w| {
         let mut npz = NpzWriter::new_compressed(w);
         for (i, (np, l)) in labels.iter().enumerate() {
-            let a = Array4::from_shape_vec((*np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len()), l.clone()).expect("collision sizes");
+            let a = Array4::from_shape_vec((*np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len()), l.clone())
+                .expect("collision sizes");
             npz.add_array(format!("arr_{i}"), &a)?;
         }
         npz.finish()?;
@@ -286,26 +376,80 @@ mod tests {
     use mmgrasp_geometry::OutOfGrid;
 
     #[test]
+    fn labels_round_trip_through_npz() {
+        let obj = Object::new(vec![Part::at_origin(Shape::Cylinder {
+            radius: 0.03,
+            half_height: 0.05,
+        })]);
+        let sdf = obj.grid_sdf(1, OutOfGrid::default()).unwrap();
+        let surface = obj.surface_points(2000, 2);
+        let labels = label_object(
+            &obj,
+            &sdf,
+            &surface,
+            &LabelConfig {
+                max_points: 2,
+                spacing_m: 0.005,
+            },
+        );
+        let dir = tempfile::tempdir().unwrap();
+        write_object_labels(dir.path(), 5, &labels).unwrap();
+        let back = read_object_labels(dir.path(), 5).unwrap();
+        assert_eq!(back.mu, labels.mu);
+        assert_eq!(back.width, labels.width);
+        assert!(back
+            .points
+            .iter()
+            .zip(&labels.points)
+            .all(|(a, b)| (a - b).norm() < 1e-6));
+        assert!(dir.path().join("tolerance/005_tolerance.npy").exists());
+    }
+
+    #[test]
     fn box_labels_match_the_evaluator() {
-        let obj = Object::new(vec![Part::at_origin(Shape::Cuboid { half: Vector3::new(0.03, 0.02, 0.04) })]);
+        let obj = Object::new(vec![Part::at_origin(Shape::Cuboid {
+            half: Vector3::new(0.03, 0.02, 0.04),
+        })]);
         let sdf = obj.grid_sdf(1, OutOfGrid::default()).unwrap();
         let surface = obj.surface_points(4000, 2);
-        let labels = label_object(&obj, &sdf, &surface, &LabelConfig { max_points: 6, spacing_m: 0.005 });
+        let labels = label_object(
+            &obj,
+            &sdf,
+            &surface,
+            &LabelConfig {
+                max_points: 6,
+                spacing_m: 0.005,
+            },
+        );
         assert_eq!(labels.mu.len(), 6 * PER_POINT);
         let valid = labels.mu.iter().filter(|&&m| m > 0.0).count();
         assert!(valid > 500, "{valid} valid label grasps");
         // A valid label, re-scored by the evaluator's own function at its width, holds at its μ.
         let grid = ViewGrid::default();
         let mut checked = 0;
-        for i in (0..labels.mu.len()).filter(|&i| labels.mu[i] > 0.0).step_by(97) {
+        for i in (0..labels.mu.len())
+            .filter(|&i| labels.mu[i] > 0.0)
+            .step_by(97)
+        {
             let (p, rest) = (i / PER_POINT, i % PER_POINT);
             let (v, a, d) = (rest / (NUM_ANGLES * 4), (rest / 4) % NUM_ANGLES, rest % 4);
             let g = label_grasp(&labels, &grid, p, v, a, d);
             let axis = nalgebra::Unit::new_normalize(g.closing_axis());
-            let (c1, c2) = close_jaws(&sdf, &g.jaw_center(), &axis, MAX_WIDTH_M, ContactOptions::default()).unwrap();
+            let (c1, c2) = close_jaws(
+                &sdf,
+                &g.jaw_center(),
+                &axis,
+                MAX_WIDTH_M,
+                ContactOptions::default(),
+            )
+            .unwrap();
             let ang = antipodal_angles(&c1, &c2).unwrap();
             assert!(in_force_closure(&ang, f64::from(labels.mu[i])));
-            assert!(!GripperModel::default().check(&g, &voxel_downsample(&surface, EVAL_VOXEL_M)).collision);
+            assert!(
+                !GripperModel::default()
+                    .check(&g, &voxel_downsample(&surface, EVAL_VOXEL_M))
+                    .collision
+            );
             checked += 1;
         }
         assert!(checked > 3);

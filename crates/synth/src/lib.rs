@@ -5,6 +5,8 @@
 //! collision and force-closure code, all written in the GraspNet on-disk layout.
 
 pub mod atomic;
+pub mod generate;
+pub mod instructions;
 pub mod labels;
 pub mod objects;
 pub mod render;

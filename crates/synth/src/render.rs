@@ -19,7 +19,12 @@ pub const WIDTH: u32 = 640;
 /// Image height.
 pub const HEIGHT: u32 = 360;
 /// GraspNet's RealSense intrinsics halved.
-pub const INTRINSICS: Intrinsics = Intrinsics { fx: 631.5 / 2.0, fy: 631.2 / 2.0, cx: 638.4 / 2.0, cy: 366.5 / 2.0 };
+pub const INTRINSICS: Intrinsics = Intrinsics {
+    fx: 631.5 / 2.0,
+    fy: 631.2 / 2.0,
+    cx: 638.4 / 2.0,
+    cy: 366.5 / 2.0,
+};
 /// Camera distance range to the look-at point, m.
 pub const CAMERA_DISTANCE_M: (f64, f64) = (0.45, 0.75);
 /// Camera elevation range, degrees.
@@ -60,8 +65,11 @@ pub fn camera_arc(views: usize, seed: u64) -> Vec<Matrix4<f64>> {
         .map(|i| {
             let f = |k: f64| (i as f64 * k + 0.5).fract();
             let az = az0 + std::f64::consts::TAU * i as f64 / views.max(1) as f64;
-            let el = (CAMERA_ELEVATION_DEG.0 + (CAMERA_ELEVATION_DEG.1 - CAMERA_ELEVATION_DEG.0) * f(0.618_034)).to_radians();
-            let d = CAMERA_DISTANCE_M.0 + (CAMERA_DISTANCE_M.1 - CAMERA_DISTANCE_M.0) * f(0.381_966);
+            let el = (CAMERA_ELEVATION_DEG.0
+                + (CAMERA_ELEVATION_DEG.1 - CAMERA_ELEVATION_DEG.0) * f(0.618_034))
+            .to_radians();
+            let d =
+                CAMERA_DISTANCE_M.0 + (CAMERA_DISTANCE_M.1 - CAMERA_DISTANCE_M.0) * f(0.381_966);
             let eye = target + d * Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
             look_at(&eye, &target, &Vector3::z()).expect("elevation below 90°")
         })
@@ -88,7 +96,10 @@ impl RenderScene {
                     lo = lo.inf(v);
                     hi = hi.sup(v);
                 }
-                let pv: Vec<Vector> = verts.iter().map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32)).collect();
+                let pv: Vec<Vector> = verts
+                    .iter()
+                    .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
+                    .collect();
                 let m = ParryMesh::new(pv, mesh.faces.clone()).ok()?;
                 Some((p.object_id, info.rgb.map(f64::from), m, lo, hi))
             })
@@ -115,42 +126,86 @@ struct Hit {
     label: u8,
 }
 
-fn cast(scene: &RenderScene, eye: &Point3<f64>, dir: &Vector3<f64>, candidates: &[usize]) -> Option<Hit> {
+fn cast(
+    scene: &RenderScene,
+    eye: &Point3<f64>,
+    dir: &Vector3<f64>,
+    candidates: &[usize],
+) -> Option<Hit> {
     let mut best: Option<Hit> = None;
     // Table top z = 0.
     if dir.z < 0.0 {
         let t = -eye.z / dir.z;
         let p = eye + t * dir;
         if p.x.abs() < TABLE_HALF_M && p.y.abs() < TABLE_HALF_M {
-            let checker = if ((p.x / 0.05).floor() + (p.y / 0.05).floor()) as i64 % 2 == 0 { 1.0 } else { 0.93 };
-            best = Some(Hit { depth: t, normal: Vector3::z(), rgb: TABLE_RGB.map(|c| c * checker), label: 0 });
+            let checker = if ((p.x / 0.05).floor() + (p.y / 0.05).floor()) as i64 % 2 == 0 {
+                1.0
+            } else {
+                0.93
+            };
+            best = Some(Hit {
+                depth: t,
+                normal: Vector3::z(),
+                rgb: TABLE_RGB.map(|c| c * checker),
+                label: 0,
+            });
         }
     }
-    let ray = Ray::new(Vector::new(eye.x as f32, eye.y as f32, eye.z as f32), Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
+    let ray = Ray::new(
+        Vector::new(eye.x as f32, eye.y as f32, eye.z as f32),
+        Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
+    );
     for &i in candidates {
         let (id, rgb, mesh, _, _) = &scene.meshes[i];
         let max = best.as_ref().map_or(MAX_DEPTH_M, |b| b.depth) as f32;
         if let Some(hit) = mesh.cast_ray_and_get_normal(&Pose::IDENTITY, &ray, max, false) {
-            let n = Vector3::new(f64::from(hit.normal.x), f64::from(hit.normal.y), f64::from(hit.normal.z));
-            best = Some(Hit { depth: f64::from(hit.time_of_impact), normal: n, rgb: *rgb, label: (*id + 1).min(255) as u8 });
+            let n = Vector3::new(
+                f64::from(hit.normal.x),
+                f64::from(hit.normal.y),
+                f64::from(hit.normal.z),
+            );
+            best = Some(Hit {
+                depth: f64::from(hit.time_of_impact),
+                normal: n,
+                rgb: *rgb,
+                label: (*id + 1).min(255) as u8,
+            });
         }
     }
     best
 }
 
 /// Renders a view from a camera → table pose. `dir` uses a camera-z of 1, so hit times are depths.
-pub fn render(scene: &RenderScene, camera_to_table: &Matrix4<f64>, k: &Intrinsics, noise_seed: u64) -> Frame {
+pub fn render(
+    scene: &RenderScene,
+    camera_to_table: &Matrix4<f64>,
+    k: &Intrinsics,
+    noise_seed: u64,
+) -> Frame {
     let r = camera_to_table.fixed_view::<3, 3>(0, 0).into_owned();
-    let eye = Point3::new(camera_to_table[(0, 3)], camera_to_table[(1, 3)], camera_to_table[(2, 3)]);
+    let eye = Point3::new(
+        camera_to_table[(0, 3)],
+        camera_to_table[(1, 3)],
+        camera_to_table[(2, 3)],
+    );
     let table_to_camera = camera_to_table.try_inverse().expect("rigid camera pose");
     // Screen boxes of the objects: only rays inside one are cast against that mesh.
     let boxes: Vec<Option<[f64; 4]>> = scene
         .meshes
         .iter()
         .map(|(_, _, _, lo, hi)| {
-            let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            let mut b = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ];
             for c in 0..8 {
-                let p = Point3::new(if c & 1 == 0 { lo.x } else { hi.x }, if c & 2 == 0 { lo.y } else { hi.y }, if c & 4 == 0 { lo.z } else { hi.z });
+                let p = Point3::new(
+                    if c & 1 == 0 { lo.x } else { hi.x },
+                    if c & 2 == 0 { lo.y } else { hi.y },
+                    if c & 4 == 0 { lo.z } else { hi.z },
+                );
                 let q = table_to_camera.transform_point(&p);
                 let (u, v) = k.project(&q)?;
                 b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
@@ -167,17 +222,30 @@ pub fn render(scene: &RenderScene, camera_to_table: &Matrix4<f64>, k: &Intrinsic
             let cands: Vec<usize> = boxes
                 .iter()
                 .enumerate()
-                .filter(|(_, b)| b.is_some_and(|b| u >= b[0] - 1.0 && u <= b[2] + 1.0 && v >= b[1] - 1.0 && v <= b[3] + 1.0))
+                .filter(|(_, b)| {
+                    b.is_some_and(|b| {
+                        u >= b[0] - 1.0 && u <= b[2] + 1.0 && v >= b[1] - 1.0 && v <= b[3] + 1.0
+                    })
+                })
                 .map(|(j, _)| j)
                 .collect();
             let dir_cam = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
             let dir = r * dir_cam;
             match cast(scene, &eye, &dir, &cands) {
                 Some(hit) => {
-                    let n = if hit.normal.dot(&dir) > 0.0 { -hit.normal } else { hit.normal };
+                    let n = if hit.normal.dot(&dir) > 0.0 {
+                        -hit.normal
+                    } else {
+                        hit.normal
+                    };
                     let shade = 0.35 + 0.65 * n.dot(&light).max(0.0);
                     let cos_view = n.dot(&(-dir.normalize())).clamp(0.0, 1.0);
-                    (hit.depth, hit.rgb.map(|c| (c * shade).clamp(0.0, 255.0) as u8), hit.label, cos_view)
+                    (
+                        hit.depth,
+                        hit.rgb.map(|c| (c * shade).clamp(0.0, 255.0) as u8),
+                        hit.label,
+                        cos_view,
+                    )
                 }
                 None => (0.0, [25, 25, 30], 0, 0.0),
             }
@@ -193,10 +261,16 @@ pub fn render(scene: &RenderScene, camera_to_table: &Matrix4<f64>, k: &Intrinsic
             continue;
         }
         let (x, y) = (i % w, i / w);
-        let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|(dx, dy)| {
-            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-            nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && (pixels[ny as usize * w + nx as usize].0 - z).abs() > EDGE_JUMP_M
-        });
+        let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+            .iter()
+            .any(|(dx, dy)| {
+                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                nx >= 0
+                    && ny >= 0
+                    && (nx as usize) < w
+                    && (ny as usize) < h
+                    && (pixels[ny as usize * w + nx as usize].0 - z).abs() > EDGE_JUMP_M
+            });
         let sigma = NOISE_A + NOISE_B * (z - NOISE_C).powi(2);
         let noisy = z + sigma * normal(&mut rng);
         let drop = pixels[i].3 < grazing || (edge && rng.random::<f64>() < EDGE_DROPOUT);
@@ -205,9 +279,21 @@ pub fn render(scene: &RenderScene, camera_to_table: &Matrix4<f64>, k: &Intrinsic
         }
     }
     Frame {
-        rgb: Image { width: WIDTH, height: HEIGHT, data: pixels.iter().flat_map(|p| p.1).collect() },
-        depth: Image { width: WIDTH, height: HEIGHT, data: depth },
-        label: Image { width: WIDTH, height: HEIGHT, data: pixels.iter().map(|p| p.2).collect() },
+        rgb: Image {
+            width: WIDTH,
+            height: HEIGHT,
+            data: pixels.iter().flat_map(|p| p.1).collect(),
+        },
+        depth: Image {
+            width: WIDTH,
+            height: HEIGHT,
+            data: depth,
+        },
+        label: Image {
+            width: WIDTH,
+            height: HEIGHT,
+            data: pixels.iter().map(|p| p.2).collect(),
+        },
     }
 }
 
@@ -231,7 +317,12 @@ mod tests {
     #[test]
     fn depth_matches_geometry_and_labels_cover_objects() {
         let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 3);
-        let chosen: Vec<_> = lib.objects.iter().take(5).map(|o| (o, o.object())).collect();
+        let chosen: Vec<_> = lib
+            .objects
+            .iter()
+            .take(5)
+            .map(|o| (o, o.object()))
+            .collect();
         let scene = settle(&chosen, 4);
         let rs = RenderScene::new(&scene, &lib.objects);
         let cam = camera_arc(1, 5)[0];

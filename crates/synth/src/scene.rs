@@ -58,7 +58,9 @@ pub fn settle(objects: &[(&ObjectInfo, Object)], seed: u64) -> SettledScene {
     world.gravity = Vector::new(0.0, 0.0, -9.81);
     world.integration_parameters.dt = DT_S;
     world.insert_collider(
-        ColliderBuilder::cuboid(TABLE_HALF_M, TABLE_HALF_M, 0.05).translation(Vector::new(0.0, 0.0, -0.05)).friction(FRICTION),
+        ColliderBuilder::cuboid(TABLE_HALF_M, TABLE_HALF_M, 0.05)
+            .translation(Vector::new(0.0, 0.0, -0.05))
+            .friction(FRICTION),
         None,
     );
     let mut handles = Vec::new();
@@ -69,11 +71,17 @@ pub fn settle(objects: &[(&ObjectInfo, Object)], seed: u64) -> SettledScene {
             rng.random::<f64>() - 0.5,
             rng.random::<f64>() - 0.5,
         ));
-        let xy = [rng.random_range(-WORKSPACE_HALF_M..WORKSPACE_HALF_M), rng.random_range(-WORKSPACE_HALF_M..WORKSPACE_HALF_M)];
+        let xy = [
+            rng.random_range(-WORKSPACE_HALF_M..WORKSPACE_HALF_M),
+            rng.random_range(-WORKSPACE_HALF_M..WORKSPACE_HALF_M),
+        ];
         let z = DROP_HEIGHT_M + DROP_STEP_M * i as f64;
         let rot = Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
         let body = RigidBodyBuilder::dynamic()
-            .pose(Pose::from_parts(Vector::new(xy[0] as f32, xy[1] as f32, z as f32), rot))
+            .pose(Pose::from_parts(
+                Vector::new(xy[0] as f32, xy[1] as f32, z as f32),
+                rot,
+            ))
             .linear_damping(0.2)
             .angular_damping(0.5)
             .ccd_enabled(true);
@@ -81,7 +89,10 @@ pub fn settle(objects: &[(&ObjectInfo, Object)], seed: u64) -> SettledScene {
         for part in object.part_meshes() {
             let pts: Vec<Vector> = part.vertices.iter().map(|v| to_vec(&v.coords)).collect();
             if let Some(c) = ColliderBuilder::convex_hull(&pts) {
-                world.insert_collider(c.density(info.category.density() as f32).friction(FRICTION), Some(h));
+                world.insert_collider(
+                    c.density(info.category.density() as f32).friction(FRICTION),
+                    Some(h),
+                );
             }
         }
         handles.push((info.id, h));
@@ -109,14 +120,28 @@ pub fn settle(objects: &[(&ObjectInfo, Object)], seed: u64) -> SettledScene {
             let r = p.rotation;
             let pose = Isometry3::from_parts(
                 nalgebra::Translation3::new(f64::from(tr.x), f64::from(tr.y), f64::from(tr.z)),
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(f64::from(r.w), f64::from(r.x), f64::from(r.y), f64::from(r.z))),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    f64::from(r.w),
+                    f64::from(r.x),
+                    f64::from(r.y),
+                    f64::from(r.z),
+                )),
             );
             let c: Point3<f64> = pose * Point3::origin();
-            let on_table = c.z > FELL_OFF_Z_M && c.x.abs() < f64::from(TABLE_HALF_M) && c.y.abs() < f64::from(TABLE_HALF_M);
-            on_table.then_some(Placement { object_id: *id, pose })
+            let on_table = c.z > FELL_OFF_Z_M
+                && c.x.abs() < f64::from(TABLE_HALF_M)
+                && c.y.abs() < f64::from(TABLE_HALF_M);
+            on_table.then_some(Placement {
+                object_id: *id,
+                pose,
+            })
         })
         .collect();
-    SettledScene { placements, settle_time_s: f64::from(t), settled }
+    SettledScene {
+        placements,
+        settle_time_s: f64::from(t),
+        settled,
+    }
 }
 
 #[cfg(test)]
@@ -127,16 +152,34 @@ mod tests {
     #[test]
     fn objects_come_to_rest_on_the_table_deterministically() {
         let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 3);
-        let chosen: Vec<_> = lib.objects.iter().take(6).map(|o| (o, o.object())).collect();
+        let chosen: Vec<_> = lib
+            .objects
+            .iter()
+            .take(6)
+            .map(|o| (o, o.object()))
+            .collect();
         let a = settle(&chosen, 11);
         let b = settle(&chosen, 11);
         assert_eq!(a, b, "same seed, same scene");
-        assert!(a.settled, "settled within the time limit ({} s)", a.settle_time_s);
+        assert!(
+            a.settled,
+            "settled within the time limit ({} s)",
+            a.settle_time_s
+        );
         assert!(a.placements.len() >= 5);
         for (p, (_, obj)) in a.placements.iter().zip(&chosen) {
             // Resting: the lowest mesh point is at the table (not floating, not sunk).
-            let lowest = obj.mesh().vertices.iter().map(|v| (p.pose * v).z).fold(f64::INFINITY, f64::min);
-            assert!(lowest > -0.004 && lowest < 0.25, "object {} lowest point {lowest}", p.object_id);
+            let lowest = obj
+                .mesh()
+                .vertices
+                .iter()
+                .map(|v| (p.pose * v).z)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                lowest > -0.004 && lowest < 0.25,
+                "object {} lowest point {lowest}",
+                p.object_id
+            );
         }
     }
 }

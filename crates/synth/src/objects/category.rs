@@ -106,7 +106,13 @@ impl Category {
         Category::Plate,
     ];
     /// Categories only in the Unknown split.
-    pub const UNKNOWN: [Category; 5] = [Category::Banana, Category::Hammer, Category::Drill, Category::Donut, Category::SprayBottle];
+    pub const UNKNOWN: [Category; 5] = [
+        Category::Banana,
+        Category::Hammer,
+        Category::Drill,
+        Category::Donut,
+        Category::SprayBottle,
+    ];
 
     /// The label used in instructions.
     pub fn label(self) -> &'static str {
@@ -167,7 +173,10 @@ impl Category {
             C::Plate | C::Bowl => &["white", "blue", "grey"],
             C::Drill => &["orange", "black", "green"],
             C::Hammer => &["black", "red", "grey"],
-            _ => &["red", "green", "blue", "yellow", "orange", "purple", "white", "black", "pink", "grey"],
+            _ => &[
+                "red", "green", "blue", "yellow", "orange", "purple", "white", "black", "pink",
+                "grey",
+            ],
         }
     }
 
@@ -187,34 +196,63 @@ impl Category {
     /// Seen split draws both in [0.9, 1.1], Similar outside it.
     pub fn build(self, scale: f64, aspect: f64, rng: &mut impl Rng) -> Object {
         let s = scale;
-        let u = |rng: &mut dyn rand::RngCore, lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+        let u =
+            |rng: &mut dyn rand::RngCore, lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
         use Category as C;
         let parts = match self {
             C::Box => {
-                let half = Vector3::new(u(rng, 0.025, 0.04), u(rng, 0.018, 0.03), u(rng, 0.03, 0.06) * aspect) * s;
+                let half = Vector3::new(
+                    u(rng, 0.025, 0.04),
+                    u(rng, 0.018, 0.03),
+                    u(rng, 0.03, 0.06) * aspect,
+                ) * s;
                 vec![Part::at_origin(Shape::Cuboid { half })]
             }
             C::Block => {
                 let a = u(rng, 0.018, 0.025) * s;
-                vec![Part::at_origin(Shape::Cuboid { half: Vector3::new(a, a, a * aspect) })]
+                vec![Part::at_origin(Shape::Cuboid {
+                    half: Vector3::new(a, a, a * aspect),
+                })]
             }
-            C::Can => vec![Part::at_origin(Shape::Cylinder { radius: u(rng, 0.028, 0.034) * s, half_height: u(rng, 0.05, 0.065) * s * aspect })],
-            C::Ball => vec![Part::at_origin(Shape::Sphere { radius: u(rng, 0.028, 0.038) * s })],
+            C::Can => vec![Part::at_origin(Shape::Cylinder {
+                radius: u(rng, 0.028, 0.034) * s,
+                half_height: u(rng, 0.05, 0.065) * s * aspect,
+            })],
+            C::Ball => vec![Part::at_origin(Shape::Sphere {
+                radius: u(rng, 0.028, 0.038) * s,
+            })],
             C::Lemon => {
                 let r = u(rng, 0.024, 0.028) * s;
-                vec![Part::at_origin(Shape::Ellipsoid { radii: Vector3::new(r * 1.35 * aspect, r, r) })]
+                vec![Part::at_origin(Shape::Ellipsoid {
+                    radii: Vector3::new(r * 1.35 * aspect, r, r),
+                })]
             }
             C::Apple => {
                 let r = u(rng, 0.034, 0.042) * s;
                 let h = r * 1.8 * aspect;
-                let profile = vec![[0.0, 0.0], [0.55 * r, 0.02 * h], [0.95 * r, 0.25 * h], [r, 0.5 * h], [0.85 * r, 0.85 * h], [0.45 * r, h], [0.0, 0.93 * h]];
+                let profile = vec![
+                    [0.0, 0.0],
+                    [0.55 * r, 0.02 * h],
+                    [0.95 * r, 0.25 * h],
+                    [r, 0.5 * h],
+                    [0.85 * r, 0.85 * h],
+                    [0.45 * r, h],
+                    [0.0, 0.93 * h],
+                ];
                 vec![Part::at_origin(Shape::Lathe { profile })]
             }
             C::Bottle => {
                 let r = u(rng, 0.028, 0.034) * s;
                 let h = u(rng, 0.17, 0.21) * s * aspect;
                 let neck = 0.35 * r;
-                let profile = vec![[0.0, 0.0], [r, 0.0], [r, 0.65 * h], [neck, 0.85 * h], [neck, h], [0.0, h]];
+                let profile = vec![
+                    [0.0, 0.0],
+                    [r, 0.0],
+                    [r, 0.65 * h],
+                    [neck, 0.85 * h],
+                    [neck, h],
+                    [0.0, h],
+                ];
                 vec![Part::at_origin(Shape::Lathe { profile })]
             }
             C::Cup | C::Mug => {
@@ -222,11 +260,25 @@ impl Category {
                 let h = u(rng, 0.08, 0.1) * s * aspect;
                 let wall = 0.004;
                 let taper = if self == C::Cup { 0.8 } else { 1.0 };
-                let profile = vec![[0.0, 0.0], [taper * r, 0.0], [r, h], [r - wall, h], [taper * r - wall, wall], [0.0, wall]];
+                let profile = vec![
+                    [0.0, 0.0],
+                    [taper * r, 0.0],
+                    [r, h],
+                    [r - wall, h],
+                    [taper * r - wall, wall],
+                    [0.0, wall],
+                ];
                 let mut parts = vec![Part::at_origin(Shape::Lathe { profile })];
                 if self == C::Mug {
-                    let handle = Shape::Torus { major: 0.3 * h, minor: 0.006 };
-                    parts.push(Part::placed(handle, Vector3::new(r, 0.0, 0.5 * h), Vector3::new(FRAC_PI_2, 0.0, 0.0)));
+                    let handle = Shape::Torus {
+                        major: 0.3 * h,
+                        minor: 0.006,
+                    };
+                    parts.push(Part::placed(
+                        handle,
+                        Vector3::new(r, 0.0, 0.5 * h),
+                        Vector3::new(FRAC_PI_2, 0.0, 0.0),
+                    ));
                 }
                 parts
             }
@@ -234,21 +286,51 @@ impl Category {
                 let r = u(rng, 0.06, 0.075) * s;
                 let h = u(rng, 0.045, 0.06) * s * aspect;
                 let wall = 0.005;
-                let profile = vec![[0.0, 0.0], [0.5 * r, 0.0], [0.9 * r, 0.5 * h], [r, h], [r - wall, h], [0.9 * r - wall, 0.5 * h + wall], [0.5 * r - wall, wall], [0.0, wall]];
+                let profile = vec![
+                    [0.0, 0.0],
+                    [0.5 * r, 0.0],
+                    [0.9 * r, 0.5 * h],
+                    [r, h],
+                    [r - wall, h],
+                    [0.9 * r - wall, 0.5 * h + wall],
+                    [0.5 * r - wall, wall],
+                    [0.0, wall],
+                ];
                 vec![Part::at_origin(Shape::Lathe { profile })]
             }
             C::Plate => {
                 let r = u(rng, 0.08, 0.1) * s;
                 let t = 0.012 * s;
-                let profile = vec![[0.0, 0.0], [0.7 * r, 0.0], [r, t * aspect], [r - 0.004, t * aspect], [0.7 * r - 0.002, 0.004], [0.0, 0.004]];
+                let profile = vec![
+                    [0.0, 0.0],
+                    [0.7 * r, 0.0],
+                    [r, t * aspect],
+                    [r - 0.004, t * aspect],
+                    [0.7 * r - 0.002, 0.004],
+                    [0.0, 0.004],
+                ];
                 vec![Part::at_origin(Shape::Lathe { profile })]
             }
             C::Marker => {
                 let r = u(rng, 0.008, 0.01) * s;
                 let l = u(rng, 0.06, 0.07) * s * aspect;
                 vec![
-                    Part::placed(Shape::Cylinder { radius: r, half_height: l }, Vector3::zeros(), Vector3::new(0.0, FRAC_PI_2, 0.0)),
-                    Part::placed(Shape::Cylinder { radius: r * 1.15, half_height: 0.015 }, Vector3::new(l - 0.012, 0.0, 0.0), Vector3::new(0.0, FRAC_PI_2, 0.0)),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: r,
+                            half_height: l,
+                        },
+                        Vector3::zeros(),
+                        Vector3::new(0.0, FRAC_PI_2, 0.0),
+                    ),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: r * 1.15,
+                            half_height: 0.015,
+                        },
+                        Vector3::new(l - 0.012, 0.0, 0.0),
+                        Vector3::new(0.0, FRAC_PI_2, 0.0),
+                    ),
                 ]
             }
             C::Banana => {
@@ -267,25 +349,74 @@ impl Category {
                 let l = u(rng, 0.13, 0.16) * s * aspect;
                 let hr = u(rng, 0.011, 0.014) * s;
                 vec![
-                    Part::placed(Shape::Cylinder { radius: hr, half_height: l / 2.0 }, Vector3::zeros(), Vector3::new(0.0, FRAC_PI_2, 0.0)),
-                    Part::placed(Shape::Cuboid { half: Vector3::new(0.014 * s, 0.05 * s, 0.014 * s) }, Vector3::new(l / 2.0, 0.0, 0.0), Vector3::zeros()),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: hr,
+                            half_height: l / 2.0,
+                        },
+                        Vector3::zeros(),
+                        Vector3::new(0.0, FRAC_PI_2, 0.0),
+                    ),
+                    Part::placed(
+                        Shape::Cuboid {
+                            half: Vector3::new(0.014 * s, 0.05 * s, 0.014 * s),
+                        },
+                        Vector3::new(l / 2.0, 0.0, 0.0),
+                        Vector3::zeros(),
+                    ),
                 ]
             }
             C::Drill => {
                 let body = u(rng, 0.08, 0.1) * s * aspect;
                 vec![
-                    Part::placed(Shape::Cylinder { radius: 0.028 * s, half_height: body / 2.0 }, Vector3::new(0.0, 0.0, 0.09 * s), Vector3::new(0.0, FRAC_PI_2, 0.0)),
-                    Part::placed(Shape::Cuboid { half: Vector3::new(0.018 * s, 0.016 * s, 0.055 * s) }, Vector3::new(-0.015 * s, 0.0, 0.035 * s), Vector3::zeros()),
-                    Part::placed(Shape::Cylinder { radius: 0.01 * s, half_height: 0.02 * s }, Vector3::new(body / 2.0 + 0.02 * s, 0.0, 0.09 * s), Vector3::new(0.0, FRAC_PI_2, 0.0)),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: 0.028 * s,
+                            half_height: body / 2.0,
+                        },
+                        Vector3::new(0.0, 0.0, 0.09 * s),
+                        Vector3::new(0.0, FRAC_PI_2, 0.0),
+                    ),
+                    Part::placed(
+                        Shape::Cuboid {
+                            half: Vector3::new(0.018 * s, 0.016 * s, 0.055 * s),
+                        },
+                        Vector3::new(-0.015 * s, 0.0, 0.035 * s),
+                        Vector3::zeros(),
+                    ),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: 0.01 * s,
+                            half_height: 0.02 * s,
+                        },
+                        Vector3::new(body / 2.0 + 0.02 * s, 0.0, 0.09 * s),
+                        Vector3::new(0.0, FRAC_PI_2, 0.0),
+                    ),
                 ]
             }
-            C::Donut => vec![Part::at_origin(Shape::Torus { major: u(rng, 0.03, 0.036) * s, minor: u(rng, 0.014, 0.018) * s * aspect })],
+            C::Donut => vec![Part::at_origin(Shape::Torus {
+                major: u(rng, 0.03, 0.036) * s,
+                minor: u(rng, 0.014, 0.018) * s * aspect,
+            })],
             C::SprayBottle => {
                 let r = u(rng, 0.03, 0.035) * s;
                 let h = u(rng, 0.13, 0.16) * s * aspect;
                 vec![
-                    Part::placed(Shape::Cylinder { radius: r, half_height: h / 2.0 }, Vector3::zeros(), Vector3::zeros()),
-                    Part::placed(Shape::Cuboid { half: Vector3::new(0.03 * s, 0.014 * s, 0.025 * s) }, Vector3::new(0.008 * s, 0.0, h / 2.0 + 0.02 * s), Vector3::zeros()),
+                    Part::placed(
+                        Shape::Cylinder {
+                            radius: r,
+                            half_height: h / 2.0,
+                        },
+                        Vector3::zeros(),
+                        Vector3::zeros(),
+                    ),
+                    Part::placed(
+                        Shape::Cuboid {
+                            half: Vector3::new(0.03 * s, 0.014 * s, 0.025 * s),
+                        },
+                        Vector3::new(0.008 * s, 0.0, h / 2.0 + 0.02 * s),
+                        Vector3::zeros(),
+                    ),
                 ]
             }
         };

@@ -25,14 +25,22 @@ pub struct LibraryConfig {
 impl Default for LibraryConfig {
     /// 36 Seen + 24 Similar + 20 Unknown = 80 objects (GraspNet: 88).
     fn default() -> Self {
-        Self { seen_per_category: 3, similar_per_category: 2, unknown_per_category: 4 }
+        Self {
+            seen_per_category: 3,
+            similar_per_category: 2,
+            unknown_per_category: 4,
+        }
     }
 }
 
 impl LibraryConfig {
     /// The `--quick` library: one instance of each.
     pub fn quick() -> Self {
-        Self { seen_per_category: 1, similar_per_category: 1, unknown_per_category: 1 }
+        Self {
+            seen_per_category: 1,
+            similar_per_category: 1,
+            unknown_per_category: 1,
+        }
     }
 }
 
@@ -88,9 +96,21 @@ impl ObjectLibrary {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut plan: Vec<(Category, ObjectSplit)> = Vec::new();
         for (split, n, cats) in [
-            (ObjectSplit::Seen, config.seen_per_category, &Category::TRAINING[..]),
-            (ObjectSplit::Similar, config.similar_per_category, &Category::TRAINING[..]),
-            (ObjectSplit::Unknown, config.unknown_per_category, &Category::UNKNOWN[..]),
+            (
+                ObjectSplit::Seen,
+                config.seen_per_category,
+                &Category::TRAINING[..],
+            ),
+            (
+                ObjectSplit::Similar,
+                config.similar_per_category,
+                &Category::TRAINING[..],
+            ),
+            (
+                ObjectSplit::Unknown,
+                config.unknown_per_category,
+                &Category::UNKNOWN[..],
+            ),
         ] {
             for &c in cats {
                 plan.extend(std::iter::repeat_n((c, split), n));
@@ -104,9 +124,23 @@ impl ObjectLibrary {
                 let aspect = draw(split, &mut rng);
                 let colours = category.colours();
                 let colour = colours[rng.random_range(0..colours.len())];
-                let rgb = PALETTE.iter().find(|p| p.0 == colour).map(|p| p.1).unwrap_or([128, 128, 128]);
+                let rgb = PALETTE
+                    .iter()
+                    .find(|p| p.0 == colour)
+                    .map(|p| p.1)
+                    .unwrap_or([128, 128, 128]);
                 let shape_seed = rng.random();
-                let mut info = ObjectInfo { id: id as u32, category, split, colour: colour.into(), rgb, scale, aspect, shape_seed, mass: 0.0 };
+                let mut info = ObjectInfo {
+                    id: id as u32,
+                    category,
+                    split,
+                    colour: colour.into(),
+                    rgb,
+                    scale,
+                    aspect,
+                    shape_seed,
+                    mass: 0.0,
+                };
                 info.mass = info.object().volume() * category.density();
                 info
             })
@@ -116,7 +150,11 @@ impl ObjectLibrary {
 
     /// Ids of one split's objects.
     pub fn ids(&self, split: ObjectSplit) -> Vec<u32> {
-        self.objects.iter().filter(|o| o.split == split).map(|o| o.id).collect()
+        self.objects
+            .iter()
+            .filter(|o| o.split == split)
+            .map(|o| o.id)
+            .collect()
     }
 }
 
@@ -129,12 +167,17 @@ mod tests {
         let a = ObjectLibrary::generate(&LibraryConfig::default(), 7);
         let b = ObjectLibrary::generate(&LibraryConfig::default(), 7);
         assert_eq!(a.objects.len(), 80);
-        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
         for o in &a.objects {
             let in_seen = (SEEN_RANGE.0..SEEN_RANGE.1).contains(&o.scale);
             match o.split {
                 ObjectSplit::Seen => assert!(in_seen && Category::TRAINING.contains(&o.category)),
-                ObjectSplit::Similar => assert!(!in_seen && Category::TRAINING.contains(&o.category)),
+                ObjectSplit::Similar => {
+                    assert!(!in_seen && Category::TRAINING.contains(&o.category))
+                }
                 ObjectSplit::Unknown => assert!(Category::UNKNOWN.contains(&o.category)),
             }
         }
@@ -143,13 +186,30 @@ mod tests {
     #[test]
     fn every_category_has_realistic_size_and_mass() {
         let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 1);
-        for o in lib.objects.iter().filter(|o| o.split != ObjectSplit::Similar) {
+        for o in lib
+            .objects
+            .iter()
+            .filter(|o| o.split != ObjectSplit::Similar)
+        {
             let (lo, hi) = o.object().bounds();
             let ext = hi - lo;
             let (min, max) = (ext.min(), ext.max());
-            assert!((0.01..=0.09).contains(&min), "{:?}: thinnest extent {min}", o.category);
-            assert!((0.03..=0.25).contains(&max), "{:?}: longest extent {max}", o.category);
-            assert!(o.mass > 0.005 && o.mass < 1.5, "{:?}: mass {}", o.category, o.mass);
+            assert!(
+                (0.01..=0.09).contains(&min),
+                "{:?}: thinnest extent {min}",
+                o.category
+            );
+            assert!(
+                (0.03..=0.25).contains(&max),
+                "{:?}: longest extent {max}",
+                o.category
+            );
+            assert!(
+                o.mass > 0.005 && o.mass < 1.5,
+                "{:?}: mass {}",
+                o.category,
+                o.mass
+            );
         }
     }
 }

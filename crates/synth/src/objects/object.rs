@@ -29,12 +29,18 @@ pub struct Part {
 impl Part {
     /// A part at the object origin.
     pub fn at_origin(shape: Shape) -> Self {
-        Self { shape, pose: Isometry3::identity() }
+        Self {
+            shape,
+            pose: Isometry3::identity(),
+        }
     }
 
     /// A part placed by translation and axis-angle rotation.
     pub fn placed(shape: Shape, translation: Vector3<f64>, axis_angle: Vector3<f64>) -> Self {
-        Self { shape, pose: Isometry3::new(translation, axis_angle) }
+        Self {
+            shape,
+            pose: Isometry3::new(translation, axis_angle),
+        }
     }
 
     fn sdf(&self, p: &Point3<f64>) -> f64 {
@@ -63,7 +69,10 @@ impl Object {
 
     /// Signed distance, m: the minimum over the parts.
     pub fn sdf(&self, p: &Point3<f64>) -> f64 {
-        self.parts.iter().map(|q| q.sdf(p)).fold(f64::INFINITY, f64::min)
+        self.parts
+            .iter()
+            .map(|q| q.sdf(p))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Every part's mesh in the object frame, concatenated (overlaps are hidden inside the union).
@@ -72,8 +81,10 @@ impl Object {
         for part in &self.parts {
             let m = part.shape.mesh();
             let base = out.vertices.len() as u32;
-            out.vertices.extend(m.vertices.iter().map(|v| part.pose * v));
-            out.faces.extend(m.faces.iter().map(|f| f.map(|i| i + base)));
+            out.vertices
+                .extend(m.vertices.iter().map(|v| part.pose * v));
+            out.faces
+                .extend(m.faces.iter().map(|f| f.map(|i| i + base)));
         }
         out
     }
@@ -84,7 +95,10 @@ impl Object {
             .iter()
             .map(|part| {
                 let m = part.shape.mesh();
-                TriMesh { vertices: m.vertices.iter().map(|v| part.pose * v).collect(), faces: m.faces }
+                TriMesh {
+                    vertices: m.vertices.iter().map(|v| part.pose * v).collect(),
+                    faces: m.faces,
+                }
             })
             .collect()
     }
@@ -123,9 +137,16 @@ impl Object {
     pub fn grid_sdf(&self, seed: u64, out_of_grid: OutOfGrid) -> Result<Sdf, String> {
         let (lo, hi) = self.bounds();
         let origin = lo.coords - Vector3::repeat(SDF_MARGIN_M);
-        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a] + 2.0 * SDF_MARGIN_M) / SDF_RESOLUTION_M).ceil() as usize + 1);
+        let dims = [0, 1, 2]
+            .map(|a| ((hi[a] - lo[a] + 2.0 * SDF_MARGIN_M) / SDF_RESOLUTION_M).ceil() as usize + 1);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        Sdf::from_fn(dims, origin, SDF_RESOLUTION_M, |p| self.sdf(p) + SDF_NOISE_M * rng.random_range(-1.0..1.0), out_of_grid)
+        Sdf::from_fn(
+            dims,
+            origin,
+            SDF_RESOLUTION_M,
+            |p| self.sdf(p) + SDF_NOISE_M * rng.random_range(-1.0..1.0),
+            out_of_grid,
+        )
     }
 
     /// Enclosed volume, m³ (voxel count of the grid SDF at 2 mm).
@@ -155,8 +176,14 @@ mod tests {
     #[test]
     fn union_sdf_surface_and_volume() {
         let o = Object::new(vec![
-            Part::at_origin(Shape::Cuboid { half: Vector3::new(0.03, 0.03, 0.03) }),
-            Part::placed(Shape::Sphere { radius: 0.02 }, Vector3::new(0.03, 0.0, 0.0), Vector3::zeros()),
+            Part::at_origin(Shape::Cuboid {
+                half: Vector3::new(0.03, 0.03, 0.03),
+            }),
+            Part::placed(
+                Shape::Sphere { radius: 0.02 },
+                Vector3::new(0.03, 0.0, 0.0),
+                Vector3::zeros(),
+            ),
         ]);
         let (lo, hi) = o.bounds();
         assert!(((lo.coords + hi.coords) / 2.0).norm() < 1e-12, "centred");

@@ -42,7 +42,8 @@ fn polygon_sdf(poly: &[[f64; 2]], q: Vector2<f64>) -> f64 {
     for i in 0..n {
         let (a, b) = (poly[i], poly[(i + 1) % n]);
         let (va, vb) = (Vector2::new(a[0], a[1]), Vector2::new(b[0], b[1]));
-        if (va.y > q.y) != (vb.y > q.y) && q.x < (vb.x - va.x) * (q.y - va.y) / (vb.y - va.y) + va.x {
+        if (va.y > q.y) != (vb.y > q.y) && q.x < (vb.x - va.x) * (q.y - va.y) / (vb.y - va.y) + va.x
+        {
             inside = !inside;
         }
         if on_axis(&a, &b) {
@@ -52,7 +53,11 @@ fn polygon_sdf(poly: &[[f64; 2]], q: Vector2<f64>) -> f64 {
         let t = ((q - va).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
         best = best.min((q - (va + t * e)).norm());
     }
-    if inside { -best } else { best }
+    if inside {
+        -best
+    } else {
+        best
+    }
 }
 
 impl Shape {
@@ -63,7 +68,10 @@ impl Shape {
                 let q = p.coords.abs() - half;
                 q.map(|v| v.max(0.0)).norm() + q.max().min(0.0)
             }
-            Shape::Cylinder { radius, half_height } => {
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
                 let d = Vector2::new(p.xy().coords.norm() - radius, p.z.abs() - half_height);
                 d.map(|v| v.max(0.0)).norm() + d.max().min(0.0)
             }
@@ -71,10 +79,18 @@ impl Shape {
             Shape::Ellipsoid { radii } => {
                 let k0 = p.coords.component_div(radii).norm();
                 let k1 = p.coords.component_div(&radii.component_mul(radii)).norm();
-                if k1 < 1e-12 { -radii.min() } else { k0 * (k0 - 1.0) / k1 }
+                if k1 < 1e-12 {
+                    -radii.min()
+                } else {
+                    k0 * (k0 - 1.0) / k1
+                }
             }
-            Shape::Torus { major, minor } => Vector2::new(p.xy().coords.norm() - major, p.z).norm() - minor,
-            Shape::Lathe { profile } => polygon_sdf(profile, Vector2::new(p.xy().coords.norm(), p.z)),
+            Shape::Torus { major, minor } => {
+                Vector2::new(p.xy().coords.norm() - major, p.z).norm() - minor
+            }
+            Shape::Lathe { profile } => {
+                polygon_sdf(profile, Vector2::new(p.xy().coords.norm(), p.z))
+            }
         }
     }
 
@@ -82,7 +98,15 @@ impl Shape {
     pub fn mesh(&self) -> TriMesh {
         match self {
             Shape::Cuboid { half } => TriMesh::cuboid(*half),
-            Shape::Cylinder { radius, half_height } => revolve(&[[0.0, -half_height], [*radius, -half_height], [*radius, *half_height], [0.0, *half_height]]),
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => revolve(&[
+                [0.0, -half_height],
+                [*radius, -half_height],
+                [*radius, *half_height],
+                [0.0, *half_height],
+            ]),
             Shape::Sphere { radius } => revolve(&arc(*radius)),
             Shape::Ellipsoid { radii } => {
                 let mut m = revolve(&arc(1.0));
@@ -108,10 +132,15 @@ impl Shape {
 /// A half circle from the south to the north pole, (ρ, z), radius `r`.
 fn arc(r: f64) -> Vec<[f64; 2]> {
     let n = ROUND_SEGMENTS / 2;
-    (0..=n).map(|i| {
-        let a = -PI / 2.0 + PI * i as f64 / n as f64;
-        [if i == 0 || i == n { 0.0 } else { r * a.cos() }, r * a.sin()]
-    }).collect()
+    (0..=n)
+        .map(|i| {
+            let a = -PI / 2.0 + PI * i as f64 / n as f64;
+            [
+                if i == 0 || i == n { 0.0 } else { r * a.cos() },
+                r * a.sin(),
+            ]
+        })
+        .collect()
 }
 
 /// Revolves a closed (ρ, z) polygon about z into a mesh; edges on the axis are skipped and vertices
@@ -127,12 +156,17 @@ pub fn revolve(profile: &[[f64; 2]]) -> TriMesh {
         } else {
             for s in 0..seg {
                 let a = 2.0 * PI * s as f64 / seg as f64;
-                mesh.vertices.push(Point3::new(p[0] * a.cos(), p[0] * a.sin(), p[1]));
+                mesh.vertices
+                    .push(Point3::new(p[0] * a.cos(), p[0] * a.sin(), p[1]));
             }
         }
     }
     let idx = |k: usize, s: usize| -> u32 {
-        if profile[k][0].abs() < 1e-12 { ring_start[k] } else { ring_start[k] + (s % seg) as u32 }
+        if profile[k][0].abs() < 1e-12 {
+            ring_start[k]
+        } else {
+            ring_start[k] + (s % seg) as u32
+        }
     };
     let n = profile.len();
     for k in 0..n {
@@ -161,33 +195,83 @@ mod tests {
         let m = shape.mesh();
         assert!(!m.faces.is_empty());
         for v in &m.vertices {
-            assert!(shape.sdf(v).abs() < tol, "{shape:?}: vertex {v} at sdf {}", shape.sdf(v));
+            assert!(
+                shape.sdf(v).abs() < tol,
+                "{shape:?}: vertex {v} at sdf {}",
+                shape.sdf(v)
+            );
         }
     }
 
     #[test]
     fn meshes_lie_on_their_zero_sets() {
-        check_mesh_on_surface(&Shape::Cuboid { half: Vector3::new(0.02, 0.03, 0.04) }, 1e-12);
-        check_mesh_on_surface(&Shape::Cylinder { radius: 0.03, half_height: 0.05 }, 1e-12);
+        check_mesh_on_surface(
+            &Shape::Cuboid {
+                half: Vector3::new(0.02, 0.03, 0.04),
+            },
+            1e-12,
+        );
+        check_mesh_on_surface(
+            &Shape::Cylinder {
+                radius: 0.03,
+                half_height: 0.05,
+            },
+            1e-12,
+        );
         check_mesh_on_surface(&Shape::Sphere { radius: 0.03 }, 1e-12);
-        check_mesh_on_surface(&Shape::Torus { major: 0.04, minor: 0.01 }, 1e-12);
-        check_mesh_on_surface(&Shape::Ellipsoid { radii: Vector3::new(0.02, 0.03, 0.05) }, 2e-3);
-        let cup = Shape::Lathe { profile: vec![[0.0, 0.0], [0.04, 0.0], [0.04, 0.1], [0.036, 0.1], [0.036, 0.004], [0.0, 0.004]] };
+        check_mesh_on_surface(
+            &Shape::Torus {
+                major: 0.04,
+                minor: 0.01,
+            },
+            1e-12,
+        );
+        check_mesh_on_surface(
+            &Shape::Ellipsoid {
+                radii: Vector3::new(0.02, 0.03, 0.05),
+            },
+            2e-3,
+        );
+        let cup = Shape::Lathe {
+            profile: vec![
+                [0.0, 0.0],
+                [0.04, 0.0],
+                [0.04, 0.1],
+                [0.036, 0.1],
+                [0.036, 0.004],
+                [0.0, 0.004],
+            ],
+        };
         check_mesh_on_surface(&cup, 1e-12);
     }
 
     #[test]
     fn signs_and_distances() {
-        let cyl = Shape::Cylinder { radius: 0.03, half_height: 0.05 };
+        let cyl = Shape::Cylinder {
+            radius: 0.03,
+            half_height: 0.05,
+        };
         assert!((cyl.sdf(&Point3::origin()) + 0.03).abs() < 1e-12);
         assert!((cyl.sdf(&Point3::new(0.05, 0.0, 0.0)) - 0.02).abs() < 1e-12);
-        let cup = Shape::Lathe { profile: vec![[0.0, 0.0], [0.04, 0.0], [0.04, 0.1], [0.036, 0.1], [0.036, 0.004], [0.0, 0.004]] };
+        let cup = Shape::Lathe {
+            profile: vec![
+                [0.0, 0.0],
+                [0.04, 0.0],
+                [0.04, 0.1],
+                [0.036, 0.1],
+                [0.036, 0.004],
+                [0.0, 0.004],
+            ],
+        };
         // Inside the cup's cavity is outside the solid; in the wall is inside.
         assert!(cup.sdf(&Point3::new(0.0, 0.0, 0.05)) > 0.03);
         assert!(cup.sdf(&Point3::new(0.038, 0.0, 0.05)) < 0.0);
         // Near the axis inside the solid base the axis edge does not count as surface.
         assert!((cup.sdf(&Point3::new(0.0, 0.0, 0.002)) + 0.002).abs() < 1e-12);
-        let torus = Shape::Torus { major: 0.04, minor: 0.01 };
+        let torus = Shape::Torus {
+            major: 0.04,
+            minor: 0.01,
+        };
         assert!((torus.sdf(&Point3::new(0.04, 0.0, 0.0)) + 0.01).abs() < 1e-12);
     }
 }
