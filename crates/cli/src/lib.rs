@@ -7,11 +7,17 @@
 //! |---|---|---|
 //! | 1 | [`geometry`] | grasps, frames, SDF, gripper collision, force closure |
 //! | 2 | [`data`] | the GraspNet on-disk layout, meshes, images |
+//! | 2 | [`synth`] | the synthetic GraspNet: objects, scenes, rendering, labels |
 //! | 3 | [`eval`] | the GraspNet-1Billion AP protocol |
+//! | 3 | [`baseline`] | classical detectors: antipodal sampler, label oracle |
 
+pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;
 pub use mmgrasp_eval as eval;
 pub use mmgrasp_geometry as geometry;
+pub use mmgrasp_synth as synth;
 
 pub mod bench;
+pub mod detect;
 pub mod scene_list;
+pub mod show;

@@ -37,6 +37,51 @@ enum SplitArg {
     All,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    Antipodal,
+    Oracle,
+}
+
+#[derive(Subcommand)]
+enum DataCommand {
+    /// Generate the synthetic benchmark in the GraspNet layout (resumable; same seed, same bytes).
+    Generate {
+        /// Output dataset root.
+        #[arg(long)]
+        out: PathBuf,
+        /// Scenes (default: 0-189, i.e. 100 training + 30 / 30 / 30 test scenes).
+        #[arg(long)]
+        scenes: Option<String>,
+        /// Camera views per scene.
+        #[arg(long)]
+        views: Option<usize>,
+        /// Master seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Do shard i of n (i/n), for spreading over machines.
+        #[arg(long, default_value = "0/1")]
+        shard: String,
+        /// A small benchmark for tests: 8 scenes, 4 views, one object per category, sparse labels.
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Draw a frame: RGB, depth, segmentation and the cloud with the best labelled grasps.
+    Show {
+        /// Dataset root.
+        root: PathBuf,
+        /// Scene id.
+        #[arg(long)]
+        scene: u32,
+        /// Frame index.
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// Output PNG.
+        #[arg(long, default_value = "frame.png")]
+        out: PathBuf,
+    },
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Evaluate a graspnetAPI-style dump (dump/scene_%04d/<camera>/%04d.npy) with the official protocol.
@@ -69,6 +114,32 @@ enum Command {
         /// surface voxels; linear zero crossings on planar SDFs). Default: official behaviour.
         #[arg(long)]
         deterministic: bool,
+    },
+    /// The synthetic benchmark: generate it, look at it.
+    Data {
+        #[command(subcommand)]
+        command: DataCommand,
+    },
+    /// Run a classical detector over a dataset and write a graspnetAPI dump.
+    Detect {
+        /// Dataset root in the GraspNet layout.
+        #[arg(long)]
+        root: PathBuf,
+        /// Dump folder to write.
+        #[arg(long)]
+        dump: PathBuf,
+        /// antipodal (the baseline on the observed cloud) or oracle (the ground-truth labels).
+        #[arg(long, value_enum)]
+        method: MethodArg,
+        /// Camera.
+        #[arg(long, value_enum, default_value = "realsense")]
+        camera: CameraArg,
+        /// Scenes, e.g. 100-189.
+        #[arg(long, default_value = "100-189")]
+        scenes: String,
+        /// Seed of the sampler.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -131,10 +202,7 @@ fn main() -> Result<()> {
                     root.display()
                 );
             }
-            let camera = match camera {
-                CameraArg::Realsense => Camera::Realsense,
-                CameraArg::Kinect => Camera::Kinect,
-            };
+            let camera = camera.into();
             let cache_dir =
                 (!no_cache).then(|| cache.unwrap_or_else(|| dump.join(".mmgrasp-cache")));
             let options = if deterministic {
@@ -152,6 +220,36 @@ fn main() -> Result<()> {
                 progress: true,
             };
             run_eval(&req, json.as_deref())
+        }
+        Command::Data { command } => run_data(command),
+        Command::Detect {
+            root,
+            dump,
+            method,
+            camera,
+            scenes,
+            seed,
+        } => {
+            let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
+            let detector = match method {
+                MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
+                MethodArg::Oracle => mmgrasp::detect::Detector::Oracle,
+            };
+            let start = std::time::Instant::now();
+            let n = mmgrasp::detect::run_detector(
+                &root,
+                &dump,
+                camera.into(),
+                &scenes,
+                detector,
+                seed,
+            )?;
+            println!(
+                "wrote {n} frames of predictions to {} in {:.1} s",
+                dump.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(())
         }
         Command::Bench { quick } => {
             println!(
@@ -182,6 +280,79 @@ fn main() -> Result<()> {
                 progress: true,
             };
             run_eval(&req, Some(&out.join("eval.json")))
+        }
+    }
+}
+
+impl From<CameraArg> for Camera {
+    fn from(c: CameraArg) -> Self {
+        match c {
+            CameraArg::Realsense => Camera::Realsense,
+            CameraArg::Kinect => Camera::Kinect,
+        }
+    }
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (i, n) = s
+        .split_once('/')
+        .with_context(|| format!("--shard must look like i/n, found {s:?}"))?;
+    let (i, n): (usize, usize) = (i.trim().parse()?, n.trim().parse()?);
+    if n == 0 || i >= n {
+        bail!("--shard {s}: need 0 <= i < n");
+    }
+    Ok((i, n))
+}
+
+fn run_data(command: DataCommand) -> Result<()> {
+    use mmgrasp::synth::generate::{generate, GenerateConfig};
+    match command {
+        DataCommand::Generate {
+            out,
+            scenes,
+            views,
+            seed,
+            shard,
+            quick,
+        } => {
+            let mut cfg = if quick {
+                GenerateConfig::quick(out.clone(), seed)
+            } else {
+                GenerateConfig::benchmark(out.clone(), seed)
+            };
+            if let Some(s) = scenes {
+                cfg.scenes = parse_scene_list(&s).map_err(anyhow::Error::msg)?;
+            }
+            if let Some(v) = views {
+                if v == 0 {
+                    bail!("--views must be at least 1");
+                }
+                cfg.views = v;
+            }
+            cfg.shard = parse_shard(&shard)?;
+            let r = generate(&cfg)?;
+            println!(
+                "{}: {} objects labelled in {:.1} s ({:.1} s each), {} scenes written in {:.1} s ({:.1} s each), {} already complete",
+                out.display(),
+                r.objects_labelled,
+                r.object_seconds,
+                r.object_seconds / r.objects_labelled.max(1) as f64,
+                r.scenes_written,
+                r.scene_seconds,
+                r.scene_seconds / r.scenes_written.max(1) as f64,
+                r.scenes_skipped
+            );
+            Ok(())
+        }
+        DataCommand::Show {
+            root,
+            scene,
+            frame,
+            out,
+        } => {
+            mmgrasp::show::show_frame(&root, scene, frame, &out)?;
+            println!("wrote {}", out.display());
+            Ok(())
         }
     }
 }

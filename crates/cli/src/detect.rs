@@ -1,0 +1,77 @@
+//! `mmgrasp detect`: run a classical detector over a dataset and write a graspnetAPI dump.
+
+use std::path::Path;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use mmgrasp_baseline::antipodal::{antipodal_grasps, AntipodalConfig};
+use mmgrasp_baseline::cloud::Cloud;
+use mmgrasp_baseline::oracle::oracle_grasps;
+use mmgrasp_data::image::read_depth;
+use mmgrasp_data::layout::dump_path;
+use mmgrasp_data::npy::read_matrix3;
+use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
+
+/// Voxel size of the observed cloud the antipodal sampler works on, m.
+pub const CLOUD_VOXEL_M: f64 = 0.004;
+/// Label grasps the oracle emits per object.
+pub const ORACLE_PER_OBJECT: usize = 10;
+
+/// Which detector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Detector {
+    /// The antipodal sampler on the frame's depth image.
+    Antipodal,
+    /// The ground-truth labels.
+    Oracle,
+}
+
+/// Writes `dump/scene_%04d/<camera>/%04d.npy` for every frame of `scenes`; returns frames written.
+pub fn run_detector(
+    root: &Path,
+    dump: &Path,
+    camera: Camera,
+    scenes: &[u32],
+    detector: Detector,
+    seed: u64,
+) -> Result<usize, DataError> {
+    let ds = GraspNetRoot::new(root);
+    let mut jobs = Vec::new();
+    for &s in scenes {
+        for f in 0..ds.frame_count(s, camera)? {
+            jobs.push((s, f));
+        }
+    }
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} frames (eta {eta})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    for &(s, f) in &jobs {
+        let grasps = match detector {
+            Detector::Oracle => oracle_grasps(&ds, s, camera, f, ORACLE_PER_OBJECT)?,
+            Detector::Antipodal => {
+                let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;
+                let k = Intrinsics::from_matrix(&k)
+                    .map_err(|m| DataError::format(ds.camera_dir(s, camera).join("camK.npy"), m))?;
+                let depth = read_depth(&ds.frame_file(s, camera, "depth", f, "png"))?;
+                let frame_seed = seed ^ (u64::from(s) << 16) ^ f as u64;
+                let cloud = Cloud::from_depth(&depth, &k, CLOUD_VOXEL_M, frame_seed);
+                antipodal_grasps(
+                    &cloud,
+                    &AntipodalConfig {
+                        seed: frame_seed,
+                        ..AntipodalConfig::default()
+                    },
+                )
+            }
+        };
+        let p = dump_path(dump, s, camera, f);
+        let dir = p.parent().expect("dump path has a parent");
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+        grasps.write_npy(&p)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(jobs.len())
+}

@@ -1,0 +1,199 @@
+//! `mmgrasp data show`: one frame as a picture — RGB, depth, segmentation, and the cloud seen from a
+//! second viewpoint with the best label grasps drawn as grippers (green: low μ, red: high μ).
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use mmgrasp_baseline::oracle::oracle_grasps;
+use mmgrasp_data::camera::depth_to_cloud;
+use mmgrasp_data::image::{read_depth, read_label, read_rgb, write_rgb, Image, RgbImage};
+use mmgrasp_data::npy::read_matrix3;
+use mmgrasp_data::{Camera, GraspNetRoot, Intrinsics};
+use mmgrasp_geometry::{Grasp, Point3, Rotation3, Vector3};
+
+/// Label grasps drawn per object.
+const GRASPS_PER_OBJECT: usize = 3;
+
+struct Canvas {
+    w: usize,
+    h: usize,
+    px: Vec<[u8; 3]>,
+}
+
+impl Canvas {
+    fn new(w: usize, h: usize) -> Self {
+        Self {
+            w,
+            h,
+            px: vec![[20, 20, 24]; w * h],
+        }
+    }
+
+    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            self.px[y as usize * self.w + x as usize] = c;
+        }
+    }
+
+    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
+        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 4000);
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            let (x, y) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1)] {
+                self.set(x as i64 + dx, y as i64 + dy, c);
+            }
+        }
+    }
+
+    fn blit(&mut self, img: &RgbImage, ox: usize, oy: usize) {
+        for y in 0..img.height as usize {
+            for x in 0..img.width as usize {
+                let i = 3 * (y * img.width as usize + x);
+                self.set(
+                    (ox + x) as i64,
+                    (oy + y) as i64,
+                    [img.data[i], img.data[i + 1], img.data[i + 2]],
+                );
+            }
+        }
+    }
+}
+
+fn colour_of(id: u8) -> [u8; 3] {
+    if id == 0 {
+        return [40, 40, 40];
+    }
+    let h = (f64::from(id) * 0.618_034).fract();
+    let f = |k: f64| ((((h + k) * 6.0) % 6.0 - 3.0).abs() - 1.0).clamp(0.0, 1.0);
+    [
+        (255.0 * f(0.0)) as u8,
+        (255.0 * f(2.0 / 3.0)) as u8,
+        (255.0 * f(1.0 / 3.0)) as u8,
+    ]
+}
+
+/// Gripper wireframe segments in the gripper frame, m.
+fn gripper_segments(g: &Grasp) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    let (w, d) = (g.width / 2.0, g.depth);
+    let v = Vector3::new;
+    vec![
+        (v(-0.02, -w, 0.0), v(-0.02, w, 0.0)),
+        (v(-0.02, -w, 0.0), v(d, -w, 0.0)),
+        (v(-0.02, w, 0.0), v(d, w, 0.0)),
+        (v(-0.06, 0.0, 0.0), v(-0.02, 0.0, 0.0)),
+    ]
+}
+
+/// Writes the four-panel picture of a frame.
+pub fn show_frame(root: &Path, scene: u32, frame: usize, out: &Path) -> Result<()> {
+    let ds = GraspNetRoot::new(root);
+    let cam = Camera::Realsense;
+    let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png"))?;
+    let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png"))?;
+    let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png"))?;
+    let k = Intrinsics::from_matrix(&read_matrix3(&ds.camera_dir(scene, cam).join("camK.npy"))?)
+        .map_err(anyhow::Error::msg)?;
+    let (w, h) = (rgb.width as usize, rgb.height as usize);
+    let mut canvas = Canvas::new(2 * w, 2 * h);
+    canvas.blit(&rgb, 0, 0);
+    let valid: Vec<u16> = depth.data.iter().copied().filter(|&d| d > 0).collect();
+    let (dmin, dmax) = (
+        valid.iter().min().copied().unwrap_or(0),
+        valid.iter().max().copied().unwrap_or(1),
+    );
+    let depth_rgb: Vec<u8> = depth
+        .data
+        .iter()
+        .flat_map(|&d| {
+            if d == 0 {
+                [0, 0, 0]
+            } else {
+                let t = f64::from(d - dmin) / f64::from((dmax - dmin).max(1));
+                [
+                    (255.0 * (1.0 - t)) as u8,
+                    (200.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
+                    (255.0 * t) as u8,
+                ]
+            }
+        })
+        .collect();
+    canvas.blit(
+        &Image {
+            width: depth.width,
+            height: depth.height,
+            data: depth_rgb,
+        },
+        w,
+        0,
+    );
+    let seg: Vec<u8> = label.data.iter().flat_map(|&l| colour_of(l)).collect();
+    canvas.blit(
+        &Image {
+            width: label.width,
+            height: label.height,
+            data: seg,
+        },
+        0,
+        h,
+    );
+
+    // The cloud from a second viewpoint: rotated 35° about the cloud's vertical through its centre.
+    let cloud: Vec<(usize, Point3<f64>)> = depth_to_cloud(&depth, &k, 1000.0);
+    let center = cloud
+        .iter()
+        .fold(Vector3::zeros(), |a, (_, p)| a + p.coords)
+        / cloud.len().max(1) as f64;
+    let rot = Rotation3::from_axis_angle(&Vector3::y_axis(), 35f64.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), -20f64.to_radians());
+    let view = |p: &Point3<f64>| -> Option<(f64, f64, f64)> {
+        let q = rot * (p.coords - center) + Vector3::new(0.0, 0.0, 0.7 * center.norm());
+        let (u, v) = k.project(&Point3::from(q))?;
+        Some((u + w as f64, v + h as f64, q.z))
+    };
+    let mut zbuf = vec![f64::INFINITY; w * h];
+    for (i, p) in &cloud {
+        let Some((u, v, z)) = view(p) else { continue };
+        let (x, y) = (u as i64 - w as i64, v as i64 - h as i64);
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (xx, yy) = (x + dx, y + dy);
+            if xx >= 0
+                && yy >= 0
+                && (xx as usize) < w
+                && (yy as usize) < h
+                && z < zbuf[yy as usize * w + xx as usize]
+            {
+                zbuf[yy as usize * w + xx as usize] = z;
+                canvas.set(
+                    xx + w as i64,
+                    yy + h as i64,
+                    [rgb.data[3 * i], rgb.data[3 * i + 1], rgb.data[3 * i + 2]],
+                );
+            }
+        }
+    }
+    let grasps = oracle_grasps(&ds, scene, cam, frame, GRASPS_PER_OBJECT)
+        .context("reading the labels for the grasp overlay")?;
+    for g in &grasps.grasps {
+        let mu = 1.1 - g.score;
+        let c = [
+            (255.0 * (mu / 1.2).clamp(0.0, 1.0)) as u8,
+            (255.0 * (1.0 - mu / 1.2).clamp(0.0, 1.0)) as u8,
+            40,
+        ];
+        for (a, b) in gripper_segments(g) {
+            let pa = g.translation + g.rotation * a;
+            let pb = g.translation + g.rotation * b;
+            if let (Some(a), Some(b)) = (view(&pa), view(&pb)) {
+                canvas.line((a.0, a.1), (b.0, b.1), c);
+            }
+        }
+    }
+    let img = Image {
+        width: (2 * w) as u32,
+        height: (2 * h) as u32,
+        data: canvas.px.iter().flatten().copied().collect(),
+    };
+    write_rgb(out, &img)?;
+    Ok(())
+}
