@@ -152,7 +152,7 @@ fn normal_grasp(
                     hi = hi.max(d.y);
                 }
             }
-            if !(hi > lo) || hi - lo + WIDTH_MARGIN_M > config.max_width {
+            if hi <= lo || hi - lo + WIDTH_MARGIN_M > config.max_width {
                 continue;
             }
             let t = p + r.column(1) * ((lo + hi) / 2.0);

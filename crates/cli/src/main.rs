@@ -65,6 +65,10 @@ enum DataCommand {
         /// A small benchmark for tests: 8 scenes, 4 views, one object per category, sparse labels.
         #[arg(long)]
         quick: bool,
+        /// Add every .obj / .ply / .stl below this folder as an Unknown object
+        /// (e.g. the meshes `bash scripts/fetch-random-urdfs.sh` unpacks).
+        #[arg(long)]
+        extra_unknown: Option<PathBuf>,
     },
     /// Draw a frame: RGB, depth, segmentation and the cloud with the best labelled grasps.
     Show {
@@ -304,6 +308,30 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
     Ok((i, n))
 }
 
+/// Every .obj / .ply / .stl file below `dir`.
+fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))? {
+            let p = e?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if matches!(
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .map(str::to_ascii_lowercase)
+                    .as_deref(),
+                Some("obj" | "ply" | "stl")
+            ) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
 fn run_data(command: DataCommand) -> Result<()> {
     use mmgrasp::synth::generate::{generate, GenerateConfig};
     match command {
@@ -314,6 +342,7 @@ fn run_data(command: DataCommand) -> Result<()> {
             seed,
             shard,
             quick,
+            extra_unknown,
         } => {
             let mut cfg = if quick {
                 GenerateConfig::quick(out.clone(), seed)
@@ -330,6 +359,14 @@ fn run_data(command: DataCommand) -> Result<()> {
                 cfg.views = v;
             }
             cfg.shard = parse_shard(&shard)?;
+            if let Some(dir) = extra_unknown {
+                cfg.extra_meshes = mesh_files(&dir)?;
+                println!(
+                    "adding {} meshes from {} as Unknown objects",
+                    cfg.extra_meshes.len(),
+                    dir.display()
+                );
+            }
             let r = generate(&cfg)?;
             println!(
                 "{}: {} objects labelled in {:.1} s ({:.1} s each), {} scenes written in {:.1} s ({:.1} s each), {} already complete",

@@ -162,6 +162,101 @@ pub fn read_obj(path: &Path) -> Result<TriMesh, DataError> {
     Ok(mesh)
 }
 
+/// Reads an STL mesh (binary or ASCII); coincident vertices are merged.
+pub fn read_stl(path: &Path) -> Result<TriMesh, DataError> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let mut tris: Vec<[Point3<f64>; 3]> = Vec::new();
+    let binary_len = |n: usize| 84 + 50 * n;
+    let is_binary = bytes.len() >= 84 && {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+        binary_len(n) == bytes.len()
+    };
+    if is_binary {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+        for t in 0..n {
+            let rec = &bytes[84 + 50 * t..84 + 50 * t + 50];
+            let f = |k: usize| {
+                f64::from(f32::from_le_bytes([
+                    rec[k],
+                    rec[k + 1],
+                    rec[k + 2],
+                    rec[k + 3],
+                ]))
+            };
+            tris.push(
+                [0, 1, 2].map(|v| Point3::new(f(12 + 12 * v), f(16 + 12 * v), f(20 + 12 * v))),
+            );
+        }
+    } else {
+        let text = String::from_utf8_lossy(&bytes);
+        if !text.trim_start().starts_with("solid") {
+            return Err(DataError::format(
+                path,
+                "neither a binary STL (size does not match its triangle count) nor an ASCII one",
+            ));
+        }
+        let mut verts = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let mut it = line.split_whitespace();
+            if it.next() == Some("vertex") {
+                let c: Vec<f64> = it.map(str::parse).collect::<Result<_, _>>().map_err(|_| {
+                    DataError::format(path, format!("line {}: bad vertex {line:?}", n + 1))
+                })?;
+                if c.len() != 3 {
+                    return Err(DataError::format(
+                        path,
+                        format!("line {}: vertex needs 3 coordinates", n + 1),
+                    ));
+                }
+                verts.push(Point3::new(c[0], c[1], c[2]));
+            }
+        }
+        if verts.len() % 3 != 0 {
+            return Err(DataError::format(
+                path,
+                format!(
+                    "{} vertices is not a whole number of triangles",
+                    verts.len()
+                ),
+            ));
+        }
+        tris.extend(verts.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+    }
+    let mut mesh = TriMesh::default();
+    let mut index: std::collections::HashMap<[u64; 3], u32> = std::collections::HashMap::new();
+    for t in &tris {
+        let f = t.map(|p| {
+            *index
+                .entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+                .or_insert_with(|| {
+                    mesh.vertices.push(p);
+                    (mesh.vertices.len() - 1) as u32
+                })
+        });
+        mesh.faces.push(f);
+    }
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// Reads a mesh by extension: `.obj`, `.ply` or `.stl`.
+pub fn read_mesh(path: &Path) -> Result<TriMesh, DataError> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("obj") => read_obj(path),
+        Some("ply") => read_ply(path),
+        Some("stl") => read_stl(path),
+        other => Err(DataError::format(
+            path,
+            format!("unknown mesh format {other:?}: expected .obj, .ply or .stl"),
+        )),
+    }
+}
+
 /// Writes an OBJ mesh.
 pub fn write_obj(path: &Path, mesh: &TriMesh) -> Result<(), DataError> {
     let io = |e| DataError::io(path, e);
@@ -312,6 +407,45 @@ mod tests {
         write_ply(&p, &tetra()).unwrap();
         assert_eq!(read_obj(&o).unwrap(), tetra());
         assert_eq!(read_ply(&p).unwrap(), tetra());
+    }
+
+    #[test]
+    fn stl_binary_and_ascii() {
+        let dir = tempfile::tempdir().unwrap();
+        let m = tetra();
+        let mut bin = vec![0u8; 80];
+        bin.extend((m.faces.len() as u32).to_le_bytes());
+        let mut ascii = String::from("solid t\n");
+        for f in &m.faces {
+            bin.extend([0u8; 12]);
+            ascii += "facet normal 0 0 0\nouter loop\n";
+            for &v in f {
+                let p = m.vertices[v as usize];
+                for c in [p.x, p.y, p.z] {
+                    bin.extend((c as f32).to_le_bytes());
+                }
+                ascii += &format!("vertex {} {} {}\n", p.x, p.y, p.z);
+            }
+            bin.extend([0u8; 2]);
+            ascii += "endloop\nendfacet\n";
+        }
+        let (b, a) = (dir.path().join("b.stl"), dir.path().join("a.stl"));
+        std::fs::write(&b, &bin).unwrap();
+        std::fs::write(&a, ascii).unwrap();
+        for p in [&b, &a] {
+            let back = read_mesh(p).unwrap();
+            assert_eq!(back.faces.len(), 4);
+            assert_eq!(back.vertices.len(), 4, "vertices merged");
+        }
+        std::fs::write(&b, &bin[..100]).unwrap();
+        assert!(read_mesh(&b)
+            .unwrap_err()
+            .to_string()
+            .contains("neither a binary STL"));
+        assert!(read_mesh(&dir.path().join("x.step"))
+            .unwrap_err()
+            .to_string()
+            .contains("unknown mesh format"));
     }
 
     #[test]

@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::instructions::scene_instructions;
 use crate::labels::{
     collision_labels, label_object, read_object_labels, write_collision_labels,
-    write_object_labels, LabelConfig, ObjectLabels,
+    write_object_labels, LabelConfig, ObjectLabels, PlacedLabels,
 };
 use crate::objects::object::MODEL_POINTS;
 use crate::objects::{LibraryConfig, ObjectInfo, ObjectLibrary, ObjectSplit};
@@ -54,6 +54,8 @@ pub struct GenerateConfig {
     pub seed: u64,
     /// `(i, n)`: this run does the scenes whose position in `scenes` is `i` modulo `n`.
     pub shard: (usize, usize),
+    /// Mesh files added to the library as Unknown objects.
+    pub extra_meshes: Vec<PathBuf>,
     /// Show progress on stderr.
     pub progress: bool,
 }
@@ -69,6 +71,7 @@ impl GenerateConfig {
             views: 8,
             seed,
             shard: (0, 1),
+            extra_meshes: Vec::new(),
             progress: true,
         }
     }
@@ -263,9 +266,13 @@ fn write_scene(
         .iter()
         .map(|p| object_labels(root, p.object_id).map(|(l, pts)| (p.pose, l, pts)))
         .collect::<Result<_, _>>()?;
-    let refs: Vec<(Isometry3<f64>, &ObjectLabels, &[Point3<f64>])> = loaded
+    let refs: Vec<PlacedLabels<'_>> = loaded
         .iter()
-        .map(|(p, l, pts)| (*p, l, pts.as_slice()))
+        .map(|(pose, labels, pts)| PlacedLabels {
+            pose: *pose,
+            labels,
+            model_points: pts,
+        })
         .collect();
     let collisions = collision_labels(&refs, &table_points());
     let sized: Vec<(usize, Vec<bool>)> = loaded
@@ -296,7 +303,8 @@ fn write_scene(
 pub fn generate(config: &GenerateConfig) -> Result<GenerateReport, DataError> {
     let root = GraspNetRoot::new(&config.out);
     std::fs::create_dir_all(&config.out).map_err(|e| DataError::io(&config.out, e))?;
-    let library = ObjectLibrary::generate(&config.library, config.seed);
+    let mut library = ObjectLibrary::generate(&config.library, config.seed);
+    library.add_meshes(&config.extra_meshes, config.seed)?;
     let lib_path = config.out.join("library.json");
     crate::atomic::write_with(&lib_path, |w| {
         Ok(serde_json::to_writer_pretty(w, &library)?)

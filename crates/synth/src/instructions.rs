@@ -75,7 +75,10 @@ pub fn scene_instructions(
             target: o.id,
             satisfied_by: fits,
         });
-        let a = o.category.affordances()[0];
+        // Objects loaded from mesh files have no known use.
+        let Some(&a) = o.category.affordances().first() else {
+            continue;
+        };
         let fits = objs
             .iter()
             .filter(|x| x.category.affordances().contains(&a))

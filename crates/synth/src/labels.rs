@@ -223,19 +223,27 @@ fn tolerance_labels(grid: &ViewGrid, num_points: usize, mu: &[f32]) -> Vec<f32> 
     t
 }
 
+/// An object's labels placed in a scene.
+#[derive(Debug, Clone, Copy)]
+pub struct PlacedLabels<'a> {
+    /// Object → table pose.
+    pub pose: Isometry3<f64>,
+    /// Its labels.
+    pub labels: &'a ObjectLabels,
+    /// Its model points (`nontextured.ply`), object frame.
+    pub model_points: &'a [Point3<f64>],
+}
+
 /// Which label grasps of each placed object collide with the rest of the scene (other objects'
 /// model points and the table slab). Invalid label grasps are marked colliding.
-pub fn collision_labels(
-    placements: &[(Isometry3<f64>, &ObjectLabels, &[Point3<f64>])],
-    table: &[Point3<f64>],
-) -> Vec<Vec<bool>> {
+pub fn collision_labels(placements: &[PlacedLabels<'_>], table: &[Point3<f64>]) -> Vec<Vec<bool>> {
     let grid = ViewGrid::default();
     let gripper = GripperModel::default();
     let mut scene: Vec<Point3<f64>> = table.to_vec();
     let mut owner: Vec<usize> = vec![usize::MAX; table.len()];
-    for (i, (pose, _, pts)) in placements.iter().enumerate() {
-        for p in voxel_downsample(pts, EVAL_VOXEL_M) {
-            scene.push(pose * p);
+    for (i, placed) in placements.iter().enumerate() {
+        for p in voxel_downsample(placed.model_points, EVAL_VOXEL_M) {
+            scene.push(placed.pose * p);
             owner.push(i);
         }
     }
@@ -244,7 +252,8 @@ pub fn collision_labels(
     placements
         .iter()
         .enumerate()
-        .map(|(i, (pose, labels, _))| {
+        .map(|(i, placed)| {
+            let (pose, labels) = (&placed.pose, placed.labels);
             let per_point: Vec<Vec<bool>> = labels
                 .points
                 .par_iter()

@@ -76,9 +76,18 @@ pub fn camera_arc(views: usize, seed: u64) -> Vec<Matrix4<f64>> {
         .collect()
 }
 
+/// One object ready for ray casting: mesh and bounds in the table frame.
+struct RenderMesh {
+    object_id: u32,
+    rgb: [f64; 3],
+    mesh: ParryMesh,
+    lo: Point3<f64>,
+    hi: Point3<f64>,
+}
+
 /// The scene's objects as ray-castable meshes in the table frame.
 pub struct RenderScene {
-    meshes: Vec<(u32, [f64; 3], ParryMesh, Point3<f64>, Point3<f64>)>,
+    meshes: Vec<RenderMesh>,
 }
 
 impl RenderScene {
@@ -101,7 +110,13 @@ impl RenderScene {
                     .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
                     .collect();
                 let m = ParryMesh::new(pv, mesh.faces.clone()).ok()?;
-                Some((p.object_id, info.rgb.map(f64::from), m, lo, hi))
+                Some(RenderMesh {
+                    object_id: p.object_id,
+                    rgb: info.rgb.map(f64::from),
+                    mesh: m,
+                    lo,
+                    hi,
+                })
             })
             .collect();
         Self { meshes }
@@ -156,7 +171,12 @@ fn cast(
         Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
     );
     for &i in candidates {
-        let (id, rgb, mesh, _, _) = &scene.meshes[i];
+        let RenderMesh {
+            object_id: id,
+            rgb,
+            mesh,
+            ..
+        } = &scene.meshes[i];
         let max = best.as_ref().map_or(MAX_DEPTH_M, |b| b.depth) as f32;
         if let Some(hit) = mesh.cast_ray_and_get_normal(&Pose::IDENTITY, &ray, max, false) {
             let n = Vector3::new(
@@ -193,7 +213,7 @@ pub fn render(
     let boxes: Vec<Option<[f64; 4]>> = scene
         .meshes
         .iter()
-        .map(|(_, _, _, lo, hi)| {
+        .map(|RenderMesh { lo, hi, .. }| {
             let mut b = [
                 f64::INFINITY,
                 f64::INFINITY,

@@ -21,6 +21,7 @@ fn tiny(out: &Path) -> GenerateConfig {
         views: 2,
         seed: 5,
         shard: (0, 1),
+        extra_meshes: Vec::new(),
         progress: false,
     }
 }

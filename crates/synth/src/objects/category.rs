@@ -87,6 +87,8 @@ pub enum Category {
     Drill,
     Donut,
     SprayBottle,
+    /// A mesh loaded from a file (always Unknown).
+    Other,
 }
 
 impl Category {
@@ -134,6 +136,7 @@ impl Category {
             Category::Drill => "drill",
             Category::Donut => "donut",
             Category::SprayBottle => "spray bottle",
+            Category::Other => "object",
         }
     }
 
@@ -142,7 +145,7 @@ impl Category {
         use Category::*;
         match self {
             Box | Block | Drill => ShapeWord::Boxy,
-            Can | Ball | Apple | Lemon | Donut | Bowl | Cup | Mug => ShapeWord::Round,
+            Can | Ball | Apple | Lemon | Donut | Bowl | Cup | Mug | Other => ShapeWord::Round,
             Bottle | Marker | Banana | Hammer | SprayBottle => ShapeWord::Long,
             Plate => ShapeWord::Flat,
         }
@@ -159,6 +162,7 @@ impl Category {
             C::Bowl | C::Plate | C::Box => &[HoldOtherThings],
             C::Ball | C::Block => &[Play],
             C::Marker | C::Hammer | C::Drill | C::SprayBottle => &[Tool],
+            C::Other => &[],
         }
     }
 
@@ -398,6 +402,7 @@ impl Category {
                 major: u(rng, 0.03, 0.036) * s,
                 minor: u(rng, 0.014, 0.018) * s * aspect,
             })],
+            C::Other => vec![Part::at_origin(Shape::Sphere { radius: 0.03 * s })],
             C::SprayBottle => {
                 let r = u(rng, 0.03, 0.035) * s;
                 let h = u(rng, 0.13, 0.16) * s * aspect;

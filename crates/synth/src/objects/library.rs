@@ -65,11 +65,21 @@ pub struct ObjectInfo {
     pub shape_seed: u64,
     /// Mass from volume and density, kg.
     pub mass: f64,
+    /// For [`Category::Other`]: the mesh file and its longest extent, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh_file: Option<(std::path::PathBuf, f64)>,
 }
 
 impl ObjectInfo {
     /// Rebuilds the geometry.
     pub fn object(&self) -> Object {
+        if let Some((path, longest)) = &self.mesh_file {
+            if let Ok(solid) = super::mesh_solid::MeshSolid::from_file(path, *longest) {
+                return Object::new(vec![super::object::Part::at_origin(
+                    super::shape::Shape::Mesh(std::sync::Arc::new(solid)),
+                )]);
+            }
+        }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.shape_seed);
         self.category.build(self.scale, self.aspect, &mut rng)
     }
@@ -140,12 +150,47 @@ impl ObjectLibrary {
                     aspect,
                     shape_seed,
                     mass: 0.0,
+                    mesh_file: None,
                 };
                 info.mass = info.object().volume() * category.density();
                 info
             })
             .collect();
         Self { objects }
+    }
+
+    /// Appends mesh files as Unknown objects (sorted by path for determinism), each scaled so its
+    /// longest extent is drawn in 8-20 cm. Files that fail to load are an error naming the file.
+    pub fn add_meshes(
+        &mut self,
+        files: &[std::path::PathBuf],
+        seed: u64,
+    ) -> Result<(), mmgrasp_data::DataError> {
+        let mut files = files.to_vec();
+        files.sort();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6d65_7368);
+        for path in files {
+            let longest = rng.random_range(0.08..0.2);
+            let solid = super::mesh_solid::MeshSolid::from_file(&path, longest)?;
+            let colour = PALETTE[rng.random_range(0..PALETTE.len())];
+            let object = Object::new(vec![super::object::Part::at_origin(
+                super::shape::Shape::Mesh(std::sync::Arc::new(solid)),
+            )]);
+            let mass = object.volume() * Category::Other.density();
+            self.objects.push(ObjectInfo {
+                id: self.objects.len() as u32,
+                category: Category::Other,
+                split: ObjectSplit::Unknown,
+                colour: colour.0.into(),
+                rgb: colour.1,
+                scale: 1.0,
+                aspect: 1.0,
+                shape_seed: 0,
+                mass,
+                mesh_file: Some((path, longest)),
+            });
+        }
+        Ok(())
     }
 
     /// Ids of one split's objects.

@@ -2,6 +2,7 @@
 
 pub mod category;
 pub mod library;
+pub mod mesh_solid;
 pub mod object;
 pub mod shape;
 

@@ -28,6 +28,8 @@ pub enum Shape {
     /// Solid of revolution about z of a closed polygon in the (ρ, z) half-plane (ρ ≥ 0), listed
     /// counter-clockwise; edges on the axis (ρ = 0 at both ends) are interior, not surface.
     Lathe { profile: Vec<[f64; 2]> },
+    /// A closed mesh loaded from a file.
+    Mesh(std::sync::Arc<super::mesh_solid::MeshSolid>),
 }
 
 fn on_axis(a: &[f64; 2], b: &[f64; 2]) -> bool {
@@ -91,6 +93,7 @@ impl Shape {
             Shape::Lathe { profile } => {
                 polygon_sdf(profile, Vector2::new(p.xy().coords.norm(), p.z))
             }
+            Shape::Mesh(m) => m.sdf(p),
         }
     }
 
@@ -125,6 +128,7 @@ impl Shape {
                 revolve(&ring)
             }
             Shape::Lathe { profile } => revolve(profile),
+            Shape::Mesh(m) => m.mesh.clone(),
         }
     }
 }

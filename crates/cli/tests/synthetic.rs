@@ -1,0 +1,57 @@
+//! The synthetic benchmark end to end at a tiny size: generate, run the baseline and the oracle,
+//! evaluate both with the official protocol. The oracle must clear the baseline.
+
+use mmgrasp::data::Camera;
+use mmgrasp::detect::{run_detector, Detector};
+use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest};
+use mmgrasp::synth::generate::{generate, GenerateConfig};
+use mmgrasp::synth::labels::LabelConfig;
+use mmgrasp::synth::objects::LibraryConfig;
+
+#[test]
+fn oracle_clears_the_antipodal_baseline() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("bench");
+    let cfg = GenerateConfig {
+        out: root.clone(),
+        library: LibraryConfig::quick(),
+        labels: LabelConfig {
+            max_points: 8,
+            spacing_m: 0.01,
+        },
+        scenes: vec![100],
+        views: 2,
+        seed: 1,
+        shard: (0, 1),
+        extra_meshes: Vec::new(),
+        progress: false,
+    };
+    generate(&cfg).unwrap();
+    let mut ap = Vec::new();
+    for (name, det) in [
+        ("antipodal", Detector::Antipodal),
+        ("oracle", Detector::Oracle),
+    ] {
+        let dump = tmp.path().join(name);
+        assert_eq!(
+            run_detector(&root, &dump, Camera::Realsense, &[100], det, 0).unwrap(),
+            2
+        );
+        let req = EvalRequest {
+            root: root.clone(),
+            dump,
+            camera: Camera::Realsense,
+            scenes: vec![100],
+            options: EvalOptions::default(),
+            cache_dir: None,
+            progress: false,
+        };
+        ap.push(evaluate_dataset(&req).unwrap().splits["seen"].ap);
+    }
+    let (baseline, oracle) = (ap[0], ap[1]);
+    assert!(oracle > 40.0, "oracle AP {oracle}");
+    assert!(
+        oracle > baseline + 10.0,
+        "oracle {oracle} vs baseline {baseline}"
+    );
+}
