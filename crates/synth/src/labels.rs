@@ -17,7 +17,7 @@ use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, Isometry3, Point3, Sdf, Vector3};
 use ndarray::{Array2, Array4, Array5};
-use ndarray_npy::{NpzWriter, WriteNpyExt};
+use ndarray_npy::NpzWriter;
 use rayon::prelude::*;
 
 use crate::objects::Object;
@@ -290,8 +290,9 @@ pub fn collision_labels(placements: &[PlacedLabels<'_>], table: &[Point3<f64>]) 
         .collect()
 }
 
-/// Writes `grasp_label/%03d_labels.npz` (points, offsets = [angle, depth, width], scores = μ) and
-/// `tolerance/%03d_tolerance.npy`, float32 as GraspNet's.
+/// Writes `grasp_label/%03d_labels.npz`, compressed, float32 as GraspNet's: `points`, `offsets` =
+/// [angle, depth, width], `scores` = μ, and `tolerance` (rad; GraspNet's tolerance labels travel in a
+/// separate `.npy`, which here would be ~5 MB an object uncompressed).
 pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Result<(), DataError> {
     let np = labels.points.len();
     let points = Array2::from_shape_fn((np, 3), |(i, c)| labels.points[i][c] as f32);
@@ -314,15 +315,11 @@ pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Resul
         npz.add_array("points", &points)?;
         npz.add_array("offsets", &offsets)?;
         npz.add_array("scores", &scores)?;
+        npz.add_array("tolerance", &tolerance)?;
         npz.finish()?;
         Ok(())
     })?;
-    let tdir = root.join("tolerance");
-    std::fs::create_dir_all(&tdir).map_err(|e| DataError::io(&tdir, e))?;
-    crate::atomic::write_with(&tdir.join(format!("{id:03}_tolerance.npy")), |w| {
-        tolerance.write_npy(w)?;
-        Ok(())
-    })
+    Ok(())
 }
 
 /// Reads `grasp_label/%03d_labels.npz` back (points, widths, μ; tolerance left empty).
@@ -411,7 +408,9 @@ mod tests {
             .iter()
             .zip(&labels.points)
             .all(|(a, b)| (a - b).norm() < 1e-6));
-        assert!(dir.path().join("tolerance/005_tolerance.npy").exists());
+        let f = std::fs::File::open(dir.path().join("grasp_label/005_labels.npz")).unwrap();
+        let t: Array4<f32> = ndarray_npy::NpzReader::new(f).unwrap().by_name("tolerance").unwrap();
+        assert_eq!(t.iter().copied().collect::<Vec<_>>(), labels.tolerance);
     }
 
     #[test]
