@@ -1,7 +1,8 @@
 //! # mmgrasp-net: the seed paper's network in candle
 //!
-//! Work in progress (issue 4): the multi-manifold operations of Sec. III-D come first, with their
-//! gradients checked against float64 references.
+//! Work in progress (issue 4): the multi-manifold operations of Sec. III-D (eq. 14-19) and the
+//! shared-attention layer of Sec. III-B (eq. 9) come first, with their gradients checked.
 
+pub mod attention;
 pub mod manifold;
 pub mod ops;

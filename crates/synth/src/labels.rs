@@ -409,7 +409,10 @@ mod tests {
             .zip(&labels.points)
             .all(|(a, b)| (a - b).norm() < 1e-6));
         let f = std::fs::File::open(dir.path().join("grasp_label/005_labels.npz")).unwrap();
-        let t: Array4<f32> = ndarray_npy::NpzReader::new(f).unwrap().by_name("tolerance").unwrap();
+        let t: Array4<f32> = ndarray_npy::NpzReader::new(f)
+            .unwrap()
+            .by_name("tolerance")
+            .unwrap();
         assert_eq!(t.iter().copied().collect::<Vec<_>>(), labels.tolerance);
     }
 
