@@ -24,6 +24,7 @@ pub mod force_closure;
 pub mod grasp;
 pub mod gripper;
 pub mod group;
+pub mod local_geometry;
 pub mod manifold;
 pub mod sampling;
 pub mod sdf;

@@ -31,9 +31,66 @@ pub fn farthest_point_sampling(points: &[Point3<f64>], max: usize, min_spacing: 
     chosen
 }
 
+/// Utility-aware farthest point sampling (seed paper eq. 10): the next seed maximises
+/// `η_wg(ς, Γ) = η(ς, Γ) · exp(σ_o + σ_g)`, the distance to the selected set weighted by the
+/// exponentiated objectness and graspness logits. `utility[i] = σ_o + σ_g` of point i. Starts from the
+/// point of highest utility; returns `m` indices (fewer if there are fewer points).
+pub fn utility_farthest_point_sampling(
+    points: &[Point3<f64>],
+    utility: &[f64],
+    m: usize,
+) -> Vec<usize> {
+    assert_eq!(points.len(), utility.len(), "one utility per point");
+    if points.is_empty() || m == 0 {
+        return Vec::new();
+    }
+    let weight: Vec<f64> = utility.iter().map(|u| u.exp()).collect();
+    let first = (0..points.len()).fold(0, |b, i| if utility[i] > utility[b] { i } else { b });
+    let mut chosen = vec![first];
+    let mut dist: Vec<f64> = points.iter().map(|p| (p - points[first]).norm()).collect();
+    while chosen.len() < m.min(points.len()) {
+        let next = (0..points.len()).fold(None, |b: Option<(usize, f64)>, i| {
+            let s = dist[i] * weight[i];
+            if dist[i] > 0.0 && b.is_none_or(|(_, bs)| s > bs) {
+                Some((i, s))
+            } else {
+                b
+            }
+        });
+        let Some((i, _)) = next else { break };
+        chosen.push(i);
+        let q = points[i];
+        for (dj, p) in dist.iter_mut().zip(points) {
+            *dj = dj.min((p - q).norm());
+        }
+    }
+    chosen
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn utility_fps_prefers_useful_points_and_reduces_to_fps() {
+        let pts: Vec<Point3<f64>> = (0..100)
+            .map(|i| Point3::new(i as f64 * 0.001, 0.0, 0.0))
+            .collect();
+        // Flat utility: the same spread as plain FPS from the same start.
+        let flat = utility_farthest_point_sampling(&pts, &vec![0.0; 100], 3);
+        assert_eq!(flat, vec![0, 99, 49]);
+        // High utility on the first half: seeds concentrate there.
+        let u: Vec<f64> = (0..100).map(|i| if i < 50 { 3.0 } else { -3.0 }).collect();
+        let seeds = utility_farthest_point_sampling(&pts, &u, 10);
+        assert_eq!(seeds.len(), 10);
+        assert!(seeds.iter().filter(|&&i| i < 50).count() >= 8, "{seeds:?}");
+        // Never picks the same point twice.
+        let all = utility_farthest_point_sampling(&pts, &u, 200);
+        let mut s = all.clone();
+        s.sort_unstable();
+        s.dedup();
+        assert_eq!(s.len(), all.len());
+    }
 
     #[test]
     fn spreads_points_and_respects_spacing() {

@@ -5,4 +5,5 @@
 
 pub mod attention;
 pub mod manifold;
+pub mod norm;
 pub mod ops;
