@@ -4,6 +4,8 @@
 //! shared-attention layer of Sec. III-B (eq. 9) come first, with their gradients checked.
 
 pub mod attention;
+pub mod encoder;
+pub mod hierarchy;
 pub mod manifold;
 pub mod norm;
 pub mod ops;
