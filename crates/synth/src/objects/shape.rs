@@ -195,6 +195,20 @@ pub fn revolve(profile: &[[f64; 2]]) -> TriMesh {
 mod tests {
     use super::*;
 
+    /// A 4 cm-radius, 10 cm-tall open cup with 4 mm walls.
+    fn cup() -> Shape {
+        Shape::Lathe {
+            profile: vec![
+                [0.0, 0.0],
+                [0.04, 0.0],
+                [0.04, 0.1],
+                [0.036, 0.1],
+                [0.036, 0.004],
+                [0.0, 0.004],
+            ],
+        }
+    }
+
     fn check_mesh_on_surface(shape: &Shape, tol: f64) {
         let m = shape.mesh();
         assert!(!m.faces.is_empty());
@@ -236,16 +250,7 @@ mod tests {
             },
             2e-3,
         );
-        let cup = Shape::Lathe {
-            profile: vec![
-                [0.0, 0.0],
-                [0.04, 0.0],
-                [0.04, 0.1],
-                [0.036, 0.1],
-                [0.036, 0.004],
-                [0.0, 0.004],
-            ],
-        };
+        let cup = cup();
         check_mesh_on_surface(&cup, 1e-12);
     }
 
@@ -257,16 +262,7 @@ mod tests {
         };
         assert!((cyl.sdf(&Point3::origin()) + 0.03).abs() < 1e-12);
         assert!((cyl.sdf(&Point3::new(0.05, 0.0, 0.0)) - 0.02).abs() < 1e-12);
-        let cup = Shape::Lathe {
-            profile: vec![
-                [0.0, 0.0],
-                [0.04, 0.0],
-                [0.04, 0.1],
-                [0.036, 0.1],
-                [0.036, 0.004],
-                [0.0, 0.004],
-            ],
-        };
+        let cup = cup();
         // Inside the cup's cavity is outside the solid; in the wall is inside.
         assert!(cup.sdf(&Point3::new(0.0, 0.0, 0.05)) > 0.03);
         assert!(cup.sdf(&Point3::new(0.038, 0.0, 0.05)) < 0.0);
