@@ -5,6 +5,7 @@
 
 pub mod attention;
 pub mod encoder;
+pub mod generation;
 pub mod hierarchy;
 pub mod manifold;
 pub mod norm;

@@ -1,0 +1,254 @@
+//! Scene-aware grasp generation (Sec. III-C): objectness σ_o and graspness σ_g heads, utility-aware
+//! seed sampling (eq. 10), explicit primitives of each seed's neighbourhood (eq. 11-13), their adaptive
+//! fusion with the deep features, and approach-direction prediction over the 300 views.
+
+use candle_core::{Device, Module, Result, Tensor, D};
+use candle_nn::{linear, Linear, VarBuilder};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use mmgrasp_geometry::local_geometry::{primitives, PRIMITIVE_DIM};
+use mmgrasp_geometry::sampling::utility_farthest_point_sampling;
+use mmgrasp_geometry::views::NUM_VIEWS;
+use mmgrasp_geometry::Point3;
+use serde::{Deserialize, Serialize};
+
+/// Sizes of the generation module.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationConfig {
+    /// Per-point feature channels from the encoder.
+    pub channels: usize,
+    /// Seeds M per scene.
+    pub seeds: usize,
+    /// Radius r of the primitives' neighbourhood, m.
+    pub primitive_radius: f64,
+    /// Use utility-aware sampling and explicit primitives (false: plain FPS and deep features only,
+    /// the paper's Fig. 4 ablation).
+    pub scene_aware: bool,
+}
+
+impl Default for GenerationConfig {
+    fn default() -> Self {
+        Self {
+            channels: 32,
+            seeds: 256,
+            primitive_radius: 0.01,
+            scene_aware: true,
+        }
+    }
+}
+
+fn sigmoid(x: &Tensor) -> Result<Tensor> {
+    // Composed so its gradient is candle's own (1 / (1 + e^-x)).
+    (x.neg()?.exp()? + 1.0)?.recip()
+}
+
+/// Checkpoint names: `objectness`, `graspness`, `primitives.{0,2}`, `gate`, `view.{0,2}`.
+#[derive(Debug, Clone)]
+pub struct SceneAwareGeneration {
+    cfg: GenerationConfig,
+    objectness: Linear,
+    graspness: Linear,
+    prim_a: Linear,
+    prim_b: Linear,
+    gate: Linear,
+    view_a: Linear,
+    view_b: Linear,
+}
+
+/// Per-point outputs.
+#[derive(Debug, Clone)]
+pub struct PointScores {
+    /// Objectness logits `[N, 2]` (background, object).
+    pub objectness: Tensor,
+    /// Graspness `[N]` (regressed, ≈ the fraction of good label grasps near the point).
+    pub graspness: Tensor,
+}
+
+/// Seed outputs.
+#[derive(Debug, Clone)]
+pub struct Seeds {
+    /// Indices of the seeds in the cloud.
+    pub indices: Vec<usize>,
+    /// Fused seed features `[M, C]`.
+    pub features: Tensor,
+    /// Approach-view logits `[M, 300]`.
+    pub view_logits: Tensor,
+}
+
+impl SceneAwareGeneration {
+    /// Creates the parameters under `vb`.
+    pub fn load(vb: VarBuilder, cfg: &GenerationConfig) -> Result<Self> {
+        let c = cfg.channels;
+        Ok(Self {
+            cfg: cfg.clone(),
+            objectness: linear(c, 2, vb.pp("objectness"))?,
+            graspness: linear(c, 1, vb.pp("graspness"))?,
+            prim_a: linear(PRIMITIVE_DIM, c, vb.pp("primitives.0"))?,
+            prim_b: linear(c, c, vb.pp("primitives.2"))?,
+            gate: linear(2 * c, c, vb.pp("gate"))?,
+            view_a: linear(c, c, vb.pp("view.0"))?,
+            view_b: linear(c, NUM_VIEWS, vb.pp("view.2"))?,
+        })
+    }
+
+    /// σ_o and σ_g heads on per-point features `[N, C]`.
+    pub fn point_scores(&self, feats: &Tensor) -> Result<PointScores> {
+        Ok(PointScores {
+            objectness: self.objectness.forward(feats)?,
+            graspness: self.graspness.forward(feats)?.squeeze(D::Minus1)?,
+        })
+    }
+
+    /// Chooses M seeds: eq. 10 with σ_o = P(object) and σ_g = graspness clamped to [0, 1]; plain FPS in
+    /// the ablation.
+    pub fn select_seeds(&self, points: &[Point3<f64>], scores: &PointScores) -> Result<Vec<usize>> {
+        let m = self.cfg.seeds.min(points.len());
+        if !self.cfg.scene_aware {
+            return Ok(mmgrasp_geometry::sampling::farthest_point_sampling(
+                points, m, 0.0,
+            ));
+        }
+        let p_obj: Vec<f32> = candle_nn::ops::softmax(&scores.objectness, 1)?
+            .narrow(1, 1, 1)?
+            .squeeze(1)?
+            .to_vec1()?;
+        let g: Vec<f32> = scores.graspness.clamp(0f32, 1f32)?.to_vec1()?;
+        let utility: Vec<f64> = p_obj
+            .iter()
+            .zip(&g)
+            .map(|(o, g)| f64::from(*o + *g))
+            .collect();
+        Ok(utility_farthest_point_sampling(points, &utility, m))
+    }
+
+    /// Explicit primitives of the seeds `[M, 11]` (zeros where a neighbourhood is too sparse).
+    pub fn seed_primitives(
+        &self,
+        points: &[Point3<f64>],
+        seeds: &[usize],
+        device: &Device,
+    ) -> Result<Tensor> {
+        let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
+        let r = self.cfg.primitive_radius;
+        let camera = Point3::origin();
+        let mut v = Vec::with_capacity(seeds.len() * PRIMITIVE_DIM);
+        for &s in seeds {
+            let p = points[s];
+            let nbrs: Vec<Point3<f64>> = tree
+                .within_unsorted::<SquaredEuclidean>(&coords[s], r * r)
+                .iter()
+                .map(|n| points[n.item as usize])
+                .collect();
+            let f = primitives(&p, &nbrs, r, &camera)
+                .map(|x| x.to_vec())
+                .unwrap_or([0.0; PRIMITIVE_DIM]);
+            // Offsets in cm so they share the other entries' scale.
+            v.extend(f.iter().enumerate().map(|(i, x)| {
+                if i >= 8 {
+                    (x * 100.0) as f32
+                } else {
+                    *x as f32
+                }
+            }));
+        }
+        Tensor::from_vec(v, (seeds.len(), PRIMITIVE_DIM), device)
+    }
+
+    /// Adaptive fusion: a learned gate g = σ(W [f_deep; e]) mixes the deep features with the embedded
+    /// primitives e = MLP(f_exp), `g ⊙ e + (1 - g) ⊙ f_deep`; then the view head. `seed_feats`:
+    /// `[M, C]`, `prims`: `[M, 11]`.
+    pub fn fuse(&self, seed_feats: &Tensor, prims: &Tensor) -> Result<(Tensor, Tensor)> {
+        let fused = if self.cfg.scene_aware {
+            let e = self.prim_b.forward(&self.prim_a.forward(prims)?.relu()?)?;
+            let g = sigmoid(&self.gate.forward(&Tensor::cat(&[seed_feats, &e], 1)?)?)?;
+            ((&g * &e)? + (g.affine(-1.0, 1.0)? * seed_feats)?)?
+        } else {
+            seed_feats.clone()
+        };
+        let views = self.view_b.forward(&self.view_a.forward(&fused)?.relu()?)?;
+        Ok((fused, views))
+    }
+
+    /// The whole module on a cloud: scores, seeds, fused features and view logits.
+    pub fn forward(&self, points: &[Point3<f64>], feats: &Tensor) -> Result<(PointScores, Seeds)> {
+        let scores = self.point_scores(feats)?;
+        let indices = self.select_seeds(points, &scores)?;
+        let idx = Tensor::from_vec(
+            indices.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+            indices.len(),
+            feats.device(),
+        )?;
+        let seed_feats = feats.index_select(&idx, 0)?;
+        let prims = self.seed_primitives(points, &indices, feats.device())?;
+        let (features, view_logits) = self.fuse(&seed_feats, &prims)?;
+        Ok((
+            scores,
+            Seeds {
+                indices,
+                features,
+                view_logits,
+            },
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Var};
+    use candle_nn::VarMap;
+
+    #[test]
+    fn seeds_primitives_fusion_and_gradients() {
+        let dev = Device::Cpu;
+        let map = VarMap::new();
+        let cfg = GenerationConfig {
+            channels: 8,
+            seeds: 12,
+            primitive_radius: 0.02,
+            scene_aware: true,
+        };
+        let gen = SceneAwareGeneration::load(
+            VarBuilder::from_varmap(&map, DType::F32, &dev).pp("generation"),
+            &cfg,
+        )
+        .unwrap();
+        let pts: Vec<Point3<f64>> = (0..200)
+            .map(|i| Point3::new((i % 20) as f64 * 0.004, (i / 20) as f64 * 0.004, 0.5))
+            .collect();
+        let feats = Var::randn(0f32, 1.0, (200, 8), &dev).unwrap();
+        let (scores, seeds) = gen.forward(&pts, feats.as_tensor()).unwrap();
+        assert_eq!(scores.objectness.dims(), &[200, 2]);
+        assert_eq!(seeds.indices.len(), 12);
+        assert_eq!(seeds.view_logits.dims(), &[12, NUM_VIEWS]);
+        let prims: Vec<Vec<f32>> = gen
+            .seed_primitives(&pts, &seeds.indices, &dev)
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        // A plane facing the camera: planarity ~0, normal ~ -z (towards the origin).
+        assert!(
+            prims.iter().all(|p| p[0].abs() < 1e-3 && p[5] < -0.99),
+            "{:?}",
+            prims[0]
+        );
+        let loss = (seeds.view_logits.sqr().unwrap().mean_all().unwrap()
+            + scores.objectness.sqr().unwrap().mean_all().unwrap()
+            + scores.graspness.sqr().unwrap().mean_all().unwrap())
+        .unwrap();
+        let grads = loss.backward().unwrap();
+        for (name, var) in map.data().lock().unwrap().iter() {
+            let g: Vec<f32> = grads
+                .get(var)
+                .unwrap_or_else(|| panic!("{name}: no gradient"))
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            assert!(
+                g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0),
+                "{name}"
+            );
+        }
+    }
+}
