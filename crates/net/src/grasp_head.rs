@@ -1,0 +1,316 @@
+//! Grasp heads (Sec. III-A): cylindrical grouping of the cloud along each seed's approach at several
+//! perception radii, the operation head (in-plane rotation over 12 bins, approach distance over 4
+//! depths, width, score) and the tolerance head T (eq. 6), plus the per-radius features that the
+//! multi-manifold regulariser (eq. 14-17) ties together.
+
+use candle_core::{Device, Module, Result, Tensor, D};
+use candle_nn::{linear, Linear, VarBuilder};
+use mmgrasp_geometry::views::{approach_to_rotation, DEPTHS_M, NUM_ANGLES};
+use mmgrasp_geometry::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::manifold::{multi_manifold_regulariser, poincare_exp0, sphere_exp_north};
+
+/// Sizes of the heads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspHeadConfig {
+    /// Seed / point feature channels.
+    pub channels: usize,
+    /// Channels of each cylinder group's feature.
+    pub group_channels: usize,
+    /// Cylinder radii (the N perception radii of eq. 17), m.
+    pub radii: Vec<f64>,
+    /// Cylinder extent along the approach, from behind the seed to in front of it, m.
+    pub height: (f64, f64),
+    /// Points per cylinder.
+    pub samples: usize,
+    /// Dimension of the manifold embeddings.
+    pub manifold_dim: usize,
+    /// Curvature c of the ball and the sphere.
+    pub curvature: f64,
+}
+
+impl Default for GraspHeadConfig {
+    fn default() -> Self {
+        Self {
+            channels: 32,
+            group_channels: 32,
+            radii: vec![0.01, 0.02, 0.03, 0.04],
+            height: (-0.02, 0.04),
+            samples: 16,
+            manifold_dim: 16,
+            curvature: 1.0,
+        }
+    }
+}
+
+/// Cloud points of each seed's cylinders, computed on the CPU for given approach directions.
+#[derive(Debug, Clone)]
+pub struct CylinderGroups {
+    /// Per radius: point indices `[M, S]` (u32).
+    pub indices: Vec<Tensor>,
+    /// Per radius: coordinates in the seed's gripper frame divided by the radius `[M, S, 3]`.
+    pub local: Vec<Tensor>,
+}
+
+impl CylinderGroups {
+    /// Groups `points` around `seeds` along `approaches` (unit vectors, one per seed). A cylinder with
+    /// fewer than `samples` points repeats its nearest ones; an empty one uses the seed itself.
+    pub fn build(
+        points: &[Point3<f64>],
+        seeds: &[usize],
+        approaches: &[Vector3<f64>],
+        cfg: &GraspHeadConfig,
+        device: &Device,
+    ) -> Result<Self> {
+        let s = cfg.samples;
+        let (mut indices, mut local) = (Vec::new(), Vec::new());
+        for &r in &cfg.radii {
+            let (mut idx, mut loc) = (
+                Vec::with_capacity(seeds.len() * s),
+                Vec::with_capacity(seeds.len() * s * 3),
+            );
+            for (&seed, a) in seeds.iter().zip(approaches) {
+                let rot = approach_to_rotation(a, 0.0);
+                let c = points[seed];
+                let mut inside: Vec<(f64, usize, Vector3<f64>)> = points
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, p)| {
+                        let q = rot.transpose() * (p - c);
+                        let radial = (q.y * q.y + q.z * q.z).sqrt();
+                        (q.x > cfg.height.0 && q.x < cfg.height.1 && radial < r).then_some((
+                            (p - c).norm(),
+                            i,
+                            q,
+                        ))
+                    })
+                    .collect();
+                inside.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if inside.is_empty() {
+                    inside.push((0.0, seed, Vector3::zeros()));
+                }
+                for k in 0..s {
+                    let (_, i, q) = inside[k % inside.len()];
+                    idx.push(i as u32);
+                    loc.extend([(q.x / r) as f32, (q.y / r) as f32, (q.z / r) as f32]);
+                }
+            }
+            indices.push(Tensor::from_vec(idx, (seeds.len(), s), device)?);
+            local.push(Tensor::from_vec(loc, (seeds.len(), s, 3), device)?);
+        }
+        Ok(Self { indices, local })
+    }
+}
+
+/// Head outputs per seed (eq. 6: G = {θ, d, w, s, T}).
+#[derive(Debug, Clone)]
+pub struct GraspPrediction {
+    /// In-plane rotation logits `[M, 12]`.
+    pub angle_logits: Tensor,
+    /// Grasp score per (angle, depth) `[M, 12, 4]`.
+    pub score: Tensor,
+    /// Jaw width per (angle, depth), m `[M, 12, 4]`.
+    pub width: Tensor,
+    /// Tolerance T per (angle, depth), rad `[M, 12, 4]`.
+    pub tolerance: Tensor,
+    /// Per-radius group features `[M, G]`, for the manifold regulariser.
+    pub scale_features: Vec<Tensor>,
+}
+
+/// Checkpoint names: `group{k}.{0,2}`, `operation.{0,2}`, `tolerance.{0,2}`, `hyperbolic`, `spherical`.
+#[derive(Debug, Clone)]
+pub struct GraspHeads {
+    cfg: GraspHeadConfig,
+    groups: Vec<(Linear, Linear)>,
+    op_a: Linear,
+    op_b: Linear,
+    tol_a: Linear,
+    tol_b: Linear,
+    hyperbolic: Linear,
+    spherical: Linear,
+}
+
+const PER_ANGLE: usize = 4;
+
+impl GraspHeads {
+    /// Creates the parameters under `vb`.
+    pub fn load(vb: VarBuilder, cfg: &GraspHeadConfig) -> Result<Self> {
+        let (c, g, k) = (cfg.channels, cfg.group_channels, cfg.radii.len());
+        let groups = (0..k)
+            .map(|i| {
+                Ok((
+                    linear(3 + c, g, vb.pp(format!("group{i}.0")))?,
+                    linear(g, g, vb.pp(format!("group{i}.2")))?,
+                ))
+            })
+            .collect::<Result<_>>()?;
+        let ops = NUM_ANGLES + 2 * NUM_ANGLES * DEPTHS_M.len();
+        Ok(Self {
+            cfg: cfg.clone(),
+            groups,
+            op_a: linear(g * k, g, vb.pp("operation.0"))?,
+            op_b: linear(g, ops, vb.pp("operation.2"))?,
+            tol_a: linear(g * k, g, vb.pp("tolerance.0"))?,
+            tol_b: linear(g, NUM_ANGLES * DEPTHS_M.len(), vb.pp("tolerance.2"))?,
+            hyperbolic: linear(g, cfg.manifold_dim, vb.pp("hyperbolic"))?,
+            spherical: linear(g, cfg.manifold_dim, vb.pp("spherical"))?,
+        })
+    }
+
+    /// `point_feats`: the cloud's features `[N, C]` (or the fused features scattered back). Returns the
+    /// predictions for the grouped seeds.
+    pub fn forward(
+        &self,
+        point_feats: &Tensor,
+        groups: &CylinderGroups,
+    ) -> Result<GraspPrediction> {
+        let mut scale_features = Vec::with_capacity(self.groups.len());
+        for ((a, b), (idx, loc)) in self
+            .groups
+            .iter()
+            .zip(groups.indices.iter().zip(&groups.local))
+        {
+            let (m, s) = idx.dims2()?;
+            let f = point_feats.index_select(&idx.flatten_all()?, 0)?.reshape((
+                m,
+                s,
+                point_feats.dim(1)?,
+            ))?;
+            let x = Tensor::cat(&[loc, &f], 2)?;
+            scale_features.push(b.forward(&a.forward(&x)?.relu()?)?.max(1)?);
+        }
+        let all = Tensor::cat(&scale_features, 1)?;
+        let m = all.dim(0)?;
+        let ops = self.op_b.forward(&self.op_a.forward(&all)?.relu()?)?;
+        let angle_logits = ops.narrow(1, 0, NUM_ANGLES)?;
+        let cells = NUM_ANGLES * DEPTHS_M.len();
+        let score = ops
+            .narrow(1, NUM_ANGLES, cells)?
+            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
+        let width = ops
+            .narrow(1, NUM_ANGLES + cells, cells)?
+            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
+        let tolerance = self
+            .tol_b
+            .forward(&self.tol_a.forward(&all)?.relu()?)?
+            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
+        Ok(GraspPrediction {
+            angle_logits,
+            score,
+            width,
+            tolerance,
+            scale_features,
+        })
+    }
+
+    /// Eq. 17 over the per-radius features: each mapped to the Poincaré ball (eq. 14) and the sphere
+    /// (eq. 15) through its own linear layer, pairwise geodesic distances (eq. 18-19) averaged.
+    pub fn manifold_loss(
+        &self,
+        pred: &GraspPrediction,
+        lambda_hyp: f64,
+        lambda_sph: f64,
+    ) -> Result<Tensor> {
+        let c = self.cfg.curvature;
+        let p: Vec<Tensor> = pred
+            .scale_features
+            .iter()
+            .map(|f| poincare_exp0(&self.hyperbolic.forward(f)?, c))
+            .collect::<Result<_>>()?;
+        let u: Vec<Tensor> = pred
+            .scale_features
+            .iter()
+            .map(|f| sphere_exp_north(&self.spherical.forward(f)?, c))
+            .collect::<Result<_>>()?;
+        multi_manifold_regulariser(&p, &u, c, lambda_hyp, lambda_sph)
+    }
+}
+
+/// Index of the largest entry along the last axis.
+pub fn argmax_last(x: &Tensor) -> Result<Vec<u32>> {
+    x.argmax(D::Minus1)?.flatten_all()?.to_vec1()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Var};
+    use candle_nn::VarMap;
+
+    #[test]
+    fn heads_shapes_manifold_loss_and_gradients() {
+        let dev = Device::Cpu;
+        let cfg = GraspHeadConfig {
+            channels: 6,
+            group_channels: 8,
+            radii: vec![0.01, 0.03],
+            samples: 5,
+            manifold_dim: 4,
+            ..GraspHeadConfig::default()
+        };
+        let map = VarMap::new();
+        let heads = GraspHeads::load(
+            VarBuilder::from_varmap(&map, DType::F32, &dev).pp("heads"),
+            &cfg,
+        )
+        .unwrap();
+        let pts: Vec<Point3<f64>> = (0..300)
+            .map(|i| {
+                Point3::new(
+                    (i % 20) as f64 * 0.003,
+                    (i / 20) as f64 * 0.003,
+                    0.5 + (i % 7) as f64 * 0.001,
+                )
+            })
+            .collect();
+        let seeds = vec![10, 100, 250];
+        let approaches = vec![Vector3::z(); 3];
+        let groups = CylinderGroups::build(&pts, &seeds, &approaches, &cfg, &dev).unwrap();
+        assert_eq!(groups.indices[0].dims(), &[3, 5]);
+        let feats = Var::randn(0f32, 1.0, (300, 6), &dev).unwrap();
+        let pred = heads.forward(feats.as_tensor(), &groups).unwrap();
+        assert_eq!(pred.score.dims(), &[3, 12, 4]);
+        assert_eq!(pred.angle_logits.dims(), &[3, 12]);
+        let reg = heads.manifold_loss(&pred, 0.05, 0.05).unwrap();
+        assert!(reg.to_scalar::<f32>().unwrap() > 0.0);
+        let loss = (pred.score.sqr().unwrap().mean_all().unwrap()
+            + pred.width.mean_all().unwrap()
+            + pred.angle_logits.sqr().unwrap().mean_all().unwrap()
+            + pred.tolerance.sqr().unwrap().mean_all().unwrap()
+            + reg)
+            .unwrap();
+        let grads = loss.backward().unwrap();
+        for (name, var) in map.data().lock().unwrap().iter() {
+            let g: Vec<f32> = grads
+                .get(var)
+                .unwrap_or_else(|| panic!("{name}: no gradient"))
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            assert!(
+                g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0),
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
+    fn cylinders_follow_the_approach() {
+        let dev = Device::Cpu;
+        let cfg = GraspHeadConfig {
+            radii: vec![0.005],
+            samples: 4,
+            ..GraspHeadConfig::default()
+        };
+        // A column of points along z and one off to the side.
+        let mut pts: Vec<Point3<f64>> = (0..10)
+            .map(|i| Point3::new(0.0, 0.0, 0.5 + i as f64 * 0.003))
+            .collect();
+        pts.push(Point3::new(0.02, 0.0, 0.5));
+        let g = CylinderGroups::build(&pts, &[0], &[Vector3::z()], &cfg, &dev).unwrap();
+        let idx: Vec<Vec<u32>> = g.indices[0].to_vec2().unwrap();
+        assert!(idx[0].iter().all(|&i| i < 10), "{idx:?}");
+    }
+}
