@@ -9,5 +9,6 @@ pub mod generation;
 pub mod grasp_head;
 pub mod hierarchy;
 pub mod manifold;
+pub mod model;
 pub mod norm;
 pub mod ops;
