@@ -47,9 +47,8 @@ pub struct SceneAwareGeneration {
     cfg: GenerationConfig,
     objectness: Linear,
     graspness: Linear,
-    prim_a: Linear,
-    prim_b: Linear,
-    gate: Linear,
+    /// Primitive embedding (2 layers) and gate; absent in the ablation without explicit primitives.
+    fusion: Option<(Linear, Linear, Linear)>,
     view_a: Linear,
     view_b: Linear,
 }
@@ -82,9 +81,15 @@ impl SceneAwareGeneration {
             cfg: cfg.clone(),
             objectness: linear(c, 2, vb.pp("objectness"))?,
             graspness: linear(c, 1, vb.pp("graspness"))?,
-            prim_a: linear(PRIMITIVE_DIM, c, vb.pp("primitives.0"))?,
-            prim_b: linear(c, c, vb.pp("primitives.2"))?,
-            gate: linear(2 * c, c, vb.pp("gate"))?,
+            fusion: if cfg.scene_aware {
+                Some((
+                    linear(PRIMITIVE_DIM, c, vb.pp("primitives.0"))?,
+                    linear(c, c, vb.pp("primitives.2"))?,
+                    linear(2 * c, c, vb.pp("gate"))?,
+                ))
+            } else {
+                None
+            },
             view_a: linear(c, c, vb.pp("view.0"))?,
             view_b: linear(c, NUM_VIEWS, vb.pp("view.2"))?,
         })
@@ -158,12 +163,13 @@ impl SceneAwareGeneration {
     /// primitives e = MLP(f_exp), `g ⊙ e + (1 - g) ⊙ f_deep`; then the view head. `seed_feats`:
     /// `[M, C]`, `prims`: `[M, 11]`.
     pub fn fuse(&self, seed_feats: &Tensor, prims: &Tensor) -> Result<(Tensor, Tensor)> {
-        let fused = if self.cfg.scene_aware {
-            let e = self.prim_b.forward(&self.prim_a.forward(prims)?.relu()?)?;
-            let g = sigmoid(&self.gate.forward(&Tensor::cat(&[seed_feats, &e], 1)?)?)?;
-            ((&g * &e)? + (g.affine(-1.0, 1.0)? * seed_feats)?)?
-        } else {
-            seed_feats.clone()
+        let fused = match &self.fusion {
+            Some((prim_a, prim_b, gate)) => {
+                let e = prim_b.forward(&prim_a.forward(prims)?.relu()?)?;
+                let g = sigmoid(&gate.forward(&Tensor::cat(&[seed_feats, &e], 1)?)?)?;
+                ((&g * &e)? + (g.affine(-1.0, 1.0)? * seed_feats)?)?
+            }
+            None => seed_feats.clone(),
         };
         let views = self.view_b.forward(&self.view_a.forward(&fused)?.relu()?)?;
         Ok((fused, views))

@@ -183,7 +183,7 @@ impl GraspHeads {
         let all = Tensor::cat(&scale_features, 1)?;
         let m = all.dim(0)?;
         let ops = self.op_b.forward(&self.op_a.forward(&all)?.relu()?)?;
-        let angle_logits = ops.narrow(1, 0, NUM_ANGLES)?;
+        let angle_logits = ops.narrow(1, 0, NUM_ANGLES)?.contiguous()?;
         let cells = NUM_ANGLES * DEPTHS_M.len();
         let score = ops
             .narrow(1, NUM_ANGLES, cells)?

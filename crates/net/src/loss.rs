@@ -1,0 +1,227 @@
+//! Stage-1 losses: eq. 7 (rotation cross-entropy; smooth L1 for approach distance, width, score and,
+//! weighted by λ_T, tolerance), the seed supervision the heads need (objectness, graspness, views), and
+//! eq. 16's multi-manifold regulariser (eq. 17) with λ_hyp and λ_sph.
+
+use candle_core::{DType, Device, Result, Tensor, D};
+use candle_nn::loss::cross_entropy;
+use mmgrasp_geometry::views::{DEPTHS_M, NUM_ANGLES};
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Forward, GeometricBranch};
+use crate::targets::{Sample, SampleReader};
+
+/// Loss weights.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LossWeights {
+    /// λ_T of eq. 7.
+    pub tolerance: f64,
+    /// λ_hyp of eq. 17.
+    pub hyperbolic: f64,
+    /// λ_sph of eq. 17.
+    pub spherical: f64,
+}
+
+impl Default for LossWeights {
+    /// The paper's best setting: λ_T = 0.1, λ_hyp = λ_sph = 0.05.
+    fn default() -> Self {
+        Self {
+            tolerance: 0.1,
+            hyperbolic: 0.05,
+            spherical: 0.05,
+        }
+    }
+}
+
+/// The terms of one step, for logging.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct LossTerms {
+    /// Everything, weighted.
+    pub total: f32,
+    /// Objectness cross-entropy.
+    pub objectness: f32,
+    /// Graspness smooth L1.
+    pub graspness: f32,
+    /// Approach-view cross-entropy.
+    pub view: f32,
+    /// L_cls^rot.
+    pub rotation: f32,
+    /// L_reg^d.
+    pub depth: f32,
+    /// L_reg^w.
+    pub width: f32,
+    /// L_reg^s.
+    pub score: f32,
+    /// L_reg^tol.
+    pub tolerance: f32,
+    /// L_reg (eq. 17).
+    pub manifold: f32,
+}
+
+/// Smooth L1 (Huber with β = 1), elementwise: 0.5 d² for d < 1, d - 0.5 beyond.
+pub fn smooth_l1(x: &Tensor, y: &Tensor) -> Result<Tensor> {
+    let d = (x - y)?.abs()?;
+    let q = d.clamp(0.0, 1.0)?;
+    (q.sqr()? * 0.5)? + (d - q)?
+}
+
+fn masked_mean(x: &Tensor, mask: &Tensor) -> Result<Tensor> {
+    let n = mask.sum_all()?.to_scalar::<f32>()?;
+    if n <= 0.0 {
+        return Tensor::zeros((), DType::F32, x.device());
+    }
+    (x * mask)?.sum_all()? / f64::from(n)
+}
+
+/// The Stage-1 loss of one forward pass against its sample (seeds grouped along `fwd.approaches`).
+pub fn stage1_loss(
+    net: &GeometricBranch,
+    fwd: &Forward,
+    sample: &Sample,
+    reader: &SampleReader,
+    w: &LossWeights,
+    device: &Device,
+) -> Result<(Tensor, LossTerms)> {
+    let n = sample.points.len();
+    let obj_t: Vec<u32> = sample
+        .owner
+        .iter()
+        .map(|o| u32::from(o.is_some()))
+        .collect();
+    let l_obj = cross_entropy(&fwd.points.objectness, &Tensor::from_vec(obj_t, n, device)?)?;
+    let l_grasp = smooth_l1(
+        &fwd.points.graspness,
+        &Tensor::from_vec(sample.graspness.clone(), n, device)?,
+    )?
+    .mean_all()?;
+
+    // Seeds with labels.
+    let cells = NUM_ANGLES * DEPTHS_M.len();
+    let (mut rows, mut views, mut score, mut width, mut tol, mut rot, mut rot_rows, mut depth_t) = (
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+    );
+    for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
+        let Some(t) = reader.seed_target(sample, seed, a) else {
+            continue;
+        };
+        if let Some(v) = reader.best_view(sample, seed) {
+            views.push((m as u32, v as u32));
+        }
+        let (best, bs) = (0..cells).fold((0, 0f32), |b, c| {
+            if t.score[c] > b.1 {
+                (c, t.score[c])
+            } else {
+                b
+            }
+        });
+        if bs > 0.0 {
+            rot.push((best / DEPTHS_M.len()) as u32);
+            rot_rows.push(rows.len() as u32);
+            depth_t.push(100.0 * DEPTHS_M[best % DEPTHS_M.len()] as f32);
+        }
+        rows.push(m as u32);
+        score.extend(t.score);
+        width.extend(t.width.iter().map(|x| 10.0 * x));
+        tol.extend(t.tolerance);
+    }
+    let zero = || Tensor::zeros((), DType::F32, device);
+    let l_view = if views.is_empty() {
+        zero()?
+    } else {
+        let idx = Tensor::from_vec(
+            views.iter().map(|v| v.0).collect::<Vec<_>>(),
+            views.len(),
+            device,
+        )?;
+        let tgt = Tensor::from_vec(
+            views.iter().map(|v| v.1).collect::<Vec<_>>(),
+            views.len(),
+            device,
+        )?;
+        cross_entropy(&fwd.seeds.view_logits.index_select(&idx, 0)?, &tgt)?
+    };
+    let (mut l_rot, mut l_depth, mut l_width, mut l_score, mut l_tol) =
+        (zero()?, zero()?, zero()?, zero()?, zero()?);
+    if !rows.is_empty() {
+        let r = rows.len();
+        let idx = Tensor::from_vec(rows, r, device)?;
+        let pick = |t: &Tensor| -> Result<Tensor> { t.index_select(&idx, 0)?.reshape((r, cells)) };
+        let (ps, pw, pt) = (
+            pick(&fwd.grasps.score)?,
+            pick(&fwd.grasps.width)?,
+            pick(&fwd.grasps.tolerance)?,
+        );
+        let ts = Tensor::from_vec(score, (r, cells), device)?;
+        let valid = ts.gt(0f32)?.to_dtype(DType::F32)?;
+        l_score = smooth_l1(&ps, &ts)?.mean_all()?;
+        l_width = masked_mean(
+            &smooth_l1(&(pw * 10.0)?, &Tensor::from_vec(width, (r, cells), device)?)?,
+            &valid,
+        )?;
+        l_tol = masked_mean(
+            &smooth_l1(&pt, &Tensor::from_vec(tol, (r, cells), device)?)?,
+            &valid,
+        )?;
+        if !rot.is_empty() {
+            let k = rot.len();
+            let ridx = Tensor::from_vec(rot_rows, k, device)?;
+            let angle_logits = fwd
+                .grasps
+                .angle_logits
+                .index_select(&idx, 0)?
+                .index_select(&ridx, 0)?;
+            let tgt = Tensor::from_vec(rot.clone(), k, device)?;
+            l_rot = cross_entropy(&angle_logits, &tgt)?;
+            // L_reg^d: the expected depth (cm) under the predicted scores at the target angle.
+            let at_angle = ps
+                .index_select(&ridx, 0)?
+                .reshape((k, NUM_ANGLES, DEPTHS_M.len()))?;
+            let onehot = Tensor::from_vec(
+                rot.iter()
+                    .flat_map(|&a| {
+                        (0..NUM_ANGLES).map(move |i| if i == a as usize { 1f32 } else { 0.0 })
+                    })
+                    .collect::<Vec<_>>(),
+                (k, NUM_ANGLES, 1),
+                device,
+            )?;
+            let sel = at_angle.broadcast_mul(&onehot)?.sum(1)?; // [k, 4]
+            let p = candle_nn::ops::softmax(&sel, D::Minus1)?;
+            let depths = Tensor::from_vec(
+                DEPTHS_M
+                    .iter()
+                    .map(|d| 100.0 * *d as f32)
+                    .collect::<Vec<_>>(),
+                (1, DEPTHS_M.len()),
+                device,
+            )?;
+            let expected = p.broadcast_mul(&depths)?.sum(D::Minus1)?;
+            l_depth = smooth_l1(&expected, &Tensor::from_vec(depth_t, k, device)?)?.mean_all()?;
+        }
+    }
+    let l_reg = net
+        .heads()
+        .manifold_loss(&fwd.grasps, w.hyperbolic, w.spherical)?;
+    let l_grasp_eq7 = ((((&l_rot + &l_depth)? + &l_width)? + &l_score)? + (&l_tol * w.tolerance)?)?;
+    let total = (((((&l_grasp_eq7 + &l_reg)? + &l_obj)? + &l_grasp)? + &l_view)?).clone();
+    let s = |t: &Tensor| t.to_scalar::<f32>().unwrap_or(f32::NAN);
+    let terms = LossTerms {
+        total: s(&total),
+        objectness: s(&l_obj),
+        graspness: s(&l_grasp),
+        view: s(&l_view),
+        rotation: s(&l_rot),
+        depth: s(&l_depth),
+        width: s(&l_width),
+        score: s(&l_score),
+        tolerance: s(&l_tol),
+        manifold: s(&l_reg),
+    };
+    Ok((total, terms))
+}

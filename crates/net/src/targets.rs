@@ -1,0 +1,295 @@
+//! Stage-1 training samples from a dataset in the GraspNet layout: the observed cloud of a frame with
+//! per-point objectness and graspness, and per-seed view / rotation / depth / width / score / tolerance
+//! targets read off the object labels and the scene's collision labels.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
+use mmgrasp_data::image::{read_depth, read_label};
+use mmgrasp_data::npy::read_matrix3;
+use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
+use mmgrasp_geometry::views::{
+    angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS,
+};
+use mmgrasp_geometry::{Matrix3, Point3, Vector3};
+use mmgrasp_synth::labels::{label_index, read_object_labels, ObjectLabels, PER_POINT};
+use ndarray::Array4;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+
+/// A seed farther than this from every label point of its object gets no grasp target, m.
+pub const LABEL_MATCH_M: f64 = 0.02;
+/// GraspNet's label confidence: 1.1 - μ.
+pub fn label_score(mu: f32) -> f32 {
+    1.1 - mu
+}
+
+/// One object of a frame with its labels in the camera frame.
+#[derive(Debug, Clone)]
+pub struct FrameObject {
+    /// Library id.
+    pub object_id: u32,
+    /// Object → camera rotation.
+    pub rotation: Matrix3<f64>,
+    /// Labels (object frame).
+    pub labels: Arc<ObjectLabels>,
+    /// Collision-free mask of every label grasp in this scene.
+    pub free: Arc<Vec<bool>>,
+    /// Label points in the camera frame.
+    pub points_cam: Vec<Point3<f64>>,
+    /// Per label point: the quality (max label score over angles and depths) of each object-frame view.
+    pub view_quality: Vec<[f32; NUM_VIEWS]>,
+    /// Per label point: graspness, the fraction of its grasps that are good and collision-free.
+    pub graspness: Vec<f32>,
+}
+
+/// A training sample.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    /// Cloud, camera frame.
+    pub points: Vec<Point3<f64>>,
+    /// Per point: index into `objects`, or `None` for the table / background.
+    pub owner: Vec<Option<usize>>,
+    /// Per point graspness target.
+    pub graspness: Vec<f32>,
+    /// Objects of the frame.
+    pub objects: Vec<FrameObject>,
+}
+
+/// Targets of one seed whose approach is fixed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedTarget {
+    /// Best camera-frame view index.
+    pub view: usize,
+    /// Score per (angle, depth) `[12 * 4]`, 0 where no good collision-free label exists.
+    pub score: Vec<f32>,
+    /// Width per (angle, depth), m.
+    pub width: Vec<f32>,
+    /// Tolerance per (angle, depth), rad.
+    pub tolerance: Vec<f32>,
+}
+
+type LabelCache = HashMap<u32, Arc<ObjectLabels>>;
+
+/// Reads frames of a dataset as samples, caching object labels.
+pub struct SampleReader {
+    root: GraspNetRoot,
+    camera: Camera,
+    grid: ViewGrid,
+    labels: std::sync::Mutex<LabelCache>,
+}
+
+impl SampleReader {
+    /// Reader for a dataset root.
+    pub fn new(root: &std::path::Path, camera: Camera) -> Self {
+        Self {
+            root: GraspNetRoot::new(root),
+            camera,
+            grid: ViewGrid::default(),
+            labels: std::sync::Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The view grid.
+    pub fn grid(&self) -> &ViewGrid {
+        &self.grid
+    }
+
+    fn labels(&self, id: u32) -> Result<Arc<ObjectLabels>, DataError> {
+        if let Some(l) = self.labels.lock().expect("label cache").get(&id) {
+            return Ok(l.clone());
+        }
+        let l = Arc::new(read_object_labels(self.root.root(), id)?);
+        self.labels
+            .lock()
+            .expect("label cache")
+            .insert(id, l.clone());
+        Ok(l)
+    }
+
+    /// Reads frame `frame` of `scene`, keeping at most `max_points` points (drawn with `seed`).
+    pub fn read(
+        &self,
+        scene: u32,
+        frame: usize,
+        max_points: usize,
+        seed: u64,
+    ) -> Result<Sample, DataError> {
+        let cam = self.camera;
+        let k_path = self.root.camera_dir(scene, cam).join("camK.npy");
+        let k = Intrinsics::from_matrix(&read_matrix3(&k_path)?)
+            .map_err(|m| DataError::format(&k_path, m))?;
+        let depth = read_depth(&self.root.frame_file(scene, cam, "depth", frame, "png"))?;
+        let label = read_label(&self.root.frame_file(scene, cam, "label", frame, "png"))?;
+        let mut cloud = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH);
+        cloud.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+        cloud.truncate(max_points);
+        let annotation = self.root.annotation(scene, cam, frame)?;
+        let coll_path = self.root.collision_label_path(scene);
+        let f = std::fs::File::open(&coll_path).map_err(|e| DataError::io(&coll_path, e))?;
+        let bad = |e: ndarray_npy::ReadNpzError| DataError::format(&coll_path, e.to_string());
+        let mut npz = ndarray_npy::NpzReader::new(f).map_err(bad)?;
+        let mut objects = Vec::with_capacity(annotation.len());
+        for (i, a) in annotation.iter().enumerate() {
+            let labels = self.labels(a.object_id)?;
+            let coll: Array4<bool> = npz.by_name(&format!("arr_{i}")).map_err(bad)?;
+            let free: Vec<bool> = coll.iter().map(|c| !c).collect();
+            let rotation = a.pose.fixed_view::<3, 3>(0, 0).into_owned();
+            let t = Vector3::new(a.pose[(0, 3)], a.pose[(1, 3)], a.pose[(2, 3)]);
+            let points_cam = labels
+                .points
+                .iter()
+                .map(|p| Point3::from(rotation * p.coords + t))
+                .collect();
+            let np = labels.points.len();
+            let mut view_quality = vec![[0f32; NUM_VIEWS]; np];
+            let mut graspness = vec![0f32; np];
+            for (p, (vq, g)) in view_quality
+                .iter_mut()
+                .zip(graspness.iter_mut())
+                .enumerate()
+            {
+                let mut good = 0usize;
+                for v in 0..NUM_VIEWS {
+                    for a in 0..NUM_ANGLES {
+                        for d in 0..DEPTHS_M.len() {
+                            let idx = label_index(p, v, a, d);
+                            if labels.mu[idx] > 0.0 && free[idx] {
+                                vq[v] = vq[v].max(label_score(labels.mu[idx]));
+                                good += 1;
+                            }
+                        }
+                    }
+                }
+                *g = good as f32 / PER_POINT as f32;
+            }
+            // Graspness as a fraction is tiny; normalise per object so its best point reads 1.
+            let max = graspness.iter().copied().fold(0.0f32, f32::max);
+            if max > 0.0 {
+                graspness.iter_mut().for_each(|g| *g /= max);
+            }
+            objects.push(FrameObject {
+                object_id: a.object_id,
+                rotation,
+                labels,
+                free: Arc::new(free),
+                points_cam,
+                view_quality,
+                graspness,
+            });
+        }
+        let by_id: HashMap<u32, usize> = objects
+            .iter()
+            .enumerate()
+            .map(|(i, o)| (o.object_id, i))
+            .collect();
+        let trees: Vec<ImmutableKdTree<f64, 3>> = objects
+            .iter()
+            .map(|o| {
+                ImmutableKdTree::new_from_slice(
+                    &o.points_cam
+                        .iter()
+                        .map(|p| [p.x, p.y, p.z])
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .collect();
+        let mut points = Vec::with_capacity(cloud.len());
+        let mut owner = Vec::with_capacity(cloud.len());
+        let mut graspness = Vec::with_capacity(cloud.len());
+        for (pix, p) in cloud {
+            let l = label.data[pix];
+            let o = if l > 0 {
+                by_id.get(&(u32::from(l) - 1)).copied()
+            } else {
+                None
+            };
+            let g = o.map_or(0.0, |o| {
+                let nn = trees[o].nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z]);
+                if nn.distance.sqrt() < LABEL_MATCH_M {
+                    objects[o].graspness[nn.item as usize]
+                } else {
+                    0.0
+                }
+            });
+            points.push(p);
+            owner.push(o);
+            graspness.push(g);
+        }
+        Ok(Sample {
+            points,
+            owner,
+            graspness,
+            objects,
+        })
+    }
+
+    /// The nearest label point of a seed's object, if within [`LABEL_MATCH_M`].
+    pub fn label_point(&self, sample: &Sample, seed: usize) -> Option<(usize, usize)> {
+        let o = sample.owner[seed]?;
+        let p = sample.points[seed];
+        let obj = &sample.objects[o];
+        let (i, d) = obj
+            .points_cam
+            .iter()
+            .enumerate()
+            .map(|(i, q)| (i, (q - p).norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        (d < LABEL_MATCH_M).then_some((o, i))
+    }
+
+    /// The best camera-frame view of a seed (its label point's best object view, rotated into the
+    /// camera), if it has a good label at all.
+    pub fn best_view(&self, sample: &Sample, seed: usize) -> Option<usize> {
+        let (o, lp) = self.label_point(sample, seed)?;
+        let obj = &sample.objects[o];
+        let (v, q) = obj.view_quality[lp]
+            .iter()
+            .enumerate()
+            .fold((0, 0f32), |b, (v, &q)| if q > b.1 { (v, q) } else { b });
+        if q <= 0.0 {
+            return None;
+        }
+        let dir = obj.rotation * self.grid.views()[v];
+        Some(self.grid.nearest_view(&nalgebra::Unit::new_normalize(-dir)))
+    }
+
+    /// Head targets of a seed grouped along `approach` (camera frame): each camera-frame (angle, depth)
+    /// cell is mapped to the nearest object-frame label cell of the seed's label point.
+    pub fn seed_target(
+        &self,
+        sample: &Sample,
+        seed: usize,
+        approach: &Vector3<f64>,
+    ) -> Option<SeedTarget> {
+        let (o, lp) = self.label_point(sample, seed)?;
+        let obj = &sample.objects[o];
+        let view = self
+            .grid
+            .nearest_view(&nalgebra::Unit::new_normalize(*approach));
+        let cells = NUM_ANGLES * DEPTHS_M.len();
+        let (mut score, mut width, mut tolerance) =
+            (vec![0f32; cells], vec![0f32; cells], vec![0f32; cells]);
+        for a in 0..NUM_ANGLES {
+            let r_obj = obj.rotation.transpose() * approach_to_rotation(approach, angle_of(a));
+            for (d, &depth) in DEPTHS_M.iter().enumerate() {
+                let cell = self.grid.nearest_param(&r_obj, depth);
+                let idx = label_index(lp, cell.view, cell.angle, cell.depth);
+                if obj.labels.mu[idx] > 0.0 && obj.free[idx] {
+                    let c = a * DEPTHS_M.len() + d;
+                    score[c] = label_score(obj.labels.mu[idx]);
+                    width[c] = obj.labels.width[idx];
+                    tolerance[c] = obj.labels.tolerance.get(idx).copied().unwrap_or(0.0);
+                }
+            }
+        }
+        Some(SeedTarget {
+            view,
+            score,
+            width,
+            tolerance,
+        })
+    }
+}

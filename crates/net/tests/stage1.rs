@@ -1,0 +1,193 @@
+//! Stage 1 on a tiny synthetic benchmark: every parameter gets a gradient, the loss falls when fitting
+//! one frame, checkpoints are written and resumed, and a trained model predicts grasps.
+
+use candle_core::{DType, Device};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use mmgrasp_data::Camera;
+use mmgrasp_net::encoder::EncoderConfig;
+use mmgrasp_net::generation::GenerationConfig;
+use mmgrasp_net::grasp_head::GraspHeadConfig;
+use mmgrasp_net::loss::{stage1_loss, LossWeights};
+use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
+use mmgrasp_net::targets::SampleReader;
+use mmgrasp_net::train::{load_model, predict, train, train_step, TrainConfig};
+use mmgrasp_synth::generate::{generate, GenerateConfig};
+use mmgrasp_synth::labels::LabelConfig;
+use mmgrasp_synth::objects::LibraryConfig;
+
+fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
+    GeometricConfig {
+        encoder: EncoderConfig {
+            in_channels: 3,
+            channels: vec![16, 32],
+            k: 8,
+            strides: vec![4],
+            shared_dim,
+        },
+        generation: GenerationConfig {
+            channels: 16,
+            seeds: 64,
+            primitive_radius: 0.01,
+            scene_aware,
+        },
+        heads: GraspHeadConfig {
+            channels: 16,
+            group_channels: 16,
+            radii: vec![0.01, 0.02, 0.03],
+            samples: 8,
+            manifold_dim: 8,
+            ..GraspHeadConfig::default()
+        },
+    }
+}
+
+#[test]
+fn stage1_trains_on_a_tiny_benchmark() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("bench");
+    generate(&GenerateConfig {
+        out: data.clone(),
+        library: LibraryConfig::quick(),
+        labels: LabelConfig {
+            max_points: 48,
+            spacing_m: 0.005,
+        },
+        scenes: vec![0],
+        views: 2,
+        seed: 3,
+        shard: (0, 1),
+        extra_meshes: Vec::new(),
+        progress: false,
+    })
+    .unwrap();
+    let dev = Device::Cpu;
+    let reader = SampleReader::new(&data, Camera::Realsense);
+    let sample = reader.read(0, 0, 1500, 1).unwrap();
+    assert!(
+        sample.owner.iter().any(|o| o.is_some()),
+        "objects are in view"
+    );
+    assert!(
+        sample.graspness.iter().any(|&g| g > 0.0),
+        "graspness targets exist"
+    );
+
+    // Every trainable parameter of every configuration gets a finite, non-zero gradient.
+    for (scene_aware, shared) in [(true, 4), (false, 0)] {
+        let map = VarMap::new();
+        let net = GeometricBranch::load(
+            VarBuilder::from_varmap(&map, DType::F32, &dev),
+            &tiny_model(scene_aware, shared),
+        )
+        .unwrap();
+        let approaches = |seeds: &[usize]| {
+            seeds
+                .iter()
+                .map(|&s| match reader.best_view(&sample, s) {
+                    Some(v) => -reader.grid().views()[v],
+                    None => sample.points[s].coords.normalize(),
+                })
+                .collect()
+        };
+        let fwd = net
+            .forward(&sample.points, Some(&approaches), &dev)
+            .unwrap();
+        let (loss, terms) =
+            stage1_loss(&net, &fwd, &sample, &reader, &LossWeights::default(), &dev).unwrap();
+        assert!(
+            terms.total.is_finite() && terms.rotation > 0.0 && terms.manifold > 0.0,
+            "{terms:?}"
+        );
+        let grads = loss.backward().unwrap();
+        for (name, var) in map.data().lock().unwrap().iter() {
+            // With φ_share disabled its map φ sees a zero input: only its bias learns.
+            if shared == 0 && name.ends_with("phi.weight") {
+                continue;
+            }
+            let g: Vec<f32> = grads
+                .get(var)
+                .unwrap_or_else(|| panic!("{name}: no gradient"))
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            assert!(
+                g.iter().all(|v| v.is_finite()),
+                "{name}: non-finite gradient"
+            );
+            assert!(
+                g.iter().any(|v| *v != 0.0),
+                "{name}: zero gradient (scene_aware {scene_aware}, shared {shared})"
+            );
+        }
+    }
+
+    // Fitting one frame lowers the loss.
+    let map = VarMap::new();
+    let net = GeometricBranch::load(
+        VarBuilder::from_varmap(&map, DType::F32, &dev),
+        &tiny_model(true, 4),
+    )
+    .unwrap();
+    let mut opt = AdamW::new(
+        map.all_vars(),
+        ParamsAdamW {
+            lr: 3e-3,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let first = train_step(
+        &net,
+        &mut opt,
+        &sample,
+        &reader,
+        &LossWeights::default(),
+        &dev,
+    )
+    .unwrap()
+    .total;
+    let mut last = first;
+    for _ in 0..25 {
+        last = train_step(
+            &net,
+            &mut opt,
+            &sample,
+            &reader,
+            &LossWeights::default(),
+            &dev,
+        )
+        .unwrap()
+        .total;
+    }
+    assert!(last < 0.7 * first, "loss {first} -> {last}");
+
+    // The training loop: checkpoints every epoch, resume, a usable model.
+    let out = tmp.path().join("run");
+    let mut cfg = TrainConfig {
+        model: tiny_model(true, 4),
+        loss: LossWeights::default(),
+        data: data.clone(),
+        scenes: vec![0],
+        epochs: 1,
+        lr: 1e-3,
+        decay_every: 80,
+        points: 1000,
+        augment: true,
+        seed: 0,
+    };
+    let logs = train(&cfg, &out, false, &|_, _, _| {}).unwrap();
+    assert_eq!(logs.len(), 1);
+    assert!(out.join("epoch_000.safetensors").exists() && out.join("metrics.jsonl").exists());
+    cfg.epochs = 2;
+    let logs = train(&cfg, &out, true, &|_, _, _| {}).unwrap();
+    assert_eq!(
+        logs.iter().map(|l| l.epoch).collect::<Vec<_>>(),
+        vec![1],
+        "resumed after epoch 0"
+    );
+    let net = load_model(&out.join("model.safetensors"), &cfg.model, &dev).unwrap();
+    let g = predict(&net, &sample.points, &dev).unwrap();
+    assert!(!g.is_empty());
+}
