@@ -29,6 +29,9 @@ pub struct GeometricConfig {
     pub heads: GraspHeadConfig,
 }
 
+/// Chooses the approach of each seed (by its index in the cloud): teacher forcing during training.
+pub type ApproachFn<'a> = &'a dyn Fn(&[usize]) -> Vec<Vector3<f64>>;
+
 /// Everything one forward pass produces.
 #[derive(Debug, Clone)]
 pub struct Forward {
@@ -75,7 +78,7 @@ impl GeometricBranch {
     pub fn forward(
         &self,
         points: &[Point3<f64>],
-        approaches: Option<&dyn Fn(&[usize]) -> Vec<Vector3<f64>>>,
+        approaches: Option<ApproachFn<'_>>,
         device: &Device,
     ) -> Result<Forward> {
         let h = Hierarchy::build(

@@ -152,12 +152,12 @@ impl SampleReader {
                 .enumerate()
             {
                 let mut good = 0usize;
-                for v in 0..NUM_VIEWS {
+                for (v, q) in vq.iter_mut().enumerate() {
                     for a in 0..NUM_ANGLES {
                         for d in 0..DEPTHS_M.len() {
                             let idx = label_index(p, v, a, d);
                             if labels.mu[idx] > 0.0 && free[idx] {
-                                vq[v] = vq[v].max(label_score(labels.mu[idx]));
+                                *q = q.max(label_score(labels.mu[idx]));
                                 good += 1;
                             }
                         }
