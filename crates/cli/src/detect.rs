@@ -17,13 +17,18 @@ pub const CLOUD_VOXEL_M: f64 = 0.004;
 pub const ORACLE_PER_OBJECT: usize = 10;
 
 /// Which detector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Detector {
     /// The antipodal sampler on the frame's depth image.
     Antipodal,
     /// The ground-truth labels.
     Oracle,
+    /// A trained geometric branch (`model.safetensors` + `config.json` of `mmgrasp train`).
+    Net(std::path::PathBuf),
 }
+
+/// Points the network sees per frame.
+pub const NET_POINTS: usize = 8192;
 
 /// Writes `dump/scene_%04d/<camera>/%04d.npy` for every frame of `scenes`; returns frames written.
 pub fn run_detector(
@@ -47,8 +52,49 @@ pub fn run_detector(
             .expect("static template")
             .progress_chars("=> "),
     );
+    let net = match &detector {
+        Detector::Net(dir) => {
+            let cfg: mmgrasp_net::train::TrainConfig = serde_json::from_slice(
+                &std::fs::read(dir.join("config.json"))
+                    .map_err(|e| DataError::io(dir.join("config.json"), e))?,
+            )
+            .map_err(|e| DataError::format(dir.join("config.json"), e.to_string()))?;
+            let m = mmgrasp_net::train::load_model(
+                &dir.join("model.safetensors"),
+                &cfg.model,
+                &candle_core::Device::Cpu,
+            )
+            .map_err(|e| DataError::format(dir.join("model.safetensors"), e.to_string()))?;
+            Some(m)
+        }
+        _ => None,
+    };
     for &(s, f) in &jobs {
-        let grasps = match detector {
+        let grasps = match &detector {
+            Detector::Net(dir) => {
+                let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;
+                let k = Intrinsics::from_matrix(&k)
+                    .map_err(|m| DataError::format(ds.camera_dir(s, camera).join("camK.npy"), m))?;
+                let depth = read_depth(&ds.frame_file(s, camera, "depth", f, "png"))?;
+                let mut pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
+                    &depth,
+                    &k,
+                    mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
+                )
+                .into_iter()
+                .map(|(_, p)| p)
+                .collect();
+                use rand::seq::SliceRandom;
+                pts.shuffle(
+                    &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+                        seed ^ (u64::from(s) << 16) ^ f as u64,
+                    ),
+                );
+                pts.truncate(NET_POINTS);
+                let m = net.as_ref().expect("loaded above");
+                mmgrasp_net::train::predict(m, &pts, &candle_core::Device::Cpu)
+                    .map_err(|e| DataError::format(dir, e.to_string()))?
+            }
             Detector::Oracle => oracle_grasps(&ds, s, camera, f, ORACLE_PER_OBJECT)?,
             Detector::Antipodal => {
                 let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;

@@ -10,11 +10,13 @@
 //! | 2 | [`synth`] | the synthetic GraspNet: objects, scenes, rendering, labels |
 //! | 3 | [`eval`] | the GraspNet-1Billion AP protocol |
 //! | 3 | [`baseline`] | classical detectors: antipodal sampler, label oracle |
+//! | 4 | [`net`] | the seed paper's network (geometric branch, Stage 1) |
 
 pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;
 pub use mmgrasp_eval as eval;
 pub use mmgrasp_geometry as geometry;
+pub use mmgrasp_net as net;
 pub use mmgrasp_synth as synth;
 
 pub mod bench;

@@ -41,6 +41,8 @@ enum SplitArg {
 enum MethodArg {
     Antipodal,
     Oracle,
+    /// A trained network (give --model DIR).
+    Net,
 }
 
 #[derive(Subcommand)]
@@ -144,6 +146,24 @@ enum Command {
         /// Seed of the sampler.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// With --method net: the training output folder (config.json, model.safetensors).
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
+    /// Train the geometric branch (Stage 1) on a dataset with labels.
+    Train {
+        /// Training configuration (JSON, see `mmgrasp train --print-default`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print the default configuration and exit.
+        #[arg(long)]
+        print_default: bool,
+        /// Output folder (checkpoints, metrics, config).
+        #[arg(long, default_value = "runs/default")]
+        out: PathBuf,
+        /// Continue from the newest checkpoint in --out.
+        #[arg(long)]
+        resume: bool,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -226,6 +246,12 @@ fn main() -> Result<()> {
             run_eval(&req, json.as_deref())
         }
         Command::Data { command } => run_data(command),
+        Command::Train {
+            config,
+            print_default,
+            out,
+            resume,
+        } => run_train(config, print_default, &out, resume),
         Command::Detect {
             root,
             dump,
@@ -233,11 +259,15 @@ fn main() -> Result<()> {
             camera,
             scenes,
             seed,
+            model,
         } => {
             let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
             let detector = match method {
                 MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
                 MethodArg::Oracle => mmgrasp::detect::Detector::Oracle,
+                MethodArg::Net => {
+                    mmgrasp::detect::Detector::Net(model.context("--method net needs --model DIR")?)
+                }
             };
             let start = std::time::Instant::now();
             let n = mmgrasp::detect::run_detector(
@@ -330,6 +360,62 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     Ok(out)
+}
+
+fn run_train(
+    config: Option<PathBuf>,
+    print_default: bool,
+    out: &std::path::Path,
+    resume: bool,
+) -> Result<()> {
+    use mmgrasp::net::train::{train, TrainConfig};
+    let default = TrainConfig {
+        model: mmgrasp::net::model::GeometricConfig::default(),
+        loss: mmgrasp::net::loss::LossWeights::default(),
+        data: PathBuf::from("bench"),
+        scenes: (0..100).collect(),
+        epochs: 3,
+        lr: 1e-3,
+        decay_every: 80,
+        points: 4096,
+        augment: true,
+        seed: 0,
+    };
+    if print_default {
+        println!("{}", serde_json::to_string_pretty(&default)?);
+        return Ok(());
+    }
+    let cfg = match config {
+        Some(p) => serde_json::from_slice(
+            &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("{}: not a training configuration", p.display()))?,
+        None => default,
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "epoch {msg} [{bar:40}] {pos}/{len} frames (eta {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let logs = train(&cfg, out, resume, &|epoch, step, steps| {
+        bar.set_length(steps as u64);
+        bar.set_message(format!("{epoch}"));
+        bar.set_position(step as u64);
+    })?;
+    bar.finish_and_clear();
+    for l in &logs {
+        println!(
+            "epoch {:3}  lr {:.0e}  loss {:.4}  ({:.0} s)",
+            l.epoch, l.lr, l.loss.total, l.seconds
+        );
+    }
+    println!(
+        "model written to {}",
+        out.join("model.safetensors").display()
+    );
+    Ok(())
 }
 
 fn run_data(command: DataCommand) -> Result<()> {
