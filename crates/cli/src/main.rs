@@ -150,6 +150,21 @@ enum Command {
         #[arg(long)]
         model: Option<PathBuf>,
     },
+    /// Predict grasps for a point cloud (PLY, camera frame, metres) with a trained geometric branch.
+    Predict {
+        /// The cloud: PLY vertices in the camera frame (OpenCV axes), m.
+        #[arg(long)]
+        cloud: PathBuf,
+        /// Training output folder with config.json and model.safetensors.
+        #[arg(long, default_value = "models/geometric")]
+        model: PathBuf,
+        /// Write the ranked grasps here as a GraspNet (N, 17) .npy.
+        #[arg(long, default_value = "grasps.npy")]
+        out: PathBuf,
+        /// Points sampled from the cloud.
+        #[arg(long, default_value_t = mmgrasp::detect::NET_POINTS)]
+        points: usize,
+    },
     /// Train the geometric branch (Stage 1) on a dataset with labels.
     Train {
         /// Training configuration (JSON, see `mmgrasp train --print-default`).
@@ -252,6 +267,12 @@ fn main() -> Result<()> {
             out,
             resume,
         } => run_train(config, print_default, &out, resume),
+        Command::Predict {
+            cloud,
+            model,
+            out,
+            points,
+        } => run_predict(&cloud, &model, &out, points),
         Command::Detect {
             root,
             dump,
@@ -360,6 +381,51 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     Ok(out)
+}
+
+fn run_predict(
+    cloud: &std::path::Path,
+    model: &std::path::Path,
+    out: &std::path::Path,
+    points: usize,
+) -> Result<()> {
+    use rand::seq::SliceRandom;
+    let mut pts = mmgrasp::data::mesh::read_ply(cloud)?.vertices;
+    if pts.is_empty() {
+        bail!("{}: the cloud has no points", cloud.display());
+    }
+    if let Some(i) = pts
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
+        bail!("{}: point {i} is not finite", cloud.display());
+    }
+    pts.shuffle(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0));
+    pts.truncate(points);
+    let cfg_path = model.join("config.json");
+    let cfg: mmgrasp::net::train::TrainConfig = serde_json::from_slice(
+        &std::fs::read(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?,
+    )
+    .with_context(|| format!("{}: not a training configuration", cfg_path.display()))?;
+    let device = candle_core::Device::Cpu;
+    let net =
+        mmgrasp::net::train::load_model(&model.join("model.safetensors"), &cfg.model, &device)?;
+    let start = std::time::Instant::now();
+    let mut grasps = mmgrasp::net::train::predict(&net, &pts, &device)?;
+    grasps.sort_by_score();
+    println!(
+        "{} grasps from {} points in {:.0} ms (camera frame, m)",
+        grasps.len(),
+        pts.len(),
+        start.elapsed().as_secs_f64() * 1e3
+    );
+    for (i, g) in grasps.grasps.iter().take(5).enumerate() {
+        let t = g.translation;
+        println!("#{i}: score {:.3}  width {:.3} m  depth {:.2} m  at ({:.3}, {:.3}, {:.3})  approach {:?}", g.score, g.width, g.depth, t.x, t.y, t.z, g.approach().as_slice());
+    }
+    grasps.write_npy(out)?;
+    println!("wrote {}", out.display());
+    Ok(())
 }
 
 fn run_train(
