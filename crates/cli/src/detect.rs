@@ -27,9 +27,6 @@ pub enum Detector {
     Net(std::path::PathBuf),
 }
 
-/// Points the network sees per frame.
-pub const NET_POINTS: usize = 8192;
-
 /// Writes `dump/scene_%04d/<camera>/%04d.npy` for every frame of `scenes`; returns frames written.
 pub fn run_detector(
     root: &Path,
@@ -65,7 +62,8 @@ pub fn run_detector(
                 &candle_core::Device::Cpu,
             )
             .map_err(|e| DataError::format(dir.join("model.safetensors"), e.to_string()))?;
-            Some(m)
+            // Infer at the point density the model was trained at.
+            Some((m, cfg.points))
         }
         _ => None,
     };
@@ -90,8 +88,8 @@ pub fn run_detector(
                         seed ^ (u64::from(s) << 16) ^ f as u64,
                     ),
                 );
-                pts.truncate(NET_POINTS);
-                let m = net.as_ref().expect("loaded above");
+                let (m, points) = net.as_ref().expect("loaded above");
+                pts.truncate(*points);
                 mmgrasp_net::train::predict(m, &pts, &candle_core::Device::Cpu)
                     .map_err(|e| DataError::format(dir, e.to_string()))?
             }

@@ -161,9 +161,9 @@ enum Command {
         /// Write the ranked grasps here as a GraspNet (N, 17) .npy.
         #[arg(long, default_value = "grasps.npy")]
         out: PathBuf,
-        /// Points sampled from the cloud.
-        #[arg(long, default_value_t = mmgrasp::detect::NET_POINTS)]
-        points: usize,
+        /// Points sampled from the cloud (default: as many as the model was trained with).
+        #[arg(long)]
+        points: Option<usize>,
     },
     /// Train the geometric branch (Stage 1) on a dataset with labels.
     Train {
@@ -387,7 +387,7 @@ fn run_predict(
     cloud: &std::path::Path,
     model: &std::path::Path,
     out: &std::path::Path,
-    points: usize,
+    points: Option<usize>,
 ) -> Result<()> {
     use rand::seq::SliceRandom;
     let mut pts = mmgrasp::data::mesh::read_ply(cloud)?.vertices;
@@ -400,13 +400,13 @@ fn run_predict(
     {
         bail!("{}: point {i} is not finite", cloud.display());
     }
-    pts.shuffle(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0));
-    pts.truncate(points);
     let cfg_path = model.join("config.json");
     let cfg: mmgrasp::net::train::TrainConfig = serde_json::from_slice(
         &std::fs::read(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?,
     )
     .with_context(|| format!("{}: not a training configuration", cfg_path.display()))?;
+    pts.shuffle(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0));
+    pts.truncate(points.unwrap_or(cfg.points));
     let device = candle_core::Device::Cpu;
     let net =
         mmgrasp::net::train::load_model(&model.join("model.safetensors"), &cfg.model, &device)?;
