@@ -151,17 +151,7 @@ mod tests {
         assert_eq!(y.dims(), &[40, 8]);
         let loss = y.sqr().unwrap().mean_all().unwrap();
         let grads = loss.backward().unwrap();
-        for (name, var) in map.data().lock().unwrap().iter() {
-            let g = grads
-                .get(var)
-                .unwrap_or_else(|| panic!("{name}: no gradient"));
-            let v: Vec<f32> = g.flatten_all().unwrap().to_vec1().unwrap();
-            assert!(
-                v.iter().all(|x| x.is_finite()),
-                "{name}: non-finite gradient"
-            );
-            assert!(v.iter().any(|x| *x != 0.0), "{name}: zero gradient");
-        }
+        crate::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
         let gs: Vec<f32> = grads.get(&shared).unwrap().to_vec1().unwrap();
         assert!(gs.iter().any(|x| *x != 0.0), "φ_share gets a gradient");
     }

@@ -240,25 +240,15 @@ mod tests {
             .reduce(|a, b| (a + b).unwrap())
             .unwrap();
         let grads = loss.backward().unwrap();
-        let data = map.data().lock().unwrap();
         assert!(
-            data.keys().any(|k| k == "encoder.share1"),
+            map.data()
+                .lock()
+                .unwrap()
+                .keys()
+                .any(|k| k == "encoder.share1"),
             "φ_share is a checkpoint entry"
         );
-        for (name, var) in data.iter() {
-            let g: Vec<f32> = grads
-                .get(var)
-                .unwrap_or_else(|| panic!("{name}: no gradient"))
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            assert!(
-                g.iter().all(|v| v.is_finite()),
-                "{name}: non-finite gradient"
-            );
-            assert!(g.iter().any(|v| *v != 0.0), "{name}: zero gradient");
-        }
+        crate::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
     }
 
     #[test]

@@ -6,6 +6,7 @@
 pub mod attention;
 pub mod encoder;
 pub mod generation;
+pub mod grad_check;
 pub mod grasp_head;
 pub mod hierarchy;
 pub mod loss;

@@ -61,18 +61,6 @@ mod tests {
             .unwrap()
             .backward()
             .unwrap();
-        for (name, var) in map.data().lock().unwrap().iter() {
-            let g: Vec<f32> = grads
-                .get(var)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            assert!(
-                g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0),
-                "{name}"
-            );
-        }
+        crate::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
     }
 }

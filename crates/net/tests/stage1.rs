@@ -99,27 +99,9 @@ fn stage1_trains_on_a_tiny_benchmark() {
             "{terms:?}"
         );
         let grads = loss.backward().unwrap();
-        for (name, var) in map.data().lock().unwrap().iter() {
-            // With φ_share disabled its map φ sees a zero input: only its bias learns.
-            if shared == 0 && name.ends_with("phi.weight") {
-                continue;
-            }
-            let g: Vec<f32> = grads
-                .get(var)
-                .unwrap_or_else(|| panic!("{name}: no gradient"))
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            assert!(
-                g.iter().all(|v| v.is_finite()),
-                "{name}: non-finite gradient"
-            );
-            assert!(
-                g.iter().any(|v| *v != 0.0),
-                "{name}: zero gradient (scene_aware {scene_aware}, shared {shared})"
-            );
-        }
+        mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |name| {
+            shared == 0 && name.ends_with("phi.weight")
+        });
     }
 
     // Fitting one frame lowers the loss.
