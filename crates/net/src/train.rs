@@ -86,6 +86,22 @@ pub fn augment(sample: &mut Sample, rng: &mut impl Rng) {
     }
 }
 
+/// Teacher forcing: each seed is grouped along the approach of its best label view, or along the line
+/// of sight when it has none.
+pub fn teacher_approaches(
+    reader: &SampleReader,
+    sample: &Sample,
+    seeds: &[usize],
+) -> Vec<Vector3<f64>> {
+    seeds
+        .iter()
+        .map(|&s| match reader.best_view(sample, s) {
+            Some(v) => -reader.grid().views()[v],
+            None => sample.points[s].coords.normalize(),
+        })
+        .collect()
+}
+
 /// One optimisation step on a sample; returns the loss terms.
 pub fn train_step(
     net: &GeometricBranch,
@@ -95,15 +111,7 @@ pub fn train_step(
     w: &LossWeights,
     device: &Device,
 ) -> Result<LossTerms> {
-    let approaches = |seeds: &[usize]| -> Vec<Vector3<f64>> {
-        seeds
-            .iter()
-            .map(|&s| match reader.best_view(sample, s) {
-                Some(v) => -reader.grid().views()[v],
-                None => sample.points[s].coords.normalize(),
-            })
-            .collect()
-    };
+    let approaches = |seeds: &[usize]| teacher_approaches(reader, sample, seeds);
     let fwd = net.forward(&sample.points, Some(&approaches), device)?;
     let (loss, terms) = stage1_loss(net, &fwd, sample, reader, w, device)?;
     opt.backward_step(&loss)?;

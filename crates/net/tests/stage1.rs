@@ -10,7 +10,7 @@ use mmgrasp_net::grasp_head::GraspHeadConfig;
 use mmgrasp_net::loss::{stage1_loss, LossWeights};
 use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
-use mmgrasp_net::train::{load_model, predict, train, train_step, TrainConfig};
+use mmgrasp_net::train::{load_model, predict, teacher_approaches, train, train_step, TrainConfig};
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 use mmgrasp_synth::labels::LabelConfig;
 use mmgrasp_synth::objects::LibraryConfig;
@@ -80,15 +80,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
             &tiny_model(scene_aware, shared),
         )
         .unwrap();
-        let approaches = |seeds: &[usize]| {
-            seeds
-                .iter()
-                .map(|&s| match reader.best_view(&sample, s) {
-                    Some(v) => -reader.grid().views()[v],
-                    None => sample.points[s].coords.normalize(),
-                })
-                .collect()
-        };
+        let approaches = |seeds: &[usize]| teacher_approaches(&reader, &sample, seeds);
         let fwd = net
             .forward(&sample.points, Some(&approaches), &dev)
             .unwrap();
@@ -120,19 +112,8 @@ fn stage1_trains_on_a_tiny_benchmark() {
         },
     )
     .unwrap();
-    let first = train_step(
-        &net,
-        &mut opt,
-        &sample,
-        &reader,
-        &LossWeights::default(),
-        &dev,
-    )
-    .unwrap()
-    .total;
-    let mut last = first;
-    for _ in 0..25 {
-        last = train_step(
+    let mut step = || {
+        train_step(
             &net,
             &mut opt,
             &sample,
@@ -141,7 +122,12 @@ fn stage1_trains_on_a_tiny_benchmark() {
             &dev,
         )
         .unwrap()
-        .total;
+        .total
+    };
+    let first = step();
+    let mut last = first;
+    for _ in 0..25 {
+        last = step();
     }
     assert!(last < 0.7 * first, "loss {first} -> {last}");
 
