@@ -128,26 +128,31 @@ impl GeometricBranch {
         })
     }
 
-    /// Decodes a forward pass into grasps (camera frame): per seed the best rotation bin, its best
-    /// depth, the predicted width and score; then NMS.
+    /// Decodes a forward pass into grasps (camera frame): per seed the (rotation bin, depth) cell with
+    /// the highest predicted score, weighted by the rotation head's probability of that bin (the
+    /// rotation classifier alone is a hard target: a seed has ~4 valid bins of 12 in the labels), the
+    /// predicted width; then NMS.
     pub fn decode(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
-        let angles = argmax_last(&fwd.grasps.angle_logits)?;
+        let rot: Vec<Vec<f32>> = candle_nn::ops::softmax(&fwd.grasps.angle_logits, 1)?.to_vec2()?;
         let score: Vec<Vec<Vec<f32>>> = fwd.grasps.score.to_vec3()?;
         let width: Vec<Vec<Vec<f32>>> = fwd.grasps.width.to_vec3()?;
-        let mut out = Vec::with_capacity(angles.len());
+        let mut out = Vec::with_capacity(score.len());
         for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
-            let k = angles[m] as usize % NUM_ANGLES;
-            let (d, s) =
-                score[m][k]
-                    .iter()
-                    .enumerate()
-                    .fold(
-                        (0, f32::NEG_INFINITY),
-                        |b, (i, &v)| if v > b.1 { (i, v) } else { b },
-                    );
+            let mut best = (0, 0, f32::NEG_INFINITY);
+            for (k, row) in score[m].iter().enumerate().take(NUM_ANGLES) {
+                for (d, &s) in row.iter().enumerate() {
+                    let v = s * (0.5 + rot[m][k]);
+                    if v > best.2 {
+                        best = (k, d, v);
+                    }
+                }
+            }
+            let (k, d) = (best.0, best.1);
             let r = approach_to_rotation(a, angle_of(k));
             let w = f64::from(width[m][k][d]).clamp(0.0, MAX_WIDTH_M);
-            out.push(Grasp::new(r, points[seed], w, DEPTHS_M[d]).with_score(f64::from(s)));
+            out.push(
+                Grasp::new(r, points[seed], w, DEPTHS_M[d]).with_score(f64::from(score[m][k][d])),
+            );
         }
         Ok(GraspGroup::new(out).nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
     }
