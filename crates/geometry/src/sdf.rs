@@ -351,8 +351,34 @@ impl Sdf {
 
     fn out_of_grid_value(&self, g: &GridPoint) -> f64 {
         let q = [g.0.x, g.0.y, g.0.z];
-        let s =
-            self.out_of_grid_pool[self.pool_tree.nearest_one::<SquaredEuclidean>(&q).item as usize];
+        // The tree finds the nearest distance; among the pool entries at that distance the first one
+        // wins, as numpy's `argmin` over the pool does (ties are common on grid-aligned queries).
+        let nearest = self.pool_tree.nearest_one::<SquaredEuclidean>(&q);
+        let norm = |i: usize| {
+            let s = self.out_of_grid_pool[i];
+            (Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64) - g.0).norm()
+        };
+        let d = norm(nearest.item as usize);
+        let reach = (d * (1.0 + 1e-9) + 1e-12).powi(2);
+        let first = self
+            .pool_tree
+            .within_unsorted::<SquaredEuclidean>(&q, reach)
+            .into_iter()
+            .map(|n| n.item as usize)
+            .fold((f64::INFINITY, usize::MAX), |best, i| {
+                let di = norm(i);
+                if di < best.0 || (di == best.0 && i < best.1) {
+                    (di, i)
+                } else {
+                    best
+                }
+            })
+            .1;
+        let s = self.out_of_grid_pool[if first == usize::MAX {
+            nearest.item as usize
+        } else {
+            first
+        }];
         let surface = GridPoint(Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64));
         (self.to_object(&surface) - self.to_object(g)).norm() + self.at(s[0], s[1], s[2])
     }
@@ -450,6 +476,38 @@ pub(crate) mod tests {
         let p = Point3::new(0.13, 0.0, 0.0);
         let v = sdf.value(&sdf.to_grid(&p));
         assert!((v - 0.1).abs() < 0.002, "{v}");
+    }
+
+    #[test]
+    fn out_of_grid_ties_go_to_the_first_pool_entry_as_a_scan() {
+        let sdf = box_sdf(Vector3::new(0.03, 0.02, 0.05), 0.0015, 0.01, 1e-6, 5);
+        let [nx, ny, nz] = sdf.dims();
+        let scan = |g: &GridPoint| {
+            let mut best = (f64::INFINITY, sdf.out_of_grid_pool[0]);
+            for &s in &sdf.out_of_grid_pool {
+                let d = (Vector3::new(s[0] as f64, s[1] as f64, s[2] as f64) - g.0).norm();
+                if d < best.0 {
+                    best = (d, s);
+                }
+            }
+            let s = best.1;
+            (sdf.to_object(&GridPoint(Vector3::new(
+                s[0] as f64,
+                s[1] as f64,
+                s[2] as f64,
+            ))) - sdf.to_object(g))
+            .norm()
+                + sdf.at(s[0], s[1], s[2])
+        };
+        // Grid-aligned queries outside every face, where many surface voxels are equally near.
+        for g in [
+            Vector3::new(-5.0, (ny / 2) as f64, (nz / 2) as f64),
+            Vector3::new((nx / 2) as f64, (ny + 7) as f64, (nz / 2) as f64),
+            Vector3::new((nx + 3) as f64, (ny + 3) as f64, -4.0),
+        ] {
+            let g = GridPoint(g);
+            assert_eq!(sdf.value(&g), scan(&g), "{:?}", g.0);
+        }
     }
 
     #[test]
