@@ -5,27 +5,12 @@ use mmgrasp::data::Camera;
 use mmgrasp::detect::{run_detector, Detector};
 use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest};
 use mmgrasp::synth::generate::{generate, GenerateConfig};
-use mmgrasp::synth::labels::LabelConfig;
-use mmgrasp::synth::objects::LibraryConfig;
 
 #[test]
 fn oracle_clears_the_antipodal_baseline() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("bench");
-    let cfg = GenerateConfig {
-        out: root.clone(),
-        library: LibraryConfig::quick(),
-        labels: LabelConfig {
-            max_points: 8,
-            spacing_m: 0.01,
-        },
-        scenes: vec![100],
-        views: 2,
-        seed: 1,
-        shard: (0, 1),
-        extra_meshes: Vec::new(),
-        progress: false,
-    };
+    let cfg = GenerateConfig::tiny(root.clone(), vec![100], 2, 8, 1);
     generate(&cfg).unwrap();
     let mut ap = Vec::new();
     for (name, det) in [

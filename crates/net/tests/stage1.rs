@@ -12,8 +12,6 @@ use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
 use mmgrasp_net::train::{load_model, predict, teacher_approaches, train, train_step, TrainConfig};
 use mmgrasp_synth::generate::{generate, GenerateConfig};
-use mmgrasp_synth::labels::LabelConfig;
-use mmgrasp_synth::objects::LibraryConfig;
 
 fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
     GeometricConfig {
@@ -45,21 +43,7 @@ fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
 fn stage1_trains_on_a_tiny_benchmark() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("bench");
-    generate(&GenerateConfig {
-        out: data.clone(),
-        library: LibraryConfig::quick(),
-        labels: LabelConfig {
-            max_points: 48,
-            spacing_m: 0.005,
-        },
-        scenes: vec![0],
-        views: 2,
-        seed: 3,
-        shard: (0, 1),
-        extra_meshes: Vec::new(),
-        progress: false,
-    })
-    .unwrap();
+    generate(&GenerateConfig::tiny(data.clone(), vec![0], 2, 48, 3)).unwrap();
     let dev = Device::Cpu;
     let reader = SampleReader::new(&data, Camera::Realsense);
     let sample = reader.read(0, 0, 1500, 1).unwrap();

@@ -91,6 +91,30 @@ impl GenerateConfig {
     }
 }
 
+impl GenerateConfig {
+    /// A minimal run for tests: the quick library, `label_points` label points per object (5 mm apart),
+    /// the given scenes and views, no progress bar.
+    pub fn tiny(
+        out: PathBuf,
+        scenes: Vec<u32>,
+        views: usize,
+        label_points: usize,
+        seed: u64,
+    ) -> Self {
+        Self {
+            library: LibraryConfig::quick(),
+            labels: LabelConfig {
+                max_points: label_points,
+                spacing_m: 0.005,
+            },
+            scenes,
+            views,
+            progress: false,
+            ..Self::benchmark(out, seed)
+        }
+    }
+}
+
 /// The object split a scene draws from: training and Seen scenes use Seen objects.
 pub fn scene_split(scene: u32) -> ObjectSplit {
     match scene {
@@ -131,21 +155,25 @@ pub fn scene_objects(library: &ObjectLibrary, scene: u32, seed: u64) -> Vec<u32>
     pool
 }
 
-fn settle_scene(library: &ObjectLibrary, ids: &[u32], scene: u32, seed: u64) -> SettledScene {
+fn settle_scene(
+    library: &ObjectLibrary,
+    ids: &[u32],
+    scene: u32,
+    seed: u64,
+) -> Result<SettledScene, DataError> {
     let chosen: Vec<(&ObjectInfo, _)> = ids
         .iter()
         .map(|&i| {
-            (
-                &library.objects[i as usize],
-                library.objects[i as usize].object(),
-            )
+            library.objects[i as usize]
+                .object()
+                .map(|o| (&library.objects[i as usize], o))
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     let mut best: Option<SettledScene> = None;
     for attempt in 0..SETTLE_ATTEMPTS {
         let s = settle(&chosen, scene_rng(seed, scene, 2 + attempt).random());
         if s.placements.len() == ids.len() {
-            return s;
+            return Ok(s);
         }
         if best
             .as_ref()
@@ -154,7 +182,7 @@ fn settle_scene(library: &ObjectLibrary, ids: &[u32], scene: u32, seed: u64) -> 
             best = Some(s);
         }
     }
-    best.expect("at least one attempt")
+    Ok(best.expect("at least one attempt"))
 }
 
 fn write_marker(dir: &Path) -> Result<(), DataError> {
@@ -172,7 +200,7 @@ fn ensure_object(
     if dir.join(COMPLETE).exists() {
         return Ok(false);
     }
-    let object = info.object();
+    let object = info.object()?;
     let mesh = object.mesh();
     let points = object.surface_points(MODEL_POINTS, config.seed ^ u64::from(info.id));
     let sdf = object
@@ -208,7 +236,7 @@ fn write_scene(
     config: &GenerateConfig,
 ) -> Result<(), DataError> {
     let ids = scene_objects(library, scene, config.seed);
-    let settled = settle_scene(library, &ids, scene, config.seed);
+    let settled = settle_scene(library, &ids, scene, config.seed)?;
     let camera = Camera::Realsense;
     let cams = camera_arc(config.views, scene_rng(config.seed, scene, 10).random());
     let cam0 = cams[0];
@@ -228,7 +256,7 @@ fn write_scene(
                 .collect()
         })
         .collect();
-    let rs = RenderScene::new(&settled, &library.objects);
+    let rs = RenderScene::new(&settled, &library.objects)?;
     for (f, cam) in cams.iter().enumerate() {
         let frame = render(
             &rs,

@@ -2,7 +2,7 @@
 
 use mmgrasp_data::camera::look_at;
 use mmgrasp_data::image::{DepthImage, Image, LabelImage, RgbImage};
-use mmgrasp_data::Intrinsics;
+use mmgrasp_data::{DataError, Intrinsics};
 use mmgrasp_geometry::{Matrix4, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr_normal::normal;
@@ -91,14 +91,15 @@ pub struct RenderScene {
 }
 
 impl RenderScene {
-    /// Posed meshes of the settled objects.
-    pub fn new(scene: &SettledScene, library: &[ObjectInfo]) -> Self {
+    /// Posed meshes of the settled objects. An object that cannot be meshed is an error (rather than
+    /// missing from the images while present in the annotations).
+    pub fn new(scene: &SettledScene, library: &[ObjectInfo]) -> Result<Self, DataError> {
         let meshes = scene
             .placements
             .iter()
-            .filter_map(|p| {
+            .map(|p| {
                 let info = &library[p.object_id as usize];
-                let mesh = info.object().mesh();
+                let mesh = info.object()?.mesh();
                 let verts: Vec<Point3<f64>> = mesh.vertices.iter().map(|v| p.pose * v).collect();
                 let (mut lo, mut hi) = (verts[0], verts[0]);
                 for v in &verts {
@@ -109,8 +110,13 @@ impl RenderScene {
                     .iter()
                     .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
                     .collect();
-                let m = ParryMesh::new(pv, mesh.faces.clone()).ok()?;
-                Some(RenderMesh {
+                let m = ParryMesh::new(pv, mesh.faces.clone()).map_err(|e| {
+                    DataError::format(
+                        format!("object {}", p.object_id),
+                        format!("cannot ray-cast its mesh: {e:?}"),
+                    )
+                })?;
+                Ok(RenderMesh {
                     object_id: p.object_id,
                     rgb: info.rgb.map(f64::from),
                     mesh: m,
@@ -118,8 +124,8 @@ impl RenderScene {
                     hi,
                 })
             })
-            .collect();
-        Self { meshes }
+            .collect::<Result<_, DataError>>()?;
+        Ok(Self { meshes })
     }
 }
 
@@ -341,10 +347,10 @@ mod tests {
             .objects
             .iter()
             .take(5)
-            .map(|o| (o, o.object()))
+            .map(|o| (o, o.object().unwrap()))
             .collect();
         let scene = settle(&chosen, 4);
-        let rs = RenderScene::new(&scene, &lib.objects);
+        let rs = RenderScene::new(&scene, &lib.objects).unwrap();
         let cam = camera_arc(1, 5)[0];
         let f = render(&rs, &cam, &INTRINSICS, 9);
         let labelled = f.label.data.iter().filter(|&&l| l > 0).count();

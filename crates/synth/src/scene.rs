@@ -156,7 +156,7 @@ mod tests {
             .objects
             .iter()
             .take(6)
-            .map(|o| (o, o.object()))
+            .map(|o| (o, o.object().unwrap()))
             .collect();
         let a = settle(&chosen, 11);
         let b = settle(&chosen, 11);

@@ -6,24 +6,9 @@ use std::path::Path;
 
 use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_synth::generate::{generate, GenerateConfig};
-use mmgrasp_synth::labels::LabelConfig;
-use mmgrasp_synth::objects::LibraryConfig;
 
 fn tiny(out: &Path) -> GenerateConfig {
-    GenerateConfig {
-        out: out.into(),
-        library: LibraryConfig::quick(),
-        labels: LabelConfig {
-            max_points: 3,
-            spacing_m: 0.01,
-        },
-        scenes: vec![100],
-        views: 2,
-        seed: 5,
-        shard: (0, 1),
-        extra_meshes: Vec::new(),
-        progress: false,
-    }
+    GenerateConfig::tiny(out.into(), vec![100], 2, 3, 5)
 }
 
 fn tree(root: &Path) -> BTreeMap<String, Vec<u8>> {

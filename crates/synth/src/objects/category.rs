@@ -196,7 +196,7 @@ impl Category {
         }
     }
 
-    /// Builds an instance. `scale` multiplies every size and `aspect` stretches the main axis; the
+    /// Builds an instance (not for [`Category::Other`], which comes from a mesh file). `scale` multiplies every size and `aspect` stretches the main axis; the
     /// Seen split draws both in [0.9, 1.1], Similar outside it.
     pub fn build(self, scale: f64, aspect: f64, rng: &mut impl Rng) -> Object {
         let s = scale;
@@ -402,7 +402,9 @@ impl Category {
                 major: u(rng, 0.03, 0.036) * s,
                 minor: u(rng, 0.014, 0.018) * s * aspect,
             })],
-            C::Other => vec![Part::at_origin(Shape::Sphere { radius: 0.03 * s })],
+            C::Other => {
+                unreachable!("mesh objects are built from their file by ObjectInfo::object")
+            }
             C::SprayBottle => {
                 let r = u(rng, 0.03, 0.035) * s;
                 let h = u(rng, 0.13, 0.16) * s * aspect;

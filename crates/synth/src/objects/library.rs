@@ -72,16 +72,16 @@ pub struct ObjectInfo {
 
 impl ObjectInfo {
     /// Rebuilds the geometry.
-    pub fn object(&self) -> Object {
+    /// Fails only for mesh objects whose file can no longer be read (the error names it).
+    pub fn object(&self) -> Result<Object, mmgrasp_data::DataError> {
         if let Some((path, longest)) = &self.mesh_file {
-            if let Ok(solid) = super::mesh_solid::MeshSolid::from_file(path, *longest) {
-                return Object::new(vec![super::object::Part::at_origin(
-                    super::shape::Shape::Mesh(std::sync::Arc::new(solid)),
-                )]);
-            }
+            let solid = super::mesh_solid::MeshSolid::from_file(path, *longest)?;
+            return Ok(Object::new(vec![super::object::Part::at_origin(
+                super::shape::Shape::Mesh(std::sync::Arc::new(solid)),
+            )]));
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.shape_seed);
-        self.category.build(self.scale, self.aspect, &mut rng)
+        Ok(self.category.build(self.scale, self.aspect, &mut rng))
     }
 }
 
@@ -152,7 +152,11 @@ impl ObjectLibrary {
                     mass: 0.0,
                     mesh_file: None,
                 };
-                info.mass = info.object().volume() * category.density();
+                info.mass = info
+                    .object()
+                    .expect("procedural objects always build")
+                    .volume()
+                    * category.density();
                 info
             })
             .collect();
@@ -236,7 +240,7 @@ mod tests {
             .iter()
             .filter(|o| o.split != ObjectSplit::Similar)
         {
-            let (lo, hi) = o.object().bounds();
+            let (lo, hi) = o.object().unwrap().bounds();
             let ext = hi - lo;
             let (min, max) = (ext.min(), ext.max());
             assert!(
