@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up mmgrasp on a fresh machine and runs the main job on its built-in default.
-# Today: the GraspNet evaluator on the built-in box scene (the network arrives with issues 4-5).
+# Today: the built-in geometric model on a synthetic scene (instructions arrive with issue 5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v cargo >/dev/null 2>&1; then

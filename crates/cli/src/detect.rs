@@ -23,8 +23,13 @@ pub enum Detector {
     Antipodal,
     /// The ground-truth labels.
     Oracle,
-    /// A trained geometric branch (`model.safetensors` + `config.json` of `mmgrasp train`).
-    Net(std::path::PathBuf),
+    /// A trained geometric branch.
+    Net {
+        /// A `mmgrasp train` output folder; `None`: the built-in model.
+        model: Option<std::path::PathBuf>,
+        /// Drop grasps that collide with the observed cloud or close on nothing.
+        collision_filter: bool,
+    },
 }
 
 /// Writes `dump/scene_%04d/<camera>/%04d.npy` for every frame of `scenes`; returns frames written.
@@ -50,31 +55,24 @@ pub fn run_detector(
             .progress_chars("=> "),
     );
     let net = match &detector {
-        Detector::Net(dir) => {
-            let cfg: mmgrasp_net::train::TrainConfig = serde_json::from_slice(
-                &std::fs::read(dir.join("config.json"))
-                    .map_err(|e| DataError::io(dir.join("config.json"), e))?,
-            )
-            .map_err(|e| DataError::format(dir.join("config.json"), e.to_string()))?;
-            let m = mmgrasp_net::train::load_model(
-                &dir.join("model.safetensors"),
-                &cfg.model,
-                &candle_core::Device::Cpu,
-            )
-            .map_err(|e| DataError::format(dir.join("model.safetensors"), e.to_string()))?;
-            // Infer at the point density the model was trained at.
-            Some((m, cfg.points))
-        }
+        Detector::Net { model: dir, .. } => Some(
+            crate::model::TrainedModel::load(dir.as_deref()).map_err(|e| {
+                DataError::format(dir.clone().unwrap_or_default(), format!("{e:#}"))
+            })?,
+        ),
         _ => None,
     };
     for &(s, f) in &jobs {
         let grasps = match &detector {
-            Detector::Net(dir) => {
+            Detector::Net {
+                model: dir,
+                collision_filter,
+            } => {
                 let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;
                 let k = Intrinsics::from_matrix(&k)
                     .map_err(|m| DataError::format(ds.camera_dir(s, camera).join("camK.npy"), m))?;
                 let depth = read_depth(&ds.frame_file(s, camera, "depth", f, "png"))?;
-                let mut pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
+                let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
                     &depth,
                     &k,
                     mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
@@ -82,16 +80,17 @@ pub fn run_detector(
                 .into_iter()
                 .map(|(_, p)| p)
                 .collect();
-                use rand::seq::SliceRandom;
-                pts.shuffle(
-                    &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+                net.as_ref()
+                    .expect("loaded above")
+                    .predict(
+                        &pts,
+                        None,
                         seed ^ (u64::from(s) << 16) ^ f as u64,
-                    ),
-                );
-                let (m, points) = net.as_ref().expect("loaded above");
-                pts.truncate(*points);
-                mmgrasp_net::train::predict(m, &pts, &candle_core::Device::Cpu)
-                    .map_err(|e| DataError::format(dir, e.to_string()))?
+                        *collision_filter,
+                    )
+                    .map_err(|e| {
+                        DataError::format(dir.clone().unwrap_or_default(), format!("{e:#}"))
+                    })?
             }
             Detector::Oracle => oracle_grasps(&ds, s, camera, f, ORACLE_PER_OBJECT)?,
             Detector::Antipodal => {

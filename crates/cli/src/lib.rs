@@ -21,5 +21,6 @@ pub use mmgrasp_synth as synth;
 
 pub mod bench;
 pub mod detect;
+pub mod model;
 pub mod scene_list;
 pub mod show;

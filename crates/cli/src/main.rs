@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use mmgrasp::data::Camera;
-use mmgrasp::eval::boxes::BoxScene;
 use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
 use mmgrasp::scene_list::parse_scene_list;
 
@@ -146,33 +145,61 @@ enum Command {
         /// Seed of the sampler.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// With --method net: the training output folder (config.json, model.safetensors).
+        /// With --method net: a training output folder (config.json, model.safetensors); default:
+        /// the built-in model.
         #[arg(long)]
         model: Option<PathBuf>,
+        /// With --method net: keep grasps that collide with the observed cloud.
+        #[arg(long)]
+        no_collision_filter: bool,
     },
     /// Predict grasps for a point cloud (PLY, camera frame, metres) with a trained geometric branch.
     Predict {
         /// The cloud: PLY vertices in the camera frame (OpenCV axes), m.
         #[arg(long)]
         cloud: PathBuf,
-        /// Training output folder with config.json and model.safetensors.
-        #[arg(long, default_value = "models/geometric")]
-        model: PathBuf,
+        /// A training output folder with config.json and model.safetensors (default: the built-in
+        /// model).
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// Write the ranked grasps here as a GraspNet (N, 17) .npy.
         #[arg(long, default_value = "grasps.npy")]
         out: PathBuf,
         /// Points sampled from the cloud (default: as many as the model was trained with).
         #[arg(long)]
         points: Option<usize>,
+        /// Keep grasps that collide with the cloud.
+        #[arg(long)]
+        no_collision_filter: bool,
     },
     /// Train the geometric branch (Stage 1) on a dataset with labels.
     Train {
         /// Training configuration (JSON, see `mmgrasp train --print-default`).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Print the default configuration and exit.
+        /// Print the default configuration (with --paper: the paper-sized one) and exit.
         #[arg(long)]
         print_default: bool,
+        /// Without --config: the seed paper's sizes (20,000 points; for a GPU, build with
+        /// `--features cuda`).
+        #[arg(long)]
+        paper: bool,
+        /// Remove or change one part (the paper's ablations): no-shared-attention, no-scene-aware,
+        /// no-manifold, lambda=HYP,SPH.
+        #[arg(long)]
+        ablation: Option<mmgrasp::net::train::Ablation>,
+        /// Override the dataset root.
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Override the training scenes, e.g. 0-49.
+        #[arg(long)]
+        scenes: Option<String>,
+        /// Override the epochs.
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Override the seed.
+        #[arg(long)]
+        seed: Option<u64>,
         /// Output folder (checkpoints, metrics, config).
         #[arg(long, default_value = "runs/default")]
         out: PathBuf,
@@ -186,14 +213,18 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
-    /// Run the built-in example end to end (until the network lands: the evaluator on a box scene).
+    /// Run the built-in example end to end: a synthetic table scene, the built-in model's grasps on
+    /// every view, their AP by the official protocol, the best grasp printed and drawn to a PNG.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "mmgrasp-demo")]
         out: PathBuf,
         /// Camera views of the example scene.
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = 4)]
         frames: usize,
+        /// A training output folder to use instead of the built-in model.
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// Seed of every random choice.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -264,15 +295,33 @@ fn main() -> Result<()> {
         Command::Train {
             config,
             print_default,
+            paper,
+            ablation,
+            data,
+            scenes,
+            epochs,
+            seed,
             out,
             resume,
-        } => run_train(config, print_default, &out, resume),
+        } => {
+            let overrides = TrainOverrides {
+                ablation,
+                data,
+                scenes: scenes
+                    .map(|s| parse_scene_list(&s).map_err(anyhow::Error::msg))
+                    .transpose()?,
+                epochs,
+                seed,
+            };
+            run_train(config, print_default, paper, &overrides, &out, resume)
+        }
         Command::Predict {
             cloud,
             model,
             out,
             points,
-        } => run_predict(&cloud, &model, &out, points),
+            no_collision_filter,
+        } => run_predict(&cloud, model.as_deref(), &out, points, !no_collision_filter),
         Command::Detect {
             root,
             dump,
@@ -281,14 +330,16 @@ fn main() -> Result<()> {
             scenes,
             seed,
             model,
+            no_collision_filter,
         } => {
             let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
             let detector = match method {
                 MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
                 MethodArg::Oracle => mmgrasp::detect::Detector::Oracle,
-                MethodArg::Net => {
-                    mmgrasp::detect::Detector::Net(model.context("--method net needs --model DIR")?)
-                }
+                MethodArg::Net => mmgrasp::detect::Detector::Net {
+                    model,
+                    collision_filter: !no_collision_filter,
+                },
             };
             let start = std::time::Instant::now();
             let n = mmgrasp::detect::run_detector(
@@ -316,27 +367,94 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
-        Command::Demo { out, frames, seed } => {
-            if frames == 0 {
-                bail!("--frames must be at least 1");
-            }
-            println!(
-                "writing the built-in example ({frames} frames, seed {seed}) to {}",
-                out.display()
-            );
-            let ex = BoxScene::demo(frames, seed).write(&out)?;
-            let req = EvalRequest {
-                root: ex.root.clone(),
-                dump: ex.dump.clone(),
-                camera: ex.camera,
-                scenes: vec![ex.scene],
-                options: EvalOptions::default(),
-                cache_dir: None,
-                progress: true,
-            };
-            run_eval(&req, Some(&out.join("eval.json")))
-        }
+        Command::Demo {
+            out,
+            frames,
+            seed,
+            model,
+        } => run_demo(&out, frames, seed, model),
     }
+}
+
+/// The demo's scene: a Seen test scene of the synthetic benchmark's layout.
+const DEMO_SCENE: u32 = 100;
+/// Label points per object in the demo's dataset (the demo evaluates, it does not train).
+const DEMO_LABEL_POINTS: usize = 8;
+/// Predicted grasps drawn in the demo's picture.
+const DEMO_DRAWN: usize = 10;
+
+fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathBuf>) -> Result<()> {
+    use mmgrasp::synth::generate::{generate, GenerateConfig};
+    if frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    let root = out.join("dataset");
+    let dump = out.join("dump");
+    println!(
+        "building the example scene ({frames} views, seed {seed}) in {}",
+        root.display()
+    );
+    let mut gen = GenerateConfig::tiny(
+        root.clone(),
+        vec![DEMO_SCENE],
+        frames,
+        DEMO_LABEL_POINTS,
+        seed,
+    );
+    gen.progress = true;
+    generate(&gen)?;
+    let start = std::time::Instant::now();
+    let n = mmgrasp::detect::run_detector(
+        &root,
+        &dump,
+        Camera::Realsense,
+        &[DEMO_SCENE],
+        mmgrasp::detect::Detector::Net {
+            model,
+            collision_filter: true,
+        },
+        seed,
+    )?;
+    println!(
+        "predicted grasps for {n} views in {:.2} s",
+        start.elapsed().as_secs_f64()
+    );
+    let req = EvalRequest {
+        root: root.clone(),
+        dump: dump.clone(),
+        camera: Camera::Realsense,
+        scenes: vec![DEMO_SCENE],
+        options: EvalOptions::default(),
+        cache_dir: None,
+        progress: true,
+    };
+    run_eval(&req, Some(&out.join("eval.json")))?;
+    let first = mmgrasp::data::layout::dump_path(&dump, DEMO_SCENE, Camera::Realsense, 0);
+    let mut grasps = mmgrasp::geometry::GraspGroup::read_npy(&first)?;
+    grasps.sort_by_score();
+    let Some(best) = grasps.grasps.first() else {
+        bail!("the model found no grasp in view 0");
+    };
+    let q = mmgrasp::geometry::UnitQuaternion::from_matrix(&best.rotation);
+    println!(
+        "best grasp of view 0 (camera frame, m): at ({:.3}, {:.3}, {:.3}), quaternion (w, x, y, z) = ({:.3}, {:.3}, {:.3}, {:.3}), width {:.3} m, depth {:.2} m, score {:.3}",
+        best.translation.x, best.translation.y, best.translation.z, q.w, q.i, q.j, q.k, best.width, best.depth, best.score
+    );
+    let overlay: Vec<_> = grasps
+        .grasps
+        .iter()
+        .take(DEMO_DRAWN)
+        .enumerate()
+        .map(|(i, g)| (*g, if i == 0 { [255, 230, 0] } else { [0, 200, 255] }))
+        .collect();
+    let png = out.join("demo.png");
+    mmgrasp::show::draw_frame(&root, DEMO_SCENE, 0, &overlay, &png)?;
+    println!(
+        "drew the best grasp (yellow) and the next {} (blue) to {}",
+        DEMO_DRAWN - 1,
+        png.display()
+    );
+    Ok(())
 }
 
 impl From<CameraArg> for Camera {
@@ -385,12 +503,12 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
 
 fn run_predict(
     cloud: &std::path::Path,
-    model: &std::path::Path,
+    model: Option<&std::path::Path>,
     out: &std::path::Path,
     points: Option<usize>,
+    collision_filter: bool,
 ) -> Result<()> {
-    use rand::seq::SliceRandom;
-    let mut pts = mmgrasp::data::mesh::read_ply(cloud)?.vertices;
+    let pts = mmgrasp::data::mesh::read_ply(cloud)?.vertices;
     if pts.is_empty() {
         bail!("{}: the cloud has no points", cloud.display());
     }
@@ -400,23 +518,14 @@ fn run_predict(
     {
         bail!("{}: point {i} is not finite", cloud.display());
     }
-    let cfg_path = model.join("config.json");
-    let cfg: mmgrasp::net::train::TrainConfig = serde_json::from_slice(
-        &std::fs::read(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?,
-    )
-    .with_context(|| format!("{}: not a training configuration", cfg_path.display()))?;
-    pts.shuffle(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0));
-    pts.truncate(points.unwrap_or(cfg.points));
-    let device = candle_core::Device::Cpu;
-    let net =
-        mmgrasp::net::train::load_model(&model.join("model.safetensors"), &cfg.model, &device)?;
+    let model = mmgrasp::model::TrainedModel::load(model)?;
     let start = std::time::Instant::now();
-    let mut grasps = mmgrasp::net::train::predict(&net, &pts, &device)?;
-    grasps.sort_by_score();
+    let grasps = model.predict(&pts, points, 0, collision_filter)?;
     println!(
-        "{} grasps from {} points in {:.0} ms (camera frame, m)",
+        "{} grasps from {} points with {} in {:.0} ms (camera frame, m)",
         grasps.len(),
         pts.len(),
+        model.source,
         start.elapsed().as_secs_f64() * 1e3
     );
     for (i, g) in grasps.grasps.iter().take(5).enumerate() {
@@ -428,36 +537,63 @@ fn run_predict(
     Ok(())
 }
 
+/// Command-line changes to a training configuration.
+struct TrainOverrides {
+    ablation: Option<mmgrasp::net::train::Ablation>,
+    data: Option<PathBuf>,
+    scenes: Option<Vec<u32>>,
+    epochs: Option<usize>,
+    seed: Option<u64>,
+}
+
+impl TrainOverrides {
+    fn apply(&self, cfg: &mut mmgrasp::net::train::TrainConfig) {
+        if let Some(a) = self.ablation {
+            a.apply(cfg);
+        }
+        if let Some(d) = &self.data {
+            cfg.data = d.clone();
+        }
+        if let Some(s) = &self.scenes {
+            cfg.scenes = s.clone();
+        }
+        if let Some(e) = self.epochs {
+            cfg.epochs = e;
+        }
+        if let Some(s) = self.seed {
+            cfg.seed = s;
+        }
+    }
+}
+
 fn run_train(
     config: Option<PathBuf>,
     print_default: bool,
+    paper: bool,
+    overrides: &TrainOverrides,
     out: &std::path::Path,
     resume: bool,
 ) -> Result<()> {
     use mmgrasp::net::train::{train, TrainConfig};
-    let default = TrainConfig {
-        model: mmgrasp::net::model::GeometricConfig::default(),
-        loss: mmgrasp::net::loss::LossWeights::default(),
-        data: PathBuf::from("bench"),
-        scenes: (0..100).collect(),
-        epochs: 3,
-        lr: 1e-3,
-        decay_every: 80,
-        points: 4096,
-        augment: true,
-        seed: 0,
+    let default = if paper {
+        TrainConfig::paper(PathBuf::from("bench"))
+    } else {
+        TrainConfig::default_cpu(PathBuf::from("bench"))
     };
     if print_default {
-        println!("{}", serde_json::to_string_pretty(&default)?);
+        let mut cfg = default;
+        overrides.apply(&mut cfg);
+        println!("{}", serde_json::to_string_pretty(&cfg)?);
         return Ok(());
     }
-    let cfg = match config {
+    let mut cfg: TrainConfig = match config {
         Some(p) => serde_json::from_slice(
             &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
         )
         .with_context(|| format!("{}: not a training configuration", p.display()))?,
         None => default,
     };
+    overrides.apply(&mut cfg);
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -465,10 +601,18 @@ fn run_train(
         )?
         .progress_chars("=> "),
     );
+    let started = std::time::Instant::now();
     let logs = train(&cfg, out, resume, &|epoch, step, steps| {
         bar.set_length(steps as u64);
         bar.set_message(format!("{epoch}"));
         bar.set_position(step as u64);
+        // Without a terminal the bar is hidden: a line every tenth of an epoch instead.
+        if bar.is_hidden() && (step * 10 / steps.max(1) != (step - 1) * 10 / steps.max(1)) {
+            eprintln!(
+                "epoch {epoch}: {step}/{steps} frames, {:.0} s",
+                started.elapsed().as_secs_f64()
+            );
+        }
     })?;
     bar.finish_and_clear();
     for l in &logs {

@@ -85,8 +85,37 @@ fn gripper_segments(g: &Grasp) -> Vec<(Vector3<f64>, Vector3<f64>)> {
     ]
 }
 
-/// Writes the four-panel picture of a frame.
+/// Writes the four-panel picture of a frame with its best label grasps (green: low μ, red: high μ).
 pub fn show_frame(root: &Path, scene: u32, frame: usize, out: &Path) -> Result<()> {
+    let ds = GraspNetRoot::new(root);
+    let grasps = oracle_grasps(&ds, scene, Camera::Realsense, frame, GRASPS_PER_OBJECT)
+        .context("reading the labels for the grasp overlay")?;
+    let overlay: Vec<(Grasp, [u8; 3])> = grasps
+        .grasps
+        .iter()
+        .map(|g| {
+            let mu = 1.1 - g.score;
+            let c = [
+                (255.0 * (mu / 1.2).clamp(0.0, 1.0)) as u8,
+                (255.0 * (1.0 - mu / 1.2).clamp(0.0, 1.0)) as u8,
+                40,
+            ];
+            (*g, c)
+        })
+        .collect();
+    draw_frame(root, scene, frame, &overlay, out)
+}
+
+/// Writes the four-panel picture of a frame (RGB, depth, segmentation, the cloud from a second
+/// viewpoint) with `grasps` drawn as coloured gripper wireframes on the RGB image and the cloud; the
+/// first grasp is drawn last, on top.
+pub fn draw_frame(
+    root: &Path,
+    scene: u32,
+    frame: usize,
+    grasps: &[(Grasp, [u8; 3])],
+    out: &Path,
+) -> Result<()> {
     let ds = GraspNetRoot::new(root);
     let cam = Camera::Realsense;
     let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png"))?;
@@ -172,20 +201,21 @@ pub fn show_frame(root: &Path, scene: u32, frame: usize, out: &Path) -> Result<(
             }
         }
     }
-    let grasps = oracle_grasps(&ds, scene, cam, frame, GRASPS_PER_OBJECT)
-        .context("reading the labels for the grasp overlay")?;
-    for g in &grasps.grasps {
-        let mu = 1.1 - g.score;
-        let c = [
-            (255.0 * (mu / 1.2).clamp(0.0, 1.0)) as u8,
-            (255.0 * (1.0 - mu / 1.2).clamp(0.0, 1.0)) as u8,
-            40,
-        ];
+    let direct = |p: &Point3<f64>| -> Option<(f64, f64, f64)> {
+        let (u, v) = k.project(p)?;
+        Some((u, v, p.z))
+    };
+    for (g, c) in grasps.iter().rev() {
         for (a, b) in gripper_segments(g) {
             let pa = g.translation + g.rotation * a;
             let pb = g.translation + g.rotation * b;
             if let (Some(a), Some(b)) = (view(&pa), view(&pb)) {
-                canvas.line((a.0, a.1), (b.0, b.1), c);
+                canvas.line((a.0, a.1), (b.0, b.1), *c);
+            }
+            if let (Some(a), Some(b)) = (direct(&pa), direct(&pb)) {
+                if a.0.max(b.0) < w as f64 && a.1.max(b.1) < h as f64 {
+                    canvas.line((a.0, a.1), (b.0, b.1), *c);
+                }
             }
         }
     }

@@ -26,6 +26,9 @@ fn demo_then_eval_with_json_and_resume() {
         "{stdout}"
     );
     assert!(out.join("eval.json").exists());
+    assert!(stdout.contains("best grasp of view 0"), "{stdout}");
+    let png = std::fs::read(out.join("demo.png")).expect("the picture is written");
+    assert_eq!(&png[1..4], b"PNG");
 
     let json = tmp.path().join("r.json");
     let (root, dump) = (out.join("dataset"), out.join("dump"));

@@ -31,6 +31,7 @@ pub mod sdf;
 pub mod table;
 pub mod views;
 pub mod voxel;
+pub mod workspace;
 
 pub use error::GeometryError;
 pub use grasp::{Grasp, GRASP_COLUMNS};

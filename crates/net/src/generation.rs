@@ -36,6 +36,29 @@ impl Default for GenerationConfig {
     }
 }
 
+/// Objectness probability above which a point may become a seed.
+pub const FOREGROUND_PROB: f32 = 0.5;
+
+/// Eq. 10 restricted to the `candidate` points (all points if none is a candidate): indices into
+/// `points` of at most `m` seeds.
+pub fn utility_seeds(
+    points: &[Point3<f64>],
+    utility: &[f64],
+    candidate: &[bool],
+    m: usize,
+) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..points.len()).filter(|&i| candidate[i]).collect();
+    if idx.is_empty() {
+        idx = (0..points.len()).collect();
+    }
+    let sub: Vec<Point3<f64>> = idx.iter().map(|&i| points[i]).collect();
+    let u: Vec<f64> = idx.iter().map(|&i| utility[i]).collect();
+    utility_farthest_point_sampling(&sub, &u, m)
+        .into_iter()
+        .map(|j| idx[j])
+        .collect()
+}
+
 fn sigmoid(x: &Tensor) -> Result<Tensor> {
     // Composed so its gradient is candle's own (1 / (1 + e^-x)).
     (x.neg()?.exp()? + 1.0)?.recip()
@@ -69,8 +92,8 @@ pub struct Seeds {
     pub indices: Vec<usize>,
     /// Fused seed features `[M, C]`.
     pub features: Tensor,
-    /// Approach-view logits `[M, 300]`.
-    pub view_logits: Tensor,
+    /// Approach-view scores `[M, 300]`: regressed quality of the best grasp along each view.
+    pub view_scores: Tensor,
 }
 
 impl SceneAwareGeneration {
@@ -103,8 +126,9 @@ impl SceneAwareGeneration {
         })
     }
 
-    /// Chooses M seeds: eq. 10 with σ_o = P(object) and σ_g = graspness clamped to [0, 1]; plain FPS in
-    /// the ablation.
+    /// Chooses M seeds: eq. 10 with σ_o = P(object) and σ_g = graspness clamped to [0, 1], among the
+    /// points the objectness head calls foreground (GSNet's masking; eq. 10's weight alone, at most
+    /// e² ≈ 7.4, still lets far table points win); plain FPS over the cloud in the ablation.
     pub fn select_seeds(&self, points: &[Point3<f64>], scores: &PointScores) -> Result<Vec<usize>> {
         let m = self.cfg.seeds.min(points.len());
         if !self.cfg.scene_aware {
@@ -122,7 +146,8 @@ impl SceneAwareGeneration {
             .zip(&g)
             .map(|(o, g)| f64::from(*o + *g))
             .collect();
-        Ok(utility_farthest_point_sampling(points, &utility, m))
+        let foreground: Vec<bool> = p_obj.iter().map(|&o| o > FOREGROUND_PROB).collect();
+        Ok(utility_seeds(points, &utility, &foreground, m))
     }
 
     /// Explicit primitives of the seeds `[M, 11]` (zeros where a neighbourhood is too sparse).
@@ -175,10 +200,19 @@ impl SceneAwareGeneration {
         Ok((fused, views))
     }
 
-    /// The whole module on a cloud: scores, seeds, fused features and view logits.
-    pub fn forward(&self, points: &[Point3<f64>], feats: &Tensor) -> Result<(PointScores, Seeds)> {
+    /// The whole module on a cloud: scores, seeds (`given`, during training, or chosen by eq. 10), fused
+    /// features and view scores.
+    pub fn forward(
+        &self,
+        points: &[Point3<f64>],
+        feats: &Tensor,
+        given: Option<&[usize]>,
+    ) -> Result<(PointScores, Seeds)> {
         let scores = self.point_scores(feats)?;
-        let indices = self.select_seeds(points, &scores)?;
+        let indices = match given {
+            Some(g) => g.to_vec(),
+            None => self.select_seeds(points, &scores)?,
+        };
         let idx = Tensor::from_vec(
             indices.iter().map(|&i| i as u32).collect::<Vec<_>>(),
             indices.len(),
@@ -186,13 +220,13 @@ impl SceneAwareGeneration {
         )?;
         let seed_feats = feats.index_select(&idx, 0)?;
         let prims = self.seed_primitives(points, &indices, feats.device())?;
-        let (features, view_logits) = self.fuse(&seed_feats, &prims)?;
+        let (features, view_scores) = self.fuse(&seed_feats, &prims)?;
         Ok((
             scores,
             Seeds {
                 indices,
                 features,
-                view_logits,
+                view_scores,
             },
         ))
     }
@@ -223,10 +257,10 @@ mod tests {
             .map(|i| Point3::new((i % 20) as f64 * 0.004, (i / 20) as f64 * 0.004, 0.5))
             .collect();
         let feats = Var::randn(0f32, 1.0, (200, 8), &dev).unwrap();
-        let (scores, seeds) = gen.forward(&pts, feats.as_tensor()).unwrap();
+        let (scores, seeds) = gen.forward(&pts, feats.as_tensor(), None).unwrap();
         assert_eq!(scores.objectness.dims(), &[200, 2]);
         assert_eq!(seeds.indices.len(), 12);
-        assert_eq!(seeds.view_logits.dims(), &[12, NUM_VIEWS]);
+        assert_eq!(seeds.view_scores.dims(), &[12, NUM_VIEWS]);
         let prims: Vec<Vec<f32>> = gen
             .seed_primitives(&pts, &seeds.indices, &dev)
             .unwrap()
@@ -238,7 +272,7 @@ mod tests {
             "{:?}",
             prims[0]
         );
-        let loss = (seeds.view_logits.sqr().unwrap().mean_all().unwrap()
+        let loss = (seeds.view_scores.sqr().unwrap().mean_all().unwrap()
             + scores.objectness.sqr().unwrap().mean_all().unwrap()
             + scores.graspness.sqr().unwrap().mean_all().unwrap())
         .unwrap();

@@ -5,7 +5,7 @@
 
 use candle_core::{Device, Module, Result, Tensor, D};
 use candle_nn::{linear, Linear, VarBuilder};
-use mmgrasp_geometry::views::{approach_to_rotation, DEPTHS_M, NUM_ANGLES};
+use mmgrasp_geometry::views::{angle_of, approach_to_rotation, DEPTHS_M, NUM_ANGLES};
 use mmgrasp_geometry::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -49,13 +49,14 @@ impl Default for GraspHeadConfig {
 pub struct CylinderGroups {
     /// Per radius: point indices `[M, S]` (u32).
     pub indices: Vec<Tensor>,
-    /// Per radius: coordinates in the seed's gripper frame divided by the radius `[M, S, 3]`.
+    /// Per radius: coordinates in the gripper frame of each in-plane angle bin divided by the radius
+    /// `[M, A, S, 3]` (A = 12; the frame of bin a is `approach_to_rotation(approach, angle_of(a))`).
     pub local: Vec<Tensor>,
 }
 
 impl CylinderGroups {
     /// Groups `points` around `seeds` along `approaches` (unit vectors, one per seed). A cylinder with
-    /// fewer than `samples` points repeats its nearest ones; an empty one uses the seed itself.
+    /// more than `samples` points is subsampled evenly by distance from the seed, one with fewer repeats them; an empty one uses the seed itself.
     pub fn build(
         points: &[Point3<f64>],
         seeds: &[usize],
@@ -64,6 +65,7 @@ impl CylinderGroups {
         device: &Device,
     ) -> Result<Self> {
         let s = cfg.samples;
+        let spins: Vec<(f64, f64)> = (0..NUM_ANGLES).map(|a| angle_of(a).sin_cos()).collect();
         let (mut indices, mut local) = (Vec::new(), Vec::new());
         for &r in &cfg.radii {
             let (mut idx, mut loc) = (
@@ -91,16 +93,45 @@ impl CylinderGroups {
                     inside.push((0.0, seed, Vector3::zeros()));
                 }
                 for k in 0..s {
-                    let (_, i, q) = inside[k % inside.len()];
-                    idx.push(i as u32);
-                    loc.extend([(q.x / r) as f32, (q.y / r) as f32, (q.z / r) as f32]);
+                    let j = sample_slot(inside.len(), k, s);
+                    idx.push(inside[j].1 as u32);
+                }
+                for (sin, cos) in &spins {
+                    for k in 0..s {
+                        let q = idx_q(&inside, k, s);
+                        // Coordinates in the frame spun by the bin's angle about the approach (x).
+                        loc.extend([
+                            (q.x / r) as f32,
+                            ((cos * q.y + sin * q.z) / r) as f32,
+                            ((cos * q.z - sin * q.y) / r) as f32,
+                        ]);
+                    }
                 }
             }
             indices.push(Tensor::from_vec(idx, (seeds.len(), s), device)?);
-            local.push(Tensor::from_vec(loc, (seeds.len(), s, 3), device)?);
+            local.push(Tensor::from_vec(
+                loc,
+                (seeds.len(), NUM_ANGLES, s, 3),
+                device,
+            )?);
         }
         Ok(Self { indices, local })
     }
+}
+
+/// Which of `n` distance-sorted cylinder points fills sample slot `k` of `s`: spread evenly over the
+/// whole cylinder (the nearest few alone span ~1.5 cm at 4096 points and hide the object's extent),
+/// repeating when there are fewer than `s`.
+fn sample_slot(n: usize, k: usize, s: usize) -> usize {
+    if n >= s {
+        k * n / s
+    } else {
+        k % n
+    }
+}
+
+fn idx_q(inside: &[(f64, usize, Vector3<f64>)], k: usize, s: usize) -> Vector3<f64> {
+    inside[sample_slot(inside.len(), k, s)].2
 }
 
 /// Head outputs per seed (eq. 6: G = {θ, d, w, s, T}).
@@ -131,7 +162,8 @@ pub struct GraspHeads {
     spherical: Linear,
 }
 
-const PER_ANGLE: usize = 4;
+/// Operation-head outputs per angle bin: the rotation logit, then score and width per depth.
+const OP_OUTPUTS: usize = 1 + 2 * DEPTHS_M.len();
 
 impl GraspHeads {
     /// Creates the parameters under `vb`.
@@ -140,61 +172,61 @@ impl GraspHeads {
         let groups = (0..k)
             .map(|i| {
                 Ok((
-                    linear(3 + c, g, vb.pp(format!("group{i}.0")))?,
+                    linear(3, g, vb.pp(format!("group{i}.0")))?,
                     linear(g, g, vb.pp(format!("group{i}.2")))?,
                 ))
             })
             .collect::<Result<_>>()?;
-        let ops = NUM_ANGLES + 2 * NUM_ANGLES * DEPTHS_M.len();
         Ok(Self {
             cfg: cfg.clone(),
             groups,
-            op_a: linear(g * k, g, vb.pp("operation.0"))?,
-            op_b: linear(g, ops, vb.pp("operation.2"))?,
-            tol_a: linear(g * k, g, vb.pp("tolerance.0"))?,
-            tol_b: linear(g, NUM_ANGLES * DEPTHS_M.len(), vb.pp("tolerance.2"))?,
+            op_a: linear(g * k + c, g, vb.pp("operation.0"))?,
+            op_b: linear(g, OP_OUTPUTS, vb.pp("operation.2"))?,
+            tol_a: linear(g * k + c, g, vb.pp("tolerance.0"))?,
+            tol_b: linear(g, DEPTHS_M.len(), vb.pp("tolerance.2"))?,
             hyperbolic: linear(g, cfg.manifold_dim, vb.pp("hyperbolic"))?,
             spherical: linear(g, cfg.manifold_dim, vb.pp("spherical"))?,
         })
     }
 
-    /// `point_feats`: the cloud's features `[N, C]` (or the fused features scattered back). Returns the
-    /// predictions for the grouped seeds.
-    pub fn forward(
-        &self,
-        point_feats: &Tensor,
-        groups: &CylinderGroups,
-    ) -> Result<GraspPrediction> {
-        let mut scale_features = Vec::with_capacity(self.groups.len());
-        for ((a, b), (idx, loc)) in self
-            .groups
-            .iter()
-            .zip(groups.indices.iter().zip(&groups.local))
-        {
-            let (m, s) = idx.dims2()?;
-            let f = point_feats.index_select(&idx.flatten_all()?, 0)?.reshape((
-                m,
-                s,
-                point_feats.dim(1)?,
-            ))?;
-            let x = Tensor::cat(&[loc, &f], 2)?;
-            scale_features.push(b.forward(&a.forward(&x)?.relu()?)?.max(1)?);
+    /// `seed_feats`: the seeds' fused features `[M, C]`. Returns the predictions for the grouped seeds.
+    ///
+    /// Every angle bin is scored by the same networks on the cylinder seen in that bin's gripper frame:
+    /// the head is equivariant to the in-plane rotation by construction, so each frame teaches all
+    /// 12 bins at once (a head reading one pooled feature has to learn each bin's frame separately
+    /// and, on this budget, does not: its rotation loss stays at ln 12). The cylinders are encoded
+    /// from their geometry alone, a PointNet per radius on the local coordinates, and meet the seed's
+    /// deep feature after pooling: with the deep features of every cylinder point at its input, the
+    /// 3 coordinate channels drowned among C feature channels, the heads learnt no angle, and their
+    /// gradient through those features kept the encoder from learning even objectness.
+    pub fn forward(&self, seed_feats: &Tensor, groups: &CylinderGroups) -> Result<GraspPrediction> {
+        let mut per_radius = Vec::with_capacity(self.groups.len());
+        for ((a, b), loc) in self.groups.iter().zip(&groups.local) {
+            per_radius.push(b.forward(&a.forward(loc)?.relu()?)?.max(2)?); // [M, A, G]
         }
-        let all = Tensor::cat(&scale_features, 1)?;
-        let m = all.dim(0)?;
-        let ops = self.op_b.forward(&self.op_a.forward(&all)?.relu()?)?;
-        let angle_logits = ops.narrow(1, 0, NUM_ANGLES)?.contiguous()?;
-        let cells = NUM_ANGLES * DEPTHS_M.len();
-        let score = ops
-            .narrow(1, NUM_ANGLES, cells)?
-            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
-        let width = ops
-            .narrow(1, NUM_ANGLES + cells, cells)?
-            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
+        let (m, c) = seed_feats.dims2()?;
+        per_radius.push(
+            seed_feats
+                .reshape((m, 1, c))?
+                .broadcast_as((m, NUM_ANGLES, c))?
+                .contiguous()?,
+        );
+        let all = Tensor::cat(&per_radius, 2)?; // [M, A, G·K + C]
+        per_radius.pop();
+        let d = DEPTHS_M.len();
+        let ops = self.op_b.forward(&self.op_a.forward(&all)?.relu()?)?; // [M, A, 1 + 2D]
+        let angle_logits = ops.narrow(2, 0, 1)?.squeeze(2)?.contiguous()?;
+        let score = ops.narrow(2, 1, d)?.contiguous()?;
+        let width = ops.narrow(2, 1 + d, d)?.contiguous()?;
         let tolerance = self
             .tol_b
             .forward(&self.tol_a.forward(&all)?.relu()?)?
-            .reshape((m, NUM_ANGLES, PER_ANGLE))?;
+            .reshape((m, NUM_ANGLES, d))?;
+        // Eq. 17 ties the scales together through their angle-pooled features.
+        let scale_features = per_radius
+            .iter()
+            .map(|f| f.mean(1))
+            .collect::<Result<_>>()?;
         Ok(GraspPrediction {
             angle_logits,
             score,
@@ -267,8 +299,8 @@ mod tests {
         let seeds = vec![10, 100, 250];
         let approaches = vec![Vector3::z(); 3];
         let groups = CylinderGroups::build(&pts, &seeds, &approaches, &cfg, &dev).unwrap();
-        assert_eq!(groups.indices[0].dims(), &[3, 5]);
-        let feats = Var::randn(0f32, 1.0, (300, 6), &dev).unwrap();
+        assert_eq!(groups.local[0].dims(), &[3, NUM_ANGLES, 5, 3]);
+        let feats = Var::randn(0f32, 1.0, (3, 6), &dev).unwrap();
         let pred = heads.forward(feats.as_tensor(), &groups).unwrap();
         assert_eq!(pred.score.dims(), &[3, 12, 4]);
         assert_eq!(pred.angle_logits.dims(), &[3, 12]);

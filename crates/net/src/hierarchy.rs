@@ -56,10 +56,15 @@ fn knn(
     Tensor::from_vec(idx, (queries.len(), k), device)
 }
 
+/// Coordinates enter the network in centimetres: in metres, neighbour offsets (~5 mm) are so small
+/// that Δ's MLP and the stem output little more than their biases, and the features carry no shape.
+pub const NET_UNITS_PER_M: f64 = 100.0;
+
 fn pos_tensor(points: &[Point3<f64>], device: &Device) -> Result<Tensor> {
+    let s = NET_UNITS_PER_M;
     let v: Vec<f32> = points
         .iter()
-        .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .flat_map(|p| [(p.x * s) as f32, (p.y * s) as f32, (p.z * s) as f32])
         .collect();
     Tensor::from_vec(v, (points.len(), 3), device)
 }

@@ -4,15 +4,18 @@
 //! shared-attention layer of Sec. III-B (eq. 9) come first, with their gradients checked.
 
 pub mod attention;
+pub mod collision;
 pub mod encoder;
 pub mod generation;
 pub mod grad_check;
 pub mod grasp_head;
 pub mod hierarchy;
+pub mod input;
 pub mod loss;
 pub mod manifold;
 pub mod model;
 pub mod norm;
 pub mod ops;
+pub mod seeded;
 pub mod targets;
 pub mod train;

@@ -4,7 +4,7 @@
 
 use candle_core::{DType, Device, Result, Tensor, D};
 use candle_nn::loss::cross_entropy;
-use mmgrasp_geometry::views::{DEPTHS_M, NUM_ANGLES};
+use mmgrasp_geometry::views::{DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Forward, GeometricBranch};
@@ -41,7 +41,7 @@ pub struct LossTerms {
     pub objectness: f32,
     /// Graspness smooth L1.
     pub graspness: f32,
-    /// Approach-view cross-entropy.
+    /// Approach-view score smooth L1.
     pub view: f32,
     /// L_cls^rot.
     pub rotation: f32,
@@ -56,6 +56,10 @@ pub struct LossTerms {
     /// L_reg (eq. 17).
     pub manifold: f32,
 }
+
+/// Scores (grasp and view quality, 1.1 - μ ∈ [0.1, 1]) are regressed in tenths: smooth L1 on raw
+/// scores sits in its quadratic range, where a 0.1 error costs 0.005 and barely moves the heads.
+pub const SCORE_UNITS: f64 = 10.0;
 
 /// Smooth L1 (Huber with β = 1), elementwise: 0.5 d² for d < 1, d - 0.5 beyond.
 pub fn smooth_l1(x: &Tensor, y: &Tensor) -> Result<Tensor> {
@@ -106,12 +110,13 @@ pub fn stage1_loss(
         Vec::new(),
         Vec::new(),
     );
+    let maps = reader.view_maps(sample);
     for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
         let Some(t) = reader.seed_target(sample, seed, a) else {
             continue;
         };
-        if let Some(v) = reader.best_view(sample, seed) {
-            views.push((m as u32, v as u32));
+        if let Some(v) = reader.view_target(sample, &maps, seed) {
+            views.push((m as u32, v));
         }
         let (best, bs) = (0..cells).fold((0, 0f32), |b, c| {
             if t.score[c] > b.1 {
@@ -134,17 +139,18 @@ pub fn stage1_loss(
     let l_view = if views.is_empty() {
         zero()?
     } else {
-        let idx = Tensor::from_vec(
-            views.iter().map(|v| v.0).collect::<Vec<_>>(),
-            views.len(),
-            device,
-        )?;
+        let k = views.len();
+        let idx = Tensor::from_vec(views.iter().map(|v| v.0).collect::<Vec<_>>(), k, device)?;
         let tgt = Tensor::from_vec(
-            views.iter().map(|v| v.1).collect::<Vec<_>>(),
-            views.len(),
+            views.into_iter().flat_map(|v| v.1).collect::<Vec<_>>(),
+            (k, NUM_VIEWS),
             device,
         )?;
-        cross_entropy(&fwd.seeds.view_logits.index_select(&idx, 0)?, &tgt)?
+        smooth_l1(
+            &(fwd.seeds.view_scores.index_select(&idx, 0)? * SCORE_UNITS)?,
+            &(tgt * SCORE_UNITS)?,
+        )?
+        .mean_all()?
     };
     let (mut l_rot, mut l_depth, mut l_width, mut l_score, mut l_tol) =
         (zero()?, zero()?, zero()?, zero()?, zero()?);
@@ -159,7 +165,7 @@ pub fn stage1_loss(
         );
         let ts = Tensor::from_vec(score, (r, cells), device)?;
         let valid = ts.gt(0f32)?.to_dtype(DType::F32)?;
-        l_score = smooth_l1(&ps, &ts)?.mean_all()?;
+        l_score = smooth_l1(&(&ps * SCORE_UNITS)?, &(&ts * SCORE_UNITS)?)?.mean_all()?;
         l_width = masked_mean(
             &smooth_l1(&(pw * 10.0)?, &Tensor::from_vec(width, (r, cells), device)?)?,
             &valid,

@@ -13,7 +13,7 @@ use crate::generation::{GenerationConfig, PointScores, SceneAwareGeneration, See
 use crate::grasp_head::{
     argmax_last, CylinderGroups, GraspHeadConfig, GraspHeads, GraspPrediction,
 };
-use crate::hierarchy::Hierarchy;
+use crate::hierarchy::{Hierarchy, NET_UNITS_PER_M};
 
 /// Widest predicted opening, m.
 pub const MAX_WIDTH_M: f64 = 0.1;
@@ -29,8 +29,14 @@ pub struct GeometricConfig {
     pub heads: GraspHeadConfig,
 }
 
-/// Chooses the approach of each seed (by its index in the cloud): teacher forcing during training.
-pub type ApproachFn<'a> = &'a dyn Fn(&[usize]) -> Vec<Vector3<f64>>;
+/// Ground truth that replaces the branch's own choices during training (teacher forcing).
+#[derive(Debug, Clone)]
+pub struct Teacher {
+    /// Seed indices into the cloud.
+    pub seeds: Vec<usize>,
+    /// The approach of each seed (unit, camera frame).
+    pub approaches: Vec<Vector3<f64>>,
+}
 
 /// Everything one forward pass produces.
 #[derive(Debug, Clone)]
@@ -73,12 +79,12 @@ impl GeometricBranch {
         &self.heads
     }
 
-    /// Runs the branch on a cloud (camera frame, m). `approaches` overrides the predicted approach of
-    /// each seed (teacher forcing during training); `None` uses the view head's argmax.
+    /// Runs the branch on a cloud (camera frame, m). `teacher` overrides the seeds and their approaches
+    /// (training); `None` uses eq. 10 and the view head's best view.
     pub fn forward(
         &self,
         points: &[Point3<f64>],
-        approaches: Option<ApproachFn<'_>>,
+        teacher: Option<&Teacher>,
         device: &Device,
     ) -> Result<Forward> {
         let h = Hierarchy::build(
@@ -89,37 +95,32 @@ impl GeometricBranch {
         )?;
         let centre =
             points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len().max(1) as f64;
-        // Input features: coordinates relative to the cloud centre.
+        // Input features: coordinates relative to the cloud centre, cm.
         let rel: Vec<f32> = points
             .iter()
             .flat_map(|p| {
                 (p.coords - centre)
                     .iter()
-                    .map(|v| *v as f32)
+                    .map(|v| (v * NET_UNITS_PER_M) as f32)
                     .collect::<Vec<_>>()
             })
             .collect();
         let feats = self
             .encoder
             .forward(&h, &Tensor::from_vec(rel, (points.len(), 3), device)?)?;
-        let (scores, seeds) = self.generation.forward(points, &feats)?;
-        let approaches = match approaches {
-            Some(f) => f(&seeds.indices),
-            None => argmax_last(&seeds.view_logits)?
+        let (scores, seeds) =
+            self.generation
+                .forward(points, &feats, teacher.map(|t| t.seeds.as_slice()))?;
+        let approaches = match teacher {
+            Some(t) => t.approaches.clone(),
+            None => argmax_last(&seeds.view_scores)?
                 .iter()
                 .map(|&v| -self.grid.views()[v as usize])
                 .collect(),
         };
         let groups =
             CylinderGroups::build(points, &seeds.indices, &approaches, &self.cfg.heads, device)?;
-        // The heads read the cloud's features with each seed's row replaced by its fused feature.
-        let idx = Tensor::from_vec(
-            seeds.indices.iter().map(|&i| i as u32).collect::<Vec<_>>(),
-            seeds.indices.len(),
-            device,
-        )?;
-        let feats = feats.index_add(&idx, &(&seeds.features - feats.index_select(&idx, 0)?)?, 0)?;
-        let grasps = self.heads.forward(&feats, &groups)?;
+        let grasps = self.heads.forward(&seeds.features, &groups)?;
         Ok(Forward {
             points: scores,
             seeds,
@@ -161,7 +162,6 @@ impl GeometricBranch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::DType;
     use candle_nn::VarMap;
 
     pub fn tiny_config() -> GeometricConfig {
@@ -195,7 +195,7 @@ mod tests {
         let dev = Device::Cpu;
         let map = VarMap::new();
         let net = GeometricBranch::load(
-            VarBuilder::from_varmap(&map, DType::F32, &dev),
+            crate::seeded::seeded_var_builder(&map, 0, &dev),
             &tiny_config(),
         )
         .unwrap();
@@ -203,7 +203,27 @@ mod tests {
             .map(|i| Point3::new((i % 20) as f64 * 0.003, (i / 20) as f64 * 0.003, 0.5))
             .collect();
         let fwd = net.forward(&pts, None, &dev).unwrap();
-        assert_eq!(fwd.seeds.indices.len(), 16);
+        // At most M seeds, all among the points the objectness head calls foreground (if any is).
+        let m = fwd.seeds.indices.len();
+        assert!((1..=16).contains(&m), "{m} seeds");
+        let p_obj: Vec<f32> = candle_nn::ops::softmax(&fwd.points.objectness, 1)
+            .unwrap()
+            .narrow(1, 1, 1)
+            .unwrap()
+            .squeeze(1)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        if p_obj
+            .iter()
+            .any(|&p| p > crate::generation::FOREGROUND_PROB)
+        {
+            assert!(fwd
+                .seeds
+                .indices
+                .iter()
+                .all(|&i| p_obj[i] > crate::generation::FOREGROUND_PROB));
+        }
         let g = net.decode(&pts, &fwd).unwrap();
         assert!(!g.is_empty() && g.len() <= 16);
         assert!(g

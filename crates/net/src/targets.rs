@@ -16,8 +16,8 @@ use mmgrasp_geometry::views::{
 use mmgrasp_geometry::{Matrix3, Point3, Vector3};
 use mmgrasp_synth::labels::{label_index, read_object_labels, ObjectLabels, PER_POINT};
 use ndarray::Array4;
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
+
+use crate::input::input_indices;
 
 /// A seed farther than this from every label point of its object gets no grasp target, m.
 pub const LABEL_MATCH_M: f64 = 0.02;
@@ -109,7 +109,8 @@ impl SampleReader {
         Ok(l)
     }
 
-    /// Reads frame `frame` of `scene`, keeping at most `max_points` points (drawn with `seed`).
+    /// Reads frame `frame` of `scene`: the input cloud of [`input_indices`] (workspace, at most
+    /// `max_points` points drawn with `seed`) with its targets.
     pub fn read(
         &self,
         scene: u32,
@@ -123,9 +124,12 @@ impl SampleReader {
             .map_err(|m| DataError::format(&k_path, m))?;
         let depth = read_depth(&self.root.frame_file(scene, cam, "depth", frame, "png"))?;
         let label = read_label(&self.root.frame_file(scene, cam, "label", frame, "png"))?;
-        let mut cloud = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH);
-        cloud.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
-        cloud.truncate(max_points);
+        let full = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH);
+        let xyz: Vec<Point3<f64>> = full.iter().map(|(_, p)| *p).collect();
+        let cloud: Vec<(usize, Point3<f64>)> = input_indices(&xyz, max_points, seed)
+            .into_iter()
+            .map(|i| full[i])
+            .collect();
         let annotation = self.root.annotation(scene, cam, frame)?;
         let coll_path = self.root.collision_label_path(scene);
         let f = std::fs::File::open(&coll_path).map_err(|e| DataError::io(&coll_path, e))?;
@@ -254,6 +258,38 @@ impl SampleReader {
         }
         let dir = obj.rotation * self.grid.views()[v];
         Some(self.grid.nearest_view(&nalgebra::Unit::new_normalize(-dir)))
+    }
+
+    /// Per object of the sample: the object-frame view nearest to each camera-frame view's approach.
+    pub fn view_maps(&self, sample: &Sample) -> Vec<Vec<usize>> {
+        sample
+            .objects
+            .iter()
+            .map(|o| {
+                self.grid
+                    .views()
+                    .iter()
+                    .map(|v| {
+                        let a = o.rotation.transpose() * -v;
+                        self.grid.nearest_view(&nalgebra::Unit::new_normalize(a))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// View-score target of a seed `[300]`: for each camera-frame view, the quality of the best good
+    /// collision-free label along it at the seed's label point (0 where none). `maps` from
+    /// [`Self::view_maps`].
+    pub fn view_target(
+        &self,
+        sample: &Sample,
+        maps: &[Vec<usize>],
+        seed: usize,
+    ) -> Option<Vec<f32>> {
+        let (o, lp) = self.label_point(sample, seed)?;
+        let q = &sample.objects[o].view_quality[lp];
+        Some(maps[o].iter().map(|&v| q[v]).collect())
     }
 
     /// Head targets of a seed grouped along `approach` (camera frame): each camera-frame (angle, depth)

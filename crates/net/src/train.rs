@@ -14,9 +14,16 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::generation::utility_seeds;
 use crate::loss::{stage1_loss, LossTerms, LossWeights};
-use crate::model::{GeometricBranch, GeometricConfig};
+use crate::model::{GeometricBranch, GeometricConfig, Teacher};
+use crate::seeded::seeded_var_builder;
 use crate::targets::{Sample, SampleReader};
+
+/// Frames read ahead of the optimiser.
+const PREFETCH_FRAMES: usize = 2;
+/// Mixed into a frame's seed for its augmentation stream.
+const AUGMENT_STREAM: u64 = 0xA11C_E5ED;
 
 /// Point jitter σ, m, and its clip.
 const JITTER_M: (f64, f64) = (0.001, 0.003);
@@ -46,10 +53,126 @@ pub struct TrainConfig {
     pub seed: u64,
 }
 
+/// The device training and inference run on: the first CUDA GPU when built with the `cuda` feature
+/// and one is present, else the CPU.
+pub fn compute_device() -> Device {
+    #[cfg(feature = "cuda")]
+    if let Ok(d) = Device::new_cuda(0) {
+        return d;
+    }
+    Device::Cpu
+}
+
 impl TrainConfig {
+    /// The default configuration: sized to train to a useful model on 2 CPU cores in under 2 hours
+    /// (6 epochs over the 800 training frames of the default synthetic benchmark at `data`).
+    pub fn default_cpu(data: PathBuf) -> Self {
+        Self {
+            model: GeometricConfig::default(),
+            loss: LossWeights::default(),
+            data,
+            scenes: (0..100).collect(),
+            epochs: 6,
+            lr: 1e-3,
+            decay_every: 4,
+            points: 4096,
+            augment: true,
+            seed: 0,
+        }
+    }
+
+    /// The seed paper's sizes for a GPU (`--features cuda`): 20,000 points, 1024 seeds, a wider
+    /// four-level encoder and heads, the paper's schedule (lr × 0.1 every 80 epochs).
+    pub fn paper(data: PathBuf) -> Self {
+        use crate::encoder::EncoderConfig;
+        use crate::generation::GenerationConfig;
+        use crate::grasp_head::GraspHeadConfig;
+        Self {
+            model: GeometricConfig {
+                encoder: EncoderConfig {
+                    in_channels: 3,
+                    channels: vec![64, 128, 256, 512],
+                    k: 16,
+                    strides: vec![4, 4, 4],
+                    shared_dim: 32,
+                },
+                generation: GenerationConfig {
+                    channels: 64,
+                    seeds: 1024,
+                    primitive_radius: 0.01,
+                    scene_aware: true,
+                },
+                heads: GraspHeadConfig {
+                    channels: 64,
+                    group_channels: 128,
+                    samples: 64,
+                    manifold_dim: 32,
+                    ..GraspHeadConfig::default()
+                },
+            },
+            epochs: 200,
+            decay_every: 80,
+            points: 20_000,
+            ..Self::default_cpu(data)
+        }
+    }
+
     /// The learning rate of an epoch.
     pub fn lr_at(&self, epoch: usize) -> f64 {
         self.lr * 0.1f64.powi((epoch / self.decay_every.max(1)) as i32)
+    }
+}
+
+/// The variants of the seed paper's ablations (Fig. 4, Table I), applied to a configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ablation {
+    /// Without φ_share (eq. 9 without the shared bias).
+    NoSharedAttention,
+    /// Plain FPS and deep features only (no eq. 10, no eq. 11-13 primitives).
+    NoSceneAware,
+    /// λ_hyp = λ_sph = 0 (no eq. 17 term).
+    NoManifold,
+    /// Table I: the given λ_hyp and λ_sph.
+    Lambdas(f64, f64),
+}
+
+impl std::str::FromStr for Ablation {
+    type Err = String;
+
+    /// `no-shared-attention`, `no-scene-aware`, `no-manifold` or `lambda=HYP,SPH`.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "no-shared-attention" => Ok(Self::NoSharedAttention),
+            "no-scene-aware" => Ok(Self::NoSceneAware),
+            "no-manifold" => Ok(Self::NoManifold),
+            _ => {
+                let bad = || {
+                    format!(
+                        "unknown ablation {s:?}: no-shared-attention, no-scene-aware, no-manifold or lambda=HYP,SPH"
+                    )
+                };
+                let (h, sph) = s
+                    .strip_prefix("lambda=")
+                    .and_then(|v| v.split_once(','))
+                    .ok_or_else(bad)?;
+                Ok(Self::Lambdas(
+                    h.trim().parse().map_err(|_| bad())?,
+                    sph.trim().parse().map_err(|_| bad())?,
+                ))
+            }
+        }
+    }
+}
+
+impl Ablation {
+    /// The configuration with this part removed or changed.
+    pub fn apply(self, cfg: &mut TrainConfig) {
+        match self {
+            Self::NoSharedAttention => cfg.model.encoder.shared_dim = 0,
+            Self::NoSceneAware => cfg.model.generation.scene_aware = false,
+            Self::NoManifold => (cfg.loss.hyperbolic, cfg.loss.spherical) = (0.0, 0.0),
+            Self::Lambdas(h, s) => (cfg.loss.hyperbolic, cfg.loss.spherical) = (h, s),
+        }
     }
 }
 
@@ -86,20 +209,30 @@ pub fn augment(sample: &mut Sample, rng: &mut impl Rng) {
     }
 }
 
-/// Teacher forcing: each seed is grouped along the approach of its best label view, or along the line
-/// of sight when it has none.
-pub fn teacher_approaches(
-    reader: &SampleReader,
-    sample: &Sample,
-    seeds: &[usize],
-) -> Vec<Vector3<f64>> {
-    seeds
+/// Teacher forcing: seeds by eq. 10 with the ground truth (σ_o = 1, σ_g = the graspness target) among
+/// the object points that have labels, each grouped along the approach of its best label view (the
+/// line of sight when it has none).
+pub fn teacher(reader: &SampleReader, sample: &Sample, m: usize) -> Teacher {
+    let utility: Vec<f64> = sample
+        .graspness
+        .iter()
+        .map(|&g| 1.0 + f64::from(g))
+        .collect();
+    let labelled: Vec<bool> = sample
+        .owner
+        .iter()
+        .zip(&sample.graspness)
+        .map(|(o, &g)| o.is_some() && g > 0.0)
+        .collect();
+    let seeds = utility_seeds(&sample.points, &utility, &labelled, m);
+    let approaches = seeds
         .iter()
         .map(|&s| match reader.best_view(sample, s) {
             Some(v) => -reader.grid().views()[v],
             None => sample.points[s].coords.normalize(),
         })
-        .collect()
+        .collect();
+    Teacher { seeds, approaches }
 }
 
 /// One optimisation step on a sample; returns the loss terms.
@@ -111,8 +244,8 @@ pub fn train_step(
     w: &LossWeights,
     device: &Device,
 ) -> Result<LossTerms> {
-    let approaches = |seeds: &[usize]| teacher_approaches(reader, sample, seeds);
-    let fwd = net.forward(&sample.points, Some(&approaches), device)?;
+    let t = teacher(reader, sample, net.cfg.generation.seeds);
+    let fwd = net.forward(&sample.points, Some(&t), device)?;
     let (loss, terms) = stage1_loss(net, &fwd, sample, reader, w, device)?;
     opt.backward_step(&loss)?;
     Ok(terms)
@@ -151,7 +284,7 @@ pub fn train(
     resume: bool,
     on_step: &dyn Fn(usize, usize, usize),
 ) -> Result<Vec<EpochLog>> {
-    let device = Device::Cpu;
+    let device = compute_device();
     std::fs::create_dir_all(out).map_err(candle_core::Error::wrap)?;
     std::fs::write(
         out.join("config.json"),
@@ -159,10 +292,7 @@ pub fn train(
     )
     .map_err(candle_core::Error::wrap)?;
     let mut map = VarMap::new();
-    let net = GeometricBranch::load(
-        VarBuilder::from_varmap(&map, DType::F32, &device),
-        &cfg.model,
-    )?;
+    let net = GeometricBranch::load(seeded_var_builder(&map, cfg.seed, &device), &cfg.model)?;
     let mut start = 0;
     if resume {
         let last = (0..cfg.epochs)
@@ -206,19 +336,40 @@ pub fn train(
         );
         let mut order = frames.clone();
         order.shuffle(&mut rng);
+        let seeds: Vec<u64> = order.iter().map(|_| rng.random()).collect();
         let mut terms = Vec::with_capacity(order.len());
-        for (i, &(s, f)) in order.iter().enumerate() {
-            let mut sample = reader
-                .read(s, f, cfg.points, rng.random())
-                .map_err(candle_core::Error::wrap)?;
-            if cfg.augment {
-                augment(&mut sample, &mut rng);
+        // Reading a frame's targets (~0.3 s, single-threaded) overlaps the previous frame's step.
+        std::thread::scope(|scope| -> Result<()> {
+            let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_FRAMES);
+            let reader = &reader;
+            let (order, seeds) = (&order, &seeds);
+            scope.spawn(move || {
+                for (&(s, f), &seed) in order.iter().zip(seeds) {
+                    let sample = reader.read(s, f, cfg.points, seed).map(|mut sample| {
+                        if cfg.augment {
+                            let mut rng =
+                                rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ AUGMENT_STREAM);
+                            augment(&mut sample, &mut rng);
+                        }
+                        sample
+                    });
+                    if tx.send(sample).is_err() {
+                        break;
+                    }
+                }
+            });
+            for i in 0..order.len() {
+                let sample = rx
+                    .recv()
+                    .map_err(candle_core::Error::wrap)?
+                    .map_err(candle_core::Error::wrap)?;
+                terms.push(train_step(
+                    &net, &mut opt, &sample, reader, &cfg.loss, &device,
+                )?);
+                on_step(epoch, i + 1, order.len());
             }
-            terms.push(train_step(
-                &net, &mut opt, &sample, &reader, &cfg.loss, &device,
-            )?);
-            on_step(epoch, i + 1, order.len());
-        }
+            Ok(())
+        })?;
         let log = EpochLog {
             epoch,
             lr: cfg.lr_at(epoch),
@@ -245,6 +396,16 @@ pub fn load_model(
     device: &Device,
 ) -> Result<GeometricBranch> {
     let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[checkpoint], DType::F32, device)? };
+    GeometricBranch::load(vb, cfg)
+}
+
+/// Loads a trained branch from checkpoint bytes (e.g. weights built into the binary).
+pub fn load_model_from_bytes(
+    checkpoint: &[u8],
+    cfg: &GeometricConfig,
+    device: &Device,
+) -> Result<GeometricBranch> {
+    let vb = VarBuilder::from_buffered_safetensors(checkpoint.to_vec(), DType::F32, device)?;
     GeometricBranch::load(vb, cfg)
 }
 

@@ -10,7 +10,7 @@ use mmgrasp_net::grasp_head::GraspHeadConfig;
 use mmgrasp_net::loss::{stage1_loss, LossWeights};
 use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
-use mmgrasp_net::train::{load_model, predict, teacher_approaches, train, train_step, TrainConfig};
+use mmgrasp_net::train::{load_model, predict, teacher, train, train_step, TrainConfig};
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 
 fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
@@ -64,10 +64,8 @@ fn stage1_trains_on_a_tiny_benchmark() {
             &tiny_model(scene_aware, shared),
         )
         .unwrap();
-        let approaches = |seeds: &[usize]| teacher_approaches(&reader, &sample, seeds);
-        let fwd = net
-            .forward(&sample.points, Some(&approaches), &dev)
-            .unwrap();
+        let t = teacher(&reader, &sample, net.cfg.generation.seeds);
+        let fwd = net.forward(&sample.points, Some(&t), &dev).unwrap();
         let (loss, terms) =
             stage1_loss(&net, &fwd, &sample, &reader, &LossWeights::default(), &dev).unwrap();
         assert!(
@@ -131,6 +129,14 @@ fn stage1_trains_on_a_tiny_benchmark() {
     };
     let logs = train(&cfg, &out, false, &|_, _, _| {}).unwrap();
     assert_eq!(logs.len(), 1);
+    // The seed fixes the run: initial parameters, frame order, point draws, augmentation.
+    let again = tmp.path().join("run-again");
+    train(&cfg, &again, false, &|_, _, _| {}).unwrap();
+    assert!(
+        std::fs::read(out.join("epoch_000.safetensors")).unwrap()
+            == std::fs::read(again.join("epoch_000.safetensors")).unwrap(),
+        "same seed, same checkpoint"
+    );
     assert!(out.join("epoch_000.safetensors").exists() && out.join("metrics.jsonl").exists());
     cfg.epochs = 2;
     let logs = train(&cfg, &out, true, &|_, _, _| {}).unwrap();

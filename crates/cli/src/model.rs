@@ -1,0 +1,80 @@
+//! The trained geometric branch the commands run: a training output folder (`config.json`,
+//! `model.safetensors`) or, by default, the model shipped in `models/default/` and built into the
+//! binary, so `mmgrasp demo` and `mmgrasp predict` work from any directory.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use mmgrasp_geometry::{GraspGroup, Point3};
+use mmgrasp_net::input::workspace_and_input;
+use mmgrasp_net::model::GeometricBranch;
+use mmgrasp_net::train::{compute_device, load_model, load_model_from_bytes, predict, TrainConfig};
+
+/// The shipped model's training configuration.
+const DEFAULT_CONFIG: &[u8] = include_bytes!("../../../models/default/config.json");
+/// The shipped model's weights.
+const DEFAULT_WEIGHTS: &[u8] = include_bytes!("../../../models/default/model.safetensors");
+
+/// A geometric branch with the point budget it was trained at.
+pub struct TrainedModel {
+    /// The network.
+    pub net: GeometricBranch,
+    /// Points per input cloud (as in training).
+    pub points: usize,
+    /// Where it came from, for messages.
+    pub source: String,
+}
+
+impl TrainedModel {
+    /// Loads `dir` (a `mmgrasp train` output folder), or the built-in model for `None`.
+    pub fn load(dir: Option<&Path>) -> Result<Self> {
+        let device = compute_device();
+        match dir {
+            None => {
+                let cfg: TrainConfig = serde_json::from_slice(DEFAULT_CONFIG)
+                    .context("the built-in model's configuration")?;
+                Ok(Self {
+                    net: load_model_from_bytes(DEFAULT_WEIGHTS, &cfg.model, &device)?,
+                    points: cfg.points,
+                    source: "the built-in model (models/default)".into(),
+                })
+            }
+            Some(dir) => {
+                let cfg_path = dir.join("config.json");
+                let cfg: TrainConfig = serde_json::from_slice(
+                    &std::fs::read(&cfg_path)
+                        .with_context(|| format!("reading {}", cfg_path.display()))?,
+                )
+                .with_context(|| format!("{}: not a training configuration", cfg_path.display()))?;
+                let weights = dir.join("model.safetensors");
+                let net = load_model(&weights, &cfg.model, &device).with_context(|| {
+                    format!("{}: not weights of this configuration", weights.display())
+                })?;
+                Ok(Self {
+                    net,
+                    points: cfg.points,
+                    source: dir.display().to_string(),
+                })
+            }
+        }
+    }
+
+    /// Ranked grasps (camera frame) for a full cloud: the network's input is its workspace, at most
+    /// `points` (default: the training budget) drawn with `seed`; with `collision_filter`, grasps whose
+    /// gripper meets the workspace cloud or closes on nothing are dropped.
+    pub fn predict(
+        &self,
+        cloud: &[Point3<f64>],
+        points: Option<usize>,
+        seed: u64,
+        collision_filter: bool,
+    ) -> Result<GraspGroup> {
+        let (workspace, input) = workspace_and_input(cloud, points.unwrap_or(self.points), seed);
+        let mut g = predict(&self.net, &input, &compute_device())?;
+        if collision_filter {
+            g = mmgrasp_net::collision::collision_filter(&g, &workspace);
+        }
+        g.sort_by_score();
+        Ok(g)
+    }
+}

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The seed paper's ablations (Fig. 4, Table I) on the synthetic benchmark, every variant with the same
+# reduced budget, each trained with several seeds and evaluated on the 90 test scenes.
+#
+#   bash scripts/ablations.sh BENCH OUT [EPOCHS] [SCENES] [SEEDS]
+#   e.g. bash scripts/ablations.sh bench runs/ablations 2 0-49 "0 1"
+#
+# Writes OUT/<variant>-s<seed>/ (checkpoints, metrics, test dump, ap.json) and prints one table row per
+# run. Resumable: finished runs are skipped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bench=${1:?dataset root with labels}
+out=${2:?output folder}
+epochs=${3:-2}
+scenes=${4:-0-49}
+seeds=${5:-"0 1"}
+cargo build --release --locked -p mmgrasp
+bin=target/release/mmgrasp
+variants=(full no-shared-attention no-scene-aware no-manifold
+  "lambda=0,0.05" "lambda=0.05,0" "lambda=0.1,0.05" "lambda=0.05,0.1" "lambda=0.1,0.1")
+mkdir -p "$out"
+for v in "${variants[@]}"; do
+  for s in $seeds; do
+    name="${v//[=,]/_}-s$s"
+    dir="$out/$name"
+    if [ ! -f "$dir/ap.json" ]; then
+      args=(--data "$bench" --scenes "$scenes" --epochs "$epochs" --seed "$s" --out "$dir")
+      [ "$v" != full ] && args+=(--ablation "$v")
+      "$bin" train "${args[@]}" --resume
+      "$bin" detect --root "$bench" --dump "$dir/dump" --method net --model "$dir" --scenes 100-189
+      "$bin" eval --root "$bench" --dump "$dir/dump" --split all --json "$dir/ap.json" >/dev/null
+    fi
+    printf '%-22s ' "$name"
+    jq -r '[.splits | to_entries[] | "\(.key) \(.value.ap | . * 100 | round / 100)"] | join("  ")' "$dir/ap.json"
+  done
+done
