@@ -63,6 +63,59 @@ fn demo_then_eval_with_json_and_resume() {
     assert!(o.status.success());
     let again: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(again, v);
+
+    predict_on_a_demo_view_and_refuse_bad_clouds(&root, tmp.path());
+}
+
+/// `mmgrasp predict` with the built-in model on view 0 of the demo scene as a PLY; NaN and empty
+/// clouds are errors that say so.
+fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &std::path::Path) {
+    use mmgrasp::data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
+    use mmgrasp::data::mesh::{write_ply, TriMesh};
+    use mmgrasp::data::{Camera, GraspNetRoot, Intrinsics};
+    let ds = GraspNetRoot::new(root);
+    let cam = Camera::Realsense;
+    let depth =
+        mmgrasp::data::image::read_depth(&ds.frame_file(100, cam, "depth", 0, "png")).unwrap();
+    let k = Intrinsics::from_matrix(
+        &mmgrasp::data::npy::read_matrix3(&ds.camera_dir(100, cam).join("camK.npy")).unwrap(),
+    )
+    .unwrap();
+    let mut vertices: Vec<_> = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect();
+    let ply = tmp.join("view0.ply");
+    let cloud = |v: &[mmgrasp::geometry::Point3<f64>]| TriMesh {
+        vertices: v.to_vec(),
+        faces: Vec::new(),
+    };
+    write_ply(&ply, &cloud(&vertices)).unwrap();
+    let npy = tmp.join("grasps.npy");
+    let o = mmgrasp(&[
+        "predict",
+        "--cloud",
+        ply.to_str().unwrap(),
+        "--out",
+        npy.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let g = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
+    assert!(!g.is_empty(), "grasps found");
+    assert!(
+        g.grasps.windows(2).all(|w| w[0].score >= w[1].score),
+        "ranked"
+    );
+
+    vertices[7].x = f64::NAN;
+    write_ply(&ply, &cloud(&vertices)).unwrap();
+    let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("vertex 7 is not finite"));
+    write_ply(&ply, &cloud(&[])).unwrap();
+    let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no points"));
 }
 
 #[test]
