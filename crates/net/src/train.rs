@@ -418,3 +418,55 @@ pub fn predict(
     let fwd = net.forward(points, None, device)?;
     net.decode(points, &fwd)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parameters(cfg: &TrainConfig) -> usize {
+        let map = VarMap::new();
+        GeometricBranch::load(seeded_var_builder(&map, 0, &Device::Cpu), &cfg.model).unwrap();
+        map.all_vars().iter().map(|v| v.elem_count()).sum()
+    }
+
+    #[test]
+    fn both_configurations_build_and_the_paper_one_is_larger() {
+        let (cpu, paper) = (
+            TrainConfig::default_cpu("bench".into()),
+            TrainConfig::paper("bench".into()),
+        );
+        let (n_cpu, n_paper) = (parameters(&cpu), parameters(&paper));
+        // The shipped checkpoint must stay far below the 20 MB budget (f32).
+        assert!(n_cpu * 4 < 20 << 20, "{n_cpu} parameters");
+        assert!(n_paper > 4 * n_cpu, "{n_paper} vs {n_cpu}");
+        assert_eq!(paper.points, 20_000);
+        assert_eq!((paper.decay_every, paper.lr), (80, 1e-3));
+    }
+
+    #[test]
+    fn ablations_parse_and_change_one_thing() {
+        let base = TrainConfig::default_cpu("bench".into());
+        for (name, check) in [
+            (
+                "no-shared-attention",
+                (|c: &TrainConfig| c.model.encoder.shared_dim == 0) as fn(&TrainConfig) -> bool,
+            ),
+            ("no-scene-aware", |c| !c.model.generation.scene_aware),
+            ("no-manifold", |c| {
+                c.loss.hyperbolic == 0.0 && c.loss.spherical == 0.0
+            }),
+            ("lambda=0.1,0", |c| {
+                c.loss.hyperbolic == 0.1 && c.loss.spherical == 0.0
+            }),
+        ] {
+            let mut cfg = base.clone();
+            name.parse::<Ablation>().unwrap().apply(&mut cfg);
+            assert!(check(&cfg) && cfg != base, "{name}");
+        }
+        assert!("lambda=a,b".parse::<Ablation>().is_err());
+        assert!("no-heads"
+            .parse::<Ablation>()
+            .unwrap_err()
+            .contains("unknown ablation"));
+    }
+}
