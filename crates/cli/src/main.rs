@@ -156,8 +156,12 @@ enum Command {
     /// Predict grasps for a point cloud (PLY, camera frame, metres) with a trained geometric branch.
     Predict {
         /// The cloud: PLY vertices in the camera frame (OpenCV axes), m.
+        #[arg(long, required_unless_present = "rgbd", conflicts_with = "rgbd")]
+        cloud: Option<PathBuf>,
+        /// Or a folder with `depth.png` (uint16, millimetres, 0 = no reading) and `camK.npy` (3 x 3
+        /// intrinsics), the GraspNet conventions.
         #[arg(long)]
-        cloud: PathBuf,
+        rgbd: Option<PathBuf>,
         /// A training output folder with config.json and model.safetensors (default: the built-in
         /// model).
         #[arg(long)]
@@ -317,11 +321,26 @@ fn main() -> Result<()> {
         }
         Command::Predict {
             cloud,
+            rgbd,
             model,
             out,
             points,
             no_collision_filter,
-        } => run_predict(&cloud, model.as_deref(), &out, points, !no_collision_filter),
+        } => {
+            let (pts, source) = match (cloud, rgbd) {
+                (Some(c), _) => (mmgrasp::data::mesh::read_ply(&c)?.vertices, c),
+                (None, Some(d)) => (read_rgbd_cloud(&d)?, d),
+                (None, None) => bail!("give --cloud FILE.ply or --rgbd DIR"),
+            };
+            run_predict(
+                &pts,
+                &source,
+                model.as_deref(),
+                &out,
+                points,
+                !no_collision_filter,
+            )
+        }
         Command::Detect {
             root,
             dump,
@@ -501,14 +520,27 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// The camera-frame cloud of a `--rgbd` folder (`depth.png` in millimetres, `camK.npy`).
+fn read_rgbd_cloud(dir: &std::path::Path) -> Result<Vec<mmgrasp::geometry::Point3<f64>>> {
+    use mmgrasp::data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
+    let k_path = dir.join("camK.npy");
+    let k = mmgrasp::data::Intrinsics::from_matrix(&mmgrasp::data::npy::read_matrix3(&k_path)?)
+        .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
+    let depth = mmgrasp::data::image::read_depth(&dir.join("depth.png"))?;
+    Ok(depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect())
+}
+
 fn run_predict(
+    pts: &[mmgrasp::geometry::Point3<f64>],
     cloud: &std::path::Path,
     model: Option<&std::path::Path>,
     out: &std::path::Path,
     points: Option<usize>,
     collision_filter: bool,
 ) -> Result<()> {
-    let pts = mmgrasp::data::mesh::read_ply(cloud)?.vertices;
     if pts.is_empty() {
         bail!("{}: the cloud has no points", cloud.display());
     }
@@ -520,7 +552,7 @@ fn run_predict(
     }
     let model = mmgrasp::model::TrainedModel::load(model)?;
     let start = std::time::Instant::now();
-    let grasps = model.predict(&pts, points, 0, collision_filter)?;
+    let grasps = model.predict(pts, points, 0, collision_filter)?;
     println!(
         "{} grasps from {} points with {} in {:.0} ms (camera frame, m)",
         grasps.len(),

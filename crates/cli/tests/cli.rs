@@ -107,6 +107,39 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
         "ranked"
     );
 
+    // The same view as depth + intrinsics.
+    let rgbd = tmp.join("rgbd");
+    std::fs::create_dir_all(&rgbd).unwrap();
+    std::fs::copy(
+        ds.frame_file(100, cam, "depth", 0, "png"),
+        rgbd.join("depth.png"),
+    )
+    .unwrap();
+    std::fs::copy(
+        ds.camera_dir(100, cam).join("camK.npy"),
+        rgbd.join("camK.npy"),
+    )
+    .unwrap();
+    let o = mmgrasp(&[
+        "predict",
+        "--rgbd",
+        rgbd.to_str().unwrap(),
+        "--out",
+        npy.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        mmgrasp::geometry::GraspGroup::read_npy(&npy)
+            .unwrap()
+            .grasps,
+        g.grasps,
+        "a depth image and its cloud give the same grasps"
+    );
+    std::fs::remove_file(rgbd.join("camK.npy")).unwrap();
+    let o = mmgrasp(&["predict", "--rgbd", rgbd.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("camK.npy"));
+
     vertices[7].x = f64::NAN;
     write_ply(&ply, &cloud(&vertices)).unwrap();
     let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
