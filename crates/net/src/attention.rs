@@ -9,6 +9,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{linear, Linear, VarBuilder};
 
+use crate::fused::softmax_weighted_sum;
+
 /// Sizes of one attention layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct AttentionConfig {
@@ -95,10 +97,9 @@ impl SharedVectorAttention {
             .psi4
             .forward(&(q.broadcast_sub(&kx)? + &delta)?)?
             .broadcast_add(&bias)?;
-        // ρ: softmax over the neighbours. `candle_nn::ops::softmax` (not `softmax_last_dim`, which has no
-        // gradient in candle 0.11) on the K axis.
-        let w = candle_nn::ops::softmax(&logits, 1)?;
-        (w * v)?.sum(1)
+        // ρ, the softmax over the neighbours, and the weighted sum, fused (`softmax_last_dim` would have
+        // no gradient in candle 0.11; the composed `ops::softmax` is the reference in the tests).
+        softmax_weighted_sum(&logits, &v)
     }
 }
 

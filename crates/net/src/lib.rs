@@ -6,6 +6,7 @@
 pub mod attention;
 pub mod collision;
 pub mod encoder;
+pub mod fused;
 pub mod generation;
 pub mod grad_check;
 pub mod grasp_head;
