@@ -64,15 +64,17 @@ pub fn compute_device() -> Device {
 }
 
 impl TrainConfig {
-    /// The default configuration: sized to train to a useful model on 2 CPU cores in under 2 hours
-    /// (6 epochs over the 800 training frames of the default synthetic benchmark at `data`).
+    /// The default configuration: one epoch (~14 min on 2 CPU cores) over the 800 training frames of
+    /// the default synthetic benchmark at `data`. Measured: later epochs lower the loss but also the AP,
+    /// on training scenes as on test scenes (the objective does not yet track AP), so the default stops
+    /// at the best one.
     pub fn default_cpu(data: PathBuf) -> Self {
         Self {
             model: GeometricConfig::default(),
             loss: LossWeights::default(),
             data,
             scenes: (0..100).collect(),
-            epochs: 6,
+            epochs: 1,
             lr: 1e-3,
             decay_every: 4,
             points: 4096,
