@@ -32,6 +32,20 @@ pub enum Detector {
     },
 }
 
+/// A frame's depth image and its camera's intrinsics.
+fn frame_depth(
+    ds: &GraspNetRoot,
+    scene: u32,
+    camera: Camera,
+    frame: usize,
+) -> Result<(mmgrasp_data::image::DepthImage, Intrinsics), DataError> {
+    let k_path = ds.camera_dir(scene, camera).join("camK.npy");
+    let k = Intrinsics::from_matrix(&read_matrix3(&k_path)?)
+        .map_err(|m| DataError::format(&k_path, m))?;
+    let depth = read_depth(&ds.frame_file(scene, camera, "depth", frame, "png"))?;
+    Ok((depth, k))
+}
+
 /// Writes `dump/scene_%04d/<camera>/%04d.npy` for every frame of `scenes`; returns frames written.
 pub fn run_detector(
     root: &Path,
@@ -68,10 +82,7 @@ pub fn run_detector(
                 model: dir,
                 collision_filter,
             } => {
-                let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;
-                let k = Intrinsics::from_matrix(&k)
-                    .map_err(|m| DataError::format(ds.camera_dir(s, camera).join("camK.npy"), m))?;
-                let depth = read_depth(&ds.frame_file(s, camera, "depth", f, "png"))?;
+                let (depth, k) = frame_depth(&ds, s, camera, f)?;
                 let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
                     &depth,
                     &k,
@@ -94,10 +105,7 @@ pub fn run_detector(
             }
             Detector::Oracle => oracle_grasps(&ds, s, camera, f, ORACLE_PER_OBJECT)?,
             Detector::Antipodal => {
-                let k = read_matrix3(&ds.camera_dir(s, camera).join("camK.npy"))?;
-                let k = Intrinsics::from_matrix(&k)
-                    .map_err(|m| DataError::format(ds.camera_dir(s, camera).join("camK.npy"), m))?;
-                let depth = read_depth(&ds.frame_file(s, camera, "depth", f, "png"))?;
+                let (depth, k) = frame_depth(&ds, s, camera, f)?;
                 let frame_seed = seed ^ (u64::from(s) << 16) ^ f as u64;
                 let cloud = Cloud::from_depth(&depth, &k, CLOUD_VOXEL_M, frame_seed);
                 antipodal_grasps(

@@ -92,13 +92,15 @@ impl CylinderGroups {
                 if inside.is_empty() {
                     inside.push((0.0, seed, Vector3::zeros()));
                 }
-                for k in 0..s {
-                    let j = sample_slot(inside.len(), k, s);
-                    idx.push(inside[j].1 as u32);
-                }
+                let chosen: Vec<(usize, Vector3<f64>)> = (0..s)
+                    .map(|k| {
+                        let (_, i, q) = inside[sample_slot(inside.len(), k, s)];
+                        (i, q)
+                    })
+                    .collect();
+                idx.extend(chosen.iter().map(|(i, _)| *i as u32));
                 for (sin, cos) in &spins {
-                    for k in 0..s {
-                        let q = idx_q(&inside, k, s);
+                    for (_, q) in &chosen {
                         // Coordinates in the frame spun by the bin's angle about the approach (x).
                         loc.extend([
                             (q.x / r) as f32,
@@ -128,10 +130,6 @@ fn sample_slot(n: usize, k: usize, s: usize) -> usize {
     } else {
         k % n
     }
-}
-
-fn idx_q(inside: &[(f64, usize, Vector3<f64>)], k: usize, s: usize) -> Vector3<f64> {
-    inside[sample_slot(inside.len(), k, s)].2
 }
 
 /// Head outputs per seed (eq. 6: G = {θ, d, w, s, T}).
