@@ -2,8 +2,9 @@
 # The seed paper's ablations (Fig. 4, Table I) on the synthetic benchmark, every variant with the same
 # reduced budget, each trained with several seeds and evaluated on the 90 test scenes.
 #
-#   bash scripts/ablations.sh BENCH OUT [EPOCHS] [SCENES] [SEEDS]
+#   bash scripts/ablations.sh BENCH OUT [EPOCHS] [SCENES] [SEEDS] [TEST_SCENES]
 #   e.g. bash scripts/ablations.sh bench runs/ablations 2 0-49 "0 1"
+#   VARIANTS="full no-manifold" bash scripts/ablations.sh ...   (a subset)
 #
 # Writes OUT/<variant>-s<seed>/ (checkpoints, metrics, test dump, ap.json) and prints one table row per
 # run. Resumable: finished runs are skipped.
@@ -14,10 +15,20 @@ out=${2:?output folder}
 epochs=${3:-2}
 scenes=${4:-0-49}
 seeds=${5:-"0 1"}
-cargo build --release --locked -p mmgrasp
-bin=target/release/mmgrasp
-variants=(full no-shared-attention no-scene-aware no-manifold
-  "lambda=0,0.05" "lambda=0.05,0" "lambda=0.1,0.05" "lambda=0.05,0.1" "lambda=0.1,0.1")
+test_scenes=${6:-100-189}
+# MMGRASP_BIN: a fixed binary (e.g. a copy, so rebuilding the tree mid-run changes nothing).
+if [ -n "${MMGRASP_BIN:-}" ]; then
+  bin=$MMGRASP_BIN
+else
+  cargo build --release --locked -p mmgrasp
+  bin=target/release/mmgrasp
+fi
+if [ -n "${VARIANTS:-}" ]; then
+  read -r -a variants <<<"$VARIANTS"
+else
+  variants=(full no-shared-attention no-scene-aware no-manifold
+    "lambda=0,0.05" "lambda=0.05,0" "lambda=0.1,0.05" "lambda=0.05,0.1" "lambda=0.1,0.1")
+fi
 mkdir -p "$out"
 for v in "${variants[@]}"; do
   for s in $seeds; do
@@ -27,8 +38,8 @@ for v in "${variants[@]}"; do
       args=(--data "$bench" --scenes "$scenes" --epochs "$epochs" --seed "$s" --out "$dir")
       [ "$v" != full ] && args+=(--ablation "$v")
       "$bin" train "${args[@]}" --resume
-      "$bin" detect --root "$bench" --dump "$dir/dump" --method net --model "$dir" --scenes 100-189
-      "$bin" eval --root "$bench" --dump "$dir/dump" --split all --json "$dir/ap.json" >/dev/null
+      "$bin" detect --root "$bench" --dump "$dir/dump" --method net --model "$dir" --scenes "$test_scenes"
+      "$bin" eval --root "$bench" --dump "$dir/dump" --split all --scenes "$test_scenes" --json "$dir/ap.json" >/dev/null
     fi
     printf '%-22s ' "$name"
     jq -r '[.splits | to_entries[] | "\(.key) \(.value.ap | . * 100 | round / 100)"] | join("  ")' "$dir/ap.json"

@@ -22,5 +22,6 @@ pub use mmgrasp_synth as synth;
 pub mod bench;
 pub mod detect;
 pub mod model;
+pub mod plot;
 pub mod scene_list;
 pub mod show;

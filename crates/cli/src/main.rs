@@ -657,6 +657,9 @@ fn run_train(
         "model written to {}",
         out.join("model.safetensors").display()
     );
+    if let Some(png) = mmgrasp::plot::draw_loss_curves(out)? {
+        println!("loss curves drawn to {}", png.display());
+    }
     Ok(())
 }
 

@@ -7,9 +7,10 @@ use candle_nn::{linear, Linear, VarBuilder};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::local_geometry::{primitives, PRIMITIVE_DIM};
 use mmgrasp_geometry::sampling::utility_farthest_point_sampling;
-use mmgrasp_geometry::views::NUM_VIEWS;
-use mmgrasp_geometry::Point3;
+use mmgrasp_geometry::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
+
+use crate::view_head::ViewHead;
 
 /// Sizes of the generation module.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,6 +36,9 @@ impl Default for GenerationConfig {
         }
     }
 }
+
+/// Where eq. 13's normal sits in the primitive vector `[χ_p, χ_l, χ_s, n, κ, ζ, f_rel]`.
+const NORMAL_OFFSET: usize = 3;
 
 /// Objectness probability above which a point may become a seed.
 pub const FOREGROUND_PROB: f32 = 0.5;
@@ -64,7 +68,7 @@ fn sigmoid(x: &Tensor) -> Result<Tensor> {
     (x.neg()?.exp()? + 1.0)?.recip()
 }
 
-/// Checkpoint names: `objectness`, `graspness`, `primitives.{0,2}`, `gate`, `view.{0,2}`.
+/// Checkpoint names: `objectness`, `graspness`, `primitives.{0,2}`, `gate`, `view.{feature,geometry,out}`.
 #[derive(Debug, Clone)]
 pub struct SceneAwareGeneration {
     cfg: GenerationConfig,
@@ -72,8 +76,7 @@ pub struct SceneAwareGeneration {
     graspness: Linear,
     /// Primitive embedding (2 layers) and gate; absent in the ablation without explicit primitives.
     fusion: Option<(Linear, Linear, Linear)>,
-    view_a: Linear,
-    view_b: Linear,
+    view: ViewHead,
 }
 
 /// Per-point outputs.
@@ -113,8 +116,7 @@ impl SceneAwareGeneration {
             } else {
                 None
             },
-            view_a: linear(c, c, vb.pp("view.0"))?,
-            view_b: linear(c, NUM_VIEWS, vb.pp("view.2"))?,
+            view: ViewHead::load(vb.pp("view"), c)?,
         })
     }
 
@@ -185,9 +187,9 @@ impl SceneAwareGeneration {
     }
 
     /// Adaptive fusion: a learned gate g = σ(W [f_deep; e]) mixes the deep features with the embedded
-    /// primitives e = MLP(f_exp), `g ⊙ e + (1 - g) ⊙ f_deep`; then the view head. `seed_feats`:
-    /// `[M, C]`, `prims`: `[M, 11]`.
-    pub fn fuse(&self, seed_feats: &Tensor, prims: &Tensor) -> Result<(Tensor, Tensor)> {
+    /// primitives e = MLP(f_exp), `g ⊙ e + (1 - g) ⊙ f_deep`. `seed_feats`: `[M, C]`,
+    /// `prims`: `[M, 11]`; returns `[M, C]`.
+    pub fn fuse(&self, seed_feats: &Tensor, prims: &Tensor) -> Result<Tensor> {
         let fused = match &self.fusion {
             Some((prim_a, prim_b, gate)) => {
                 let e = prim_b.forward(&prim_a.forward(prims)?.relu()?)?;
@@ -196,8 +198,7 @@ impl SceneAwareGeneration {
             }
             None => seed_feats.clone(),
         };
-        let views = self.view_b.forward(&self.view_a.forward(&fused)?.relu()?)?;
-        Ok((fused, views))
+        Ok(fused)
     }
 
     /// The whole module on a cloud: scores, seeds (`given`, during training, or chosen by eq. 10), fused
@@ -220,7 +221,20 @@ impl SceneAwareGeneration {
         )?;
         let seed_feats = feats.index_select(&idx, 0)?;
         let prims = self.seed_primitives(points, &indices, feats.device())?;
-        let (features, view_scores) = self.fuse(&seed_feats, &prims)?;
+        let features = self.fuse(&seed_feats, &prims)?;
+        // The view head sees eq. 13's normal only where the primitives are part of the model.
+        let normals: Vec<Vector3<f64>> = if self.cfg.scene_aware {
+            prims
+                .narrow(1, NORMAL_OFFSET, 3)?
+                .to_vec2::<f32>()?
+                .iter()
+                .map(|n| Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2])))
+                .collect()
+        } else {
+            vec![Vector3::zeros(); indices.len()]
+        };
+        let seed_points: Vec<Point3<f64>> = indices.iter().map(|&i| points[i]).collect();
+        let view_scores = self.view.forward(&features, &seed_points, &normals)?;
         Ok((
             scores,
             Seeds {
@@ -237,6 +251,7 @@ mod tests {
     use super::*;
     use candle_core::{DType, Var};
     use candle_nn::VarMap;
+    use mmgrasp_geometry::views::NUM_VIEWS;
 
     #[test]
     fn seeds_primitives_fusion_and_gradients() {

@@ -1,7 +1,9 @@
 //! # mmgrasp-net: the seed paper's network in candle
 //!
-//! Work in progress (issue 4): the multi-manifold operations of Sec. III-D (eq. 14-19) and the
-//! shared-attention layer of Sec. III-B (eq. 9) come first, with their gradients checked.
+//! The geometric branch (Stage 1): the shared-attention encoder (eq. 9, [`encoder`], [`attention`]),
+//! scene-aware generation (eq. 10-13, [`generation`], [`view_head`]), cylinder groups and the grasp
+//! heads (eq. 6, [`grasp_head`]), the multi-manifold regulariser (eq. 14-19, [`manifold`]), the losses
+//! (eq. 7, 16, 17, [`loss`]) and training ([`train`]); [`model::GeometricBranch`] ties them together.
 
 pub mod attention;
 pub mod collision;
@@ -20,3 +22,4 @@ pub mod ops;
 pub mod seeded;
 pub mod targets;
 pub mod train;
+pub mod view_head;

@@ -111,6 +111,7 @@ impl TrainConfig {
                     manifold_dim: 32,
                     ..GraspHeadConfig::default()
                 },
+                ..GeometricConfig::default()
             },
             epochs: 200,
             decay_every: 80,
@@ -189,6 +190,41 @@ pub struct EpochLog {
     pub loss: LossTerms,
     /// Wall time, s.
     pub seconds: f64,
+}
+
+/// One training step's log line (`steps.jsonl`, written per finished epoch so a resumed run's file
+/// holds every step exactly once).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StepLog {
+    /// Epoch index.
+    pub epoch: usize,
+    /// Step within the epoch.
+    pub step: usize,
+    /// Loss terms of the step.
+    pub loss: LossTerms,
+}
+
+/// Per-step log file of a training output folder.
+pub const STEP_LOG: &str = "steps.jsonl";
+
+/// Reads a training folder's per-step log (empty when there is none).
+pub fn read_step_log(out: &Path) -> std::io::Result<Vec<StepLog>> {
+    let path = out.join(STEP_LOG);
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    std::fs::read_to_string(&path)?
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            serde_json::from_str(l).map_err(|e| {
+                std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("{}: {e}", path.display()),
+                )
+            })
+        })
+        .collect()
 }
 
 /// Rotates a sample about the camera's optical axis and jitters its points.
@@ -330,6 +366,11 @@ pub fn train(
         .append(true)
         .open(out.join("metrics.jsonl"))
         .map_err(candle_core::Error::wrap)?;
+    let mut step_file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(out.join(STEP_LOG))
+        .map_err(candle_core::Error::wrap)?;
     for epoch in start..cfg.epochs {
         let t = Instant::now();
         opt.set_learning_rate(cfg.lr_at(epoch));
@@ -384,6 +425,19 @@ pub fn train(
             serde_json::to_string(&log).map_err(candle_core::Error::wrap)?
         )
         .map_err(candle_core::Error::wrap)?;
+        let mut lines = String::new();
+        for (i, loss) in terms.iter().enumerate() {
+            let l = StepLog {
+                epoch,
+                step: i,
+                loss: *loss,
+            };
+            lines += &serde_json::to_string(&l).map_err(candle_core::Error::wrap)?;
+            lines.push('\n');
+        }
+        step_file
+            .write_all(lines.as_bytes())
+            .map_err(candle_core::Error::wrap)?;
         save_checkpoint(&map, &out.join(format!("epoch_{epoch:03}.safetensors")))?;
         logs.push(log);
     }

@@ -36,6 +36,7 @@ fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
             manifold_dim: 8,
             ..GraspHeadConfig::default()
         },
+        ..GeometricConfig::default()
     }
 }
 
