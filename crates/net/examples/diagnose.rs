@@ -6,11 +6,10 @@
 //!
 //! Also writes graspnetAPI dumps of three decodings for `mmgrasp eval --scenes`:
 //! `OUT/pred` (inference), `OUT/gt_view` (predicted seeds, ground-truth approach),
-//! `OUT/teacher` (ground-truth seeds and approaches), `OUT/top_n` (each seed along its best `TOP_N`
-//! predicted views).
+//! `OUT/teacher` (ground-truth seeds and approaches).
 //!
 //! `cargo run --release -p mmgrasp-net --example diagnose -- DATA MODEL_DIR OUT SCENE_FIRST SCENE_LAST [FRAMES]`
-//! (`VIEWS_PER_SEED=N` overrides the model's views per seed, `TOP_N=N` those of `OUT/top_n`).
+//! (`VIEWS_PER_SEED=N` overrides the model's views per seed).
 
 use anyhow::Context;
 use candle_core::Device;
@@ -70,17 +69,12 @@ fn main() -> anyhow::Result<()> {
     }
     let net = load_model(&model.join("model.safetensors"), &cfg.model, &dev)?;
     let reader = SampleReader::new(&data, Camera::Realsense);
+    let radius = cfg.model.generation.primitive_radius;
     let mut c = Counts::default();
     for s in first..=last {
         for f in 0..frames {
             let sample = reader.read(s, f, cfg.points, u64::from(s) << 16 ^ f as u64)?;
             let fwd = net.forward(&sample.points, None, &dev)?;
-            write(
-                &net,
-                &sample,
-                &fwd,
-                &dump_path(&out.join("pred"), s, Camera::Realsense, f),
-            )?;
             // Ground-truth approaches for the predicted seeds.
             let gt_approaches: Vec<_> = fwd
                 .seeds
@@ -97,42 +91,12 @@ fn main() -> anyhow::Result<()> {
                 approaches: gt_approaches,
             };
             let fwd_gt = net.forward(&sample.points, Some(&gt), &dev)?;
-            write(
-                &net,
-                &sample,
-                &fwd_gt,
-                &dump_path(&out.join("gt_view"), s, Camera::Realsense, f),
-            )?;
-            // Each seed along its best N predicted views.
-            let views: Vec<Vec<f32>> = fwd.seeds.view_scores.to_vec2()?;
-            let top_n: usize = std::env::var("TOP_N").map_or(2, |v| v.parse().unwrap_or(2));
-            let mut multi = Teacher {
-                seeds: Vec::new(),
-                approaches: Vec::new(),
-            };
-            for (&i, vs) in fwd.seeds.indices.iter().zip(&views) {
-                let mut order: Vec<usize> = (0..vs.len()).collect();
-                order.sort_by(|&a, &b| vs[b].total_cmp(&vs[a]));
-                for &v in &order[..top_n] {
-                    multi.seeds.push(i);
-                    multi.approaches.push(-reader.grid().views()[v]);
-                }
-            }
-            let fwd_multi = net.forward(&sample.points, Some(&multi), &dev)?;
-            write(
-                &net,
-                &sample,
-                &fwd_multi,
-                &dump_path(&out.join("top_n"), s, Camera::Realsense, f),
-            )?;
             let t = teacher(&reader, &sample, cfg.model.generation.seeds);
             let fwd_t = net.forward(&sample.points, Some(&t), &dev)?;
-            write(
-                &net,
-                &sample,
-                &fwd_t,
-                &dump_path(&out.join("teacher"), s, Camera::Realsense, f),
-            )?;
+            for (mode, fw) in [("pred", &fwd), ("gt_view", &fwd_gt), ("teacher", &fwd_t)] {
+                let path = dump_path(&out.join(mode), s, Camera::Realsense, f);
+                write(&net, &sample, fw, &path)?;
+            }
             let maps = reader.view_maps(&sample);
             let (cells, cells_gt) = (DecodedCells::new(&fwd)?, DecodedCells::new(&fwd_gt)?);
             for (m, &seed) in fwd.seeds.indices.iter().enumerate() {
@@ -153,13 +117,13 @@ fn main() -> anyhow::Result<()> {
                 let nbrs: Vec<_> = sample
                     .points
                     .iter()
-                    .filter(|q| (*q - p).norm() < 0.01)
+                    .filter(|q| (*q - p).norm() < radius)
                     .copied()
                     .collect();
                 if let Some(pr) = mmgrasp_geometry::local_geometry::primitives(
                     &p,
                     &nbrs,
-                    0.01,
+                    radius,
                     &mmgrasp_geometry::Point3::origin(),
                 ) {
                     c.view_good_normal += usize::from(
