@@ -67,6 +67,7 @@ fn attention_layer(c: &mut Criterion) {
         VarBuilder::from_varmap(&map, DType::F32, &dev),
         &AttentionConfig {
             channels: 64,
+            neighbours: 16,
             shared_dim: 16,
         },
     )
@@ -103,7 +104,7 @@ fn attention_layer(c: &mut Criterion) {
             for (x, pos, knn) in &clouds {
                 loss = (loss
                     + layer
-                        .forward(x, pos, knn, shared.as_tensor())
+                        .forward(x, pos, knn, Some(shared.as_tensor()))
                         .unwrap()
                         .sqr()
                         .unwrap()

@@ -1,14 +1,15 @@
 //! Diagnostic: where one vector-attention layer's time goes (the bench's setting: 4096 points, 64
-//! channels, k = 16), forward and forward + backward of cumulative prefixes of eq. 9.
+//! channels, k = 16), forward and forward + backward of cumulative prefixes of eq. 9 in candle's
+//! composed ops, and of the layer with the fused kernels.
 //!
-//! `cargo run --release -p mmgrasp-net --example profile_attention`
+//! `cargo run --release -p mmgrasp-net --example profile_attention [fused]`
 
 use std::time::Instant;
 
 use candle_core::{Device, Module, Tensor, Var};
 use candle_nn::{linear, VarBuilder, VarMap};
-use mmgrasp_net::attention::knn_indices;
-use mmgrasp_net::fused::softmax_weighted_sum;
+use mmgrasp_net::attention::{knn_indices, AttentionConfig, SharedVectorAttention};
+use mmgrasp_net::fused::softmax_weighted_sum_composed;
 
 const N: usize = 4096;
 const C: usize = 64;
@@ -68,40 +69,60 @@ fn main() -> candle_core::Result<()> {
         let rel = pos.unsqueeze(1)?.broadcast_sub(&gather(&pos)?)?;
         d1.forward(&d0.forward(&rel)?.relu()?)
     };
-    let big = Var::randn(0f32, 1.0, (N * K, C), &dev)?;
-    time("identity (the loss's own cost)", || {
-        Ok(big.as_tensor().clone())
-    })?;
-    time("linear on [N*K, C]", || p0.forward(big.as_tensor()))?;
-    time("relu on [N*K, C]", || big.as_tensor().relu())?;
-    time("linear + relu + linear on [N*K, C]", || {
-        p1.forward(&p0.forward(big.as_tensor())?.relu()?)
-    })?;
-    time("gather psi2(x)", || gather(&k.forward(&x)?))?;
-    time("delta = theta(p_i - p_j)", delta)?;
-    time("q - k + delta", || {
-        q.forward(&x)?
-            .unsqueeze(1)?
-            .broadcast_sub(&gather(&k.forward(&x)?)?)?
-            + delta()?
-    })?;
-    time("psi4(q - k + delta)", || {
-        let a = (q
-            .forward(&x)?
-            .unsqueeze(1)?
-            .broadcast_sub(&gather(&k.forward(&x)?)?)?
-            + delta()?)?;
-        p1.forward(&p0.forward(&a)?.relu()?)
-    })?;
-    time("whole layer", || {
-        let d = delta()?;
-        let a = (q
-            .forward(&x)?
-            .unsqueeze(1)?
-            .broadcast_sub(&gather(&k.forward(&x)?)?)?
-            + &d)?;
-        let logits = p1.forward(&p0.forward(&a)?.relu()?)?;
-        softmax_weighted_sum(&logits, &(gather(&v.forward(&x)?)? + d)?)
+    // `profile_attention fused`: the fused layer only (for a profiler).
+    if std::env::args().nth(1).as_deref() != Some("fused") {
+        let big = Var::randn(0f32, 1.0, (N * K, C), &dev)?;
+        time("identity (the loss's own cost)", || {
+            Ok(big.as_tensor().clone())
+        })?;
+        time("linear on [N*K, C]", || p0.forward(big.as_tensor()))?;
+        time("relu on [N*K, C]", || big.as_tensor().relu())?;
+        time("linear + relu + linear on [N*K, C]", || {
+            p1.forward(&p0.forward(big.as_tensor())?.relu()?)
+        })?;
+        time("gather psi2(x)", || gather(&k.forward(&x)?))?;
+        time("delta = theta(p_i - p_j)", delta)?;
+        time("q - k + delta", || {
+            q.forward(&x)?
+                .unsqueeze(1)?
+                .broadcast_sub(&gather(&k.forward(&x)?)?)?
+                + delta()?
+        })?;
+        time("psi4(q - k + delta)", || {
+            let a = (q
+                .forward(&x)?
+                .unsqueeze(1)?
+                .broadcast_sub(&gather(&k.forward(&x)?)?)?
+                + delta()?)?;
+            p1.forward(&p0.forward(&a)?.relu()?)
+        })?;
+        time("whole layer, composed", || {
+            let d = delta()?;
+            let a = (q
+                .forward(&x)?
+                .unsqueeze(1)?
+                .broadcast_sub(&gather(&k.forward(&x)?)?)?
+                + &d)?;
+            let logits = p1.forward(&p0.forward(&a)?.relu()?)?;
+            let bias = Tensor::zeros((K, C), candle_core::DType::F32, &dev)?;
+            softmax_weighted_sum_composed(
+                &logits.reshape((N * K, C))?,
+                &(gather(&v.forward(&x)?)? + d)?.reshape((N * K, C))?,
+                &bias,
+            )
+        })?;
+    }
+    let layer = SharedVectorAttention::load(
+        vb.pp("layer"),
+        &AttentionConfig {
+            channels: C,
+            neighbours: K,
+            shared_dim: 16,
+        },
+    )?;
+    let shared = Var::randn(0f32, 1.0, 16, &dev)?;
+    time("whole layer, fused kernels", || {
+        layer.forward(x.as_tensor(), &pos, &knn, Some(shared.as_tensor()))
     })?;
     Ok(())
 }

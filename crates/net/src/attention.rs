@@ -7,99 +7,112 @@
 //! shared by a skip-connected encoder / decoder pair (the caller owns φ_share and passes it to both).
 
 use candle_core::{Module, Result, Tensor};
-use candle_nn::{linear, Linear, VarBuilder};
+use candle_nn::{linear, linear_no_bias, Linear, VarBuilder};
 
-use crate::fused::softmax_weighted_sum;
+use crate::fused::{
+    bias_relu, neighbour_diff_add, neighbour_diff_relu, neighbour_gather_add, softmax_weighted_sum,
+};
 
 /// Sizes of one attention layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct AttentionConfig {
     /// Feature channels C (in and out).
     pub channels: usize,
-    /// Length of the shared vector φ_share.
+    /// Neighbours per point K (the bias φ(φ_share) has one row per neighbour rank).
+    pub neighbours: usize,
+    /// Length of the shared vector φ_share; 0: no φ and no bias (the "no shared attention" ablation).
     pub shared_dim: usize,
 }
 
-/// A two-layer perceptron with a ReLU between.
-#[derive(Debug, Clone)]
-struct Mlp2 {
-    a: Linear,
-    b: Linear,
-}
-
-impl Mlp2 {
-    fn load(vb: VarBuilder, i: usize, h: usize, o: usize) -> Result<Self> {
-        Ok(Self {
-            a: linear(i, h, vb.pp("0"))?,
-            b: linear(h, o, vb.pp("2"))?,
-        })
-    }
-}
-
-impl Module for Mlp2 {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.b.forward(&self.a.forward(x)?.relu()?)
-    }
-}
-
 /// Eq. 9 as a module. Checkpoint names: `psi1`, `psi2`, `psi3`, `psi4.{0,2}`, `delta.{0,2}`, `phi`.
+///
+/// The bias φ(φ_share) lives inside ρ, a softmax over the neighbours; a bias that is the same for every
+/// neighbour (one value per channel) cancels there and would learn nothing, so φ maps φ_share to one
+/// bias per (neighbour rank, channel), `[K, C]`, neighbours ordered nearest first: a prior over where
+/// in the neighbourhood to look, shared by the two layers of a skip-connected pair. For the same
+/// reason ψ4's last layer has no bias.
 #[derive(Debug, Clone)]
 pub struct SharedVectorAttention {
     psi1: Linear,
     psi2: Linear,
     psi3: Linear,
-    psi4: Mlp2,
-    delta: Mlp2,
-    phi: Linear,
+    psi4_hidden: Linear,
+    psi4_out: Linear,
+    delta_hidden: Linear,
+    delta_out: Linear,
+    phi: Option<Linear>,
+    neighbours: usize,
+    channels: usize,
 }
 
 impl SharedVectorAttention {
     /// Creates the layer's parameters under `vb`.
     pub fn load(vb: VarBuilder, cfg: &AttentionConfig) -> Result<Self> {
         let c = cfg.channels;
+        let phi = if cfg.shared_dim > 0 {
+            Some(linear(cfg.shared_dim, cfg.neighbours * c, vb.pp("phi"))?)
+        } else {
+            None
+        };
         Ok(Self {
             psi1: linear(c, c, vb.pp("psi1"))?,
             psi2: linear(c, c, vb.pp("psi2"))?,
             psi3: linear(c, c, vb.pp("psi3"))?,
-            psi4: Mlp2::load(vb.pp("psi4"), c, c, c)?,
-            delta: Mlp2::load(vb.pp("delta"), 3, c, c)?,
-            phi: linear(cfg.shared_dim, c, vb.pp("phi"))?,
+            psi4_hidden: linear(c, c, vb.pp("psi4.0"))?,
+            psi4_out: linear_no_bias(c, c, vb.pp("psi4.2"))?,
+            delta_hidden: linear(3, c, vb.pp("delta.0"))?,
+            delta_out: linear(c, c, vb.pp("delta.2"))?,
+            phi,
+            neighbours: cfg.neighbours,
+            channels: c,
         })
     }
 
-    /// `x`: features `[N, C]`; `pos`: coordinates `[N, 3]`; `knn`: neighbour indices `[N, K]` (u32);
-    /// `shared`: φ_share `[S]`. Returns `[N, C]`.
+    /// The softmax bias φ(φ_share) for the first `k` neighbour ranks, `[k, C]` (zeros without φ).
+    fn bias(&self, shared: Option<&Tensor>, k: usize, like: &Tensor) -> Result<Tensor> {
+        match (&self.phi, shared) {
+            (Some(phi), Some(s)) => {
+                if k > self.neighbours {
+                    candle_core::bail!(
+                        "attention: {k} neighbours per point, the layer has biases for {}",
+                        self.neighbours
+                    );
+                }
+                phi.forward(&s.unsqueeze(0)?)?
+                    .reshape((self.neighbours, self.channels))?
+                    .narrow(0, 0, k)
+            }
+            (Some(_), None) => candle_core::bail!("attention: the layer needs its φ_share"),
+            (None, _) => Tensor::zeros((k, self.channels), like.dtype(), like.device()),
+        }
+    }
+
+    /// `x`: features `[N, C]`; `pos`: coordinates `[N, 3]`; `knn`: neighbour indices `[N, K]` (u32,
+    /// nearest first); `shared`: φ_share `[S]` (None for a layer without φ). Returns `[N, C]`.
     pub fn forward(
         &self,
         x: &Tensor,
         pos: &Tensor,
         knn: &Tensor,
-        shared: &Tensor,
+        shared: Option<&Tensor>,
     ) -> Result<Tensor> {
-        let (n, k) = knn.dims2()?;
-        let c = x.dim(1)?;
-        let flat = knn.flatten_all()?;
-        let gather = |t: &Tensor| -> Result<Tensor> {
-            let w = t.dim(1)?;
-            t.index_select(&flat, 0)?.reshape((n, k, w))
-        };
-        // Δ = θ(p_i - p_j): [N, K, C]
-        let rel = pos.unsqueeze(1)?.broadcast_sub(&gather(pos)?)?;
-        let delta = self.delta.forward(&rel)?;
-        let q = self.psi1.forward(x)?.unsqueeze(1)?; // [N, 1, C]
-        let kx = gather(&self.psi2.forward(x)?)?; // [N, K, C]
-        let v = (gather(&self.psi3.forward(x)?)? + &delta)?;
-        let bias = self
-            .phi
-            .forward(&shared.unsqueeze(0)?)?
-            .reshape((1, 1, c))?;
-        let logits = self
-            .psi4
-            .forward(&(q.broadcast_sub(&kx)? + &delta)?)?
-            .broadcast_add(&bias)?;
-        // ρ, the softmax over the neighbours, and the weighted sum, fused (`softmax_last_dim` would have
-        // no gradient in candle 0.11; the composed `ops::softmax` is the reference in the tests).
-        softmax_weighted_sum(&logits, &v)
+        let k = knn.dim(1)?;
+        // Δ = θ(p_i − p_j), θ's first layer applied per point: W p_i + b − W p_j. Pairs: [N·K, C].
+        let w1p = pos.matmul(&self.delta_hidden.weight().t()?)?;
+        let hidden = neighbour_diff_relu(&self.delta_hidden.forward(pos)?, &w1p, knn)?;
+        // Δ without its output bias; the bias is added to ψ1(x_i) and ψ3(x_j) per point instead.
+        let delta = hidden.matmul(&self.delta_out.weight().t()?)?;
+        let delta_bias = self.delta_out.bias().expect("delta.2 has a bias");
+        let q = self.psi1.forward(x)?.broadcast_add(delta_bias)?;
+        let a = neighbour_diff_add(&q, &self.psi2.forward(x)?, knn, &delta)?;
+        let w4a = self.psi4_hidden.weight().t()?;
+        let b4a = self.psi4_hidden.bias().expect("psi4.0 has a bias");
+        let logits = bias_relu(&a.matmul(&w4a)?, b4a)?.matmul(&self.psi4_out.weight().t()?)?;
+        let v = self.psi3.forward(x)?.broadcast_add(delta_bias)?;
+        let values = neighbour_gather_add(&v, knn, &delta)?;
+        // ρ over the neighbours with the φ(φ_share) bias, and the weighted sum, fused (candle 0.11's
+        // `softmax_last_dim` would have no gradient; the composed `ops::softmax` is the test reference).
+        softmax_weighted_sum(&logits, &values, &self.bias(shared, k, x)?)
     }
 }
 
@@ -123,13 +136,22 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use candle_nn::VarMap;
 
-    #[test]
-    fn every_parameter_and_the_shared_vector_get_gradients() {
+    struct Fixture {
+        map: VarMap,
+        layer: SharedVectorAttention,
+        x: Tensor,
+        pos: Tensor,
+        knn: Tensor,
+        shared: Var,
+    }
+
+    fn fixture(neighbours: usize, k: usize) -> Fixture {
         let dev = Device::Cpu;
         let map = VarMap::new();
         let vb = VarBuilder::from_varmap(&map, DType::F32, &dev);
         let cfg = AttentionConfig {
             channels: 8,
+            neighbours,
             shared_dim: 4,
         };
         let layer = SharedVectorAttention::load(vb.pp("enc0"), &cfg).unwrap();
@@ -139,22 +161,127 @@ mod tests {
                 [t.sin() * 0.1, t.cos() * 0.1, (0.3 * t).sin() * 0.05]
             })
             .collect();
-        let knn = knn_indices(&pts, 6, &dev).unwrap();
+        let knn = knn_indices(&pts, k, &dev).unwrap();
         let pos = Tensor::from_vec(
             pts.iter().flatten().copied().collect::<Vec<_>>(),
             (40, 3),
             &dev,
         )
         .unwrap();
-        let x = Tensor::randn(0f32, 1.0, (40, 8), &dev).unwrap();
-        let shared = Var::randn(0f32, 1.0, 4, &dev).unwrap();
-        let y = layer.forward(&x, &pos, &knn, shared.as_tensor()).unwrap();
+        Fixture {
+            map,
+            layer,
+            x: Tensor::randn(0f32, 1.0, (40, 8), &dev).unwrap(),
+            pos,
+            knn,
+            shared: Var::randn(0f32, 1.0, 4, &dev).unwrap(),
+        }
+    }
+
+    /// Eq. 9 evaluated literally with candle's gathers and `ops::softmax`, from the layer's parameters.
+    fn literal_eq9(f: &Fixture) -> Tensor {
+        let l = &f.layer;
+        let (n, k) = f.knn.dims2().unwrap();
+        let flat = f.knn.flatten_all().unwrap();
+        let gather = |t: &Tensor| {
+            let w = t.dim(1).unwrap();
+            t.index_select(&flat, 0)
+                .unwrap()
+                .reshape((n, k, w))
+                .unwrap()
+        };
+        let mlp = |a: &Linear, b: &Linear, t: &Tensor| {
+            b.forward(&a.forward(t).unwrap().relu().unwrap()).unwrap()
+        };
+        let rel = f
+            .pos
+            .unsqueeze(1)
+            .unwrap()
+            .broadcast_sub(&gather(&f.pos))
+            .unwrap();
+        let delta = mlp(&l.delta_hidden, &l.delta_out, &rel);
+        let q = l.psi1.forward(&f.x).unwrap().unsqueeze(1).unwrap();
+        let a = (q
+            .broadcast_sub(&gather(&l.psi2.forward(&f.x).unwrap()))
+            .unwrap()
+            + &delta)
+            .unwrap();
+        let bias = l.bias(Some(f.shared.as_tensor()), k, &f.x).unwrap();
+        let logits = mlp(&l.psi4_hidden, &l.psi4_out, &a)
+            .broadcast_add(&bias)
+            .unwrap();
+        let v = (gather(&l.psi3.forward(&f.x).unwrap()) + delta).unwrap();
+        (candle_nn::ops::softmax(&logits, 1).unwrap() * v)
+            .unwrap()
+            .sum(1)
+            .unwrap()
+    }
+
+    #[test]
+    fn fused_layer_equals_eq9_evaluated_literally() {
+        let f = fixture(6, 6);
+        let y = f
+            .layer
+            .forward(&f.x, &f.pos, &f.knn, Some(f.shared.as_tensor()))
+            .unwrap();
+        let err = (y - literal_eq9(&f))
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(err < 1e-5, "max error {err}");
+    }
+
+    #[test]
+    fn every_parameter_and_the_shared_vector_get_gradients() {
+        let f = fixture(6, 6);
+        let y = f
+            .layer
+            .forward(&f.x, &f.pos, &f.knn, Some(f.shared.as_tensor()))
+            .unwrap();
         assert_eq!(y.dims(), &[40, 8]);
         let loss = y.sqr().unwrap().mean_all().unwrap();
         let grads = loss.backward().unwrap();
-        crate::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
-        let gs: Vec<f32> = grads.get(&shared).unwrap().to_vec1().unwrap();
-        assert!(gs.iter().any(|x| *x != 0.0), "φ_share gets a gradient");
+        crate::grad_check::assert_every_parameter_learns(&f.map, &grads, |_| false);
+        let gs: Vec<f32> = grads.get(&f.shared).unwrap().to_vec1().unwrap();
+        assert!(
+            gs.iter().any(|x| x.abs() > 1e-4),
+            "φ_share gets a gradient: {gs:?}"
+        );
+    }
+
+    #[test]
+    fn the_shared_vector_changes_the_output() {
+        // A per-channel bias would cancel inside the softmax over the neighbours; per rank it must not.
+        let f = fixture(6, 6);
+        let run = |s: &Tensor| f.layer.forward(&f.x, &f.pos, &f.knn, Some(s)).unwrap();
+        let moved = (f.shared.as_tensor() + 1.0).unwrap();
+        let diff = (run(f.shared.as_tensor()) - run(&moved))
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert!(diff.to_scalar::<f32>().unwrap() > 1e-3);
+    }
+
+    #[test]
+    fn fewer_neighbours_than_ranks_use_the_nearest_ranks_and_more_are_an_error() {
+        let f = fixture(6, 4);
+        let y = f
+            .layer
+            .forward(&f.x, &f.pos, &f.knn, Some(f.shared.as_tensor()))
+            .unwrap();
+        assert_eq!(y.dims(), &[40, 8]);
+        let g = fixture(3, 4);
+        let e = g
+            .layer
+            .forward(&g.x, &g.pos, &g.knn, Some(g.shared.as_tensor()))
+            .unwrap_err();
+        assert!(e.to_string().contains("4 neighbours"), "{e}");
     }
 
     #[test]

@@ -46,10 +46,11 @@ struct Block {
 }
 
 impl Block {
-    fn load(vb: VarBuilder, c: usize, shared_dim: usize) -> Result<Self> {
+    fn load(vb: VarBuilder, c: usize, cfg: &EncoderConfig) -> Result<Self> {
         let cfg = AttentionConfig {
             channels: c,
-            shared_dim: shared_dim.max(1),
+            neighbours: cfg.k,
+            shared_dim: cfg.shared_dim,
         };
         Ok(Self {
             attn: SharedVectorAttention::load(vb.pp("attn"), &cfg)?,
@@ -57,7 +58,13 @@ impl Block {
         })
     }
 
-    fn forward(&self, x: &Tensor, pos: &Tensor, knn: &Tensor, shared: &Tensor) -> Result<Tensor> {
+    fn forward(
+        &self,
+        x: &Tensor,
+        pos: &Tensor,
+        knn: &Tensor,
+        shared: Option<&Tensor>,
+    ) -> Result<Tensor> {
         self.norm
             .forward(&(x + self.attn.forward(x, pos, knn, shared)?)?)?
             .relu()
@@ -72,8 +79,8 @@ pub struct PointTransformerUNet {
     down: Vec<Linear>,
     up: Vec<Linear>,
     dec: Vec<Block>,
+    /// φ_share per level (empty in the "no shared attention" ablation).
     share: Vec<Tensor>,
-    shared_enabled: bool,
 }
 
 impl PointTransformerUNet {
@@ -91,7 +98,7 @@ impl PointTransformerUNet {
         let c = &cfg.channels;
         let stem = linear(cfg.in_channels, c[0], vb.pp("stem"))?;
         let enc = (0..n)
-            .map(|l| Block::load(vb.pp(format!("enc{l}")), c[l], cfg.shared_dim))
+            .map(|l| Block::load(vb.pp(format!("enc{l}")), c[l], cfg))
             .collect::<Result<_>>()?;
         let down = (1..n)
             .map(|l| linear(c[l - 1], c[l], vb.pp(format!("down{l}"))))
@@ -100,25 +107,24 @@ impl PointTransformerUNet {
             .map(|l| linear(c[l + 1], c[l], vb.pp(format!("up{l}"))))
             .collect::<Result<_>>()?;
         let dec = (0..n - 1)
-            .map(|l| Block::load(vb.pp(format!("dec{l}")), c[l], cfg.shared_dim))
+            .map(|l| Block::load(vb.pp(format!("dec{l}")), c[l], cfg))
             .collect::<Result<_>>()?;
-        let dim = cfg.shared_dim.max(1);
-        let share = (0..n)
-            .map(|l| {
-                if cfg.shared_dim > 0 {
+        let share = if cfg.shared_dim > 0 {
+            (0..n)
+                .map(|l| {
                     vb.get_with_hints(
-                        dim,
+                        cfg.shared_dim,
                         &format!("share{l}"),
                         candle_nn::Init::Randn {
                             mean: 0.0,
                             stdev: 0.1,
                         },
                     )
-                } else {
-                    Tensor::zeros(dim, candle_core::DType::F32, vb.device())
-                }
-            })
-            .collect::<Result<_>>()?;
+                })
+                .collect::<Result<_>>()?
+        } else {
+            Vec::new()
+        };
         Ok(Self {
             stem,
             enc,
@@ -126,13 +132,12 @@ impl PointTransformerUNet {
             up,
             dec,
             share,
-            shared_enabled: cfg.shared_dim > 0,
         })
     }
 
     /// Whether the φ_share biases are learned (false for the "no shared attention" ablation).
     pub fn shared_attention(&self) -> bool {
-        self.shared_enabled
+        !self.share.is_empty()
     }
 
     /// `feats`: `[N_0, in_channels]` for the hierarchy's finest level. Returns the per-level features of
@@ -156,7 +161,7 @@ impl PointTransformerUNet {
                     .reshape((m, k, y.dim(1)?))?
                     .max(1)?;
             }
-            x = self.enc[l].forward(&x, &lv.pos, &lv.knn, &self.share[l])?;
+            x = self.enc[l].forward(&x, &lv.pos, &lv.knn, self.share.get(l))?;
             skips.push(x.clone());
         }
         let mut out = vec![x.clone(); n];
@@ -173,7 +178,7 @@ impl PointTransformerUNet {
                 .reshape((m, k, y.dim(1)?))?
                 .broadcast_mul(w)?
                 .sum(1)?;
-            x = self.dec[l].forward(&(interp + &skips[l])?, &lv.pos, &lv.knn, &self.share[l])?;
+            x = self.dec[l].forward(&(interp + &skips[l])?, &lv.pos, &lv.knn, self.share.get(l))?;
             out[l] = x.clone();
         }
         Ok(out)
