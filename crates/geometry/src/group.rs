@@ -142,16 +142,28 @@ impl GraspGroup {
     ///
     /// A uniform hash grid with cells of `translation_thresh` keeps it near-linear in the number of grasps.
     pub fn nms(&self, translation_thresh: f64, rotation_thresh: f64) -> GraspGroup {
-        let mut order = self.grasps.clone();
-        order.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let grasps = self
+            .nms_indices(translation_thresh, rotation_thresh)
+            .into_iter()
+            .map(|i| self.grasps[i].clone())
+            .collect();
+        GraspGroup { grasps }
+    }
+
+    /// The indices into `grasps` of what [`GraspGroup::nms`] keeps, in its order (for callers that
+    /// carry data alongside each grasp).
+    pub fn nms_indices(&self, translation_thresh: f64, rotation_thresh: f64) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.grasps.len()).collect();
+        order.sort_by(|&a, &b| self.grasps[b].score.total_cmp(&self.grasps[a].score));
         let cell = |g: &Grasp| -> [i64; 3] {
             let c = g.translation.coords / translation_thresh;
             [c.x.floor() as i64, c.y.floor() as i64, c.z.floor() as i64]
         };
         let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-        let mut kept: Vec<Grasp> = Vec::new();
-        for g in order {
-            let [cx, cy, cz] = cell(&g);
+        let mut kept: Vec<usize> = Vec::new();
+        for i in order {
+            let g = &self.grasps[i];
+            let [cx, cy, cz] = cell(g);
             let mut suppressed = false;
             'search: for dx in -1..=1 {
                 for dy in -1..=1 {
@@ -160,9 +172,9 @@ impl GraspGroup {
                             continue;
                         };
                         for &k in ids {
-                            let other = &kept[k];
+                            let other = &self.grasps[kept[k]];
                             if (other.translation - g.translation).norm() < translation_thresh
-                                && other.rotation_angle_to(&g) < rotation_thresh
+                                && other.rotation_angle_to(g) < rotation_thresh
                             {
                                 suppressed = true;
                                 break 'search;
@@ -173,10 +185,10 @@ impl GraspGroup {
             }
             if !suppressed {
                 grid.entry([cx, cy, cz]).or_default().push(kept.len());
-                kept.push(g);
+                kept.push(i);
             }
         }
-        GraspGroup { grasps: kept }
+        kept
     }
 }
 

@@ -207,9 +207,9 @@ impl GeometricBranch {
         })
     }
 
-    /// Decodes a forward pass into grasps (camera frame): per row the cell of [`decoded_cell`], its
-    /// width and score; then NMS.
-    pub fn decode(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
+    /// Per row of a forward pass its decoded grasp (camera frame): the cell of [`DecodedCells`], its
+    /// width and score. No NMS.
+    fn decode_rows(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
         let out = DecodedCells::new(fwd)?;
         let grasps = fwd
             .seeds
@@ -225,8 +225,55 @@ impl GeometricBranch {
                     .with_score(f64::from(out.score[m][k][d]))
             })
             .collect();
-        Ok(GraspGroup::new(grasps).nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
+        Ok(GraspGroup::new(grasps))
     }
+
+    /// Decodes a forward pass into grasps (camera frame): [`Self::decode_rows`], then NMS.
+    pub fn decode(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
+        Ok(self
+            .decode_rows(points, fwd)?
+            .nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
+    }
+
+    /// The `k` best grasps after NMS with the features of the rows they came from (the fused seed
+    /// feature and the per-radius group features, concatenated): the candidates the semantic branch
+    /// chooses from (Sec. III-A, "K geometry-aware grasp candidates").
+    pub fn candidates(
+        &self,
+        points: &[Point3<f64>],
+        fwd: &Forward,
+        k: usize,
+    ) -> Result<Candidates> {
+        let rows = self.decode_rows(points, fwd)?;
+        let mut kept = rows.nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians());
+        kept.truncate(k);
+        let mut parts = vec![fwd.seeds.features.clone()];
+        parts.extend(fwd.grasps.scale_features.iter().cloned());
+        let all = Tensor::cat(&parts, 1)?;
+        let idx = Tensor::from_vec(
+            kept.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+            kept.len(),
+            all.device(),
+        )?;
+        Ok(Candidates {
+            grasps: GraspGroup::new(kept.iter().map(|&i| rows.grasps[i].clone()).collect()),
+            features: all.index_select(&idx, 0)?,
+        })
+    }
+
+    /// Width of [`Candidates::features`].
+    pub fn candidate_channels(&self) -> usize {
+        self.cfg.generation.channels + self.cfg.heads.radii.len() * self.cfg.heads.group_channels
+    }
+}
+
+/// Grasp candidates of the geometric branch for the semantic branch.
+#[derive(Debug, Clone)]
+pub struct Candidates {
+    /// Best first, camera frame.
+    pub grasps: GraspGroup,
+    /// One row per grasp, `[K, candidate_channels]`.
+    pub features: Tensor,
 }
 
 #[cfg(test)]
@@ -307,5 +354,10 @@ mod tests {
             .grasps
             .iter()
             .all(|g| g.width >= 0.0 && g.width <= MAX_WIDTH_M && g.is_finite()));
+        // Candidates: the best `k` of the same decoding, one feature row each.
+        let c = net.candidates(&pts, &fwd, 5).unwrap();
+        assert_eq!(c.grasps.len(), g.len().min(5));
+        assert_eq!(c.features.dims(), &[c.grasps.len(), net.candidate_channels()]);
+        assert_eq!(c.grasps.grasps[..], g.grasps[..c.grasps.len()]);
     }
 }

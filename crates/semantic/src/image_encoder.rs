@@ -26,6 +26,8 @@ pub const LITE0_PTH: &str = "efficientnet-lite0-57934424.pth";
 pub const LITE0_SAFETENSORS: &str = "model.safetensors";
 /// Batch-norm epsilon of the TensorFlow originals.
 const BN_EPS: f64 = 1e-3;
+/// Channels of the head feature map (the visual tokens).
+pub const HEAD_CHANNELS: usize = 1280;
 /// ImageNet classes of the classifier.
 pub const IMAGENET_CLASSES: usize = 1000;
 /// Input normalisation of the Lite models: x_in = (255·x − MEAN) / STD for x in [0, 1].

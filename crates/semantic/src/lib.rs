@@ -7,6 +7,9 @@
 //! packages into the model home ([`assets::ModelHome`]).
 
 pub mod assets;
+pub mod boxes;
+pub mod branch;
+pub mod cross_attention;
 pub mod error;
 pub mod image_encoder;
 pub mod text;

@@ -1,20 +1,118 @@
-//! Instructions for a scene's objects, from the templates of the reference environment.
+//! Instructions for a scene's objects, from the templates of the reference environment
+//! (../shared/specs/sim-benchmark.md: by label, by class, by attribute, by affordance) plus spatial
+//! relations. Each template has training phrasings and held-out ones (other verbs, synonyms of the
+//! labels) that only test instructions use, so that "unseen instructions" can be measured.
+//!
+//! Spatial words are in the table frame: "left of" means larger y (the table frame's +y points to the
+//! left of a person standing at −x, looking along +x, as the robot does).
 
 use rand::{Rng, SeedableRng};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::objects::{Affordance, ObjectLibrary, ShapeWord};
+use crate::objects::{Affordance, Category, ObjectLibrary, ShapeWord};
 use crate::scene::SettledScene;
 
+/// How an instruction names its target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InstructionKind {
+    /// "give me the banana"
+    Name,
+    /// "I need a container"
+    Class,
+    /// "grasp a yellow object", "a round object"
+    Attribute,
+    /// "get something to drink"
+    Affordance,
+    /// "the cup left of the red box"
+    Spatial,
+}
+
+/// Which phrasings an instruction may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phrasing {
+    /// Training phrasings only.
+    Seen,
+    /// Held-out phrasings only (verbs and label synonyms never used in training).
+    Unseen,
+}
+
 /// One instruction and the objects that satisfy it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Instruction {
     /// The text.
     pub text: String,
     /// The object it was written for.
     pub target: u32,
-    /// Every object in the scene it fits.
+    /// Every object in the scene it fits (several when it is ambiguous, e.g. two yellow objects).
     pub satisfied_by: Vec<u32>,
+    /// How it names the target.
+    #[serde(default = "default_kind")]
+    pub kind: InstructionKind,
+    /// Whether it uses held-out phrasings.
+    #[serde(default = "default_phrasing")]
+    pub phrasing: Phrasing,
+}
+
+fn default_kind() -> InstructionKind {
+    InstructionKind::Name
+}
+
+fn default_phrasing() -> Phrasing {
+    Phrasing::Seen
+}
+
+/// What the generator needs to know of one object in the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectFacts {
+    /// Library id.
+    pub id: u32,
+    /// Category.
+    pub category: Category,
+    /// Colour word.
+    pub colour: String,
+    /// Centre in the table frame, m.
+    pub position: [f64; 3],
+}
+
+/// Minimum lateral separation, m, for "left of" / "right of" to be said.
+pub const SPATIAL_MARGIN_M: f64 = 0.05;
+
+fn pick<'a, R: Rng>(rng: &mut R, words: &[&'a str]) -> &'a str {
+    words[rng.random_range(0..words.len())]
+}
+
+/// The label of a category, or a held-out synonym.
+fn label(c: Category, p: Phrasing) -> &'static str {
+    match (p, c) {
+        (Phrasing::Seen, _) => c.label(),
+        (Phrasing::Unseen, Category::Mug) => "coffee mug",
+        (Phrasing::Unseen, Category::Cup) => "paper cup",
+        (Phrasing::Unseen, Category::Can) => "tin can",
+        (Phrasing::Unseen, Category::Bottle) => "water bottle",
+        (Phrasing::Unseen, Category::Ball) => "toy ball",
+        (Phrasing::Unseen, Category::Block) => "toy block",
+        (Phrasing::Unseen, Category::Marker) => "pen",
+        (Phrasing::Unseen, Category::Box) => "carton",
+        (Phrasing::Unseen, Category::Bowl) => "dish",
+        (Phrasing::Unseen, Category::Plate) => "saucer",
+        (Phrasing::Unseen, Category::Donut) => "doughnut",
+        (Phrasing::Unseen, _) => c.label(),
+    }
+}
+
+/// The class word of a category, as in "I need a {fruit|container|toy|cup}".
+fn class_word(c: Category) -> Option<&'static str> {
+    use Category as C;
+    match c {
+        C::Apple | C::Lemon | C::Banana => Some("fruit"),
+        C::Bowl | C::Box | C::Plate => Some("container"),
+        C::Ball | C::Block => Some("toy"),
+        C::Mug | C::Cup => Some("cup"),
+        C::Marker | C::Hammer | C::Drill | C::SprayBottle => Some("tool"),
+        _ => None,
+    }
 }
 
 fn affordance_words(a: Affordance) -> &'static str {
@@ -27,68 +125,214 @@ fn affordance_words(a: Affordance) -> &'static str {
     }
 }
 
-/// Three instructions per object: by label, by colour (or round shape), by affordance.
+/// Verbs of each template, training and held out.
+fn verbs(kind: InstructionKind, p: Phrasing) -> &'static [&'static str] {
+    use InstructionKind as K;
+    match (kind, p) {
+        (K::Name | K::Spatial, Phrasing::Seen) => &["give me the", "pick up the", "grasp the"],
+        (K::Name | K::Spatial, Phrasing::Unseen) => &["hand me the", "could you fetch the"],
+        (K::Class, Phrasing::Seen) => &["I need a"],
+        (K::Class, Phrasing::Unseen) => &["I am looking for a"],
+        (K::Attribute, Phrasing::Seen) => &["grasp a", "I want a"],
+        (K::Attribute, Phrasing::Unseen) => &["please take a"],
+        (K::Affordance, Phrasing::Seen) => &["get something to"],
+        (K::Affordance, Phrasing::Unseen) => &["I would like something to"],
+    }
+}
+
+fn ids<'a>(objs: &'a [ObjectFacts], f: impl Fn(&ObjectFacts) -> bool + 'a) -> Vec<u32> {
+    objs.iter().filter(|o| f(o)).map(|o| o.id).collect()
+}
+
+/// Instructions for every object of a scene: by name, by attribute (colour or round shape), by
+/// affordance and, where the scene allows, by class and by a spatial relation to a uniquely named
+/// anchor. Deterministic in `seed`.
+pub fn instructions_for(objs: &[ObjectFacts], phrasing: Phrasing, seed: u64) -> Vec<Instruction> {
+    use InstructionKind as K;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    let mut push = |text: String, target: u32, satisfied_by: Vec<u32>, kind| {
+        out.push(Instruction {
+            text,
+            target,
+            satisfied_by,
+            kind,
+            phrasing,
+        })
+    };
+    for o in objs {
+        let c = o.category;
+        let name = label(c, phrasing);
+        let verb = pick(&mut rng, verbs(K::Name, phrasing));
+        push(format!("{verb} {name}"), o.id, ids(objs, |x| x.category == c), K::Name);
+        if let Some(w) = class_word(c) {
+            let verb = pick(&mut rng, verbs(K::Class, phrasing));
+            push(format!("{verb} {w}"), o.id, ids(objs, |x| class_word(x.category) == Some(w)), K::Class);
+        }
+        let verb = pick(&mut rng, verbs(K::Attribute, phrasing));
+        if c.shape_word() == ShapeWord::Round && rng.random_bool(0.3) {
+            let fits = ids(objs, |x| x.category.shape_word() == ShapeWord::Round);
+            push(format!("{verb} round object"), o.id, fits, K::Attribute);
+        } else {
+            let fits = ids(objs, |x| x.colour == o.colour);
+            push(format!("{verb} {} object", o.colour), o.id, fits, K::Attribute);
+        }
+        if let Some(&a) = c.affordances().first() {
+            let verb = pick(&mut rng, verbs(K::Affordance, phrasing));
+            let fits = ids(objs, |x| x.category.affordances().contains(&a));
+            push(format!("{verb} {}", affordance_words(a)), o.id, fits, K::Affordance);
+        }
+        if let Some(text) = spatial(objs, o, phrasing, &mut rng) {
+            push(text.0, o.id, text.1, K::Spatial);
+        }
+    }
+    out
+}
+
+/// "{verb} {label} left of the {colour} {label}" when an anchor is unique by colour and label and
+/// the target is the only object of its category on that side of it.
+fn spatial<R: Rng>(
+    objs: &[ObjectFacts],
+    o: &ObjectFacts,
+    phrasing: Phrasing,
+    rng: &mut R,
+) -> Option<(String, Vec<u32>)> {
+    let unique_anchor = |a: &&ObjectFacts| {
+        a.id != o.id
+            && objs
+                .iter()
+                .filter(|x| x.category == a.category && x.colour == a.colour)
+                .count()
+                == 1
+    };
+    let anchors: Vec<&ObjectFacts> = objs.iter().filter(unique_anchor).collect();
+    if anchors.is_empty() {
+        return None;
+    }
+    let a = anchors[rng.random_range(0..anchors.len())];
+    let dy = o.position[1] - a.position[1];
+    if dy.abs() < SPATIAL_MARGIN_M {
+        return None;
+    }
+    let (side, on_side): (&str, Box<dyn Fn(&ObjectFacts) -> bool>) = if dy > 0.0 {
+        ("left of", Box::new(|x: &ObjectFacts| x.position[1] - a.position[1] >= SPATIAL_MARGIN_M))
+    } else {
+        ("right of", Box::new(|x: &ObjectFacts| a.position[1] - x.position[1] >= SPATIAL_MARGIN_M))
+    };
+    let fits = ids(objs, |x| x.category == o.category && on_side(x));
+    let verb = pick(rng, verbs(InstructionKind::Spatial, phrasing));
+    let text = format!(
+        "{verb} {} {side} the {} {}",
+        label(o.category, phrasing),
+        a.colour,
+        label(a.category, phrasing)
+    );
+    Some((text, fits))
+}
+
+/// Whether an instruction has exactly one correct target.
+pub fn is_unambiguous(i: &Instruction) -> bool {
+    i.satisfied_by.len() == 1
+}
+
+/// The facts of a settled scene's objects (positions in the table frame).
+pub fn scene_facts(library: &ObjectLibrary, scene: &SettledScene) -> Vec<ObjectFacts> {
+    scene
+        .placements
+        .iter()
+        .map(|p| {
+            let o = &library.objects[p.object_id as usize];
+            let t = p.pose.translation.vector;
+            ObjectFacts {
+                id: o.id,
+                category: o.category,
+                colour: o.colour.clone(),
+                position: [t.x, t.y, t.z],
+            }
+        })
+        .collect()
+}
+
+/// The training-phrasing instructions of a settled scene (written into the dataset's sidecar).
 pub fn scene_instructions(
     library: &ObjectLibrary,
     scene: &SettledScene,
     seed: u64,
 ) -> Vec<Instruction> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let objs: Vec<_> = scene
-        .placements
-        .iter()
-        .map(|p| &library.objects[p.object_id as usize])
-        .collect();
-    let mut out = Vec::new();
-    for o in &objs {
-        let by_label: Vec<u32> = objs
-            .iter()
-            .filter(|x| x.category == o.category)
-            .map(|x| x.id)
-            .collect();
-        let verb = ["give me the", "pick up the", "grasp the"][rng.random_range(0..3)];
-        out.push(Instruction {
-            text: format!("{verb} {}", o.category.label()),
-            target: o.id,
-            satisfied_by: by_label,
-        });
-        let (text, fits): (String, Vec<u32>) =
-            if o.category.shape_word() == ShapeWord::Round && rng.random_bool(0.3) {
-                (
-                    "grasp a round object".into(),
-                    objs.iter()
-                        .filter(|x| x.category.shape_word() == ShapeWord::Round)
-                        .map(|x| x.id)
-                        .collect(),
-                )
-            } else {
-                (
-                    format!("I want a {} object", o.colour),
-                    objs.iter()
-                        .filter(|x| x.colour == o.colour)
-                        .map(|x| x.id)
-                        .collect(),
-                )
-            };
-        out.push(Instruction {
-            text,
-            target: o.id,
-            satisfied_by: fits,
-        });
-        // Objects loaded from mesh files have no known use.
-        let Some(&a) = o.category.affordances().first() else {
-            continue;
-        };
-        let fits = objs
-            .iter()
-            .filter(|x| x.category.affordances().contains(&a))
-            .map(|x| x.id)
-            .collect();
-        out.push(Instruction {
-            text: format!("get something to {}", affordance_words(a)),
-            target: o.id,
-            satisfied_by: fits,
-        });
+    instructions_for(&scene_facts(library, scene), Phrasing::Seen, seed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fact(id: u32, category: Category, colour: &str, y: f64) -> ObjectFacts {
+        ObjectFacts {
+            id,
+            category,
+            colour: colour.into(),
+            position: [0.0, y, 0.02],
+        }
     }
-    out
+
+    fn scene() -> Vec<ObjectFacts> {
+        vec![
+            fact(1, Category::Cup, "white", 0.15),
+            fact(2, Category::Box, "red", 0.0),
+            fact(3, Category::Cup, "blue", -0.15),
+            fact(4, Category::Lemon, "yellow", 0.05),
+            fact(5, Category::Banana, "yellow", -0.05),
+        ]
+    }
+
+    #[test]
+    fn every_kind_appears_and_targets_satisfy_their_instruction() {
+        let ins = instructions_for(&scene(), Phrasing::Seen, 3);
+        for kind in [
+            InstructionKind::Name,
+            InstructionKind::Class,
+            InstructionKind::Attribute,
+            InstructionKind::Affordance,
+            InstructionKind::Spatial,
+        ] {
+            assert!(ins.iter().any(|i| i.kind == kind), "{kind:?} missing");
+        }
+        for i in &ins {
+            assert!(i.satisfied_by.contains(&i.target), "{i:?}");
+        }
+        // Two yellow objects: "a yellow object" is marked with both targets.
+        let yellow = ins.iter().find(|i| i.text.ends_with("yellow object")).unwrap();
+        assert_eq!(yellow.satisfied_by.len(), 2);
+        assert!(!is_unambiguous(yellow));
+    }
+
+    #[test]
+    fn spatial_relations_follow_the_table_frame() {
+        let ins = instructions_for(&scene(), Phrasing::Seen, 3);
+        for i in ins.iter().filter(|i| i.kind == InstructionKind::Spatial) {
+            let objs = scene();
+            let t = objs.iter().find(|o| o.id == i.target).unwrap();
+            let anchor = objs
+                .iter()
+                .find(|o| o.id != t.id && i.text.ends_with(&format!("the {} {}", o.colour, o.category.label())))
+                .unwrap_or_else(|| panic!("no anchor in {:?}", i.text));
+            if i.text.contains("left of") {
+                assert!(t.position[1] > anchor.position[1], "{i:?}");
+            } else {
+                assert!(t.position[1] < anchor.position[1], "{i:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn held_out_phrasings_share_no_verb_or_synonym_with_training_ones() {
+        let seen = instructions_for(&scene(), Phrasing::Seen, 1);
+        let unseen = instructions_for(&scene(), Phrasing::Unseen, 1);
+        assert!(unseen.iter().all(|i| i.phrasing == Phrasing::Unseen));
+        for u in &unseen {
+            assert!(!seen.iter().any(|s| s.text == u.text), "{} also seen", u.text);
+        }
+        assert!(unseen.iter().any(|i| i.text.contains("paper cup")));
+        assert_eq!(instructions_for(&scene(), Phrasing::Seen, 1), seen, "deterministic");
+    }
 }

@@ -1,0 +1,116 @@
+//! Object boxes B of eq. 3, from the scene itself: the table plane is removed (RANSAC), the rest is
+//! split into Euclidean clusters, and each cluster gives a 2D box (its points projected into the
+//! image) and a 3D box (centroid and extent in the camera frame).
+
+use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::clusters::{euclidean_clusters, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS};
+use mmgrasp_geometry::workspace::{fit_table_plane, OBJECT_HEIGHT_M};
+use mmgrasp_geometry::{Point3, Vector3};
+
+/// Features per box: image box (u0, v0, u1, v1) normalised to [0, 1], 3D centroid (m), extent (m).
+pub const BOX_FEATURES: usize = 10;
+/// Boxes per scene at most (the largest clusters).
+pub const MAX_BOXES: usize = 16;
+
+/// One object candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectBox {
+    /// Indices of its points in the cloud.
+    pub points: Vec<usize>,
+    /// Image box `[u0, v0, u1, v1]`, pixels.
+    pub image: [f64; 4],
+    /// Centroid, camera frame, m.
+    pub centroid: Point3<f64>,
+    /// Axis-aligned extent in the camera frame, m.
+    pub extent: Vector3<f64>,
+}
+
+impl ObjectBox {
+    /// The box's features for the box MLP; `size` = image (width, height) in pixels.
+    pub fn features(&self, size: (u32, u32)) -> [f32; BOX_FEATURES] {
+        let (w, h) = (f64::from(size.0), f64::from(size.1));
+        let [u0, v0, u1, v1] = self.image;
+        let (c, e) = (self.centroid, self.extent);
+        [u0 / w, v0 / h, u1 / w, v1 / h, c.x, c.y, c.z, e.x, e.y, e.z].map(|v| v as f32)
+    }
+}
+
+/// The object boxes of a cloud (camera frame, m), largest cluster first, at most [`MAX_BOXES`].
+/// `seed` drives the plane fit. A cloud without a plane is clustered whole.
+pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -> Vec<ObjectBox> {
+    let above: Vec<usize> = match fit_table_plane(cloud, seed) {
+        Some(plane) => (0..cloud.len())
+            .filter(|&i| plane.height(&cloud[i]) > OBJECT_HEIGHT_M)
+            .collect(),
+        None => (0..cloud.len()).collect(),
+    };
+    let pts: Vec<Point3<f64>> = above.iter().map(|&i| cloud[i]).collect();
+    let mut out = Vec::new();
+    for c in euclidean_clusters(&pts, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS) {
+        let points: Vec<usize> = c.iter().map(|&i| above[i]).collect();
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        let mut img = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut sum = Vector3::zeros();
+        for &i in &points {
+            let p = cloud[i];
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+            sum += p.coords;
+            if let Some((u, v)) = intrinsics.project(&p) {
+                img = [img[0].min(u), img[1].min(v), img[2].max(u), img[3].max(v)];
+            }
+        }
+        if !img[0].is_finite() {
+            continue;
+        }
+        out.push(ObjectBox {
+            centroid: Point3::from(sum / points.len() as f64),
+            extent: hi - lo,
+            image: img,
+            points,
+        });
+        if out.len() == MAX_BOXES {
+            break;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_objects_on_a_table_give_two_boxes() {
+        let k = Intrinsics {
+            fx: 600.0,
+            fy: 600.0,
+            cx: 320.0,
+            cy: 240.0,
+        };
+        // A table 0.6 m in front of the camera, facing it; two 4 cm cubes' front faces 3 cm above it.
+        let mut cloud = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                cloud.push(Point3::new(-0.15 + i as f64 * 0.005, -0.15 + j as f64 * 0.005, 0.6));
+            }
+        }
+        for (cx, cy) in [(-0.08, 0.0), (0.07, 0.02)] {
+            for i in 0..10 {
+                for j in 0..10 {
+                    cloud.push(Point3::new(cx + i as f64 * 0.004, cy + j as f64 * 0.004, 0.57));
+                }
+            }
+        }
+        let boxes = object_boxes(&cloud, &k, 0);
+        assert_eq!(boxes.len(), 2, "{boxes:?}");
+        for b in &boxes {
+            assert_eq!(b.points.len(), 100);
+            assert!((b.centroid.z - 0.57).abs() < 1e-9);
+            assert!(b.image[0] < b.image[2] && b.image[1] < b.image[3]);
+            let f = b.features((640, 480));
+            assert!(f[..4].iter().all(|v| (0.0..=1.0).contains(v)));
+        }
+    }
+}
