@@ -17,6 +17,7 @@ pub use mmgrasp_data as data;
 pub use mmgrasp_eval as eval;
 pub use mmgrasp_geometry as geometry;
 pub use mmgrasp_net as net;
+pub use mmgrasp_semantic as semantic;
 pub use mmgrasp_synth as synth;
 
 pub mod bench;
@@ -25,3 +26,4 @@ pub mod model;
 pub mod plot;
 pub mod scene_list;
 pub mod show;
+pub mod stage2;

@@ -210,6 +210,14 @@ enum Command {
         /// Continue from the newest checkpoint in --out.
         #[arg(long)]
         resume: bool,
+        /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
+        /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
+        /// default 0-99; it tests on 100-189).
+        #[arg(long, default_value_t = 1)]
+        stage: u8,
+        /// Stage 2: the held-out scenes it reports grounding on.
+        #[arg(long, default_value = "100-189")]
+        test_scenes: String,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -307,7 +315,28 @@ fn main() -> Result<()> {
             seed,
             out,
             resume,
+            stage,
+            test_scenes,
         } => {
+            if stage == 2 {
+                let scenes = match scenes {
+                    Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
+                    None => (0..100).collect(),
+                };
+                return mmgrasp::stage2::run_stage2(&mmgrasp::stage2::Stage2Run {
+                    data: data.unwrap_or_else(|| PathBuf::from("bench")),
+                    out,
+                    train_scenes: scenes,
+                    test_scenes: parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?,
+                    train_stride: 4,
+                    test_stride: 8,
+                    epochs: epochs.unwrap_or(12),
+                    seed: seed.unwrap_or(0),
+                });
+            }
+            if stage != 1 {
+                bail!("--stage is 1 or 2, not {stage}");
+            }
             let overrides = TrainOverrides {
                 ablation,
                 data,

@@ -20,7 +20,11 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 
 /// Clusters of `points` (indices into it), largest first; ties by smallest index, so the result is
 /// deterministic. Clusters under `min_points` are dropped.
-pub fn euclidean_clusters(points: &[Point3<f64>], radius: f64, min_points: usize) -> Vec<Vec<usize>> {
+pub fn euclidean_clusters(
+    points: &[Point3<f64>],
+    radius: f64,
+    min_points: usize,
+) -> Vec<Vec<usize>> {
     if points.is_empty() {
         return Vec::new();
     }
@@ -40,7 +44,10 @@ pub fn euclidean_clusters(points: &[Point3<f64>], radius: f64, min_points: usize
         let r = find(&mut parent, i);
         groups.entry(r).or_default().push(i);
     }
-    let mut out: Vec<Vec<usize>> = groups.into_values().filter(|g| g.len() >= min_points).collect();
+    let mut out: Vec<Vec<usize>> = groups
+        .into_values()
+        .filter(|g| g.len() >= min_points)
+        .collect();
     out.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
     out
 }
@@ -53,7 +60,11 @@ mod tests {
         (0..n)
             .map(|i| {
                 let t = i as f64 * 0.61;
-                Point3::new(c[0] + 0.01 * t.sin(), c[1] + 0.01 * t.cos(), c[2] + 0.0002 * i as f64 % 0.01)
+                Point3::new(
+                    c[0] + 0.01 * t.sin(),
+                    c[1] + 0.01 * t.cos(),
+                    c[2] + 0.0002 * i as f64 % 0.01,
+                )
             })
             .collect()
     }

@@ -145,7 +145,7 @@ impl GraspGroup {
         let grasps = self
             .nms_indices(translation_thresh, rotation_thresh)
             .into_iter()
-            .map(|i| self.grasps[i].clone())
+            .map(|i| self.grasps[i])
             .collect();
         GraspGroup { grasps }
     }

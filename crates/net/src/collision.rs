@@ -13,10 +13,24 @@ const REACH_M: f64 = 0.15;
 
 /// The grasps of `grasps` that pass the gripper check against `cloud` (same frame), in their order.
 pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGroup {
+    let keep = collision_mask(grasps, cloud);
+    GraspGroup::new(
+        grasps
+            .grasps
+            .iter()
+            .zip(keep)
+            .filter(|(_, k)| *k)
+            .map(|(g, _)| *g)
+            .collect(),
+    )
+}
+
+/// Per grasp of `grasps`, whether it passes the gripper check against `cloud` (same frame).
+pub fn collision_mask(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> Vec<bool> {
     let coords: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
     let gripper = GripperModel::default();
-    let keep: Vec<bool> = grasps
+    grasps
         .grasps
         .par_iter()
         .map(|g| {
@@ -28,16 +42,7 @@ pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGrou
                 .collect();
             !gripper.check(g, &near).failed()
         })
-        .collect();
-    GraspGroup::new(
-        grasps
-            .grasps
-            .iter()
-            .zip(keep)
-            .filter(|(_, k)| *k)
-            .map(|(g, _)| *g)
-            .collect(),
-    )
+        .collect()
 }
 
 #[cfg(test)]

@@ -235,7 +235,8 @@ impl GeometricBranch {
             .nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
     }
 
-    /// The `k` best grasps after NMS with the features of the rows they came from (the fused seed
+    /// The `k` best grasps after NMS (of those that pass the collision check against
+    /// `collision_cloud`, when given) with the features of the rows they came from (the fused seed
     /// feature and the per-radius group features, concatenated): the candidates the semantic branch
     /// chooses from (Sec. III-A, "K geometry-aware grasp candidates").
     pub fn candidates(
@@ -243,9 +244,23 @@ impl GeometricBranch {
         points: &[Point3<f64>],
         fwd: &Forward,
         k: usize,
+        collision_cloud: Option<&[Point3<f64>]>,
     ) -> Result<Candidates> {
         let rows = self.decode_rows(points, fwd)?;
-        let mut kept = rows.nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians());
+        let free: Vec<usize> = match collision_cloud {
+            Some(cloud) => crate::collision::collision_mask(&rows, cloud)
+                .into_iter()
+                .enumerate()
+                .filter_map(|(i, ok)| ok.then_some(i))
+                .collect(),
+            None => (0..rows.len()).collect(),
+        };
+        let passing = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect());
+        let mut kept: Vec<usize> = passing
+            .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
+            .into_iter()
+            .map(|j| free[j])
+            .collect();
         kept.truncate(k);
         let mut parts = vec![fwd.seeds.features.clone()];
         parts.extend(fwd.grasps.scale_features.iter().cloned());
@@ -256,7 +271,7 @@ impl GeometricBranch {
             all.device(),
         )?;
         Ok(Candidates {
-            grasps: GraspGroup::new(kept.iter().map(|&i| rows.grasps[i].clone()).collect()),
+            grasps: GraspGroup::new(kept.iter().map(|&i| rows.grasps[i]).collect()),
             features: all.index_select(&idx, 0)?,
         })
     }
@@ -355,9 +370,12 @@ mod tests {
             .iter()
             .all(|g| g.width >= 0.0 && g.width <= MAX_WIDTH_M && g.is_finite()));
         // Candidates: the best `k` of the same decoding, one feature row each.
-        let c = net.candidates(&pts, &fwd, 5).unwrap();
+        let c = net.candidates(&pts, &fwd, 5, None).unwrap();
         assert_eq!(c.grasps.len(), g.len().min(5));
-        assert_eq!(c.features.dims(), &[c.grasps.len(), net.candidate_channels()]);
+        assert_eq!(
+            c.features.dims(),
+            &[c.grasps.len(), net.candidate_channels()]
+        );
         assert_eq!(c.grasps.grasps[..], g.grasps[..c.grasps.len()]);
     }
 }

@@ -50,7 +50,12 @@ pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -
         let points: Vec<usize> = c.iter().map(|&i| above[i]).collect();
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-        let mut img = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut img = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
         let mut sum = Vector3::zeros();
         for &i in &points {
             let p = cloud[i];
@@ -93,13 +98,21 @@ mod tests {
         let mut cloud = Vec::new();
         for i in 0..60 {
             for j in 0..60 {
-                cloud.push(Point3::new(-0.15 + i as f64 * 0.005, -0.15 + j as f64 * 0.005, 0.6));
+                cloud.push(Point3::new(
+                    -0.15 + i as f64 * 0.005,
+                    -0.15 + j as f64 * 0.005,
+                    0.6,
+                ));
             }
         }
         for (cx, cy) in [(-0.08, 0.0), (0.07, 0.02)] {
             for i in 0..10 {
                 for j in 0..10 {
-                    cloud.push(Point3::new(cx + i as f64 * 0.004, cy + j as f64 * 0.004, 0.57));
+                    cloud.push(Point3::new(
+                        cx + i as f64 * 0.004,
+                        cy + j as f64 * 0.004,
+                        0.57,
+                    ));
                 }
             }
         }

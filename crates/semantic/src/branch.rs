@@ -224,9 +224,21 @@ mod tests {
             text: Tensor::randn(0f32, 1.0, (4, TEXT_CHANNELS), &dev).unwrap(),
             ..x.clone()
         };
-        let diff = (net.forward(&other).unwrap() - logits).unwrap().abs().unwrap().max_all().unwrap();
-        assert!(diff.to_scalar::<f32>().unwrap() > 1e-4, "the instruction changes the choice");
-        assert_eq!(net.forward(&input(&dev, 0)).unwrap().dims(), &[5], "no boxes");
+        let diff = (net.forward(&other).unwrap() - logits)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert!(
+            diff.to_scalar::<f32>().unwrap() > 1e-4,
+            "the instruction changes the choice"
+        );
+        assert_eq!(
+            net.forward(&input(&dev, 0)).unwrap().dims(),
+            &[5],
+            "no boxes"
+        );
     }
 
     #[test]
@@ -235,13 +247,19 @@ mod tests {
         let map = VarMap::new();
         let mut cfg = SemanticConfig::new(20);
         cfg.text_blind = true;
-        let net = SemanticBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg).unwrap();
+        let net =
+            SemanticBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg).unwrap();
         let x = input(&dev, 2);
         let other = SemanticInput {
             text: Tensor::zeros((3, TEXT_CHANNELS), DType::F32, &dev).unwrap(),
             ..x.clone()
         };
-        let d = (net.forward(&x).unwrap() - net.forward(&other).unwrap()).unwrap().abs().unwrap().max_all().unwrap();
+        let d = (net.forward(&x).unwrap() - net.forward(&other).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
         assert_eq!(d.to_scalar::<f32>().unwrap(), 0.0);
     }
 }

@@ -49,10 +49,12 @@ impl CrossAttention {
         let k = split(self.k.forward(keys)?, nk)?;
         let v = split(self.v.forward(values)?, nk)?;
         let scores = (q.matmul(&k.t()?)? / ((d / h) as f64).sqrt())?; // [H, Nq, Nk]
-        // `ops::softmax` (composed) has a gradient; `softmax_last_dim` does not in candle 0.11.
+                                                                      // `ops::softmax` (composed) has a gradient; `softmax_last_dim` does not in candle 0.11.
         let attn = candle_nn::ops::softmax(&scores, D::Minus1)?.matmul(&v)?; // [H, Nq, D/H]
         let merged = attn.transpose(0, 1)?.contiguous()?.reshape((nq, d))?;
-        let x = self.norm1.forward(&(queries + self.out.forward(&merged)?)?)?;
+        let x = self
+            .norm1
+            .forward(&(queries + self.out.forward(&merged)?)?)?;
         let ff = self.ff_b.forward(&self.ff_a.forward(&x)?.relu()?)?;
         self.norm2.forward(&(x + ff)?)
     }
@@ -68,7 +70,8 @@ mod tests {
     fn shapes_gradients_and_dependence_on_the_keys() {
         let dev = Device::Cpu;
         let map = VarMap::new();
-        let attn = CrossAttention::load(VarBuilder::from_varmap(&map, DType::F32, &dev), 8, 2).unwrap();
+        let attn =
+            CrossAttention::load(VarBuilder::from_varmap(&map, DType::F32, &dev), 8, 2).unwrap();
         let q = Tensor::randn(0f32, 1.0, (3, 8), &dev).unwrap();
         let kv = Tensor::randn(0f32, 1.0, (5, 8), &dev).unwrap();
         let y = attn.forward(&q, &kv, &kv).unwrap();
@@ -76,8 +79,18 @@ mod tests {
         let grads = y.sqr().unwrap().sum_all().unwrap().backward().unwrap();
         mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
         let other = (kv.clone() * 2.0).unwrap();
-        let diff = (attn.forward(&q, &other, &other).unwrap() - y).unwrap().abs().unwrap().max_all().unwrap();
-        assert!(diff.to_scalar::<f32>().unwrap() > 1e-3, "the output depends on the keys");
-        assert!(CrossAttention::load(VarBuilder::from_varmap(&map, DType::F32, &dev), 6, 4).is_err());
+        let diff = (attn.forward(&q, &other, &other).unwrap() - y)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert!(
+            diff.to_scalar::<f32>().unwrap() > 1e-3,
+            "the output depends on the keys"
+        );
+        assert!(
+            CrossAttention::load(VarBuilder::from_varmap(&map, DType::F32, &dev), 6, 4).is_err()
+        );
     }
 }

@@ -32,6 +32,9 @@ pub enum Error {
     /// An image the encoder cannot use.
     #[error("image: {0}")]
     BadImage(String),
+    /// A dataset cannot be read as needed.
+    #[error("dataset: {0}")]
+    Dataset(String),
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),

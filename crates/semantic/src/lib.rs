@@ -12,6 +12,8 @@ pub mod branch;
 pub mod cross_attention;
 pub mod error;
 pub mod image_encoder;
+pub mod samples;
+pub mod stage2;
 pub mod text;
 pub mod torch_legacy;
 

@@ -164,10 +164,20 @@ pub fn instructions_for(objs: &[ObjectFacts], phrasing: Phrasing, seed: u64) -> 
         let c = o.category;
         let name = label(c, phrasing);
         let verb = pick(&mut rng, verbs(K::Name, phrasing));
-        push(format!("{verb} {name}"), o.id, ids(objs, |x| x.category == c), K::Name);
+        push(
+            format!("{verb} {name}"),
+            o.id,
+            ids(objs, |x| x.category == c),
+            K::Name,
+        );
         if let Some(w) = class_word(c) {
             let verb = pick(&mut rng, verbs(K::Class, phrasing));
-            push(format!("{verb} {w}"), o.id, ids(objs, |x| class_word(x.category) == Some(w)), K::Class);
+            push(
+                format!("{verb} {w}"),
+                o.id,
+                ids(objs, |x| class_word(x.category) == Some(w)),
+                K::Class,
+            );
         }
         let verb = pick(&mut rng, verbs(K::Attribute, phrasing));
         if c.shape_word() == ShapeWord::Round && rng.random_bool(0.3) {
@@ -175,12 +185,22 @@ pub fn instructions_for(objs: &[ObjectFacts], phrasing: Phrasing, seed: u64) -> 
             push(format!("{verb} round object"), o.id, fits, K::Attribute);
         } else {
             let fits = ids(objs, |x| x.colour == o.colour);
-            push(format!("{verb} {} object", o.colour), o.id, fits, K::Attribute);
+            push(
+                format!("{verb} {} object", o.colour),
+                o.id,
+                fits,
+                K::Attribute,
+            );
         }
         if let Some(&a) = c.affordances().first() {
             let verb = pick(&mut rng, verbs(K::Affordance, phrasing));
             let fits = ids(objs, |x| x.category.affordances().contains(&a));
-            push(format!("{verb} {}", affordance_words(a)), o.id, fits, K::Affordance);
+            push(
+                format!("{verb} {}", affordance_words(a)),
+                o.id,
+                fits,
+                K::Affordance,
+            );
         }
         if let Some(text) = spatial(objs, o, phrasing, &mut rng) {
             push(text.0, o.id, text.1, K::Spatial);
@@ -214,11 +234,10 @@ fn spatial<R: Rng>(
     if dy.abs() < SPATIAL_MARGIN_M {
         return None;
     }
-    let (side, on_side): (&str, Box<dyn Fn(&ObjectFacts) -> bool>) = if dy > 0.0 {
-        ("left of", Box::new(|x: &ObjectFacts| x.position[1] - a.position[1] >= SPATIAL_MARGIN_M))
-    } else {
-        ("right of", Box::new(|x: &ObjectFacts| a.position[1] - x.position[1] >= SPATIAL_MARGIN_M))
-    };
+    // +1: "left of" (larger y), −1: "right of".
+    let sign = dy.signum();
+    let side = if sign > 0.0 { "left of" } else { "right of" };
+    let on_side = |x: &ObjectFacts| sign * (x.position[1] - a.position[1]) >= SPATIAL_MARGIN_M;
     let fits = ids(objs, |x| x.category == o.category && on_side(x));
     let verb = pick(rng, verbs(InstructionKind::Spatial, phrasing));
     let text = format!(
@@ -301,7 +320,10 @@ mod tests {
             assert!(i.satisfied_by.contains(&i.target), "{i:?}");
         }
         // Two yellow objects: "a yellow object" is marked with both targets.
-        let yellow = ins.iter().find(|i| i.text.ends_with("yellow object")).unwrap();
+        let yellow = ins
+            .iter()
+            .find(|i| i.text.ends_with("yellow object"))
+            .unwrap();
         assert_eq!(yellow.satisfied_by.len(), 2);
         assert!(!is_unambiguous(yellow));
     }
@@ -314,7 +336,11 @@ mod tests {
             let t = objs.iter().find(|o| o.id == i.target).unwrap();
             let anchor = objs
                 .iter()
-                .find(|o| o.id != t.id && i.text.ends_with(&format!("the {} {}", o.colour, o.category.label())))
+                .find(|o| {
+                    o.id != t.id
+                        && i.text
+                            .ends_with(&format!("the {} {}", o.colour, o.category.label()))
+                })
                 .unwrap_or_else(|| panic!("no anchor in {:?}", i.text));
             if i.text.contains("left of") {
                 assert!(t.position[1] > anchor.position[1], "{i:?}");
@@ -330,9 +356,17 @@ mod tests {
         let unseen = instructions_for(&scene(), Phrasing::Unseen, 1);
         assert!(unseen.iter().all(|i| i.phrasing == Phrasing::Unseen));
         for u in &unseen {
-            assert!(!seen.iter().any(|s| s.text == u.text), "{} also seen", u.text);
+            assert!(
+                !seen.iter().any(|s| s.text == u.text),
+                "{} also seen",
+                u.text
+            );
         }
         assert!(unseen.iter().any(|i| i.text.contains("paper cup")));
-        assert_eq!(instructions_for(&scene(), Phrasing::Seen, 1), seen, "deterministic");
+        assert_eq!(
+            instructions_for(&scene(), Phrasing::Seen, 1),
+            seen,
+            "deterministic"
+        );
     }
 }

@@ -1,0 +1,228 @@
+//! `mmgrasp train --stage 2`: builds the frozen features of the training and test scenes (the
+//! built-in geometric branch's K candidates, EfficientNet-Lite0 image tokens, boxes from the cloud,
+//! MiniLM token features of generated instructions), trains the semantic branch and the policy
+//! (eq. 8), and reports grounding accuracy on held-out scenes for seen and unseen phrasings, beside
+//! the text-blind variant and the instruction-blind geometric choice.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+use mmgrasp_data::Camera;
+use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::image_encoder::ImageEncoder;
+use mmgrasp_semantic::samples::{build, Encoders, SampleSpec, Stage2Data};
+use mmgrasp_semantic::stage2::{evaluate, init, train, Chooser, Grounding, Stage2Config};
+use mmgrasp_semantic::text::TextEncoder;
+use mmgrasp_synth::instructions::Phrasing;
+
+use crate::model::TrainedModel;
+
+/// Settings of one Stage-2 run.
+#[derive(Debug, Clone)]
+pub struct Stage2Run {
+    pub data: PathBuf,
+    pub out: PathBuf,
+    pub train_scenes: Vec<u32>,
+    pub test_scenes: Vec<u32>,
+    /// Every n-th frame of a training / test scene.
+    pub train_stride: usize,
+    pub test_stride: usize,
+    pub epochs: usize,
+    pub seed: u64,
+}
+
+fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(len as u64);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {what} (eta {{eta}})"
+        ))
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    b
+}
+
+fn samples(
+    run: &Stage2Run,
+    enc: &Encoders,
+    scenes: &[u32],
+    stride: usize,
+    phrasings: &[Phrasing],
+    what: &str,
+) -> Result<Stage2Data> {
+    let spec = SampleSpec {
+        root: &run.data,
+        camera: Camera::Realsense,
+        scenes,
+        frame_stride: stride,
+        candidates: mmgrasp_semantic::branch::DEFAULT_CANDIDATES,
+        points: 4096,
+        phrasings,
+        seed: run.seed,
+    };
+    let b = bar(0, what);
+    let d = build(&spec, enc, |done, total| {
+        b.set_length(total as u64);
+        b.set_position(done as u64);
+    })?;
+    b.finish_and_clear();
+    Ok(d)
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
+    format!(
+        "{name:<26} {:>6.1} % {:>6.1} %   {:>6.1} % {:>6.1} %",
+        100.0 * seen.accuracy,
+        100.0 * seen.accuracy_reachable,
+        100.0 * unseen.accuracy,
+        100.0 * unseen.accuracy_reachable
+    )
+}
+
+/// Runs Stage 2 and writes `out/{config.json, model.safetensors, text_blind.safetensors,
+/// metrics.jsonl, grounding.json}`.
+pub fn run_stage2(run: &Stage2Run) -> Result<()> {
+    std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
+    let device = Device::Cpu;
+    let geometric = TrainedModel::load(None)?;
+    let home = ModelHome::from_env();
+    let text = TextEncoder::load(&home.text_model(), &device)?;
+    let image = ImageEncoder::load(&home.image_model(), &device)?;
+    let enc = Encoders {
+        geometric: &geometric.net,
+        text: &text,
+        image: &image,
+        device: &device,
+    };
+    let t0 = std::time::Instant::now();
+    let train_data = samples(
+        run,
+        &enc,
+        &run.train_scenes,
+        run.train_stride,
+        &[Phrasing::Seen],
+        "training frames",
+    )?;
+    let test_data = samples(
+        run,
+        &enc,
+        &run.test_scenes,
+        run.test_stride,
+        &[Phrasing::Seen, Phrasing::Unseen],
+        "test frames",
+    )?;
+    println!(
+        "features: {} training frames ({} instructions), {} test frames ({} instructions) in {:.0} s",
+        train_data.frames.len(),
+        train_data.samples.len(),
+        test_data.frames.len(),
+        test_data.samples.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let mut cfg = Stage2Config::new(geometric.net.candidate_channels());
+    cfg.epochs = run.epochs;
+    cfg.seed = run.seed;
+    std::fs::write(
+        run.out.join("config.json"),
+        serde_json::to_vec_pretty(&cfg)?,
+    )?;
+    let metrics = run.out.join("metrics.jsonl");
+    std::fs::write(&metrics, b"")?;
+    let mut report = serde_json::Map::new();
+    for blind in [false, true] {
+        let mut c = cfg.clone();
+        c.model.text_blind = blind;
+        let name = if blind { "text_blind" } else { "model" };
+        let (map, net) = init(&c.model, c.seed, &device)?;
+        let b = bar(c.epochs, &format!("epochs ({name})"));
+        train(&net, &map, &train_data, &c, |log, map| {
+            let mut line = serde_json::to_value(log)
+                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
+            line["variant"] = name.into();
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(&metrics)
+                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
+            use std::io::Write;
+            writeln!(f, "{line}").map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
+            let tmp = run.out.join(format!("{name}.partial.safetensors"));
+            map.save(&tmp)?;
+            std::fs::rename(&tmp, run.out.join(format!("{name}.safetensors")))
+                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
+            b.set_message(format!("loss {:.3}", log.loss));
+            b.inc(1);
+            Ok(())
+        })?;
+        b.finish_and_clear();
+        let seen = evaluate(&Chooser::Policy(&net), &test_data, Phrasing::Seen)?;
+        let unseen = evaluate(&Chooser::Policy(&net), &test_data, Phrasing::Unseen)?;
+        report.insert(
+            name.into(),
+            serde_json::json!({"seen": seen, "unseen": unseen}),
+        );
+    }
+    let seen = evaluate(&Chooser::GeometricScore, &test_data, Phrasing::Seen)?;
+    let unseen = evaluate(&Chooser::GeometricScore, &test_data, Phrasing::Unseen)?;
+    report.insert(
+        "geometric_score".into(),
+        serde_json::json!({"seen": seen, "unseen": unseen}),
+    );
+    write_atomic(
+        &run.out.join("grounding.json"),
+        &serde_json::to_vec_pretty(&report)?,
+    )?;
+    let g = |v: &str, p: &str| -> Grounding {
+        serde_json::from_value(report[v][p].clone()).expect("written above")
+    };
+    println!(
+        "grounding on test scenes: {} seen-phrasing, {} unseen-phrasing instructions; {:.1} % / {:.1} % have a candidate on a correct target",
+        g("model", "seen").samples,
+        g("model", "unseen").samples,
+        100.0 * g("model", "seen").reachable as f64 / g("model", "seen").samples.max(1) as f64,
+        100.0 * g("model", "unseen").reachable as f64 / g("model", "unseen").samples.max(1) as f64,
+    );
+    println!(
+        "{:<26} {:>8} {:>8}   {:>8} {:>8}",
+        "chooser", "seen", "(reach.)", "unseen", "(reach.)"
+    );
+    println!(
+        "{}",
+        row(
+            "semantic branch (eq. 1-8)",
+            &g("model", "seen"),
+            &g("model", "unseen")
+        )
+    );
+    println!(
+        "{}",
+        row(
+            "text-blind",
+            &g("text_blind", "seen"),
+            &g("text_blind", "unseen")
+        )
+    );
+    println!(
+        "{}",
+        row(
+            "geometric score only",
+            &g("geometric_score", "seen"),
+            &g("geometric_score", "unseen")
+        )
+    );
+    println!(
+        "{:<26} {:>6.1} %            {:>6.1} %",
+        "random candidate",
+        100.0 * g("model", "seen").random,
+        100.0 * g("model", "unseen").random
+    );
+    println!("written to {}", run.out.display());
+    Ok(())
+}

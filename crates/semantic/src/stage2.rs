@@ -1,0 +1,206 @@
+//! Stage 2 (Sec. III-A): the semantic branch and the policy trained by eq. 8's cross-entropy against
+//! the expert's choice, the geometric branch and both encoders frozen (their features are built once
+//! by [`crate::samples`]); and the grounding evaluation.
+
+use candle_core::{DType, Device, Tensor, D};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::branch::{policy_loss, SemanticBranch, SemanticConfig, SemanticInput};
+use crate::error::Result;
+use crate::samples::{Sample, Stage2Data};
+use mmgrasp_synth::instructions::Phrasing;
+
+/// Training settings (the paper's Adam, lr 1e-3, × 0.1 every `decay_every` epochs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stage2Config {
+    pub model: SemanticConfig,
+    pub epochs: usize,
+    pub lr: f64,
+    pub decay_every: usize,
+    /// Samples per optimiser step.
+    pub batch: usize,
+    pub seed: u64,
+}
+
+impl Stage2Config {
+    /// Defaults for candidate features `candidate_channels` wide.
+    pub fn new(candidate_channels: usize) -> Self {
+        Self {
+            model: SemanticConfig::new(candidate_channels),
+            epochs: 12,
+            lr: 1e-3,
+            decay_every: 8,
+            batch: 16,
+            seed: 0,
+        }
+    }
+}
+
+/// One finished epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub lr: f64,
+    /// Mean eq. 8 loss over the epoch's samples.
+    pub loss: f64,
+    pub seconds: f64,
+}
+
+fn input(data: &Stage2Data, s: &Sample) -> SemanticInput {
+    let f = &data.frames[s.frame];
+    SemanticInput {
+        text: s.text.clone(),
+        image: f.image.clone(),
+        grid: f.grid,
+        boxes: f.boxes.clone(),
+        candidates: f.candidates.clone(),
+        geometry: f.geometry.clone(),
+    }
+}
+
+/// A fresh semantic branch with seeded initial weights.
+pub fn init(cfg: &SemanticConfig, seed: u64, device: &Device) -> Result<(VarMap, SemanticBranch)> {
+    let map = VarMap::new();
+    let net = SemanticBranch::load(
+        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
+        cfg,
+    )?;
+    Ok((map, net))
+}
+
+/// Trains `net` (parameters in `map`) on the samples with an expert choice; `on_epoch` gets each log
+/// (for progress, metrics and checkpoints).
+pub fn train(
+    net: &SemanticBranch,
+    map: &VarMap,
+    data: &Stage2Data,
+    cfg: &Stage2Config,
+    mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
+) -> Result<Vec<EpochLog>> {
+    let mut opt = AdamW::new(
+        map.all_vars(),
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: 0.0,
+            ..ParamsAdamW::default()
+        },
+    )?;
+    let mut order: Vec<usize> = (0..data.samples.len())
+        .filter(|&i| data.samples[i].expert.is_some())
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut logs = Vec::new();
+    for epoch in 0..cfg.epochs {
+        let t0 = std::time::Instant::now();
+        let lr = cfg.lr * 0.1f64.powi((epoch / cfg.decay_every.max(1)) as i32);
+        opt.set_learning_rate(lr);
+        order.shuffle(&mut rng);
+        let mut total = 0.0;
+        for batch in order.chunks(cfg.batch.max(1)) {
+            let mut loss: Option<Tensor> = None;
+            for &i in batch {
+                let s = &data.samples[i];
+                let l = policy_loss(&net.forward(&input(data, s))?, s.expert.expect("filtered"))?;
+                loss = Some(match loss {
+                    Some(a) => (a + l)?,
+                    None => l,
+                });
+            }
+            let loss = (loss.expect("non-empty batch") / batch.len() as f64)?;
+            total += f64::from(loss.to_scalar::<f32>()?) * batch.len() as f64;
+            opt.backward_step(&loss)?;
+        }
+        let log = EpochLog {
+            epoch,
+            lr,
+            loss: total / order.len().max(1) as f64,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        on_epoch(&log, map)?;
+        logs.push(log);
+    }
+    Ok(logs)
+}
+
+/// How a candidate is chosen.
+pub enum Chooser<'a> {
+    /// The policy of a semantic branch (eq. 8's argmax).
+    Policy(&'a SemanticBranch),
+    /// The geometric branch's best-scored candidate, blind to the instruction.
+    GeometricScore,
+}
+
+impl Chooser<'_> {
+    /// The chosen candidate of a sample.
+    pub fn choose(&self, data: &Stage2Data, s: &Sample) -> Result<usize> {
+        match self {
+            Chooser::Policy(net) => {
+                let logits = net.forward(&input(data, s))?;
+                Ok(logits.argmax(D::Minus1)?.to_scalar::<u32>()? as usize)
+            }
+            Chooser::GeometricScore => Ok(0),
+        }
+    }
+}
+
+/// Grounding figures of one set of samples.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Grounding {
+    /// Instructions evaluated.
+    pub samples: usize,
+    /// Of those, with at least one candidate on a correct target.
+    pub reachable: usize,
+    /// The chosen candidate lies on a correct target, over all samples.
+    pub accuracy: f64,
+    /// The same over the reachable samples (the policy's own share).
+    pub accuracy_reachable: f64,
+    /// Expected accuracy of a uniformly random candidate, over all samples.
+    pub random: f64,
+}
+
+/// Grounding accuracy of `chooser` on the samples of `phrasing`.
+pub fn evaluate(chooser: &Chooser, data: &Stage2Data, phrasing: Phrasing) -> Result<Grounding> {
+    let mut g = Grounding::default();
+    let (mut hit, mut random) = (0usize, 0.0);
+    for s in data
+        .samples
+        .iter()
+        .filter(|s| s.instruction.phrasing == phrasing)
+    {
+        let f = &data.frames[s.frame];
+        let on_target = |k: usize| {
+            f.candidate_objects[k].is_some_and(|o| s.instruction.satisfied_by.contains(&o))
+        };
+        let k = f.candidate_objects.len().max(1);
+        random += (0..f.candidate_objects.len())
+            .filter(|&i| on_target(i))
+            .count() as f64
+            / k as f64;
+        g.samples += 1;
+        if s.expert.is_some() {
+            g.reachable += 1;
+        }
+        if !f.candidate_objects.is_empty() && on_target(chooser.choose(data, s)?) {
+            hit += 1;
+        }
+    }
+    let n = g.samples.max(1) as f64;
+    g.accuracy = hit as f64 / n;
+    g.accuracy_reachable = hit as f64 / g.reachable.max(1) as f64;
+    g.random = random / n;
+    Ok(g)
+}
+
+/// Loads a semantic branch from a safetensors file.
+pub fn load(
+    path: &std::path::Path,
+    cfg: &SemanticConfig,
+    device: &Device,
+) -> Result<SemanticBranch> {
+    // SAFETY of the memory map: the file is only read, and not expected to change while loaded.
+    let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[path], DType::F32, device) }?;
+    Ok(SemanticBranch::load(vb, cfg)?)
+}

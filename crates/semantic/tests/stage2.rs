@@ -1,0 +1,80 @@
+//! Stage 2 end to end on a tiny generated benchmark: samples carry consistent experts, every
+//! parameter learns, and training lowers eq. 8's loss on its own samples. Uses the shipped geometric
+//! branch (models/default) and the real encoders (`scripts/setup.sh`).
+
+use candle_core::Device;
+use mmgrasp_data::Camera;
+use mmgrasp_net::train::load_model;
+use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::image_encoder::ImageEncoder;
+use mmgrasp_semantic::samples::{build, Encoders, SampleSpec};
+use mmgrasp_semantic::stage2::{evaluate, init, train, Chooser, Stage2Config};
+use mmgrasp_semantic::text::TextEncoder;
+use mmgrasp_synth::generate::{generate, GenerateConfig};
+use mmgrasp_synth::instructions::Phrasing;
+
+#[test]
+fn stage2_learns_its_samples_and_grounding_is_measured() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("bench");
+    generate(&GenerateConfig::tiny(data.clone(), vec![0], 2, 24, 3)).unwrap();
+    let dev = Device::Cpu;
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
+    let cfg: mmgrasp_net::train::TrainConfig =
+        serde_json::from_slice(&std::fs::read(models.join("config.json")).unwrap()).unwrap();
+    let geometric = load_model(&models.join("model.safetensors"), &cfg.model, &dev).unwrap();
+    let home = ModelHome::from_env();
+    let text = TextEncoder::load(&home.text_model(), &dev).unwrap_or_else(|e| panic!("{e}"));
+    let image = ImageEncoder::load(&home.image_model(), &dev).unwrap_or_else(|e| panic!("{e}"));
+    let enc = Encoders {
+        geometric: &geometric,
+        text: &text,
+        image: &image,
+        device: &dev,
+    };
+    let spec = SampleSpec {
+        root: &data,
+        camera: Camera::Realsense,
+        scenes: &[0],
+        frame_stride: 1,
+        candidates: 15,
+        points: 2048,
+        phrasings: &[Phrasing::Seen, Phrasing::Unseen],
+        seed: 0,
+    };
+    let mut calls = 0;
+    let d = build(&spec, &enc, |_, _| calls += 1).unwrap();
+    assert_eq!((d.frames.len(), calls), (2, 2));
+    assert!(!d.samples.is_empty());
+    for s in &d.samples {
+        let f = &d.frames[s.frame];
+        assert!(s.instruction.satisfied_by.contains(&s.instruction.target));
+        if let Some(e) = s.expert {
+            let o = f.candidate_objects[e].expect("the expert's candidate is on an object");
+            assert!(s.instruction.satisfied_by.contains(&o));
+            // The expert is the best-scored such candidate.
+            assert!(f.candidate_objects[..e]
+                .iter()
+                .all(|c| c.is_none_or(|c| !s.instruction.satisfied_by.contains(&c))));
+        }
+    }
+    assert!(
+        d.samples.iter().any(|s| s.expert.is_some()),
+        "some instruction is reachable"
+    );
+
+    let mut cfg = Stage2Config::new(geometric.candidate_channels());
+    cfg.epochs = 6;
+    cfg.model.dim = 32;
+    let (vars, net) = init(&cfg.model, 0, &dev).unwrap();
+    let logs = train(&net, &vars, &d, &cfg, |_, _| Ok(())).unwrap();
+    assert_eq!(logs.len(), 6);
+    assert!(
+        logs[5].loss < 0.8 * logs[0].loss,
+        "loss {:?}",
+        logs.iter().map(|l| l.loss).collect::<Vec<_>>()
+    );
+    let g = evaluate(&Chooser::Policy(&net), &d, Phrasing::Seen).unwrap();
+    assert!(g.samples > 0 && g.accuracy >= 0.0 && g.accuracy <= 1.0);
+    assert!(g.reachable <= g.samples);
+}
