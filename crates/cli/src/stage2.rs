@@ -88,7 +88,8 @@ fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
 }
 
 /// Runs Stage 2 and writes `out/{config.json, model.safetensors, text_blind.safetensors,
-/// metrics.jsonl, grounding.json}`.
+/// metrics.jsonl, grounding.json}` and the frozen features (`{train,test}_features.*`, reused when
+/// present: delete them after changing the data or the geometric branch).
 pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
     let device = Device::Cpu;
@@ -103,22 +104,44 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         device: &device,
     };
     let t0 = std::time::Instant::now();
-    let train_data = samples(
-        run,
-        &enc,
-        &run.train_scenes,
-        run.train_stride,
-        &[Phrasing::Seen],
-        "training frames",
-    )?;
-    let test_data = samples(
-        run,
-        &enc,
-        &run.test_scenes,
-        run.test_stride,
-        &[Phrasing::Seen, Phrasing::Unseen],
-        "test frames",
-    )?;
+    // The frozen features are built once per output folder and reused by later runs in it.
+    let cached = |stem: &str| -> Option<Stage2Data> {
+        let p = run.out.join(stem);
+        p.with_extension("json")
+            .is_file()
+            .then(|| Stage2Data::load(&p, &device).ok())
+            .flatten()
+    };
+    let train_data = match cached("train_features") {
+        Some(d) => d,
+        None => {
+            let d = samples(
+                run,
+                &enc,
+                &run.train_scenes,
+                run.train_stride,
+                &[Phrasing::Seen],
+                "training frames",
+            )?;
+            d.save(&run.out.join("train_features"))?;
+            d
+        }
+    };
+    let test_data = match cached("test_features") {
+        Some(d) => d,
+        None => {
+            let d = samples(
+                run,
+                &enc,
+                &run.test_scenes,
+                run.test_stride,
+                &[Phrasing::Seen, Phrasing::Unseen],
+                "test frames",
+            )?;
+            d.save(&run.out.join("test_features"))?;
+            d
+        }
+    };
     println!(
         "features: {} training frames ({} instructions), {} test frames ({} instructions) in {:.0} s",
         train_data.frames.len(),

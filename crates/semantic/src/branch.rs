@@ -175,12 +175,38 @@ impl SemanticBranch {
         let f_tv = self.text_image.forward(&f_t, &f_v, &f_v)?; // eq. 2
         let f_vb = self.image_box.forward(&f_v, &f_b, &f_b)?; // eq. 3
         let f_vl = self.language_vision.forward(&f_tv, &f_vb, &f_vb)?; // eq. 4
-        let f_p = (self
+                                                                       // Each candidate's query: its features and geometry, its image position, and the image token
+                                                                       // under it (the pixel-aligned fusion of point and image features).
+        let under = self.token_under(&f_v, &x.geometry, (rows, cols))?;
+        let f_p = ((self
             .candidate
             .forward(&Tensor::cat(&[&x.candidates, &x.geometry], 1)?)?
-            + self.position.forward(&x.geometry.narrow(1, 0, 2)?)?)?;
+            + self.position.forward(&x.geometry.narrow(1, 0, 2)?)?)?
+            + under)?;
         let h = self.fusion.forward(&f_p, &f_vl, &f_vl)?; // eq. 5
         self.policy.forward(&h)?.squeeze(D::Minus1) // eq. 8
+    }
+}
+
+impl SemanticBranch {
+    /// Rows of the image tokens `[h·w, D]` at the candidates' image positions (geometry columns 0-1).
+    fn token_under(
+        &self,
+        tokens: &Tensor,
+        geometry: &Tensor,
+        (rows, cols): (usize, usize),
+    ) -> Result<Tensor> {
+        let uv: Vec<Vec<f32>> = geometry.narrow(1, 0, 2)?.to_vec2()?;
+        let idx: Vec<u32> = uv
+            .iter()
+            .map(|p| {
+                let c = ((p[0] * cols as f32).floor().max(0.0) as usize).min(cols - 1);
+                let r = ((p[1] * rows as f32).floor().max(0.0) as usize).min(rows - 1);
+                (r * cols + c) as u32
+            })
+            .collect();
+        let n = idx.len();
+        tokens.index_select(&Tensor::from_vec(idx, n, tokens.device())?, 0)
     }
 }
 

@@ -245,3 +245,131 @@ fn frame_features(
         facts,
     ))
 }
+
+/// What [`Stage2Data::save`] writes beside the tensors.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Index {
+    frames: Vec<FrameIndex>,
+    samples: Vec<SampleIndex>,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct FrameIndex {
+    scene: u32,
+    frame: usize,
+    grid: (usize, usize),
+    candidate_objects: Vec<Option<u32>>,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct SampleIndex {
+    frame: usize,
+    instruction: Instruction,
+    expert: Option<usize>,
+}
+
+impl Stage2Data {
+    /// Writes the features to `stem.safetensors` and `stem.json` (so that training runs can share
+    /// one feature build).
+    pub fn save(&self, stem: &Path) -> Result<()> {
+        let mut tensors: HashMap<String, Tensor> = HashMap::new();
+        for (i, f) in self.frames.iter().enumerate() {
+            tensors.insert(format!("f{i}.image"), f.image.clone());
+            tensors.insert(format!("f{i}.boxes"), f.boxes.clone());
+            tensors.insert(format!("f{i}.candidates"), f.candidates.clone());
+            tensors.insert(format!("f{i}.geometry"), f.geometry.clone());
+            let a = f.grasps.to_array();
+            let rows = a.nrows();
+            tensors.insert(
+                format!("f{i}.grasps"),
+                Tensor::from_vec(
+                    a.into_raw_vec_and_offset().0,
+                    (rows, mmgrasp_geometry::GRASP_COLUMNS),
+                    &Device::Cpu,
+                )?,
+            );
+        }
+        for (i, s) in self.samples.iter().enumerate() {
+            tensors.insert(format!("s{i}.text"), s.text.clone());
+        }
+        let index = Index {
+            frames: self
+                .frames
+                .iter()
+                .map(|f| FrameIndex {
+                    scene: f.scene,
+                    frame: f.frame,
+                    grid: f.grid,
+                    candidate_objects: f.candidate_objects.clone(),
+                })
+                .collect(),
+            samples: self
+                .samples
+                .iter()
+                .map(|s| SampleIndex {
+                    frame: s.frame,
+                    instruction: s.instruction.clone(),
+                    expert: s.expert,
+                })
+                .collect(),
+        };
+        let json = stem.with_extension("json");
+        candle_core::safetensors::save(&tensors, stem.with_extension("safetensors"))?;
+        std::fs::write(
+            &json,
+            serde_json::to_vec(&index).map_err(|e| Error::Dataset(e.to_string()))?,
+        )
+        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))
+    }
+
+    /// Reads what [`Stage2Data::save`] wrote.
+    pub fn load(stem: &Path, device: &Device) -> Result<Self> {
+        let json = stem.with_extension("json");
+        let index: Index = serde_json::from_slice(
+            &std::fs::read(&json)
+                .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?,
+        )
+        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?;
+        let mut t = candle_core::safetensors::load(stem.with_extension("safetensors"), device)?;
+        let mut take = |name: String| {
+            t.remove(&name)
+                .ok_or_else(|| Error::Dataset(format!("{}: no tensor {name}", stem.display())))
+        };
+        let mut frames = Vec::with_capacity(index.frames.len());
+        for (i, f) in index.frames.into_iter().enumerate() {
+            let g = take(format!("f{i}.grasps"))?.to_dtype(candle_core::DType::F64)?;
+            let rows: Vec<Vec<f64>> = g.to_vec2()?;
+            let arr = ndarray::Array2::from_shape_vec(
+                (rows.len(), mmgrasp_geometry::GRASP_COLUMNS),
+                rows.into_iter().flatten().collect(),
+            )
+            .map_err(|e| Error::Dataset(e.to_string()))?;
+            frames.push(FrameFeatures {
+                scene: f.scene,
+                frame: f.frame,
+                image: take(format!("f{i}.image"))?,
+                grid: f.grid,
+                boxes: take(format!("f{i}.boxes"))?,
+                candidates: take(format!("f{i}.candidates"))?,
+                geometry: take(format!("f{i}.geometry"))?,
+                candidate_objects: f.candidate_objects,
+                grasps: mmgrasp_geometry::GraspGroup::from_array(&arr, stem)
+                    .map_err(|e| Error::Dataset(e.to_string()))?,
+            });
+        }
+        let samples = index
+            .samples
+            .into_iter()
+            .enumerate()
+            .map(|(i, s)| {
+                Ok(Sample {
+                    frame: s.frame,
+                    instruction: s.instruction,
+                    text: take(format!("s{i}.text"))?,
+                    expert: s.expert,
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self { frames, samples })
+    }
+}
