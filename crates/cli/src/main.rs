@@ -218,6 +218,9 @@ enum Command {
         /// Stage 2: the held-out scenes it reports grounding on.
         #[arg(long, default_value = "100-189")]
         test_scenes: String,
+        /// Stage 2: the image size the encoder sees, WIDTHxHEIGHT (multiples of 32).
+        #[arg(long, default_value = "768x448")]
+        image_size: String,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -317,6 +320,7 @@ fn main() -> Result<()> {
             resume,
             stage,
             test_scenes,
+            image_size,
         } => {
             if stage == 2 {
                 let scenes = match scenes {
@@ -332,6 +336,7 @@ fn main() -> Result<()> {
                     test_stride: 8,
                     epochs: epochs.unwrap_or(12),
                     seed: seed.unwrap_or(0),
+                    image_size: parse_image_size(&image_size)?,
                 });
             }
             if stage != 1 {
@@ -624,6 +629,20 @@ impl TrainOverrides {
         if let Some(s) = self.seed {
             cfg.seed = s;
         }
+    }
+}
+
+/// `WIDTHxHEIGHT`, both positive multiples of 32.
+fn parse_image_size(s: &str) -> Result<(usize, usize)> {
+    let parsed = s.split_once('x').and_then(|(w, h)| {
+        Some((
+            w.trim().parse::<usize>().ok()?,
+            h.trim().parse::<usize>().ok()?,
+        ))
+    });
+    match parsed {
+        Some((w, h)) if w >= 32 && h >= 32 && w % 32 == 0 && h % 32 == 0 => Ok((w, h)),
+        _ => bail!("--image-size {s:?}: expected WIDTHxHEIGHT, multiples of 32 (e.g. 768x448)"),
     }
 }
 

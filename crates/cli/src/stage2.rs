@@ -30,6 +30,8 @@ pub struct Stage2Run {
     pub test_stride: usize,
     pub epochs: usize,
     pub seed: u64,
+    /// Image size the encoder sees (width, height).
+    pub image_size: (usize, usize),
 }
 
 fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
@@ -61,6 +63,7 @@ fn samples(
         points: 4096,
         phrasings,
         seed: run.seed,
+        image_size: run.image_size,
     };
     let b = bar(0, what);
     let d = build(&spec, enc, |done, total| {

@@ -224,14 +224,7 @@ mod tests {
             .layer
             .forward(&f.x, &f.pos, &f.knn, Some(f.shared.as_tensor()))
             .unwrap();
-        let err = (y - literal_eq9(&f))
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let err = crate::grad_check::max_abs_diff(&y, &literal_eq9(&f));
         assert!(err < 1e-5, "max error {err}");
     }
 
@@ -259,13 +252,8 @@ mod tests {
         let f = fixture(6, 6);
         let run = |s: &Tensor| f.layer.forward(&f.x, &f.pos, &f.knn, Some(s)).unwrap();
         let moved = (f.shared.as_tensor() + 1.0).unwrap();
-        let diff = (run(f.shared.as_tensor()) - run(&moved))
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap();
-        assert!(diff.to_scalar::<f32>().unwrap() > 1e-3);
+        let diff = crate::grad_check::max_abs_diff(&run(f.shared.as_tensor()), &run(&moved));
+        assert!(diff > 1e-3);
     }
 
     #[test]

@@ -28,3 +28,15 @@ pub fn assert_every_parameter_learns(map: &VarMap, grads: &GradStore, skip: impl
         assert!(g.iter().any(|v| *v != 0.0), "{name}: zero gradient");
     }
 }
+
+/// `max |a − b|` over two tensors of one shape (for the tests' comparisons). Panics on a shape or
+/// dtype mismatch.
+pub fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
+    (a - b)
+        .and_then(|d| d.abs())
+        .and_then(|d| d.flatten_all())
+        .and_then(|d| d.max(0))
+        .and_then(|d| d.to_dtype(candle_core::DType::F32))
+        .and_then(|d| d.to_scalar::<f32>())
+        .unwrap_or_else(|e| panic!("max_abs_diff: {e}"))
+}

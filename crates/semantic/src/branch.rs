@@ -133,7 +133,11 @@ impl SemanticBranch {
             image_box: CrossAttention::load(vb.pp("image_box"), d, cfg.heads)?,
             language_vision: CrossAttention::load(vb.pp("language_vision"), d, cfg.heads)?,
             fusion: CrossAttention::load(vb.pp("fusion"), d, cfg.heads)?,
-            policy: Mlp::load(vb.pp("policy"), d, d, 1)?,
+            // No bias on the last layer: a constant over the candidates cancels in eq. 8's softmax.
+            policy: Mlp(
+                linear(d, d, vb.pp("policy.0"))?,
+                candle_nn::linear_no_bias(d, 1, vb.pp("policy.2"))?,
+            ),
         })
     }
 
@@ -250,16 +254,8 @@ mod tests {
             text: Tensor::randn(0f32, 1.0, (4, TEXT_CHANNELS), &dev).unwrap(),
             ..x.clone()
         };
-        let diff = (net.forward(&other).unwrap() - logits)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap();
-        assert!(
-            diff.to_scalar::<f32>().unwrap() > 1e-4,
-            "the instruction changes the choice"
-        );
+        let diff = mmgrasp_net::grad_check::max_abs_diff(&net.forward(&other).unwrap(), &logits);
+        assert!(diff > 1e-4, "the instruction changes the choice");
         assert_eq!(
             net.forward(&input(&dev, 0)).unwrap().dims(),
             &[5],
@@ -280,12 +276,10 @@ mod tests {
             text: Tensor::zeros((3, TEXT_CHANNELS), DType::F32, &dev).unwrap(),
             ..x.clone()
         };
-        let d = (net.forward(&x).unwrap() - net.forward(&other).unwrap())
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap();
-        assert_eq!(d.to_scalar::<f32>().unwrap(), 0.0);
+        let d = mmgrasp_net::grad_check::max_abs_diff(
+            &net.forward(&x).unwrap(),
+            &net.forward(&other).unwrap(),
+        );
+        assert_eq!(d, 0.0);
     }
 }

@@ -79,16 +79,9 @@ mod tests {
         let grads = y.sqr().unwrap().sum_all().unwrap().backward().unwrap();
         mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
         let other = (kv.clone() * 2.0).unwrap();
-        let diff = (attn.forward(&q, &other, &other).unwrap() - y)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap();
-        assert!(
-            diff.to_scalar::<f32>().unwrap() > 1e-3,
-            "the output depends on the keys"
-        );
+        let diff =
+            mmgrasp_net::grad_check::max_abs_diff(&attn.forward(&q, &other, &other).unwrap(), &y);
+        assert!(diff > 1e-3, "the output depends on the keys");
         assert!(
             CrossAttention::load(VarBuilder::from_varmap(&map, DType::F32, &dev), 6, 4).is_err()
         );

@@ -25,8 +25,9 @@ use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
 use crate::text::TextEncoder;
 
-/// Image size the encoder sees (width, height): multiples of 32 near the cameras' 16:9.
-pub const IMAGE_INPUT: (usize, usize) = (384, 224);
+/// Default image size the encoder sees (width, height): multiples of 32 near the cameras' 16:9; the
+/// map is 1/32 of it (14 x 24 tokens, ~53 camera pixels each at 1280 x 720, about one object).
+pub const IMAGE_INPUT: (usize, usize) = (768, 448);
 
 /// The frozen per-frame inputs of the semantic branch.
 #[derive(Debug, Clone)]
@@ -82,6 +83,8 @@ pub struct SampleSpec<'a> {
     pub points: usize,
     /// Which phrasings (the test set uses both, one sample each).
     pub phrasings: &'a [Phrasing],
+    /// Image size the encoder sees (width, height), multiples of 32.
+    pub image_size: (usize, usize),
     pub seed: u64,
 }
 

@@ -41,6 +41,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         points: 2048,
         phrasings: &[Phrasing::Seen, Phrasing::Unseen],
         seed: 0,
+        image_size: (384, 224),
     };
     let mut calls = 0;
     let d = build(&spec, &enc, |_, _| calls += 1).unwrap();
