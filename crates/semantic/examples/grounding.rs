@@ -1,0 +1,64 @@
+//! Grounding accuracy of a saved Stage-2 model on saved test features, per instruction kind and
+//! phrasing (what `mmgrasp train --stage 2` prints, split finer).
+//!
+//! `cargo run --release -p mmgrasp-semantic --example grounding -- RUN_DIR [model|text_blind]`
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use candle_core::Device;
+use mmgrasp_semantic::samples::Stage2Data;
+use mmgrasp_semantic::stage2::{evaluate, load, Chooser, Stage2Config};
+use mmgrasp_synth::instructions::Phrasing;
+
+fn main() -> anyhow::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let run = PathBuf::from(args.next().expect("RUN_DIR"));
+    let variant = args.next().unwrap_or_else(|| "model".into());
+    let dev = Device::Cpu;
+    let mut cfg: Stage2Config = serde_json::from_slice(&std::fs::read(run.join("config.json"))?)?;
+    cfg.model.text_blind = variant == "text_blind";
+    let net = load(
+        &run.join(format!("{variant}.safetensors")),
+        &cfg.model,
+        &dev,
+    )?;
+    let data = Stage2Data::load(&run.join("test_features"), &dev)?;
+    println!(
+        "{variant}: {} frames, {} instructions",
+        data.frames.len(),
+        data.samples.len()
+    );
+    let mut kinds: BTreeMap<String, Stage2Data> = BTreeMap::new();
+    for s in &data.samples {
+        let k = format!("{:?}", s.instruction.kind);
+        let e = kinds.entry(k).or_insert_with(|| Stage2Data {
+            frames: data.frames.clone(),
+            samples: Vec::new(),
+        });
+        e.samples.push(s.clone());
+    }
+    println!(
+        "{:<12} {:>6} {:>9} {:>9} {:>9} {:>9}",
+        "kind", "n", "policy", "geometric", "random", "reachable"
+    );
+    for (k, d) in kinds
+        .iter()
+        .chain(std::iter::once((&"all".to_string(), &data)))
+    {
+        for ph in [Phrasing::Seen, Phrasing::Unseen] {
+            let p = evaluate(&Chooser::Policy(&net), d, ph)?;
+            let g = evaluate(&Chooser::GeometricScore, d, ph)?;
+            println!(
+                "{:<12} {:>6} {:>8.1}% {:>8.1}% {:>8.1}% {:>8.1}%   ({ph:?})",
+                k,
+                p.samples,
+                100.0 * p.accuracy,
+                100.0 * g.accuracy,
+                100.0 * p.random,
+                100.0 * p.reachable as f64 / p.samples.max(1) as f64
+            );
+        }
+    }
+    Ok(())
+}
