@@ -219,7 +219,7 @@ enum Command {
         #[arg(long, default_value = "100-189")]
         test_scenes: String,
         /// Stage 2: the image size the encoder sees, WIDTHxHEIGHT (multiples of 32).
-        #[arg(long, default_value = "768x448")]
+        #[arg(long, default_value = "384x224")]
         image_size: String,
     },
     /// Measure the evaluator against the official tool's figures and print a table.

@@ -26,8 +26,9 @@ use crate::image_encoder::ImageEncoder;
 use crate::text::TextEncoder;
 
 /// Default image size the encoder sees (width, height): multiples of 32 near the cameras' 16:9; the
-/// map is 1/32 of it (14 x 24 tokens, ~53 camera pixels each at 1280 x 720, about one object).
-pub const IMAGE_INPUT: (usize, usize) = (768, 448);
+/// map is 1/32 of it (7 x 12 tokens). 768 x 448 (14 x 24 tokens) grounded no better (32.4 % against
+/// 33.1 %) at 4x the encoder's cost.
+pub const IMAGE_INPUT: (usize, usize) = (384, 224);
 
 /// The frozen per-frame inputs of the semantic branch.
 #[derive(Debug, Clone)]
@@ -209,7 +210,7 @@ fn frame_features(
     let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features((w, h))).collect();
     let x = enc
         .image
-        .input_resized(&rgb, IMAGE_INPUT.0, IMAGE_INPUT.1)?;
+        .input_resized(&rgb, spec.image_size.0, spec.image_size.1)?;
     let f = enc.image.features(&x)?;
     let (_, _, gh, gw) = f.map.dims4()?;
     // Object positions in the table frame: table ← camera 0 ← this camera ← object.
