@@ -8,7 +8,6 @@ use mmgrasp_baseline::cloud::Cloud;
 use mmgrasp_baseline::oracle::oracle_grasps;
 use mmgrasp_data::image::read_depth;
 use mmgrasp_data::layout::dump_path;
-use mmgrasp_data::npy::read_matrix3;
 use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
 
 /// Voxel size of the observed cloud the antipodal sampler works on, m.
@@ -39,9 +38,7 @@ fn frame_depth(
     camera: Camera,
     frame: usize,
 ) -> Result<(mmgrasp_data::image::DepthImage, Intrinsics), DataError> {
-    let k_path = ds.camera_dir(scene, camera).join("camK.npy");
-    let k = Intrinsics::from_matrix(&read_matrix3(&k_path)?)
-        .map_err(|m| DataError::format(&k_path, m))?;
+    let k = ds.intrinsics(scene, camera)?;
     let depth = read_depth(&ds.frame_file(scene, camera, "depth", frame, "png"))?;
     Ok((depth, k))
 }

@@ -7,8 +7,7 @@ use anyhow::{Context, Result};
 use mmgrasp_baseline::oracle::oracle_grasps;
 use mmgrasp_data::camera::depth_to_cloud;
 use mmgrasp_data::image::{read_depth, read_label, read_rgb, write_rgb, Image, RgbImage};
-use mmgrasp_data::npy::read_matrix3;
-use mmgrasp_data::{Camera, GraspNetRoot, Intrinsics};
+use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_geometry::{Grasp, Point3, Rotation3, Vector3};
 
 /// Label grasps drawn per object.
@@ -121,8 +120,7 @@ pub fn draw_frame(
     let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png"))?;
     let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png"))?;
     let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png"))?;
-    let k = Intrinsics::from_matrix(&read_matrix3(&ds.camera_dir(scene, cam).join("camK.npy"))?)
-        .map_err(anyhow::Error::msg)?;
+    let k = ds.intrinsics(scene, cam)?;
     let (w, h) = (rgb.width as usize, rgb.height as usize);
     let mut canvas = Canvas::new(2 * w, 2 * h);
     canvas.blit(&rgb, 0, 0);

@@ -16,8 +16,9 @@ use std::str::FromStr;
 use mmgrasp_geometry::Matrix4;
 
 use crate::annotation::{read_annotation, ObjectPose};
+use crate::camera::Intrinsics;
 use crate::error::DataError;
-use crate::npy::{read_matrix4, read_poses};
+use crate::npy::{read_matrix3, read_matrix4, read_poses};
 
 /// The two cameras of GraspNet-1Billion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -126,6 +127,12 @@ impl GraspNetRoot {
     /// Number of frames of a scene's camera (from `camera_poses.npy`).
     pub fn frame_count(&self, scene: u32, camera: Camera) -> Result<usize, DataError> {
         Ok(self.camera_poses(scene, camera)?.len())
+    }
+
+    /// The camera's intrinsics (`camK.npy`).
+    pub fn intrinsics(&self, scene: u32, camera: Camera) -> Result<Intrinsics, DataError> {
+        let path = self.camera_dir(scene, camera).join("camK.npy");
+        Intrinsics::from_matrix(&read_matrix3(&path)?).map_err(|m| DataError::format(&path, m))
     }
 
     /// Camera 0 → table transform.

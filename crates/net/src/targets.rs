@@ -8,8 +8,7 @@ use std::sync::Arc;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::{read_depth, read_label};
-use mmgrasp_data::npy::read_matrix3;
-use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
+use mmgrasp_data::{Camera, DataError, GraspNetRoot};
 use mmgrasp_geometry::views::{
     angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS,
 };
@@ -119,9 +118,7 @@ impl SampleReader {
         seed: u64,
     ) -> Result<Sample, DataError> {
         let cam = self.camera;
-        let k_path = self.root.camera_dir(scene, cam).join("camK.npy");
-        let k = Intrinsics::from_matrix(&read_matrix3(&k_path)?)
-            .map_err(|m| DataError::format(&k_path, m))?;
+        let k = self.root.intrinsics(scene, cam)?;
         let depth = read_depth(&self.root.frame_file(scene, cam, "depth", frame, "png"))?;
         let label = read_label(&self.root.frame_file(scene, cam, "label", frame, "png"))?;
         let full = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH);

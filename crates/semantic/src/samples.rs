@@ -12,8 +12,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::{read_depth, read_label, read_rgb};
-use mmgrasp_data::npy::{read_matrix3, read_matrix4, read_poses};
-use mmgrasp_data::{Camera, GraspNetRoot, Intrinsics};
+use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_geometry::Point3;
 use mmgrasp_net::input::workspace_and_input;
 use mmgrasp_net::model::GeometricBranch;
@@ -162,9 +161,7 @@ fn frame_features(
     frame: usize,
 ) -> Result<(FrameFeatures, Vec<ObjectFacts>)> {
     let cam = spec.camera;
-    let k_path = ds.camera_dir(scene, cam).join("camK.npy");
-    let k = Intrinsics::from_matrix(&read_matrix3(&k_path).map_err(data_err)?)
-        .map_err(|m| Error::Dataset(format!("{}: {m}", k_path.display())))?;
+    let k = ds.intrinsics(scene, cam).map_err(data_err)?;
     let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
     let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
     let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png")).map_err(data_err)?;
@@ -214,9 +211,8 @@ fn frame_features(
     let f = enc.image.features(&x)?;
     let (_, _, gh, gw) = f.map.dims4()?;
     // Object positions in the table frame: table ← camera 0 ← this camera ← object.
-    let cam_dir = ds.camera_dir(scene, cam);
-    let cam0 = read_matrix4(&cam_dir.join("cam0_wrt_table.npy")).map_err(data_err)?;
-    let poses = read_poses(&cam_dir.join("camera_poses.npy")).map_err(data_err)?;
+    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
+    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
     let to_table = cam0 * poses[frame];
     let facts = ds
         .annotation(scene, cam, frame)
