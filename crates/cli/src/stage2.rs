@@ -80,6 +80,29 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Appends the epoch's log line (with its variant) to `metrics` and checkpoints the variant's weights
+/// atomically as `out/<variant>.safetensors`.
+fn record_epoch(
+    out: &Path,
+    metrics: &Path,
+    variant: &str,
+    log: &mmgrasp_semantic::stage2::EpochLog,
+    map: &candle_nn::VarMap,
+) -> Result<()> {
+    use std::io::Write;
+    let mut line = serde_json::to_value(log)?;
+    line["variant"] = variant.into();
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(metrics)
+        .with_context(|| format!("opening {}", metrics.display()))?;
+    writeln!(f, "{line}").with_context(|| format!("writing {}", metrics.display()))?;
+    let tmp = out.join(format!("{variant}.partial.safetensors"));
+    map.save(&tmp)?;
+    let dst = out.join(format!("{variant}.safetensors"));
+    std::fs::rename(&tmp, &dst).with_context(|| format!("writing {}", dst.display()))
+}
+
 fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
     format!(
         "{name:<26} {:>6.1} % {:>6.1} %   {:>6.1} % {:>6.1} %",
@@ -170,19 +193,8 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         let (map, net) = init(&c.model, c.seed, &device)?;
         let b = bar(c.epochs, &format!("epochs ({name})"));
         train(&net, &map, &train_data, &c, |log, map| {
-            let mut line = serde_json::to_value(log)
-                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
-            line["variant"] = name.into();
-            let mut f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(&metrics)
-                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
-            use std::io::Write;
-            writeln!(f, "{line}").map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
-            let tmp = run.out.join(format!("{name}.partial.safetensors"));
-            map.save(&tmp)?;
-            std::fs::rename(&tmp, run.out.join(format!("{name}.safetensors")))
-                .map_err(|e| mmgrasp_semantic::Error::Dataset(e.to_string()))?;
+            record_epoch(&run.out, &metrics, name, log, map)
+                .map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
             b.set_message(format!("loss {:.3}", log.loss));
             b.inc(1);
             Ok(())

@@ -106,7 +106,13 @@ pub fn read_legacy_pth(path: &Path, device: &Device) -> Result<Vec<(String, Tens
             .get(pos..pos + 8)
             .map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes")))
             .ok_or_else(|| corrupt(path, format!("truncated at storage {key}")))?;
-        let size = *elem.get(key.as_str()).unwrap_or(&4);
+        // A storage no tensor views has no known element size, so the rest cannot be located.
+        let size = *elem.get(key.as_str()).ok_or_else(|| {
+            corrupt(
+                path,
+                format!("storage {key} is viewed by no tensor (unknown element size)"),
+            )
+        })?;
         let len =
             usize::try_from(count).map_err(|_| corrupt(path, "negative storage size"))? * size;
         if pos + 8 + len > bytes.len() {
