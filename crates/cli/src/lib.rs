@@ -11,6 +11,7 @@
 //! | 3 | [`eval`] | the GraspNet-1Billion AP protocol |
 //! | 3 | [`baseline`] | classical detectors: antipodal sampler, label oracle |
 //! | 4 | [`net`] | the seed paper's network (geometric branch, Stage 1) |
+//! | 4 | [`semantic`] | its semantic branch and policy (encoders, eq. 1-5 and 8, Stage 2) |
 
 pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;
@@ -22,6 +23,7 @@ pub use mmgrasp_synth as synth;
 
 pub mod bench;
 pub mod detect;
+pub mod instructed;
 pub mod model;
 pub mod plot;
 pub mod scene_list;

@@ -175,6 +175,16 @@ enum Command {
         /// Keep grasps that collide with the cloud.
         #[arg(long)]
         no_collision_filter: bool,
+        /// An instruction ("pick up the red mug"): the semantic branch chooses among the K
+        /// candidates (needs --rgbd with rgb.png, and `bash scripts/setup.sh`).
+        #[arg(long)]
+        text: Option<String>,
+        /// With --text: a `mmgrasp train --stage 2` output folder (default: the built-in one).
+        #[arg(long)]
+        policy: Option<PathBuf>,
+        /// With --text: the picture of the choice.
+        #[arg(long, default_value = "grasps.png")]
+        picture: PathBuf,
     },
     /// Train the geometric branch (Stage 1) on a dataset with labels.
     Train {
@@ -243,6 +253,9 @@ enum Command {
         /// Seed of every random choice.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// The instruction for view 0 (default: one generated for an object of the scene).
+        #[arg(long)]
+        text: Option<String>,
     },
 }
 
@@ -360,10 +373,36 @@ fn main() -> Result<()> {
             out,
             points,
             no_collision_filter,
+            text,
+            policy,
+            picture,
         } => {
+            if let Some(text) = text {
+                let Some(dir) = rgbd else {
+                    bail!("--text needs the RGB image: give --rgbd DIR with rgb.png, depth.png and camK.npy");
+                };
+                let (cloud, k) = read_rgbd(&dir)?;
+                let rgb_path = dir.join("rgb.png");
+                let rgb = mmgrasp::data::image::read_rgb(&rgb_path)?;
+                let depth_size = mmgrasp::data::image::read_depth(&dir.join("depth.png"))
+                    .map(|d| (d.width, d.height))?;
+                if (rgb.width, rgb.height) != depth_size {
+                    bail!(
+                        "{}: {}x{} pixels, but depth.png is {}x{}: the RGB image must be registered to the depth image",
+                        rgb_path.display(), rgb.width, rgb.height, depth_size.0, depth_size.1
+                    );
+                }
+                return mmgrasp::instructed::run(
+                    &mmgrasp::instructed::RgbdFrame { cloud, rgb, k },
+                    &text,
+                    (model.as_deref(), policy.as_deref()),
+                    &out,
+                    &picture,
+                );
+            }
             let (pts, source) = match (cloud, rgbd) {
                 (Some(c), _) => (mmgrasp::data::mesh::read_ply(&c)?.vertices, c),
-                (None, Some(d)) => (read_rgbd_cloud(&d)?, d),
+                (None, Some(d)) => (read_rgbd(&d)?.0, d),
                 (None, None) => bail!("give --cloud FILE.ply or --rgbd DIR"),
             };
             run_predict(
@@ -425,7 +464,11 @@ fn main() -> Result<()> {
             frames,
             seed,
             model,
-        } => run_demo(&out, frames, seed, model),
+            text,
+        } => {
+            run_demo(&out, frames, seed, model.clone())?;
+            run_instructed_demo(&out, seed, model, text)
+        }
     }
 }
 
@@ -510,6 +553,78 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
     Ok(())
 }
 
+/// The demo's second half: an instruction on view 0, grounded by the semantic branch among the
+/// geometric branch's candidates, checked against the scene's labels and drawn.
+fn run_instructed_demo(
+    out: &std::path::Path,
+    seed: u64,
+    model: Option<PathBuf>,
+    text: Option<String>,
+) -> Result<()> {
+    use mmgrasp::semantic::samples::{frame_facts, label_object_at, read_library};
+    use mmgrasp::synth::instructions::{instructions_for, InstructionKind, Phrasing};
+    let root = out.join("dataset");
+    let ds = mmgrasp::data::GraspNetRoot::new(&root);
+    let cam = Camera::Realsense;
+    let facts = frame_facts(&ds, &read_library(&root)?, cam, DEMO_SCENE, 0)?;
+    let generated = instructions_for(&facts, Phrasing::Seen, seed);
+    let (instruction, targets) = match text {
+        Some(t) => (t, None),
+        None => {
+            let i = generated
+                .iter()
+                .find(|i| i.kind == InstructionKind::Attribute)
+                .or(generated.first())
+                .context("the demo scene has no object to name")?;
+            (i.text.clone(), Some(i.satisfied_by.clone()))
+        }
+    };
+    println!("instruction for view 0: {instruction:?}");
+    let k = ds.intrinsics(DEMO_SCENE, cam)?;
+    let depth =
+        mmgrasp::data::image::read_depth(&ds.frame_file(DEMO_SCENE, cam, "depth", 0, "png"))?;
+    let rgb = mmgrasp::data::image::read_rgb(&ds.frame_file(DEMO_SCENE, cam, "rgb", 0, "png"))?;
+    let label =
+        mmgrasp::data::image::read_label(&ds.frame_file(DEMO_SCENE, cam, "label", 0, "png"))?;
+    let cloud: Vec<_> = mmgrasp::data::camera::depth_to_cloud(
+        &depth,
+        &k,
+        mmgrasp::data::camera::GRASPNET_FACTOR_DEPTH,
+    )
+    .into_iter()
+    .map(|(_, p)| p)
+    .collect();
+    let grounder = mmgrasp::instructed::load_grounder(model.as_deref(), None)?;
+    let start = std::time::Instant::now();
+    let g = grounder.predict(&cloud, &rgb, &k, &instruction)?;
+    println!(
+        "grounded among {} candidates in {:.0} ms",
+        g.ranked.len(),
+        start.elapsed().as_secs_f64() * 1e3
+    );
+    mmgrasp::instructed::print_grounded(&g, &instruction);
+    if let (Some(best), Some(targets)) = (g.chosen(), targets) {
+        let on = label_object_at(&label, &k, &best.grasp.translation);
+        let verdict = if on.is_some_and(|o| targets.contains(&o)) {
+            "on a correct target"
+        } else {
+            "NOT on a correct target"
+        };
+        println!(
+            "by the scene's labels the chosen grasp is {verdict} (it lies on {}; correct: {targets:?})",
+            on.map_or("no object".into(), |o| format!("object {o}"))
+        );
+    }
+    let png = out.join("demo_instruction.png");
+    mmgrasp::instructed::draw_grounded(&g, &rgb, &k, &png)?;
+    mmgrasp::instructed::write_ranked(&g, &out.join("demo_instruction.npy"))?;
+    println!(
+        "drew the grounded object (green box), the chosen grasp (yellow) and the next candidates (blue) to {}",
+        png.display()
+    );
+    Ok(())
+}
+
 impl From<CameraArg> for Camera {
     fn from(c: CameraArg) -> Self {
         match c {
@@ -555,16 +670,23 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
 }
 
 /// The camera-frame cloud of a `--rgbd` folder (`depth.png` in millimetres, `camK.npy`).
-fn read_rgbd_cloud(dir: &std::path::Path) -> Result<Vec<mmgrasp::geometry::Point3<f64>>> {
+/// The cloud (camera frame, m) of an RGB-D folder and its intrinsics.
+fn read_rgbd(
+    dir: &std::path::Path,
+) -> Result<(
+    Vec<mmgrasp::geometry::Point3<f64>>,
+    mmgrasp::data::Intrinsics,
+)> {
     use mmgrasp::data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
     let k_path = dir.join("camK.npy");
     let k = mmgrasp::data::Intrinsics::from_matrix(&mmgrasp::data::npy::read_matrix3(&k_path)?)
         .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
     let depth = mmgrasp::data::image::read_depth(&dir.join("depth.png"))?;
-    Ok(depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
+    let cloud = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
         .into_iter()
         .map(|(_, p)| p)
-        .collect())
+        .collect();
+    Ok((cloud, k))
 }
 
 fn run_predict(

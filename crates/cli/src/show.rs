@@ -225,3 +225,45 @@ pub fn draw_frame(
     write_rgb(out, &img)?;
     Ok(())
 }
+
+/// Writes `rgb` with `rects` (pixel boxes `[u0, v0, u1, v1]`) outlined and `grasps` drawn as gripper
+/// wireframes projected by `k` (the first grasp on top): the picture of an instructed prediction.
+pub fn draw_on_image(
+    rgb: &RgbImage,
+    k: &mmgrasp_data::Intrinsics,
+    rects: &[([f64; 4], [u8; 3])],
+    grasps: &[(Grasp, [u8; 3])],
+    out: &Path,
+) -> Result<()> {
+    let (w, h) = (rgb.width as usize, rgb.height as usize);
+    let mut canvas = Canvas::new(w, h);
+    canvas.blit(rgb, 0, 0);
+    for ([u0, v0, u1, v1], c) in rects {
+        for (a, b) in [
+            ((*u0, *v0), (*u1, *v0)),
+            ((*u1, *v0), (*u1, *v1)),
+            ((*u1, *v1), (*u0, *v1)),
+            ((*u0, *v1), (*u0, *v0)),
+        ] {
+            canvas.line(a, b, *c);
+        }
+    }
+    for (g, c) in grasps.iter().rev() {
+        for (a, b) in gripper_segments(g) {
+            let pa = g.translation + g.rotation * a;
+            let pb = g.translation + g.rotation * b;
+            if let (Some(a), Some(b)) = (k.project(&pa), k.project(&pb)) {
+                canvas.line(a, b, *c);
+            }
+        }
+    }
+    write_rgb(
+        out,
+        &Image {
+            width: rgb.width,
+            height: rgb.height,
+            data: canvas.px.iter().flatten().copied().collect(),
+        },
+    )
+    .with_context(|| format!("writing {}", out.display()))
+}

@@ -10,9 +10,12 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 use mmgrasp_data::Camera;
 use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::cascade::MatcherConfig;
 use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::samples::{build, Encoders, SampleSpec, Stage2Data};
-use mmgrasp_semantic::stage2::{evaluate, init, train, Chooser, Grounding, Stage2Config};
+use mmgrasp_semantic::stage2::{
+    evaluate, init, init_matcher, train, train_matcher, Chooser, Grounding, Stage2Config,
+};
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::instructions::Phrasing;
 
@@ -52,6 +55,7 @@ fn samples(
     scenes: &[u32],
     stride: usize,
     phrasings: &[Phrasing],
+    label_quality: bool,
     what: &str,
 ) -> Result<Stage2Data> {
     let spec = SampleSpec {
@@ -64,6 +68,7 @@ fn samples(
         phrasings,
         seed: run.seed,
         image_size: run.image_size,
+        label_quality,
     };
     let b = bar(0, what);
     let d = build(&spec, enc, |done, total| {
@@ -103,18 +108,24 @@ fn record_epoch(
     std::fs::rename(&tmp, &dst).with_context(|| format!("writing {}", dst.display()))
 }
 
+/// A learner thread's result, a panic turned into an error.
+fn joined<T>(r: std::thread::Result<Result<T>>) -> Result<T> {
+    r.map_err(|_| anyhow::anyhow!("a Stage-2 learner panicked"))?
+}
+
 fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
+    let pct = |v: Option<f64>| v.map_or("     -".into(), |v| format!("{:>6.1}", 100.0 * v));
     format!(
-        "{name:<26} {:>6.1} % {:>6.1} %   {:>6.1} % {:>6.1} %",
+        "{name:<26} {:>6.1} % {} %   {:>6.1} % {} %",
         100.0 * seen.accuracy,
-        100.0 * seen.accuracy_reachable,
+        pct(seen.success),
         100.0 * unseen.accuracy,
-        100.0 * unseen.accuracy_reachable
+        pct(unseen.success)
     )
 }
 
 /// Runs Stage 2 and writes `out/{config.json, model.safetensors, text_blind.safetensors,
-/// metrics.jsonl, grounding.json}` and the frozen features (`{train,test}_features.*`, reused when
+/// cascade.safetensors, metrics.jsonl, grounding.json}` and the frozen features (`{train,test}_features.*`, reused when
 /// present: delete them after changing the data or the geometric branch).
 pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
@@ -128,6 +139,8 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         text: &text,
         image: &image,
         device: &device,
+        models: Default::default(),
+        eval: Default::default(),
     };
     let t0 = std::time::Instant::now();
     // The frozen features are built once per output folder and reused by later runs in it.
@@ -147,6 +160,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
                 &run.train_scenes,
                 run.train_stride,
                 &[Phrasing::Seen],
+                false,
                 "training frames",
             )?;
             d.save(&run.out.join("train_features"))?;
@@ -162,6 +176,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
                 &run.test_scenes,
                 run.test_stride,
                 &[Phrasing::Seen, Phrasing::Unseen],
+                true,
                 "test frames",
             )?;
             d.save(&run.out.join("test_features"))?;
@@ -185,34 +200,63 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     )?;
     let metrics = run.out.join("metrics.jsonl");
     std::fs::write(&metrics, b"")?;
-    let mut report = serde_json::Map::new();
-    for blind in [false, true] {
-        let mut c = cfg.clone();
-        c.model.text_blind = blind;
-        let name = if blind { "text_blind" } else { "model" };
-        let (map, net) = init(&c.model, c.seed, &device)?;
-        let b = bar(c.epochs, &format!("epochs ({name})"));
-        train(&net, &map, &train_data, &c, |log, map| {
-            record_epoch(&run.out, &metrics, name, log, map)
+    // The three learners train side by side (one thread each; the machine has few cores and each
+    // learner's small ops use about one): the semantic branch, its text-blind copy and the cascaded
+    // baseline's box matcher, with the same samples, optimiser and epochs.
+    let bars = indicatif::MultiProgress::new();
+    let progress = |name: &str| bars.add(bar(cfg.epochs, &format!("epochs ({name})")));
+    let on_epoch = |name: &'static str, b: indicatif::ProgressBar| {
+        let (out, metrics) = (&run.out, &metrics);
+        move |log: &mmgrasp_semantic::stage2::EpochLog, map: &candle_nn::VarMap| {
+            record_epoch(out, metrics, name, log, map)
                 .map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
             b.set_message(format!("loss {:.3}", log.loss));
             b.inc(1);
             Ok(())
-        })?;
-        b.finish_and_clear();
-        let seen = evaluate(&Chooser::Policy(&net), &test_data, Phrasing::Seen)?;
-        let unseen = evaluate(&Chooser::Policy(&net), &test_data, Phrasing::Unseen)?;
+        }
+    };
+    let branch = |blind: bool| -> Result<mmgrasp_semantic::branch::SemanticBranch> {
+        let mut c = cfg.clone();
+        c.model.text_blind = blind;
+        let name = if blind { "text_blind" } else { "model" };
+        let (map, net) = init(&c.model, c.seed, &device)?;
+        train(&net, &map, &train_data, &c, on_epoch(name, progress(name)))?;
+        Ok(net)
+    };
+    let (net, blind, matcher) = std::thread::scope(|scope| {
+        let net = scope.spawn(|| branch(false));
+        let blind = scope.spawn(|| branch(true));
+        let matcher = scope.spawn(|| -> Result<_> {
+            let (map, m) = init_matcher(&MatcherConfig::default(), cfg.seed, &device)?;
+            train_matcher(
+                &m,
+                &map,
+                &train_data,
+                &cfg,
+                on_epoch("cascade", progress("cascade")),
+            )?;
+            Ok(m)
+        });
+        Ok::<_, anyhow::Error>((
+            joined(net.join())?,
+            joined(blind.join())?,
+            joined(matcher.join())?,
+        ))
+    })?;
+    let mut report = serde_json::Map::new();
+    for (name, chooser) in [
+        ("model", Chooser::Policy(&net)),
+        ("text_blind", Chooser::Policy(&blind)),
+        ("cascade", Chooser::Cascade(&matcher)),
+        ("geometric_score", Chooser::GeometricScore),
+    ] {
+        let seen = evaluate(&chooser, &test_data, Phrasing::Seen)?;
+        let unseen = evaluate(&chooser, &test_data, Phrasing::Unseen)?;
         report.insert(
             name.into(),
             serde_json::json!({"seen": seen, "unseen": unseen}),
         );
     }
-    let seen = evaluate(&Chooser::GeometricScore, &test_data, Phrasing::Seen)?;
-    let unseen = evaluate(&Chooser::GeometricScore, &test_data, Phrasing::Unseen)?;
-    report.insert(
-        "geometric_score".into(),
-        serde_json::json!({"seen": seen, "unseen": unseen}),
-    );
     write_atomic(
         &run.out.join("grounding.json"),
         &serde_json::to_vec_pretty(&report)?,
@@ -229,7 +273,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     );
     println!(
         "{:<26} {:>8} {:>8}   {:>8} {:>8}",
-        "chooser", "seen", "(reach.)", "unseen", "(reach.)"
+        "chooser (grounded, success)", "seen", "", "unseen", ""
     );
     println!(
         "{}",
@@ -245,6 +289,14 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
             "text-blind",
             &g("text_blind", "seen"),
             &g("text_blind", "unseen")
+        )
+    );
+    println!(
+        "{}",
+        row(
+            "cascaded (object, then grasp)",
+            &g("cascade", "seen"),
+            &g("cascade", "unseen")
         )
     );
     println!(

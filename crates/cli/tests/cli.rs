@@ -29,6 +29,18 @@ fn demo_then_eval_with_json_and_resume() {
     assert!(stdout.contains("best grasp of view 0"), "{stdout}");
     let png = std::fs::read(out.join("demo.png")).expect("the picture is written");
     assert_eq!(&png[1..4], b"PNG");
+    // The instructed half: an instruction, the grounded object, the label verdict, a picture.
+    assert!(stdout.contains("instruction for view 0"), "{stdout}");
+    assert!(
+        stdout.contains("chosen grasp (camera frame, m)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("by the scene's labels the chosen grasp is"),
+        "{stdout}"
+    );
+    let png = std::fs::read(out.join("demo_instruction.png")).expect("the picture is written");
+    assert_eq!(&png[1..4], b"PNG");
 
     let json = tmp.path().join("r.json");
     let (root, dump) = (out.join("dataset"), out.join("dump"));
@@ -135,6 +147,7 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
         g.grasps,
         "a depth image and its cloud give the same grasps"
     );
+    instructed_predict(&ds, &rgbd, tmp);
     std::fs::remove_file(rgbd.join("camK.npy")).unwrap();
     let o = mmgrasp(&["predict", "--rgbd", rgbd.to_str().unwrap()]);
     assert!(!o.status.success());
@@ -149,6 +162,78 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
     let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no points"));
+}
+
+/// `mmgrasp predict --text` on an RGB-D folder: the K candidates ranked by the policy (chosen
+/// first), a picture; the errors for a missing or mismatched image and an empty instruction.
+fn instructed_predict(
+    ds: &mmgrasp::data::GraspNetRoot,
+    rgbd: &std::path::Path,
+    tmp: &std::path::Path,
+) {
+    let cam = mmgrasp::data::Camera::Realsense;
+    let (npy, png) = (tmp.join("chosen.npy"), tmp.join("chosen.png"));
+    let args = |text: &str| -> Vec<String> {
+        [
+            "predict",
+            "--rgbd",
+            rgbd.to_str().unwrap(),
+            "--text",
+            text,
+            "--out",
+            npy.to_str().unwrap(),
+            "--picture",
+            png.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let run = |a: &[String]| {
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        mmgrasp(&a)
+    };
+    let o = run(&args("pick up the red object"));
+    assert!(!o.status.success(), "no rgb.png yet");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("rgb.png"));
+    std::fs::copy(
+        ds.frame_file(100, cam, "rgb", 0, "png"),
+        rgbd.join("rgb.png"),
+    )
+    .unwrap();
+    let o = run(&args("pick up the red object"));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("chosen grasp"), "{stdout}");
+    let g = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
+    assert!(!g.is_empty() && g.len() <= 15, "{} candidates", g.len());
+    let p: Vec<f64> = g.grasps.iter().map(|g| g.score).collect();
+    assert!(
+        p.windows(2).all(|w| w[0] >= w[1]),
+        "ranked by probability: {p:?}"
+    );
+    assert!(
+        (p.iter().sum::<f64>() - 1.0).abs() < 1e-4,
+        "probabilities: {p:?}"
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    let o = run(&args("   "));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("instruction"));
+    // An image that is not registered to the depth image.
+    let small = mmgrasp::data::image::RgbImage {
+        width: 64,
+        height: 48,
+        data: vec![0; 64 * 48 * 3],
+    };
+    mmgrasp::data::image::write_rgb(&rgbd.join("rgb.png"), &small).unwrap();
+    let o = run(&args("pick up the red object"));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("registered"));
+    std::fs::remove_file(rgbd.join("rgb.png")).unwrap();
 }
 
 #[test]

@@ -105,14 +105,15 @@ struct SceneCache {
     frames: Vec<PrecisionMatrix>,
 }
 
-/// Loaded object models, shared across scenes.
+/// Loaded object models, shared across scenes (and threads).
 #[derive(Default)]
-struct ModelCache {
+pub struct ModelCache {
     models: Mutex<HashMap<u32, Arc<EvalObject>>>,
 }
 
 impl ModelCache {
-    fn get(
+    /// Object `id` of `root`, read (PLY points, SDF) on first use.
+    pub fn get(
         &self,
         root: &GraspNetRoot,
         id: u32,
@@ -169,6 +170,79 @@ fn read_predictions(path: &Path) -> Result<Option<GraspGroup>, DataError> {
     Ok(Some(g))
 }
 
+/// What frame `frame` of `scene` is evaluated against: the objects of the scene's first frame
+/// (`objects`, from [`ModelCache::get`]) posed by this frame's annotation, and the table slab.
+pub fn frame_scene(
+    root: &GraspNetRoot,
+    camera: Camera,
+    scene: u32,
+    frame: usize,
+    objects: &[Arc<EvalObject>],
+) -> Result<FrameScene, EvalError> {
+    let camera_pose = root
+        .camera_poses(scene, camera)?
+        .get(frame)
+        .copied()
+        .ok_or_else(|| EvalError::Scene {
+            scene,
+            message: format!("frame {frame}: no camera pose"),
+        })?;
+    scene_of_frame(
+        root,
+        camera,
+        scene,
+        frame,
+        objects,
+        &camera_pose,
+        &root.cam0_wrt_table(scene, camera)?,
+    )
+}
+
+/// The objects of a scene (those annotated in its first frame), loaded through `models`.
+pub fn scene_objects(
+    root: &GraspNetRoot,
+    camera: Camera,
+    scene: u32,
+    models: &ModelCache,
+    options: &EvalOptions,
+) -> Result<Vec<Arc<EvalObject>>, EvalError> {
+    Ok(root
+        .annotation(scene, camera, 0)?
+        .par_iter()
+        .map(|a| models.get(root, a.object_id, options))
+        .collect::<Result<_, _>>()?)
+}
+
+fn scene_of_frame(
+    root: &GraspNetRoot,
+    camera: Camera,
+    scene: u32,
+    frame: usize,
+    objects: &[Arc<EvalObject>],
+    camera_pose: &mmgrasp_geometry::Matrix4<f64>,
+    cam0_wrt_table: &mmgrasp_geometry::Matrix4<f64>,
+) -> Result<FrameScene, EvalError> {
+    let annotation = root.annotation(scene, camera, frame)?;
+    let poses = objects
+        .iter()
+        .map(|o| {
+            annotation.iter().find(|a| a.object_id == o.id).map(|a| a.pose).ok_or_else(|| EvalError::Scene {
+                scene,
+                message: format!("frame {frame}: object {} of frame 0 has no pose in this frame's annotation", o.id),
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let table = table_in_camera(cam0_wrt_table, camera_pose).ok_or_else(|| EvalError::Scene {
+        scene,
+        message: format!("frame {frame}: camera pose is singular"),
+    })?;
+    Ok(FrameScene {
+        objects: objects.to_vec(),
+        poses,
+        table,
+    })
+}
+
 /// Evaluates one frame of a scene.
 fn eval_dataset_frame(
     req: &EvalRequest,
@@ -183,25 +257,15 @@ fn eval_dataset_frame(
     else {
         return Ok((PrecisionMatrix::default(), true));
     };
-    let annotation = root.annotation(scene, req.camera, frame)?;
-    let poses = objects
-        .iter()
-        .map(|o| {
-            annotation.iter().find(|a| a.object_id == o.id).map(|a| a.pose).ok_or_else(|| EvalError::Scene {
-                scene,
-                message: format!("frame {frame}: object {} of frame 0 has no pose in this frame's annotation", o.id),
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let table = table_in_camera(cam0_wrt_table, camera_pose).ok_or_else(|| EvalError::Scene {
+    let fs = scene_of_frame(
+        root,
+        req.camera,
         scene,
-        message: format!("frame {frame}: camera pose is singular"),
-    })?;
-    let fs = FrameScene {
-        objects: objects.to_vec(),
-        poses,
-        table,
-    };
+        frame,
+        objects,
+        camera_pose,
+        cam0_wrt_table,
+    )?;
     Ok((
         evaluate_frame(&predictions, &fs, &req.options).precision,
         false,
@@ -234,11 +298,7 @@ fn eval_scene(
         }
     }
     let cam0_wrt_table = root.cam0_wrt_table(scene, req.camera)?;
-    let objects: Vec<Arc<EvalObject>> = root
-        .annotation(scene, req.camera, 0)?
-        .par_iter()
-        .map(|a| models.get(root, a.object_id, &req.options))
-        .collect::<Result<_, _>>()?;
+    let objects = scene_objects(root, req.camera, scene, models, &req.options)?;
     let results: Vec<(PrecisionMatrix, bool)> = (0..frames)
         .into_par_iter()
         .map(|f| {

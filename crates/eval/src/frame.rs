@@ -186,6 +186,18 @@ pub fn evaluate_frame(
     }
 }
 
+/// One grasp judged alone by the protocol (assigned to its nearest object, collision and emptiness
+/// check, force closure): the smallest friction coefficient that holds it, or -1 when it collides,
+/// is empty or holds at no coefficient. A grasp "succeeds at μ" when `0 < quality ≤ μ`.
+pub fn grasp_quality(grasp: &Grasp, scene: &FrameScene, options: &EvalOptions) -> f64 {
+    let mut one = GraspGroup::default();
+    one.grasps.push(*grasp);
+    evaluate_frame(&one, scene, options)
+        .grasps
+        .first()
+        .map_or(FAILED_SCORE, |e| e.score)
+}
+
 /// Scene points strictly inside the box of `model` grown by `margin`.
 fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Vec<Point3<f64>> {
     let Some(first) = model.first() else {

@@ -18,8 +18,9 @@ pub use mmgrasp_geometry::table;
 
 pub use aggregate::{ApSummary, Split};
 pub use dataset::{
-    evaluate_dataset, DatasetEval, EvalError, EvalRequest, FrameReport, SceneReport,
+    evaluate_dataset, frame_scene, scene_objects, DatasetEval, EvalError, EvalRequest, FrameReport,
+    ModelCache, SceneReport,
 };
-pub use frame::{evaluate_frame, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
+pub use frame::{evaluate_frame, grasp_quality, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
 pub use precision::PrecisionMatrix;
 pub use protocol::EvalOptions;

@@ -1,14 +1,17 @@
 //! Object boxes B of eq. 3, from the scene itself: the table plane is removed (RANSAC), the rest is
 //! split into Euclidean clusters, and each cluster gives a 2D box (its points projected into the
-//! image) and a 3D box (centroid and extent in the camera frame).
+//! image) and a 3D box (centroid and extent in the camera frame), with its mean colour when the RGB
+//! image is given.
 
+use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::clusters::{euclidean_clusters, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS};
 use mmgrasp_geometry::workspace::{fit_table_plane, OBJECT_HEIGHT_M};
 use mmgrasp_geometry::{Point3, Vector3};
 
-/// Features per box: image box (u0, v0, u1, v1) normalised to [0, 1], 3D centroid (m), extent (m).
-pub const BOX_FEATURES: usize = 10;
+/// Features per box: image box (u0, v0, u1, v1) normalised to [0, 1], 3D centroid (m), extent (m),
+/// mean colour (RGB in [0, 1]).
+pub const BOX_FEATURES: usize = 13;
 /// Boxes per scene at most (the largest clusters).
 pub const MAX_BOXES: usize = 16;
 
@@ -23,6 +26,8 @@ pub struct ObjectBox {
     pub centroid: Point3<f64>,
     /// Axis-aligned extent in the camera frame, m.
     pub extent: Vector3<f64>,
+    /// Mean RGB of its points' pixels in [0, 1] (zeros without an image).
+    pub colour: [f64; 3],
 }
 
 impl ObjectBox {
@@ -30,14 +35,35 @@ impl ObjectBox {
     pub fn features(&self, size: (u32, u32)) -> [f32; BOX_FEATURES] {
         let (w, h) = (f64::from(size.0), f64::from(size.1));
         let [u0, v0, u1, v1] = self.image;
-        let (c, e) = (self.centroid, self.extent);
-        [u0 / w, v0 / h, u1 / w, v1 / h, c.x, c.y, c.z, e.x, e.y, e.z].map(|v| v as f32)
+        let (c, e, [r, g, b]) = (self.centroid, self.extent, self.colour);
+        [
+            u0 / w,
+            v0 / h,
+            u1 / w,
+            v1 / h,
+            c.x,
+            c.y,
+            c.z,
+            e.x,
+            e.y,
+            e.z,
+            r,
+            g,
+            b,
+        ]
+        .map(|v| v as f32)
     }
 }
 
 /// The object boxes of a cloud (camera frame, m), largest cluster first, at most [`MAX_BOXES`].
-/// `seed` drives the plane fit. A cloud without a plane is clustered whole.
-pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -> Vec<ObjectBox> {
+/// `seed` drives the plane fit. A cloud without a plane is clustered whole. `rgb`, the image the
+/// intrinsics project into, gives the boxes' colours.
+pub fn object_boxes(
+    cloud: &[Point3<f64>],
+    intrinsics: &Intrinsics,
+    rgb: Option<&RgbImage>,
+    seed: u64,
+) -> Vec<ObjectBox> {
     let above: Vec<usize> = match fit_table_plane(cloud, seed) {
         Some(plane) => (0..cloud.len())
             .filter(|&i| plane.height(&cloud[i]) > OBJECT_HEIGHT_M)
@@ -57,6 +83,7 @@ pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -
             f64::NEG_INFINITY,
         ];
         let mut sum = Vector3::zeros();
+        let (mut colour, mut coloured) = ([0.0; 3], 0usize);
         for &i in &points {
             let p = cloud[i];
             lo = lo.inf(&p.coords);
@@ -64,6 +91,10 @@ pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -
             sum += p.coords;
             if let Some((u, v)) = intrinsics.project(&p) {
                 img = [img[0].min(u), img[1].min(v), img[2].max(u), img[3].max(v)];
+                if let Some(c) = rgb.and_then(|im| pixel_colour(im, u, v)) {
+                    (0..3).for_each(|j| colour[j] += c[j]);
+                    coloured += 1;
+                }
             }
         }
         if !img[0].is_finite() {
@@ -74,12 +105,38 @@ pub fn object_boxes(cloud: &[Point3<f64>], intrinsics: &Intrinsics, seed: u64) -
             extent: hi - lo,
             image: img,
             points,
+            colour: colour.map(|c| c / coloured.max(1) as f64),
         });
         if out.len() == MAX_BOXES {
             break;
         }
     }
     out
+}
+
+/// The RGB in [0, 1] of the pixel containing (u, v), None outside the image.
+pub fn pixel_colour(rgb: &RgbImage, u: f64, v: f64) -> Option<[f64; 3]> {
+    let (c, r) = (u.floor(), v.floor());
+    if c < 0.0 || r < 0.0 || c >= f64::from(rgb.width) || r >= f64::from(rgb.height) {
+        return None;
+    }
+    let i = 3 * (r as usize * rgb.width as usize + c as usize);
+    Some([0, 1, 2].map(|j| f64::from(rgb.data[i + j]) / 255.0))
+}
+
+/// Mean RGB in [0, 1] of the pixels within `radius` pixels (a square) of (u, v), None when none
+/// is inside the image.
+pub fn patch_colour(rgb: &RgbImage, u: f64, v: f64, radius: i64) -> Option<[f64; 3]> {
+    let (mut sum, mut n) = ([0.0; 3], 0usize);
+    for dv in -radius..=radius {
+        for du in -radius..=radius {
+            if let Some(c) = pixel_colour(rgb, u + du as f64, v + dv as f64) {
+                (0..3).for_each(|j| sum[j] += c[j]);
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum.map(|s| s / n as f64))
 }
 
 #[cfg(test)]
@@ -116,7 +173,13 @@ mod tests {
                 }
             }
         }
-        let boxes = object_boxes(&cloud, &k, 0);
+        // A red image: every box is red.
+        let rgb = RgbImage {
+            width: 640,
+            height: 480,
+            data: [200u8, 10, 10].repeat(640 * 480),
+        };
+        let boxes = object_boxes(&cloud, &k, Some(&rgb), 0);
         assert_eq!(boxes.len(), 2, "{boxes:?}");
         for b in &boxes {
             assert_eq!(b.points.len(), 100);
@@ -124,6 +187,7 @@ mod tests {
             assert!(b.image[0] < b.image[2] && b.image[1] < b.image[3]);
             let f = b.features((640, 480));
             assert!(f[..4].iter().all(|v| (0.0..=1.0).contains(v)));
+            assert!((b.colour[0] - 200.0 / 255.0).abs() < 1e-9 && b.colour[2] < 0.05);
         }
     }
 }

@@ -19,9 +19,11 @@ use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
 use crate::text::TEXT_CHANNELS;
 
-/// Candidate geometry beside its features: image position (u, v in [0, 1]), grasp centre (camera
-/// frame, m), the geometric branch's score, width (m).
-pub const CANDIDATE_GEOMETRY: usize = 7;
+/// Candidate descriptors beside its learned features: image position (u, v in [0, 1]), grasp centre
+/// (camera frame, m), the geometric branch's score, width (m); the mean colour of the image patch
+/// around its grasp point (RGB in [0, 1]); the features of the object box it lies in and a flag
+/// (1 in a box, then zeros when in none). Columns 0-1 must stay (u, v).
+pub const CANDIDATE_GEOMETRY: usize = 7 + 3 + BOX_FEATURES + 1;
 /// The paper's number of candidates.
 pub const DEFAULT_CANDIDATES: usize = 15;
 
@@ -67,7 +69,7 @@ pub struct SemanticInput {
     pub boxes: Tensor,
     /// Candidate features `[K, candidate_channels]`.
     pub candidates: Tensor,
-    /// Candidate geometry `[K, 7]`, see [`CANDIDATE_GEOMETRY`].
+    /// Candidate descriptors `[K, CANDIDATE_GEOMETRY]`.
     pub geometry: Tensor,
 }
 

@@ -32,6 +32,9 @@ pub enum Error {
     /// An image the encoder cannot use.
     #[error("image: {0}")]
     BadImage(String),
+    /// A cloud or other input that cannot be used.
+    #[error("input: {0}")]
+    BadInput(String),
     /// A dataset cannot be read as needed.
     #[error("dataset: {0}")]
     Dataset(String),

@@ -9,9 +9,11 @@
 pub mod assets;
 pub mod boxes;
 pub mod branch;
+pub mod cascade;
 pub mod cross_attention;
 pub mod error;
 pub mod image_encoder;
+pub mod pipeline;
 pub mod samples;
 pub mod stage2;
 pub mod text;

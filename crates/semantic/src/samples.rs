@@ -11,17 +11,17 @@ use std::path::Path;
 
 use candle_core::{Device, Tensor};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
-use mmgrasp_data::image::{read_depth, read_label, read_rgb};
-use mmgrasp_data::{Camera, GraspNetRoot};
+use mmgrasp_data::image::{read_depth, read_label, read_rgb, LabelImage};
+use mmgrasp_data::{Camera, GraspNetRoot, Intrinsics};
 use mmgrasp_geometry::Point3;
-use mmgrasp_net::input::workspace_and_input;
 use mmgrasp_net::model::GeometricBranch;
 use mmgrasp_synth::instructions::{instructions_for, Instruction, ObjectFacts, Phrasing};
 use mmgrasp_synth::objects::ObjectLibrary;
 
-use crate::boxes::{object_boxes, BOX_FEATURES};
+use crate::boxes::ObjectBox;
 use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
+use crate::pipeline::{scene_inputs, FrameSettings};
 use crate::text::TextEncoder;
 
 /// Default image size the encoder sees (width, height): multiples of 32 near the cameras' 16:9; the
@@ -40,13 +40,33 @@ pub struct FrameFeatures {
     pub grid: (usize, usize),
     /// Box features `[N_b, 10]`.
     pub boxes: Tensor,
-    /// Candidate features `[K, C]` and geometry `[K, 7]`.
+    /// Candidate features `[K, C]` and descriptors `[K, CANDIDATE_GEOMETRY]`.
     pub candidates: Tensor,
     pub geometry: Tensor,
     /// The object (library id) under each candidate's grasp point, None on the table.
     pub candidate_objects: Vec<Option<u32>>,
+    /// Each candidate's quality by the labels ([`mmgrasp_eval::grasp_quality`]: smallest friction
+    /// coefficient that holds, -1 on failure); empty unless [`SampleSpec::label_quality`].
+    pub candidate_quality: Vec<f64>,
     /// The candidates' grasps (camera frame), best first.
     pub grasps: mmgrasp_geometry::GraspGroup,
+    /// The object (library id) most of each box's points show in the label image, None for the
+    /// table or clutter; the cascaded baseline's training target.
+    pub box_objects: Vec<Option<u32>>,
+    /// Per box, the geometric branch's best grasp on that box alone (the cascaded baseline's
+    /// second stage); empty unless [`SampleSpec::label_quality`].
+    pub box_grasps: Vec<Option<BoxGrasp>>,
+}
+
+/// The cascaded baseline's grasp on one box, judged by the labels.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BoxGrasp {
+    /// GraspNet 17-column row, camera frame.
+    pub row: Vec<f64>,
+    /// The object under its grasp point.
+    pub object: Option<u32>,
+    /// [`mmgrasp_eval::grasp_quality`].
+    pub quality: f64,
 }
 
 /// One instruction on one frame.
@@ -85,15 +105,24 @@ pub struct SampleSpec<'a> {
     pub phrasings: &'a [Phrasing],
     /// Image size the encoder sees (width, height), multiples of 32.
     pub image_size: (usize, usize),
+    /// Judge every candidate by the labels (force closure, collision), for test sets.
+    pub label_quality: bool,
     pub seed: u64,
 }
 
-/// The frozen encoders and the geometric branch.
+/// Margin (m) around a box's points that the cascaded baseline's geometric branch sees.
+pub const BOX_CROP_MARGIN_M: f64 = 0.02;
+
+/// The frozen encoders and the geometric branch, and what judges candidates by the labels.
 pub struct Encoders<'a> {
     pub geometric: &'a GeometricBranch,
     pub text: &'a TextEncoder,
     pub image: &'a ImageEncoder,
     pub device: &'a Device,
+    /// Object models for [`SampleSpec::label_quality`].
+    pub models: mmgrasp_eval::ModelCache,
+    /// The protocol's options for it.
+    pub eval: mmgrasp_eval::EvalOptions,
 }
 
 fn data_err(e: mmgrasp_data::DataError) -> Error {
@@ -107,12 +136,7 @@ pub fn build(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Stage2Data> {
     let ds = GraspNetRoot::new(spec.root);
-    let lib_path = spec.root.join("library.json");
-    let library: ObjectLibrary = serde_json::from_slice(
-        &std::fs::read(&lib_path)
-            .map_err(|e| Error::Dataset(format!("{}: {e}", lib_path.display())))?,
-    )
-    .map_err(|e| Error::Dataset(format!("{}: {e}", lib_path.display())))?;
+    let library = read_library(spec.root)?;
     let mut jobs = Vec::new();
     for &s in spec.scenes {
         let n = ds.frame_count(s, spec.camera).map_err(data_err)?;
@@ -152,6 +176,60 @@ pub fn build(
     Ok(out)
 }
 
+/// What the instruction generator knows of a frame's objects: library facts and positions in the
+/// table frame (table ← camera 0 ← this camera ← object).
+pub fn frame_facts(
+    ds: &GraspNetRoot,
+    library: &ObjectLibrary,
+    cam: Camera,
+    scene: u32,
+    frame: usize,
+) -> Result<Vec<ObjectFacts>> {
+    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
+    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
+    let pose = poses.get(frame).ok_or_else(|| {
+        Error::Dataset(format!("scene {scene}: no camera pose for frame {frame}"))
+    })?;
+    let to_table = cam0 * pose;
+    Ok(ds
+        .annotation(scene, cam, frame)
+        .map_err(data_err)?
+        .into_iter()
+        .filter_map(|o| {
+            let info = library.objects.get(o.object_id as usize)?;
+            let p = to_table * o.pose.column(3);
+            Some(ObjectFacts {
+                id: o.object_id,
+                category: info.category,
+                colour: info.colour.clone(),
+                position: [p.x, p.y, p.z],
+            })
+        })
+        .collect())
+}
+
+/// The object (library id) a GraspNet label image shows at a camera-frame point, None for the
+/// table, the background or outside the image.
+pub fn label_object_at(label: &LabelImage, k: &Intrinsics, t: &Point3<f64>) -> Option<u32> {
+    let (u, v) = k.project(t)?;
+    let (ui, vi) = (u.round() as i64, v.round() as i64);
+    let (w, h) = (label.width, label.height);
+    (ui >= 0 && vi >= 0 && (ui as u32) < w && (vi as u32) < h)
+        .then(|| label.data[vi as usize * w as usize + ui as usize])
+        .filter(|&l| l > 0)
+        .map(|l| u32::from(l) - 1)
+}
+
+/// Reads a dataset's object library (`library.json`).
+pub fn read_library(root: &Path) -> Result<ObjectLibrary> {
+    let lib_path = root.join("library.json");
+    serde_json::from_slice(
+        &std::fs::read(&lib_path)
+            .map_err(|e| Error::Dataset(format!("{}: {e}", lib_path.display())))?,
+    )
+    .map_err(|e| Error::Dataset(format!("{}: {e}", lib_path.display())))
+}
+
 fn frame_features(
     ds: &GraspNetRoot,
     library: &ObjectLibrary,
@@ -175,76 +253,121 @@ fn frame_features(
         )));
     }
     let frame_seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
-    let (workspace, input) = workspace_and_input(&cloud, spec.points, frame_seed);
-    let fwd = enc.geometric.forward(&input, None, enc.device)?;
-    let cands = enc
-        .geometric
-        .candidates(&input, &fwd, spec.candidates, Some(&workspace))?;
-    let (w, h) = (depth.width, depth.height);
-    let mut geometry = Vec::with_capacity(cands.grasps.len() * 7);
-    let mut objects = Vec::with_capacity(cands.grasps.len());
-    for g in &cands.grasps.grasps {
-        let t = g.translation;
-        let (u, v) = k.project(&t).unwrap_or((0.0, 0.0));
-        let (ui, vi) = (u.round() as i64, v.round() as i64);
-        let id = (ui >= 0 && vi >= 0 && (ui as u32) < w && (vi as u32) < h)
-            .then(|| label.data[vi as usize * w as usize + ui as usize])
-            .filter(|&l| l > 0)
-            .map(|l| u32::from(l) - 1);
-        objects.push(id);
-        geometry.extend([
-            (u / f64::from(w)) as f32,
-            (v / f64::from(h)) as f32,
-            t.x as f32,
-            t.y as f32,
-            t.z as f32,
-            g.score as f32,
-            g.width as f32,
-        ]);
-    }
-    let n = cands.grasps.len();
-    let boxes = object_boxes(&workspace, &k, frame_seed);
-    let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features((w, h))).collect();
-    let x = enc
-        .image
-        .input_resized(&rgb, spec.image_size.0, spec.image_size.1)?;
-    let f = enc.image.features(&x)?;
-    let (_, _, gh, gw) = f.map.dims4()?;
-    // Object positions in the table frame: table ← camera 0 ← this camera ← object.
-    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
-    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
-    let to_table = cam0 * poses[frame];
-    let facts = ds
-        .annotation(scene, cam, frame)
-        .map_err(data_err)?
-        .into_iter()
-        .filter_map(|o| {
-            let info = library.objects.get(o.object_id as usize)?;
-            let p = to_table * o.pose.column(3);
-            Some(ObjectFacts {
-                id: o.object_id,
-                category: info.category,
-                colour: info.colour.clone(),
-                position: [p.x, p.y, p.z],
-            })
-        })
+    let settings = FrameSettings {
+        candidates: spec.candidates,
+        points: spec.points,
+        image_size: spec.image_size,
+        seed: frame_seed,
+    };
+    let x = scene_inputs(
+        &cloud,
+        &rgb,
+        &k,
+        enc.geometric,
+        enc.image,
+        &settings,
+        enc.device,
+    )?;
+    let object_at = |t: &Point3<f64>| label_object_at(&label, &k, t);
+    let objects = x
+        .grasps
+        .grasps
+        .iter()
+        .map(|g| object_at(&g.translation))
         .collect();
-    let dev = enc.device;
+    let box_objects = x
+        .boxes
+        .iter()
+        .map(|b| majority(b.points.iter().map(|&i| object_at(&x.workspace[i]))))
+        .collect();
+    let (candidate_quality, box_grasps) = if spec.label_quality {
+        let objects = mmgrasp_eval::scene_objects(ds, cam, scene, &enc.models, &enc.eval)
+            .map_err(|e| Error::Dataset(e.to_string()))?;
+        let fs = mmgrasp_eval::frame_scene(ds, cam, scene, frame, &objects)
+            .map_err(|e| Error::Dataset(e.to_string()))?;
+        let quality = |g: &mmgrasp_geometry::Grasp| mmgrasp_eval::grasp_quality(g, &fs, &enc.eval);
+        let mut box_grasps = Vec::with_capacity(x.boxes.len());
+        for b in &x.boxes {
+            box_grasps.push(
+                box_grasp(b, &x.workspace, spec, enc, frame_seed)?.map(|g| BoxGrasp {
+                    row: g.to_row().to_vec(),
+                    object: object_at(&g.translation),
+                    quality: quality(&g),
+                }),
+            );
+        }
+        (x.grasps.grasps.iter().map(quality).collect(), box_grasps)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let facts = frame_facts(ds, library, cam, scene, frame)?;
     Ok((
         FrameFeatures {
             scene,
             frame,
-            image: f.tokens.squeeze(0)?,
-            grid: (gh, gw),
-            boxes: Tensor::from_vec(box_rows, (boxes.len(), BOX_FEATURES), dev)?,
-            candidates: cands.features,
-            geometry: Tensor::from_vec(geometry, (n, 7), dev)?,
+            image: x.image,
+            grid: x.grid,
+            boxes: x.box_features,
+            candidates: x.candidates,
+            geometry: x.geometry,
             candidate_objects: objects,
-            grasps: cands.grasps,
+            candidate_quality,
+            grasps: x.grasps,
+            box_objects,
+            box_grasps,
         },
         facts,
     ))
 }
+
+/// The most frequent `Some` value, None when there is none (ties: the smallest id).
+fn majority(ids: impl Iterator<Item = Option<u32>>) -> Option<u32> {
+    let mut counts: std::collections::BTreeMap<u32, usize> = Default::default();
+    for id in ids.flatten() {
+        *counts.entry(id).or_default() += 1;
+    }
+    counts
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
+        .map(|(id, _)| id)
+}
+
+/// The cascaded baseline's second stage: the geometric branch run on one box's region alone (the
+/// cloud within [`BOX_CROP_MARGIN_M`] of the box's axis-aligned bounds), its best collision-free
+/// grasp (checked against the whole workspace).
+fn box_grasp(
+    b: &ObjectBox,
+    workspace: &[Point3<f64>],
+    spec: &SampleSpec,
+    enc: &Encoders,
+    seed: u64,
+) -> Result<Option<mmgrasp_geometry::Grasp>> {
+    let (mut lo, mut hi) = (
+        mmgrasp_geometry::Vector3::repeat(f64::INFINITY),
+        mmgrasp_geometry::Vector3::repeat(f64::NEG_INFINITY),
+    );
+    for &i in &b.points {
+        lo = lo.inf(&workspace[i].coords);
+        hi = hi.sup(&workspace[i].coords);
+    }
+    let m = mmgrasp_geometry::Vector3::repeat(BOX_CROP_MARGIN_M);
+    let (lo, hi) = (lo - m, hi + m);
+    let crop: Vec<Point3<f64>> = workspace
+        .iter()
+        .filter(|p| (0..3).all(|j| p[j] >= lo[j] && p[j] <= hi[j]))
+        .copied()
+        .collect();
+    if crop.len() < MIN_BOX_INPUT_POINTS {
+        return Ok(None);
+    }
+    let input = mmgrasp_net::input::input_cloud(&crop, spec.points, seed);
+    let fwd = enc.geometric.forward(&input, None, enc.device)?;
+    let c = enc.geometric.candidates(&input, &fwd, 1, Some(workspace))?;
+    Ok(c.grasps.grasps.first().copied())
+}
+
+/// Fewer points than this in a box's region give the cascaded baseline no grasp there.
+pub const MIN_BOX_INPUT_POINTS: usize = 32;
 
 /// What [`Stage2Data::save`] writes beside the tensors.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -259,6 +382,12 @@ struct FrameIndex {
     frame: usize,
     grid: (usize, usize),
     candidate_objects: Vec<Option<u32>>,
+    #[serde(default)]
+    candidate_quality: Vec<f64>,
+    #[serde(default)]
+    box_objects: Vec<Option<u32>>,
+    #[serde(default)]
+    box_grasps: Vec<Option<BoxGrasp>>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -301,6 +430,9 @@ impl Stage2Data {
                     frame: f.frame,
                     grid: f.grid,
                     candidate_objects: f.candidate_objects.clone(),
+                    candidate_quality: f.candidate_quality.clone(),
+                    box_objects: f.box_objects.clone(),
+                    box_grasps: f.box_grasps.clone(),
                 })
                 .collect(),
             samples: self
@@ -353,6 +485,9 @@ impl Stage2Data {
                 candidates: take(format!("f{i}.candidates"))?,
                 geometry: take(format!("f{i}.geometry"))?,
                 candidate_objects: f.candidate_objects,
+                candidate_quality: f.candidate_quality,
+                box_objects: f.box_objects,
+                box_grasps: f.box_grasps,
                 grasps: mmgrasp_geometry::GraspGroup::from_array(&arr, stem)
                     .map_err(|e| Error::Dataset(e.to_string()))?,
             });

@@ -9,6 +9,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::branch::{policy_loss, SemanticBranch, SemanticConfig, SemanticInput};
+use crate::cascade::{matcher_loss, BoxMatcher, MatcherConfig, MatcherInput};
 use crate::error::Result;
 use crate::samples::{Sample, Stage2Data};
 use mmgrasp_synth::instructions::Phrasing;
@@ -61,6 +62,20 @@ fn input(data: &Stage2Data, s: &Sample) -> SemanticInput {
     }
 }
 
+/// A fresh box matcher (the cascaded baseline) with seeded initial weights.
+pub fn init_matcher(
+    cfg: &MatcherConfig,
+    seed: u64,
+    device: &Device,
+) -> Result<(VarMap, BoxMatcher)> {
+    let map = VarMap::new();
+    let m = BoxMatcher::load(
+        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
+        cfg,
+    )?;
+    Ok((map, m))
+}
+
 /// A fresh semantic branch with seeded initial weights.
 pub fn init(cfg: &SemanticConfig, seed: u64, device: &Device) -> Result<(VarMap, SemanticBranch)> {
     let map = VarMap::new();
@@ -78,7 +93,64 @@ pub fn train(
     map: &VarMap,
     data: &Stage2Data,
     cfg: &Stage2Config,
+    on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
+) -> Result<Vec<EpochLog>> {
+    fit(
+        map,
+        data,
+        cfg,
+        on_epoch,
+        |s| s.expert,
+        |s, e| policy_loss(&net.forward(&input(data, s))?, e),
+    )
+}
+
+/// The box whose object is a correct target of the sample (the largest such), the cascaded
+/// baseline's training target.
+pub fn target_box(data: &Stage2Data, s: &Sample) -> Option<usize> {
+    data.frames[s.frame]
+        .box_objects
+        .iter()
+        .position(|o| o.is_some_and(|o| s.instruction.satisfied_by.contains(&o)))
+}
+
+fn matcher_input(data: &Stage2Data, s: &Sample) -> MatcherInput {
+    let f = &data.frames[s.frame];
+    MatcherInput {
+        text: s.text.clone(),
+        image: f.image.clone(),
+        grid: f.grid,
+        boxes: f.boxes.clone(),
+    }
+}
+
+/// Trains the cascaded baseline's box matcher with the same samples, optimiser and schedule.
+pub fn train_matcher(
+    matcher: &BoxMatcher,
+    map: &VarMap,
+    data: &Stage2Data,
+    cfg: &Stage2Config,
+    on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
+) -> Result<Vec<EpochLog>> {
+    fit(
+        map,
+        data,
+        cfg,
+        on_epoch,
+        |s| target_box(data, s),
+        |s, b| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
+    )
+}
+
+/// Adam (the paper's lr and step decay) over shuffled mini-batches of the samples with a `target`
+/// (the others are skipped), minimising `loss(sample, target)`.
+fn fit(
+    map: &VarMap,
+    data: &Stage2Data,
+    cfg: &Stage2Config,
     mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
+    target: impl Fn(&Sample) -> Option<usize>,
+    loss: impl Fn(&Sample, usize) -> candle_core::Result<Tensor>,
 ) -> Result<Vec<EpochLog>> {
     let mut opt = AdamW::new(
         map.all_vars(),
@@ -89,7 +161,7 @@ pub fn train(
         },
     )?;
     let mut order: Vec<usize> = (0..data.samples.len())
-        .filter(|&i| data.samples[i].expert.is_some())
+        .filter(|&i| target(&data.samples[i]).is_some())
         .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut logs = Vec::new();
@@ -100,18 +172,18 @@ pub fn train(
         order.shuffle(&mut rng);
         let mut total = 0.0;
         for batch in order.chunks(cfg.batch.max(1)) {
-            let mut loss: Option<Tensor> = None;
+            let mut sum: Option<Tensor> = None;
             for &i in batch {
                 let s = &data.samples[i];
-                let l = policy_loss(&net.forward(&input(data, s))?, s.expert.expect("filtered"))?;
-                loss = Some(match loss {
+                let l = loss(s, target(s).expect("filtered to samples with a target"))?;
+                sum = Some(match sum {
                     Some(a) => (a + l)?,
                     None => l,
                 });
             }
-            let loss = (loss.expect("non-empty batch") / batch.len() as f64)?;
-            total += f64::from(loss.to_scalar::<f32>()?) * batch.len() as f64;
-            opt.backward_step(&loss)?;
+            let mean = (sum.expect("non-empty batch") / batch.len() as f64)?;
+            total += f64::from(mean.to_scalar::<f32>()?) * batch.len() as f64;
+            opt.backward_step(&mean)?;
         }
         let log = EpochLog {
             epoch,
@@ -125,24 +197,56 @@ pub fn train(
     Ok(logs)
 }
 
-/// How a candidate is chosen.
+/// How a grasp is chosen.
 pub enum Chooser<'a> {
-    /// The policy of a semantic branch (eq. 8's argmax).
+    /// The policy of a semantic branch (eq. 8's argmax over the K candidates).
     Policy(&'a SemanticBranch),
     /// The geometric branch's best-scored candidate, blind to the instruction.
     GeometricScore,
+    /// The cascaded baseline: the matcher's box, then the geometric branch on it alone.
+    Cascade(&'a BoxMatcher),
+}
+
+/// A chosen grasp: the object under it and its label quality (when judged).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    pub object: Option<u32>,
+    pub quality: Option<f64>,
 }
 
 impl Chooser<'_> {
-    /// The chosen candidate of a sample.
-    pub fn choose(&self, data: &Stage2Data, s: &Sample) -> Result<usize> {
-        match self {
+    /// The chosen grasp of a sample, None when there is nothing to choose from.
+    pub fn choose(&self, data: &Stage2Data, s: &Sample) -> Result<Option<Choice>> {
+        let f = &data.frames[s.frame];
+        let candidate = |k: usize| Choice {
+            object: f.candidate_objects[k],
+            quality: f.candidate_quality.get(k).copied(),
+        };
+        if f.candidate_objects.is_empty() && !matches!(self, Chooser::Cascade(_)) {
+            return Ok(None);
+        }
+        Ok(match self {
             Chooser::Policy(net) => {
                 let logits = net.forward(&input(data, s))?;
-                Ok(logits.argmax(D::Minus1)?.to_scalar::<u32>()? as usize)
+                Some(candidate(
+                    logits.argmax(D::Minus1)?.to_scalar::<u32>()? as usize
+                ))
             }
-            Chooser::GeometricScore => Ok(0),
-        }
+            Chooser::GeometricScore => Some(candidate(0)),
+            Chooser::Cascade(m) => {
+                if f.box_objects.is_empty() {
+                    return Ok(None);
+                }
+                let b = m
+                    .forward(&matcher_input(data, s))?
+                    .argmax(D::Minus1)?
+                    .to_scalar::<u32>()? as usize;
+                f.box_grasps.get(b).cloned().flatten().map(|g| Choice {
+                    object: g.object,
+                    quality: Some(g.quality),
+                })
+            }
+        })
     }
 }
 
@@ -159,38 +263,54 @@ pub struct Grounding {
     pub accuracy_reachable: f64,
     /// Expected accuracy of a uniformly random candidate, over all samples.
     pub random: f64,
+    /// The chosen grasp lies on a correct target and succeeds by the labels (force closure at
+    /// μ = [`SUCCESS_FRICTION`], collision-free), over all samples; None without candidate qualities.
+    #[serde(default)]
+    pub success: Option<f64>,
+}
+
+/// The friction coefficient at which a chosen grasp must hold to count as a success.
+pub const SUCCESS_FRICTION: f64 = 0.8;
+
+/// Whether a label quality (smallest holding friction coefficient, -1 on failure) is a success.
+pub fn succeeds(quality: f64) -> bool {
+    quality > 0.0 && quality <= SUCCESS_FRICTION + 1e-9
 }
 
 /// Grounding accuracy of `chooser` on the samples of `phrasing`.
 pub fn evaluate(chooser: &Chooser, data: &Stage2Data, phrasing: Phrasing) -> Result<Grounding> {
     let mut g = Grounding::default();
-    let (mut hit, mut random) = (0usize, 0.0);
+    let (mut hit, mut random, mut success) = (0usize, 0.0, 0usize);
+    let mut judged = true;
     for s in data
         .samples
         .iter()
         .filter(|s| s.instruction.phrasing == phrasing)
     {
         let f = &data.frames[s.frame];
-        let on_target = |k: usize| {
-            f.candidate_objects[k].is_some_and(|o| s.instruction.satisfied_by.contains(&o))
-        };
+        let correct = |o: Option<u32>| o.is_some_and(|o| s.instruction.satisfied_by.contains(&o));
         let k = f.candidate_objects.len().max(1);
-        random += (0..f.candidate_objects.len())
-            .filter(|&i| on_target(i))
-            .count() as f64
-            / k as f64;
+        random += f.candidate_objects.iter().filter(|&&o| correct(o)).count() as f64 / k as f64;
         g.samples += 1;
         if s.expert.is_some() {
             g.reachable += 1;
         }
-        if !f.candidate_objects.is_empty() && on_target(chooser.choose(data, s)?) {
+        let Some(c) = chooser.choose(data, s)? else {
+            continue;
+        };
+        if correct(c.object) {
             hit += 1;
+            match c.quality {
+                Some(q) => success += usize::from(succeeds(q)),
+                None => judged = false,
+            }
         }
     }
     let n = g.samples.max(1) as f64;
     g.accuracy = hit as f64 / n;
     g.accuracy_reachable = hit as f64 / g.reachable.max(1) as f64;
     g.random = random / n;
+    g.success = judged.then_some(success as f64 / n);
     Ok(g)
 }
 

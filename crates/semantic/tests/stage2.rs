@@ -6,9 +6,12 @@ use candle_core::Device;
 use mmgrasp_data::Camera;
 use mmgrasp_net::train::load_model;
 use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::cascade::MatcherConfig;
 use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::samples::{build, Encoders, SampleSpec};
-use mmgrasp_semantic::stage2::{evaluate, init, train, Chooser, Stage2Config};
+use mmgrasp_semantic::stage2::{
+    evaluate, init, init_matcher, target_box, train, train_matcher, Chooser, Stage2Config,
+};
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 use mmgrasp_synth::instructions::Phrasing;
@@ -31,6 +34,8 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         text: &text,
         image: &image,
         device: &dev,
+        models: Default::default(),
+        eval: Default::default(),
     };
     let spec = SampleSpec {
         root: &data,
@@ -42,11 +47,16 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         phrasings: &[Phrasing::Seen, Phrasing::Unseen],
         seed: 0,
         image_size: (384, 224),
+        label_quality: true,
     };
     let mut calls = 0;
     let d = build(&spec, &enc, |_, _| calls += 1).unwrap();
     assert_eq!((d.frames.len(), calls), (2, 2));
     assert!(!d.samples.is_empty());
+    for f in &d.frames {
+        assert_eq!(f.candidate_quality.len(), f.candidate_objects.len());
+        assert!(f.candidate_quality.iter().all(|q| *q == -1.0 || *q > 0.0));
+    }
     for s in &d.samples {
         let f = &d.frames[s.frame];
         assert!(s.instruction.satisfied_by.contains(&s.instruction.target));
@@ -78,4 +88,22 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
     let g = evaluate(&Chooser::Policy(&net), &d, Phrasing::Seen).unwrap();
     assert!(g.samples > 0 && g.accuracy >= 0.0 && g.accuracy <= 1.0);
     assert!(g.reachable <= g.samples);
+    let success = g.success.expect("qualities were computed");
+    assert!(success <= g.accuracy, "{g:?}");
+
+    // The cascaded baseline: box targets exist, its matcher learns them, its choice is judged.
+    for f in &d.frames {
+        assert_eq!(f.box_grasps.len(), f.box_objects.len());
+        assert_eq!(f.box_objects.len(), f.boxes.dim(0).unwrap());
+    }
+    assert!(d.samples.iter().any(|s| target_box(&d, s).is_some()));
+    let (vars, m) = init_matcher(&MatcherConfig { dim: 32 }, 0, &dev).unwrap();
+    let logs = train_matcher(&m, &vars, &d, &cfg, |_, _| Ok(())).unwrap();
+    assert!(
+        logs[5].loss < 0.8 * logs[0].loss,
+        "matcher loss {:?}",
+        logs.iter().map(|l| l.loss).collect::<Vec<_>>()
+    );
+    let c = evaluate(&Chooser::Cascade(&m), &d, Phrasing::Seen).unwrap();
+    assert!(c.success.expect("judged") <= c.accuracy, "{c:?}");
 }

@@ -1,0 +1,253 @@
+//! Instruction-conditioned grasping on one RGB-D frame, what `mmgrasp predict --text` runs: the
+//! geometric branch proposes K candidates, the semantic branch grounds the instruction in the image
+//! and its policy ranks them (eq. 8). [`scene_inputs`] is also what the Stage-2 samples are made of,
+//! so training and prediction see the same inputs.
+
+use candle_core::{Device, Tensor};
+use mmgrasp_data::image::RgbImage;
+use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
+use mmgrasp_net::input::workspace_and_input;
+use mmgrasp_net::model::GeometricBranch;
+
+use crate::boxes::{object_boxes, patch_colour, ObjectBox, BOX_FEATURES};
+use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
+use crate::error::{Error, Result};
+use crate::image_encoder::ImageEncoder;
+use crate::text::TextEncoder;
+
+/// Half-size (pixels) of the square patch whose mean colour describes a candidate.
+pub const PATCH_RADIUS_PX: i64 = 6;
+/// A candidate lies in an object box when a point of the box is this close to its grasp centre.
+pub const IN_BOX_M: f64 = 0.02;
+
+/// How a frame is turned into the branch's inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameSettings {
+    /// Candidates per frame (K).
+    pub candidates: usize,
+    /// Points of the geometric branch's input.
+    pub points: usize,
+    /// Image size the encoder sees (width, height), multiples of 32.
+    pub image_size: (usize, usize),
+    /// Seed of the point sampling and the table-plane fit.
+    pub seed: u64,
+}
+
+/// The frozen inputs of one frame.
+#[derive(Debug, Clone)]
+pub struct SceneInputs {
+    /// The cloud's workspace (table-plane crop), camera frame, m.
+    pub workspace: Vec<Point3<f64>>,
+    /// Object boxes from the cloud, largest first.
+    pub boxes: Vec<ObjectBox>,
+    /// Their features `[N_b, BOX_FEATURES]`.
+    pub box_features: Tensor,
+    /// The K candidates (camera frame), best-scored first, and their features `[K, C]`.
+    pub grasps: GraspGroup,
+    pub candidates: Tensor,
+    /// Candidate descriptors `[K, CANDIDATE_GEOMETRY]`.
+    pub geometry: Tensor,
+    /// The box each candidate lies in.
+    pub candidate_boxes: Vec<Option<usize>>,
+    /// Image tokens `[h·w, 1280]` and the map's (rows, columns).
+    pub image: Tensor,
+    pub grid: (usize, usize),
+}
+
+/// The box (index) with a point within [`IN_BOX_M`] of `p`, the nearest such.
+fn box_of(p: &Point3<f64>, boxes: &[ObjectBox], cloud: &[Point3<f64>]) -> Option<usize> {
+    boxes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            let d = b
+                .points
+                .iter()
+                .map(|&j| (cloud[j] - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            (d < IN_BOX_M).then_some((i, d))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// Checks that a cloud can be used: not empty, every coordinate finite.
+pub fn check_cloud(cloud: &[Point3<f64>]) -> Result<()> {
+    if cloud.is_empty() {
+        return Err(Error::BadInput("the cloud has no points".into()));
+    }
+    if let Some(i) = cloud
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(Error::BadInput(format!(
+            "point {i} of the cloud is not finite: {:?}",
+            cloud[i].coords.as_slice()
+        )));
+    }
+    Ok(())
+}
+
+/// The branch's inputs for a cloud (camera frame, m) and the RGB image the intrinsics project into.
+pub fn scene_inputs(
+    cloud: &[Point3<f64>],
+    rgb: &RgbImage,
+    k: &Intrinsics,
+    geometric: &GeometricBranch,
+    image: &ImageEncoder,
+    settings: &FrameSettings,
+    device: &Device,
+) -> Result<SceneInputs> {
+    check_cloud(cloud)?;
+    let (workspace, input) = workspace_and_input(cloud, settings.points, settings.seed);
+    let fwd = geometric.forward(&input, None, device)?;
+    let cands = geometric.candidates(&input, &fwd, settings.candidates, Some(&workspace))?;
+    let size = (rgb.width, rgb.height);
+    let boxes = object_boxes(&workspace, k, Some(rgb), settings.seed);
+    let mut geometry = Vec::with_capacity(cands.grasps.len() * CANDIDATE_GEOMETRY);
+    let mut candidate_boxes = Vec::with_capacity(cands.grasps.len());
+    for g in &cands.grasps.grasps {
+        let t = g.translation;
+        let (u, v) = k.project(&t).unwrap_or((0.0, 0.0));
+        geometry.extend([
+            (u / f64::from(size.0)) as f32,
+            (v / f64::from(size.1)) as f32,
+            t.x as f32,
+            t.y as f32,
+            t.z as f32,
+            g.score as f32,
+            g.width as f32,
+        ]);
+        let colour = patch_colour(rgb, u, v, PATCH_RADIUS_PX).unwrap_or([0.0; 3]);
+        geometry.extend(colour.map(|c| c as f32));
+        let b = box_of(&t, &boxes, &workspace);
+        match b {
+            Some(b) => {
+                geometry.extend(boxes[b].features(size));
+                geometry.push(1.0);
+            }
+            None => geometry.extend([0.0; BOX_FEATURES + 1]),
+        }
+        candidate_boxes.push(b);
+    }
+    let n = cands.grasps.len();
+    let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features(size)).collect();
+    let x = image.input_resized(rgb, settings.image_size.0, settings.image_size.1)?;
+    let f = image.features(&x)?;
+    let (_, _, gh, gw) = f.map.dims4()?;
+    Ok(SceneInputs {
+        box_features: Tensor::from_vec(box_rows, (boxes.len(), BOX_FEATURES), device)?,
+        boxes,
+        workspace,
+        grasps: cands.grasps,
+        candidates: cands.features,
+        geometry: Tensor::from_vec(geometry, (n, CANDIDATE_GEOMETRY), device)?,
+        candidate_boxes,
+        image: f.tokens.squeeze(0)?,
+        grid: (gh, gw),
+    })
+}
+
+/// One ranked candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RankedGrasp {
+    /// The grasp, camera frame.
+    pub grasp: Grasp,
+    /// The policy's probability ω_k (eq. 8).
+    pub probability: f64,
+    /// Its rank by the geometric branch's score (0 = best).
+    pub geometric_rank: usize,
+    /// The object box it lies in.
+    pub object: Option<usize>,
+}
+
+/// What an instruction-conditioned prediction returns.
+#[derive(Debug, Clone)]
+pub struct GroundedGrasps {
+    /// The candidates, most probable first: the first is the chosen grasp.
+    pub ranked: Vec<RankedGrasp>,
+    /// The object boxes found in the cloud (camera frame, pixels).
+    pub boxes: Vec<ObjectBox>,
+    /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
+    pub unknown_words: Vec<String>,
+}
+
+impl GroundedGrasps {
+    /// The chosen grasp (None when the geometric branch found no candidate).
+    pub fn chosen(&self) -> Option<&RankedGrasp> {
+        self.ranked.first()
+    }
+
+    /// The object box the chosen grasp lies in.
+    pub fn grounded_object(&self) -> Option<&ObjectBox> {
+        self.chosen()?.object.map(|b| &self.boxes[b])
+    }
+}
+
+/// The whole pipeline, loaded once.
+pub struct Grounder {
+    pub geometric: GeometricBranch,
+    pub text: TextEncoder,
+    pub image: ImageEncoder,
+    pub policy: SemanticBranch,
+    pub settings: FrameSettings,
+    pub device: Device,
+}
+
+impl Grounder {
+    /// Grasps for `instruction` on a cloud (camera frame, m) and its RGB image.
+    pub fn predict(
+        &self,
+        cloud: &[Point3<f64>],
+        rgb: &RgbImage,
+        k: &Intrinsics,
+        instruction: &str,
+    ) -> Result<GroundedGrasps> {
+        let unknown_words = self.text.unknown_words(instruction)?;
+        let text = self.text.encode(&[instruction])?.tokens.squeeze(0)?;
+        let x = scene_inputs(
+            cloud,
+            rgb,
+            k,
+            &self.geometric,
+            &self.image,
+            &self.settings,
+            &self.device,
+        )?;
+        if x.grasps.is_empty() {
+            return Ok(GroundedGrasps {
+                ranked: Vec::new(),
+                boxes: x.boxes,
+                unknown_words,
+            });
+        }
+        let logits = self.policy.forward(&SemanticInput {
+            text,
+            image: x.image,
+            grid: x.grid,
+            boxes: x.box_features,
+            candidates: x.candidates,
+            geometry: x.geometry,
+        })?;
+        let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0)?.to_vec1()?;
+        let mut ranked: Vec<RankedGrasp> = x
+            .grasps
+            .grasps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| RankedGrasp {
+                grasp: *g,
+                probability: f64::from(p[i]),
+                geometric_rank: i,
+                object: x.candidate_boxes[i],
+            })
+            .collect();
+        ranked.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+        Ok(GroundedGrasps {
+            ranked,
+            boxes: x.boxes,
+            unknown_words,
+        })
+    }
+}
