@@ -231,6 +231,9 @@ enum Command {
         /// Stage 2: the image size the encoder sees, WIDTHxHEIGHT (multiples of 32).
         #[arg(long, default_value = "384x224")]
         image_size: String,
+        /// Stage 2: without the grounding head (the policy of eq. 8 alone), an ablation.
+        #[arg(long)]
+        no_grounding_head: bool,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -334,6 +337,7 @@ fn main() -> Result<()> {
             stage,
             test_scenes,
             image_size,
+            no_grounding_head,
         } => {
             if stage == 2 {
                 let scenes = match scenes {
@@ -350,6 +354,8 @@ fn main() -> Result<()> {
                     epochs: epochs.unwrap_or(12),
                     seed: seed.unwrap_or(0),
                     image_size: parse_image_size(&image_size)?,
+                    resume,
+                    grounding_head: !no_grounding_head,
                 });
             }
             if stage != 1 {

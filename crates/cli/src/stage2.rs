@@ -35,6 +35,33 @@ pub struct Stage2Run {
     pub seed: u64,
     /// Image size the encoder sees (width, height).
     pub image_size: (usize, usize),
+    /// Continue each learner from its checkpoint in `out` (the epochs `metrics.jsonl` records).
+    pub resume: bool,
+    /// Train the semantic branch with its grounding head (off: the ablation).
+    pub grounding_head: bool,
+}
+
+/// Where a learner starts: epoch 0, or with `resume` after the epochs `metrics` records for it,
+/// its checkpoint `out/<variant>.safetensors` loaded into `map`.
+fn resume_point(
+    run: &Stage2Run,
+    metrics: &Path,
+    variant: &str,
+    map: &mut candle_nn::VarMap,
+) -> Result<usize> {
+    let checkpoint = run.out.join(format!("{variant}.safetensors"));
+    if !run.resume || !checkpoint.is_file() {
+        return Ok(0);
+    }
+    let done = std::fs::read_to_string(metrics)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["variant"] == variant)
+        .count();
+    map.load(&checkpoint)
+        .with_context(|| format!("resuming from {}", checkpoint.display()))?;
+    Ok(done)
 }
 
 fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
@@ -194,12 +221,15 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     let mut cfg = Stage2Config::new(geometric.net.candidate_channels());
     cfg.epochs = run.epochs;
     cfg.seed = run.seed;
+    cfg.model.grounding_head = run.grounding_head;
     std::fs::write(
         run.out.join("config.json"),
         serde_json::to_vec_pretty(&cfg)?,
     )?;
     let metrics = run.out.join("metrics.jsonl");
-    std::fs::write(&metrics, b"")?;
+    if !run.resume || !metrics.is_file() {
+        std::fs::write(&metrics, b"")?;
+    }
     // The three learners train side by side (one thread each; the machine has few cores and each
     // learner's small ops use about one): the semantic branch, its text-blind copy and the cascaded
     // baseline's box matcher, with the same samples, optimiser and epochs.
@@ -219,22 +249,22 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         let mut c = cfg.clone();
         c.model.text_blind = blind;
         let name = if blind { "text_blind" } else { "model" };
-        let (map, net) = init(&c.model, c.seed, &device)?;
-        train(&net, &map, &train_data, &c, on_epoch(name, progress(name)))?;
+        let (mut map, net) = init(&c.model, c.seed, &device)?;
+        let start = resume_point(run, &metrics, name, &mut map)?;
+        let b = progress(name);
+        b.set_position(start as u64);
+        train(&net, &map, &train_data, &c, start, on_epoch(name, b))?;
         Ok(net)
     };
     let (net, blind, matcher) = std::thread::scope(|scope| {
         let net = scope.spawn(|| branch(false));
         let blind = scope.spawn(|| branch(true));
         let matcher = scope.spawn(|| -> Result<_> {
-            let (map, m) = init_matcher(&MatcherConfig::default(), cfg.seed, &device)?;
-            train_matcher(
-                &m,
-                &map,
-                &train_data,
-                &cfg,
-                on_epoch("cascade", progress("cascade")),
-            )?;
+            let (mut map, m) = init_matcher(&MatcherConfig::default(), cfg.seed, &device)?;
+            let start = resume_point(run, &metrics, "cascade", &mut map)?;
+            let b = progress("cascade");
+            b.set_position(start as u64);
+            train_matcher(&m, &map, &train_data, &cfg, start, on_epoch("cascade", b))?;
             Ok(m)
         });
         Ok::<_, anyhow::Error>((

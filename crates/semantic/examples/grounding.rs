@@ -2,11 +2,16 @@
 //! phrasing (what `mmgrasp train --stage 2` prints, split finer).
 //!
 //! `cargo run --release -p mmgrasp-semantic --example grounding -- RUN_DIR [model|text_blind]`
+//!
+//! Columns: grounding (the chosen grasp lies on a correct target) of the policy, the cascaded
+//! baseline (when the run has `cascade.safetensors`), the geometric score and a random candidate;
+//! then label success (on target and force closure at μ = 0.8, collision-free) of policy and cascade.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use candle_core::Device;
+use mmgrasp_semantic::cascade::{BoxMatcher, MatcherConfig};
 use mmgrasp_semantic::samples::Stage2Data;
 use mmgrasp_semantic::stage2::{evaluate, load, Chooser, Stage2Config};
 use mmgrasp_synth::instructions::Phrasing;
@@ -24,6 +29,20 @@ fn main() -> anyhow::Result<()> {
         &dev,
     )?;
     let data = Stage2Data::load(&run.join("test_features"), &dev)?;
+    let cascade_path = run.join("cascade.safetensors");
+    let cascade = if cascade_path.is_file() {
+        // SAFETY of the memory map: the file is only read while loaded.
+        let vb = unsafe {
+            candle_nn::VarBuilder::from_mmaped_safetensors(
+                &[&cascade_path],
+                candle_core::DType::F32,
+                &dev,
+            )
+        }?;
+        Some(BoxMatcher::load(vb, &MatcherConfig::default())?)
+    } else {
+        None
+    };
     println!(
         "{variant}: {} frames, {} instructions",
         data.frames.len(),
@@ -39,9 +58,18 @@ fn main() -> anyhow::Result<()> {
         e.samples.push(s.clone());
     }
     println!(
-        "{:<12} {:>6} {:>9} {:>9} {:>9} {:>9}",
-        "kind", "n", "policy", "geometric", "random", "reachable"
+        "{:<12} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} | {:>9} {:>9}",
+        "kind",
+        "n",
+        "policy",
+        "cascade",
+        "geometric",
+        "random",
+        "reachable",
+        "succ pol",
+        "succ casc"
     );
+    let pct = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
     for (k, d) in kinds
         .iter()
         .chain(std::iter::once((&"all".to_string(), &data)))
@@ -49,14 +77,21 @@ fn main() -> anyhow::Result<()> {
         for ph in [Phrasing::Seen, Phrasing::Unseen] {
             let p = evaluate(&Chooser::Policy(&net), d, ph)?;
             let g = evaluate(&Chooser::GeometricScore, d, ph)?;
+            let c = cascade
+                .as_ref()
+                .map(|m| evaluate(&Chooser::Cascade(m), d, ph))
+                .transpose()?;
             println!(
-                "{:<12} {:>6} {:>8.1}% {:>8.1}% {:>8.1}% {:>8.1}%   ({ph:?})",
+                "{:<12} {:>6} {:>8.1}% {:>9} {:>8.1}% {:>8.1}% {:>8.1}% | {:>9} {:>9}  ({ph:?})",
                 k,
                 p.samples,
                 100.0 * p.accuracy,
+                pct(c.as_ref().map(|c| c.accuracy)),
                 100.0 * g.accuracy,
                 100.0 * p.random,
-                100.0 * p.reachable as f64 / p.samples.max(1) as f64
+                100.0 * p.reachable as f64 / p.samples.max(1) as f64,
+                pct(p.success),
+                pct(c.and_then(|c| c.success)),
             );
         }
     }

@@ -7,6 +7,12 @@
 //! - H = CrossAttn(F_p, F_vl, F_vl) with the geometric branch's K candidates as queries (eq. 5);
 //! - ω = softmax_k(π(H)) (eq. 8), trained by cross-entropy against the expert's choice.
 //!
+//! The policy π scores each candidate's fused feature h_k twice: a prior `w·a_k` and its agreement
+//! with the grounded instruction, `<a_k, W_g·mean_t(F_vl)>/√D`, with `a_k = MLP(h_k)`. The
+//! agreement term is our reading of π: a plain MLP on h_k (tried first) had to discover the
+//! text-candidate product through ReLUs and learned nothing beyond the text-blind prior in an epoch
+//! (loss 2.59 for both, ln 15 = 2.71).
+//!
 //! Image tokens, boxes and candidates share one learned encoding of their image position (u, v), so
 //! that attention can relate a word's region to a candidate's.
 
@@ -15,6 +21,7 @@ use candle_nn::{linear, Linear, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use crate::boxes::BOX_FEATURES;
+use crate::cascade::roi_pool;
 use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
 use crate::text::TEXT_CHANNELS;
@@ -24,6 +31,10 @@ use crate::text::TEXT_CHANNELS;
 /// around its grasp point (RGB in [0, 1]); the features of the object box it lies in and a flag
 /// (1 in a box, then zeros when in none). Columns 0-1 must stay (u, v).
 pub const CANDIDATE_GEOMETRY: usize = 7 + 3 + BOX_FEATURES + 1;
+/// Column of the candidate descriptors where its box's features start (image rectangle first).
+const BOX_COLUMN: usize = 7 + 3;
+/// Column of the in-a-box flag.
+const IN_BOX_COLUMN: usize = BOX_COLUMN + BOX_FEATURES;
 /// The paper's number of candidates.
 pub const DEFAULT_CANDIDATES: usize = 15;
 
@@ -41,6 +52,10 @@ pub struct SemanticConfig {
     /// The text-blind ablation: the instruction is replaced by a learned constant token.
     #[serde(default)]
     pub text_blind: bool,
+    /// The grounding head: the instruction's object among the boxes, trained with its own
+    /// cross-entropy beside eq. 8 and added to the policy's logits (our addition, see the module).
+    #[serde(default)]
+    pub grounding_head: bool,
 }
 
 impl SemanticConfig {
@@ -52,6 +67,7 @@ impl SemanticConfig {
             candidates: DEFAULT_CANDIDATES,
             candidate_channels,
             text_blind: false,
+            grounding_head: true,
         }
     }
 }
@@ -71,6 +87,24 @@ pub struct SemanticInput {
     pub candidates: Tensor,
     /// Candidate descriptors `[K, CANDIDATE_GEOMETRY]`.
     pub geometry: Tensor,
+    /// The box (row of `boxes`) each candidate lies in.
+    pub candidate_boxes: Vec<Option<usize>>,
+}
+
+/// What the branch computes for one decision.
+#[derive(Debug, Clone)]
+pub struct SemanticOutput {
+    /// Policy logits over the K candidates `[K]` (eq. 8 before the softmax).
+    pub logits: Tensor,
+    /// With the grounding head: logits over "no object" and the boxes `[1 + N_b]`.
+    pub boxes: Option<Tensor>,
+}
+
+/// The grounding head's parameters.
+struct GroundingHead {
+    boxes: Linear,
+    instruction: Linear,
+    weight: Tensor,
 }
 
 struct Mlp(Linear, Linear);
@@ -88,7 +122,8 @@ impl Module for Mlp {
 }
 
 /// Checkpoint names: `text`, `image`, `boxes.{0,2}`, `no_box`, `blind`, `candidate.{0,2}`,
-/// `position.{0,2}`, `text_image`, `image_box`, `language_vision`, `fusion`, `policy.{0,2}`.
+/// `position.{0,2}`, `text_image`, `image_box`, `language_vision`, `fusion`, `policy.{0,2}`,
+/// `policy.prior`, `policy.instruction`.
 pub struct SemanticBranch {
     cfg: SemanticConfig,
     text: Linear,
@@ -103,6 +138,9 @@ pub struct SemanticBranch {
     language_vision: CrossAttention,
     fusion: CrossAttention,
     policy: Mlp,
+    prior: Linear,
+    instruction: Linear,
+    grounding: Option<GroundingHead>,
 }
 
 impl SemanticBranch {
@@ -135,11 +173,24 @@ impl SemanticBranch {
             image_box: CrossAttention::load(vb.pp("image_box"), d, cfg.heads)?,
             language_vision: CrossAttention::load(vb.pp("language_vision"), d, cfg.heads)?,
             fusion: CrossAttention::load(vb.pp("fusion"), d, cfg.heads)?,
-            // No bias on the last layer: a constant over the candidates cancels in eq. 8's softmax.
-            policy: Mlp(
-                linear(d, d, vb.pp("policy.0"))?,
-                candle_nn::linear_no_bias(d, 1, vb.pp("policy.2"))?,
-            ),
+            policy: Mlp::load(vb.pp("policy"), d, d, d)?,
+            // No bias: a constant over the candidates cancels in eq. 8's softmax.
+            prior: candle_nn::linear_no_bias(d, 1, vb.pp("policy.prior"))?,
+            instruction: linear(d, d, vb.pp("policy.instruction"))?,
+            grounding: if cfg.grounding_head {
+                Some(GroundingHead {
+                    // No bias: a constant over the boxes cancels in their softmax.
+                    boxes: candle_nn::linear_no_bias(d, d, vb.pp("grounding.boxes"))?,
+                    instruction: linear(d, d, vb.pp("grounding.instruction"))?,
+                    weight: vb.get_with_hints(
+                        1,
+                        "grounding.weight",
+                        candle_nn::Init::Const(1.0),
+                    )?,
+                })
+            } else {
+                None
+            },
         })
     }
 
@@ -150,6 +201,11 @@ impl SemanticBranch {
 
     /// Policy logits over the K candidates, `[K]` (eq. 8 before the softmax).
     pub fn forward(&self, x: &SemanticInput) -> Result<Tensor> {
+        Ok(self.forward_all(x)?.logits)
+    }
+
+    /// The policy's logits and, with the grounding head, the box logits.
+    pub fn forward_all(&self, x: &SemanticInput) -> Result<SemanticOutput> {
         let dev = x.image.device();
         let (rows, cols) = x.grid;
         if x.image.dim(0)? != rows * cols {
@@ -171,26 +227,79 @@ impl SemanticBranch {
         };
         // eq. 1: F_b = MLP(B), positioned at the boxes' centres, after a learned "no object" token
         // (a key that is always there, also when the cloud gave no box).
-        let f_b = if x.boxes.dim(0)? == 0 {
+        let n_boxes = x.boxes.dim(0)?;
+        let f_b = if n_boxes == 0 {
             self.no_box.clone()
         } else {
             let uv = ((x.boxes.narrow(1, 0, 2)? + x.boxes.narrow(1, 2, 2)?)? * 0.5)?;
             let b = (self.boxes.forward(&x.boxes)? + self.position.forward(&uv)?)?;
             Tensor::cat(&[&self.no_box, &b], 0)?
         };
+        if x.candidate_boxes.len() != x.geometry.dim(0)?
+            || x.candidate_boxes.iter().flatten().any(|&b| b >= n_boxes)
+        {
+            candle_core::bail!(
+                "candidate boxes {:?} for {} candidates and {n_boxes} boxes",
+                x.candidate_boxes,
+                x.geometry.dim(0)?
+            );
+        }
         let f_tv = self.text_image.forward(&f_t, &f_v, &f_v)?; // eq. 2
         let f_vb = self.image_box.forward(&f_v, &f_b, &f_b)?; // eq. 3
         let f_vl = self.language_vision.forward(&f_tv, &f_vb, &f_vb)?; // eq. 4
                                                                        // Each candidate's query: its features and geometry, its image position, and the image token
                                                                        // under it (the pixel-aligned fusion of point and image features).
         let under = self.token_under(&f_v, &x.geometry, (rows, cols))?;
-        let f_p = ((self
+        // And the image features of its object: the tokens over its box (RoI pooling).
+        let object = self.image.forward(&roi_pool(
+            &x.image,
+            (rows, cols),
+            &candidate_rects(&x.geometry)?,
+        )?)?;
+        let f_p = (((self
             .candidate
             .forward(&Tensor::cat(&[&x.candidates, &x.geometry], 1)?)?
             + self.position.forward(&x.geometry.narrow(1, 0, 2)?)?)?
-            + under)?;
+            + under)?
+            + object)?;
         let h = self.fusion.forward(&f_p, &f_vl, &f_vl)?; // eq. 5
-        self.policy.forward(&h)?.squeeze(D::Minus1) // eq. 8
+                                                          // eq. 8's π: a prior and the agreement with the grounded instruction.
+        let a = self.policy.forward(&h)?; // [K, D]
+        let g = self.instruction.forward(&f_vl.mean_keepdim(0)?)?; // [1, D]
+        let agreement = (a.matmul(&g.t()?)? / (self.cfg.dim as f64).sqrt())?; // [K, 1]
+        let logits = (self.prior.forward(&a)? + agreement)?.squeeze(D::Minus1)?;
+        let Some(head) = &self.grounding else {
+            return Ok(SemanticOutput {
+                logits,
+                boxes: None,
+            });
+        };
+        // The grounding head: each box (its embedding and the image over it) against the grounded
+        // instruction; each candidate adds the log-probability of its box (row 0: no object).
+        let objects = if n_boxes == 0 {
+            f_b.clone()
+        } else {
+            let roi = self
+                .image
+                .forward(&roi_pool(&x.image, (rows, cols), &x.boxes)?)?;
+            Tensor::cat(&[&self.no_box, &(f_b.narrow(0, 1, n_boxes)? + roi)?], 0)?
+        };
+        let instruction = head.instruction.forward(&f_vl.mean_keepdim(0)?)?; // [1, D]
+        let box_logits = (head.boxes.forward(&objects)?.matmul(&instruction.t()?)?
+            / (self.cfg.dim as f64).sqrt())?
+        .squeeze(D::Minus1)?; // [1 + N_b]
+        let logp = candle_nn::ops::log_softmax(&box_logits, D::Minus1)?;
+        let rows_of: Vec<u32> = x
+            .candidate_boxes
+            .iter()
+            .map(|b| b.map_or(0, |b| b as u32 + 1))
+            .collect();
+        let k = rows_of.len();
+        let own = logp.index_select(&Tensor::from_vec(rows_of, k, dev)?, 0)?;
+        Ok(SemanticOutput {
+            logits: (logits + own.broadcast_mul(&head.weight)?)?,
+            boxes: Some(box_logits),
+        })
     }
 }
 
@@ -216,6 +325,33 @@ impl SemanticBranch {
     }
 }
 
+/// Each candidate's image rectangle `[K, 4]` (normalised): its box's, or the point (u, v) itself
+/// when it lies in no box.
+fn candidate_rects(geometry: &Tensor) -> Result<Tensor> {
+    let in_box = geometry.narrow(1, IN_BOX_COLUMN, 1)?; // 1 or 0
+    let uv = geometry.narrow(1, 0, 2)?;
+    let point = Tensor::cat(&[&uv, &uv], 1)?;
+    let rect = geometry.narrow(1, BOX_COLUMN, 4)?;
+    rect.broadcast_mul(&in_box)? + point.broadcast_mul(&(1.0 - in_box)?)?
+}
+
+/// Weight of the grounding head's cross-entropy beside eq. 8's.
+pub const GROUNDING_LOSS_WEIGHT: f64 = 1.0;
+
+/// Eq. 8's loss plus, with the grounding head and a target box (row of the boxes), the head's
+/// cross-entropy weighted by [`GROUNDING_LOSS_WEIGHT`].
+pub fn stage2_loss(
+    out: &SemanticOutput,
+    expert: usize,
+    target_box: Option<usize>,
+) -> Result<Tensor> {
+    let policy = policy_loss(&out.logits, expert)?;
+    match (&out.boxes, target_box) {
+        (Some(b), Some(t)) => policy + (policy_loss(b, t + 1)? * GROUNDING_LOSS_WEIGHT)?,
+        _ => Ok(policy),
+    }
+}
+
 /// Eq. 8's loss: `−Σ_k y_k log ω_k` with y the expert's one-hot choice, ω = softmax(logits).
 pub fn policy_loss(logits: &Tensor, expert: usize) -> Result<Tensor> {
     let logp = candle_nn::ops::log_softmax(logits, D::Minus1)?;
@@ -237,6 +373,9 @@ mod tests {
             boxes: Tensor::rand(0f32, 1.0, (boxes, BOX_FEATURES), dev).unwrap(),
             candidates: r((5, 20)),
             geometry: Tensor::rand(0f32, 1.0, (5, CANDIDATE_GEOMETRY), dev).unwrap(),
+            candidate_boxes: (0..5)
+                .map(|k| (boxes > 0 && k % 2 == 0).then_some(k % boxes.max(1)))
+                .collect(),
         }
     }
 
@@ -247,9 +386,15 @@ mod tests {
         let vb = VarBuilder::from_varmap(&map, DType::F32, &dev);
         let net = SemanticBranch::load(vb, &SemanticConfig::new(20)).unwrap();
         let x = input(&dev, 3);
-        let logits = net.forward(&x).unwrap();
+        let out = net.forward_all(&x).unwrap();
+        let logits = out.logits.clone();
         assert_eq!(logits.dims(), &[5]);
-        let loss = policy_loss(&logits, 2).unwrap();
+        assert_eq!(
+            out.boxes.as_ref().unwrap().dims(),
+            &[4],
+            "no object + 3 boxes"
+        );
+        let loss = stage2_loss(&out, 2, Some(1)).unwrap();
         let grads = loss.backward().unwrap();
         mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
         let other = SemanticInput {

@@ -55,7 +55,8 @@ impl BoxMatcher {
             text: linear(TEXT_CHANNELS, d, vb.pp("text"))?,
             image: linear(HEAD_CHANNELS, d, vb.pp("image"))?,
             boxes_a: linear(BOX_FEATURES + d, d, vb.pp("boxes.0"))?,
-            boxes_b: linear(d, d, vb.pp("boxes.2"))?,
+            // No bias: it would add one constant to every box's score, which the softmax cancels.
+            boxes_b: candle_nn::linear_no_bias(d, d, vb.pp("boxes.2"))?,
             dim: d,
         })
     }
@@ -76,15 +77,17 @@ impl BoxMatcher {
     }
 }
 
-/// Mean of the image tokens whose cells overlap each box's image rectangle (box features 0-3,
-/// normalised), `[N_b, 1280]`; a box smaller than a cell takes the cell under its centre.
-fn roi_pool(tokens: &Tensor, (rows, cols): (usize, usize), boxes: &Tensor) -> Result<Tensor> {
+/// Mean of the image tokens `[h·w, C]` whose cells overlap each image rectangle (the first four
+/// columns of `boxes`: u0, v0, u1, v1 normalised to [0, 1]), `[N, C]`; a rectangle inside one cell
+/// takes that cell.
+pub fn roi_pool(tokens: &Tensor, (rows, cols): (usize, usize), boxes: &Tensor) -> Result<Tensor> {
     let rects: Vec<Vec<f32>> = boxes.narrow(1, 0, 4)?.to_vec2()?;
     let cell = |x: f32, n: usize| ((x * n as f32).floor().max(0.0) as usize).min(n - 1);
     let mut pooled = Vec::with_capacity(rects.len());
     for r in &rects {
-        let (c0, c1) = (cell(r[0], cols), cell(r[2], cols));
-        let (r0, r1) = (cell(r[1], rows), cell(r[3], rows));
+        // Ordered, so that a degenerate rectangle still covers a cell.
+        let (c0, c1) = (cell(r[0].min(r[2]), cols), cell(r[0].max(r[2]), cols));
+        let (r0, r1) = (cell(r[1].min(r[3]), rows), cell(r[1].max(r[3]), rows));
         let idx: Vec<u32> = (r0..=r1)
             .flat_map(|i| (c0..=c1).map(move |j| (i * cols + j) as u32))
             .collect();

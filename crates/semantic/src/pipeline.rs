@@ -229,6 +229,7 @@ impl Grounder {
             boxes: x.box_features,
             candidates: x.candidates,
             geometry: x.geometry,
+            candidate_boxes: x.candidate_boxes.clone(),
         })?;
         let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0)?.to_vec1()?;
         let mut ranked: Vec<RankedGrasp> = x
@@ -249,5 +250,39 @@ impl Grounder {
             boxes: x.boxes,
             unknown_words,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_clouds_are_errors_that_name_the_problem() {
+        let e = check_cloud(&[]).unwrap_err().to_string();
+        assert!(e.contains("no points"), "{e}");
+        let mut c = vec![Point3::new(0.0, 0.0, 0.5); 4];
+        assert!(check_cloud(&c).is_ok());
+        c[2].y = f64::INFINITY;
+        let e = check_cloud(&c).unwrap_err().to_string();
+        assert!(e.contains("point 2") && e.contains("not finite"), "{e}");
+    }
+
+    #[test]
+    fn a_candidate_is_in_the_box_whose_points_are_near() {
+        let cloud = vec![Point3::new(0.0, 0.0, 0.5), Point3::new(0.2, 0.0, 0.5)];
+        let b = |i: usize| ObjectBox {
+            points: vec![i],
+            image: [0.0; 4],
+            centroid: cloud[i],
+            extent: mmgrasp_geometry::Vector3::zeros(),
+            colour: [0.0; 3],
+        };
+        let boxes = [b(0), b(1)];
+        assert_eq!(
+            box_of(&Point3::new(0.19, 0.0, 0.5), &boxes, &cloud),
+            Some(1)
+        );
+        assert_eq!(box_of(&Point3::new(0.1, 0.0, 0.5), &boxes, &cloud), None);
     }
 }

@@ -18,7 +18,7 @@ use mmgrasp_net::model::GeometricBranch;
 use mmgrasp_synth::instructions::{instructions_for, Instruction, ObjectFacts, Phrasing};
 use mmgrasp_synth::objects::ObjectLibrary;
 
-use crate::boxes::ObjectBox;
+use crate::boxes::{ObjectBox, BOX_FEATURES};
 use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
 use crate::pipeline::{scene_inputs, FrameSettings};
@@ -45,6 +45,8 @@ pub struct FrameFeatures {
     pub geometry: Tensor,
     /// The object (library id) under each candidate's grasp point, None on the table.
     pub candidate_objects: Vec<Option<u32>>,
+    /// The box (row of `boxes`) each candidate lies in.
+    pub candidate_boxes: Vec<Option<usize>>,
     /// Each candidate's quality by the labels ([`mmgrasp_eval::grasp_quality`]: smallest friction
     /// coefficient that holds, -1 on failure); empty unless [`SampleSpec::label_quality`].
     pub candidate_quality: Vec<f64>,
@@ -311,6 +313,7 @@ fn frame_features(
             candidates: x.candidates,
             geometry: x.geometry,
             candidate_objects: objects,
+            candidate_boxes: x.candidate_boxes,
             candidate_quality,
             grasps: x.grasps,
             box_objects,
@@ -369,6 +372,21 @@ fn box_grasp(
 /// Fewer points than this in a box's region give the cascaded baseline no grasp there.
 pub const MIN_BOX_INPUT_POINTS: usize = 32;
 
+/// Each candidate's box, from the box features its descriptor carries (exact copies of a row).
+fn recover_candidate_boxes(geometry: &Tensor, boxes: &Tensor) -> Result<Vec<Option<usize>>> {
+    let g: Vec<Vec<f32>> = geometry.to_vec2()?;
+    let b: Vec<Vec<f32>> = boxes.to_vec2()?;
+    let col = crate::branch::CANDIDATE_GEOMETRY - BOX_FEATURES - 1;
+    Ok(g.iter()
+        .map(|row| {
+            let own = &row[col..col + BOX_FEATURES];
+            (row[col + BOX_FEATURES] > 0.5)
+                .then(|| b.iter().position(|r| r.as_slice() == own))
+                .flatten()
+        })
+        .collect())
+}
+
 /// What [`Stage2Data::save`] writes beside the tensors.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Index {
@@ -384,6 +402,9 @@ struct FrameIndex {
     candidate_objects: Vec<Option<u32>>,
     #[serde(default)]
     candidate_quality: Vec<f64>,
+    /// None in feature files written before it was stored: recovered from the descriptors.
+    #[serde(default)]
+    candidate_boxes: Option<Vec<Option<usize>>>,
     #[serde(default)]
     box_objects: Vec<Option<u32>>,
     #[serde(default)]
@@ -431,6 +452,7 @@ impl Stage2Data {
                     grid: f.grid,
                     candidate_objects: f.candidate_objects.clone(),
                     candidate_quality: f.candidate_quality.clone(),
+                    candidate_boxes: Some(f.candidate_boxes.clone()),
                     box_objects: f.box_objects.clone(),
                     box_grasps: f.box_grasps.clone(),
                 })
@@ -476,15 +498,22 @@ impl Stage2Data {
                 rows.into_iter().flatten().collect(),
             )
             .map_err(|e| Error::Dataset(e.to_string()))?;
+            let boxes = take(format!("f{i}.boxes"))?;
+            let geometry = take(format!("f{i}.geometry"))?;
+            let candidate_boxes = match f.candidate_boxes {
+                Some(b) => b,
+                None => recover_candidate_boxes(&geometry, &boxes)?,
+            };
             frames.push(FrameFeatures {
                 scene: f.scene,
                 frame: f.frame,
                 image: take(format!("f{i}.image"))?,
                 grid: f.grid,
-                boxes: take(format!("f{i}.boxes"))?,
+                boxes,
                 candidates: take(format!("f{i}.candidates"))?,
-                geometry: take(format!("f{i}.geometry"))?,
+                geometry,
                 candidate_objects: f.candidate_objects,
+                candidate_boxes,
                 candidate_quality: f.candidate_quality,
                 box_objects: f.box_objects,
                 box_grasps: f.box_grasps,

@@ -8,7 +8,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::branch::{policy_loss, SemanticBranch, SemanticConfig, SemanticInput};
+use crate::branch::{stage2_loss, SemanticBranch, SemanticConfig, SemanticInput};
 use crate::cascade::{matcher_loss, BoxMatcher, MatcherConfig, MatcherInput};
 use crate::error::Result;
 use crate::samples::{Sample, Stage2Data};
@@ -40,6 +40,9 @@ impl Stage2Config {
     }
 }
 
+/// Mixes the epoch into the shuffling seed (the golden-ratio constant, as in Stage 1).
+const EPOCH_SEED_STRIDE: u64 = 0x9E37_79B9;
+
 /// One finished epoch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {
@@ -59,7 +62,19 @@ fn input(data: &Stage2Data, s: &Sample) -> SemanticInput {
         boxes: f.boxes.clone(),
         candidates: f.candidates.clone(),
         geometry: f.geometry.clone(),
+        candidate_boxes: f.candidate_boxes.clone(),
     }
+}
+
+/// Parameters made by `load` under a seeded var builder.
+fn seeded<T>(
+    seed: u64,
+    device: &Device,
+    load: impl FnOnce(VarBuilder) -> candle_core::Result<T>,
+) -> Result<(VarMap, T)> {
+    let map = VarMap::new();
+    let t = load(mmgrasp_net::seeded::seeded_var_builder(&map, seed, device))?;
+    Ok((map, t))
 }
 
 /// A fresh box matcher (the cascaded baseline) with seeded initial weights.
@@ -68,40 +83,32 @@ pub fn init_matcher(
     seed: u64,
     device: &Device,
 ) -> Result<(VarMap, BoxMatcher)> {
-    let map = VarMap::new();
-    let m = BoxMatcher::load(
-        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
-        cfg,
-    )?;
-    Ok((map, m))
+    seeded(seed, device, |vb| BoxMatcher::load(vb, cfg))
 }
 
 /// A fresh semantic branch with seeded initial weights.
 pub fn init(cfg: &SemanticConfig, seed: u64, device: &Device) -> Result<(VarMap, SemanticBranch)> {
-    let map = VarMap::new();
-    let net = SemanticBranch::load(
-        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
-        cfg,
-    )?;
-    Ok((map, net))
+    seeded(seed, device, |vb| SemanticBranch::load(vb, cfg))
 }
 
-/// Trains `net` (parameters in `map`) on the samples with an expert choice; `on_epoch` gets each log
-/// (for progress, metrics and checkpoints).
+/// Trains `net` (parameters in `map`) on the samples with an expert choice, epochs `start..`
+/// (a resumed run loads its checkpoint into `map` first); `on_epoch` gets each log (for progress,
+/// metrics and checkpoints).
 pub fn train(
     net: &SemanticBranch,
     map: &VarMap,
     data: &Stage2Data,
     cfg: &Stage2Config,
+    start: usize,
     on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
 ) -> Result<Vec<EpochLog>> {
     fit(
         map,
         data,
-        cfg,
+        (cfg, start),
         on_epoch,
         |s| s.expert,
-        |s, e| policy_loss(&net.forward(&input(data, s))?, e),
+        |s, e| stage2_loss(&net.forward_all(&input(data, s))?, e, target_box(data, s)),
     )
 }
 
@@ -124,18 +131,20 @@ fn matcher_input(data: &Stage2Data, s: &Sample) -> MatcherInput {
     }
 }
 
-/// Trains the cascaded baseline's box matcher with the same samples, optimiser and schedule.
+/// Trains the cascaded baseline's box matcher with the same samples, optimiser and schedule, epochs
+/// `start..`.
 pub fn train_matcher(
     matcher: &BoxMatcher,
     map: &VarMap,
     data: &Stage2Data,
     cfg: &Stage2Config,
+    start: usize,
     on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
 ) -> Result<Vec<EpochLog>> {
     fit(
         map,
         data,
-        cfg,
+        (cfg, start),
         on_epoch,
         |s| target_box(data, s),
         |s, b| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
@@ -143,11 +152,13 @@ pub fn train_matcher(
 }
 
 /// Adam (the paper's lr and step decay) over shuffled mini-batches of the samples with a `target`
-/// (the others are skipped), minimising `loss(sample, target)`.
+/// (the others are skipped), minimising `loss(sample, target)`, epochs `start..`. Each epoch's order
+/// comes from its own seed, so a resumed run sees the orders an uninterrupted one would (Adam's
+/// moments restart, as in Stage 1).
 fn fit(
     map: &VarMap,
     data: &Stage2Data,
-    cfg: &Stage2Config,
+    (cfg, start): (&Stage2Config, usize),
     mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
     target: impl Fn(&Sample) -> Option<usize>,
     loss: impl Fn(&Sample, usize) -> candle_core::Result<Tensor>,
@@ -160,16 +171,18 @@ fn fit(
             ..ParamsAdamW::default()
         },
     )?;
-    let mut order: Vec<usize> = (0..data.samples.len())
+    let targeted: Vec<usize> = (0..data.samples.len())
         .filter(|&i| target(&data.samples[i]).is_some())
         .collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut logs = Vec::new();
-    for epoch in 0..cfg.epochs {
+    for epoch in start..cfg.epochs {
         let t0 = std::time::Instant::now();
         let lr = cfg.lr * 0.1f64.powi((epoch / cfg.decay_every.max(1)) as i32);
         opt.set_learning_rate(lr);
-        order.shuffle(&mut rng);
+        let mut order = targeted.clone();
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(
+            cfg.seed ^ (epoch as u64).wrapping_mul(EPOCH_SEED_STRIDE),
+        ));
         let mut total = 0.0;
         for batch in order.chunks(cfg.batch.max(1)) {
             let mut sum: Option<Tensor> = None;

@@ -78,7 +78,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
     cfg.epochs = 6;
     cfg.model.dim = 32;
     let (vars, net) = init(&cfg.model, 0, &dev).unwrap();
-    let logs = train(&net, &vars, &d, &cfg, |_, _| Ok(())).unwrap();
+    let logs = train(&net, &vars, &d, &cfg, 0, |_, _| Ok(())).unwrap();
     assert_eq!(logs.len(), 6);
     assert!(
         logs[5].loss < 0.8 * logs[0].loss,
@@ -98,7 +98,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
     }
     assert!(d.samples.iter().any(|s| target_box(&d, s).is_some()));
     let (vars, m) = init_matcher(&MatcherConfig { dim: 32 }, 0, &dev).unwrap();
-    let logs = train_matcher(&m, &vars, &d, &cfg, |_, _| Ok(())).unwrap();
+    let logs = train_matcher(&m, &vars, &d, &cfg, 0, |_, _| Ok(())).unwrap();
     assert!(
         logs[5].loss < 0.8 * logs[0].loss,
         "matcher loss {:?}",
