@@ -97,7 +97,10 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
             "{instruction:?} → object at ({:.3}, {:.3}, {:.3}) m (camera frame), image box [{:.0}, {:.0}, {:.0}, {:.0}] px, of {} objects found",
             b.centroid.x, b.centroid.y, b.centroid.z, b.image[0], b.image[1], b.image[2], b.image[3], g.boxes.len()
         ),
-        None => println!("{instruction:?} → a grasp outside every object box found"),
+        None => println!(
+            "{instruction:?} → a grasp outside the {} object boxes found",
+            g.boxes.len()
+        ),
     }
     let q = mmgrasp_geometry::UnitQuaternion::from_matrix(&best.grasp.rotation);
     let t = best.grasp.translation;

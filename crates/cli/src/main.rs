@@ -504,6 +504,8 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
         seed,
     );
     gen.progress = true;
+    // The benchmark's own object library (the one the built-in models were trained on).
+    gen.library = mmgrasp::synth::objects::LibraryConfig::default();
     generate(&gen)?;
     let start = std::time::Instant::now();
     let n = mmgrasp::detect::run_detector(
@@ -573,25 +575,11 @@ fn run_instructed_demo(
     let ds = mmgrasp::data::GraspNetRoot::new(&root);
     let cam = Camera::Realsense;
     let facts = frame_facts(&ds, &read_library(&root)?, cam, DEMO_SCENE, 0)?;
-    let generated = instructions_for(&facts, Phrasing::Seen, seed);
-    let (instruction, targets) = match text {
-        Some(t) => (t, None),
-        None => {
-            let i = generated
-                .iter()
-                .find(|i| i.kind == InstructionKind::Attribute)
-                .or(generated.first())
-                .context("the demo scene has no object to name")?;
-            (i.text.clone(), Some(i.satisfied_by.clone()))
-        }
-    };
-    println!("instruction for view 0: {instruction:?}");
     let k = ds.intrinsics(DEMO_SCENE, cam)?;
-    let depth =
-        mmgrasp::data::image::read_depth(&ds.frame_file(DEMO_SCENE, cam, "depth", 0, "png"))?;
-    let rgb = mmgrasp::data::image::read_rgb(&ds.frame_file(DEMO_SCENE, cam, "rgb", 0, "png"))?;
-    let label =
-        mmgrasp::data::image::read_label(&ds.frame_file(DEMO_SCENE, cam, "label", 0, "png"))?;
+    let file = |kind: &str| ds.frame_file(DEMO_SCENE, cam, kind, 0, "png");
+    let depth = mmgrasp::data::image::read_depth(&file("depth"))?;
+    let rgb = mmgrasp::data::image::read_rgb(&file("rgb"))?;
+    let label = mmgrasp::data::image::read_label(&file("label"))?;
     let cloud: Vec<_> = mmgrasp::data::camera::depth_to_cloud(
         &depth,
         &k,
@@ -601,6 +589,31 @@ fn run_instructed_demo(
     .map(|(_, p)| p)
     .collect();
     let grounder = mmgrasp::instructed::load_grounder(model.as_deref(), None)?;
+    // The built-in instruction names an object the geometric branch proposes grasps on, so that the
+    // choice is the semantic branch's to make: by class when one fits, else by affordance, else any.
+    let (instruction, targets) = match text {
+        Some(t) => (t, None),
+        None => {
+            let probe = grounder.predict(&cloud, &rgb, &k, "pick up an object")?;
+            let proposed: Vec<u32> = probe
+                .ranked
+                .iter()
+                .filter_map(|r| label_object_at(&label, &k, &r.grasp.translation))
+                .collect();
+            let generated = instructions_for(&facts, Phrasing::Seen, seed);
+            let reachable = |i: &&mmgrasp::synth::instructions::Instruction| {
+                i.satisfied_by.iter().any(|o| proposed.contains(o))
+            };
+            let of_kind = |kind| generated.iter().filter(reachable).find(|i| i.kind == kind);
+            let i = of_kind(InstructionKind::Class)
+                .or_else(|| of_kind(InstructionKind::Affordance))
+                .or_else(|| generated.iter().find(reachable))
+                .or(generated.first())
+                .context("the demo scene has no object to name")?;
+            (i.text.clone(), Some(i.satisfied_by.clone()))
+        }
+    };
+    println!("instruction for view 0: {instruction:?}");
     let start = std::time::Instant::now();
     let g = grounder.predict(&cloud, &rgb, &k, &instruction)?;
     println!(
