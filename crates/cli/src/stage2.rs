@@ -82,7 +82,7 @@ fn samples(
     scenes: &[u32],
     stride: usize,
     phrasings: &[Phrasing],
-    label_quality: bool,
+    cascade: bool,
     what: &str,
 ) -> Result<Stage2Data> {
     let spec = SampleSpec {
@@ -95,7 +95,8 @@ fn samples(
         phrasings,
         seed: run.seed,
         image_size: run.image_size,
-        label_quality,
+        label_quality: true,
+        cascade,
     };
     let b = bar(0, what);
     let d = build(&spec, enc, |done, total| {

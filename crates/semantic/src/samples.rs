@@ -56,7 +56,7 @@ pub struct FrameFeatures {
     /// table or clutter; the cascaded baseline's training target.
     pub box_objects: Vec<Option<u32>>,
     /// Per box, the geometric branch's best grasp on that box alone (the cascaded baseline's
-    /// second stage); empty unless [`SampleSpec::label_quality`].
+    /// second stage); empty unless [`SampleSpec::cascade`].
     pub box_grasps: Vec<Option<BoxGrasp>>,
 }
 
@@ -107,9 +107,31 @@ pub struct SampleSpec<'a> {
     pub phrasings: &'a [Phrasing],
     /// Image size the encoder sees (width, height), multiples of 32.
     pub image_size: (usize, usize),
-    /// Judge every candidate by the labels (force closure, collision), for test sets.
+    /// Judge every candidate by the labels (force closure, collision): the expert then takes the
+    /// best-holding candidate on a correct target.
     pub label_quality: bool,
+    /// Build the cascaded baseline's per-box grasps (for test sets; needs `label_quality`).
+    pub cascade: bool,
     pub seed: u64,
+}
+
+/// The expert's choice (eq. 8's y): among the candidates on a correct target, the one that holds at
+/// the smallest friction coefficient by the labels (the best collision-free labelled grasp), ties
+/// to the better geometric score; without a holding one (or without qualities), the best-scored
+/// candidate on a correct target; None when no candidate is on one.
+pub fn expert_choice(
+    objects: &[Option<u32>],
+    quality: &[f64],
+    satisfied_by: &[u32],
+) -> Option<usize> {
+    let on: Vec<usize> = (0..objects.len())
+        .filter(|&k| objects[k].is_some_and(|o| satisfied_by.contains(&o)))
+        .collect();
+    on.iter()
+        .copied()
+        .filter(|&k| quality.get(k).is_some_and(|&q| crate::stage2::succeeds(q)))
+        .min_by(|&a, &b| quality[a].total_cmp(&quality[b]).then(a.cmp(&b)))
+        .or(on.first().copied())
 }
 
 /// Margin (m) around a box's points that the cascaded baseline's geometric branch sees.
@@ -160,10 +182,11 @@ pub fn build(
                         t
                     }
                 };
-                let expert = features
-                    .candidate_objects
-                    .iter()
-                    .position(|o| o.is_some_and(|o| ins.satisfied_by.contains(&o)));
+                let expert = expert_choice(
+                    &features.candidate_objects,
+                    &features.candidate_quality,
+                    &ins.satisfied_by,
+                );
                 out.samples.push(Sample {
                     frame: fi,
                     instruction: ins,
@@ -289,7 +312,7 @@ fn frame_features(
             .map_err(|e| Error::Dataset(e.to_string()))?;
         let quality = |g: &mmgrasp_geometry::Grasp| mmgrasp_eval::grasp_quality(g, &fs, &enc.eval);
         let mut box_grasps = Vec::with_capacity(x.boxes.len());
-        for b in &x.boxes {
+        for b in x.boxes.iter().filter(|_| spec.cascade) {
             box_grasps.push(
                 box_grasp(b, &x.workspace, spec, enc, frame_seed)?.map(|g| BoxGrasp {
                     row: g.to_row().to_vec(),
@@ -535,5 +558,25 @@ impl Stage2Data {
             })
             .collect::<Result<_>>()?;
         Ok(Self { frames, samples })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_expert_takes_the_best_holding_grasp_on_a_correct_target() {
+        let objects = [Some(1), None, Some(2), Some(2), Some(3)];
+        // Candidate 2 is on a target but fails; 3 holds at μ 0.4; 4 holds better but is not a target.
+        let quality = [0.2, 0.2, -1.0, 0.4, 0.2];
+        assert_eq!(expert_choice(&objects, &quality, &[2]), Some(3));
+        // Nothing on target holds: the best-scored one on target.
+        assert_eq!(expert_choice(&objects, &[-1.0; 5], &[2, 3]), Some(2));
+        // Without qualities: the best-scored on target.
+        assert_eq!(expert_choice(&objects, &[], &[3]), Some(4));
+        assert_eq!(expert_choice(&objects, &quality, &[7]), None);
+        // Ties in quality go to the better geometric score.
+        assert_eq!(expert_choice(&objects, &[0.4; 5], &[2]), Some(2));
     }
 }

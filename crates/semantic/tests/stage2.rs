@@ -48,6 +48,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         seed: 0,
         image_size: (384, 224),
         label_quality: true,
+        cascade: true,
     };
     let mut calls = 0;
     let d = build(&spec, &enc, |_, _| calls += 1).unwrap();
@@ -63,10 +64,15 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         if let Some(e) = s.expert {
             let o = f.candidate_objects[e].expect("the expert's candidate is on an object");
             assert!(s.instruction.satisfied_by.contains(&o));
-            // The expert is the best-scored such candidate.
-            assert!(f.candidate_objects[..e]
-                .iter()
-                .all(|c| c.is_none_or(|c| !s.instruction.satisfied_by.contains(&c))));
+            // The expert is the best-holding such candidate by the labels.
+            assert_eq!(
+                mmgrasp_semantic::samples::expert_choice(
+                    &f.candidate_objects,
+                    &f.candidate_quality,
+                    &s.instruction.satisfied_by
+                ),
+                Some(e)
+            );
         }
     }
     assert!(
