@@ -39,8 +39,10 @@ pub const MOTOR_GAIN_N_S_M: f32 = 1000.0;
 pub const PAD_FRICTION: f32 = 0.9;
 /// Friction of the table (the reference's 1.1).
 pub const TABLE_FRICTION: f32 = 1.1;
-/// Half size of the table collider, m (its top at z = 0).
+/// Half size of the table collider, m (its top at z = 0), and its centre (base frame): under the
+/// workspace, and under the arm's base.
 pub const TABLE_HALF_M: f32 = 0.6;
+pub const TABLE_CENTRE_X_M: f32 = 0.5;
 
 /// Collision groups: the gripper's bodies never collide with each other.
 const GRIPPER_GROUP: Group = Group::GROUP_1;
@@ -93,7 +95,7 @@ impl World {
         p.num_solver_iterations = SOLVER_ITERATIONS;
         let table = physics.insert_collider(
             ColliderBuilder::cuboid(TABLE_HALF_M, TABLE_HALF_M, 0.05)
-                .translation(Vector::new(0.0, 0.0, -0.05))
+                .translation(Vector::new(TABLE_CENTRE_X_M, 0.0, -0.05))
                 .friction(TABLE_FRICTION)
                 .collision_groups(InteractionGroups::new(
                     WORLD_GROUP,

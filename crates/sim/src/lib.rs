@@ -5,4 +5,5 @@
 
 pub mod cameras;
 pub mod gripper;
+pub mod scene;
 pub mod ur5;

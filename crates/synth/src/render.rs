@@ -201,11 +201,23 @@ fn cast(
     best
 }
 
-/// Renders a view from a camera → table pose. `dir` uses a camera-z of 1, so hit times are depths.
+/// Renders a [`WIDTH`] x [`HEIGHT`] view from a camera → table pose.
 pub fn render(
     scene: &RenderScene,
     camera_to_table: &Matrix4<f64>,
     k: &Intrinsics,
+    noise_seed: u64,
+) -> Frame {
+    render_sized(scene, camera_to_table, k, (WIDTH, HEIGHT), noise_seed)
+}
+
+/// Renders a `(width, height)` view from a camera → table pose. `dir` uses a camera-z of 1, so hit
+/// times are depths.
+pub fn render_sized(
+    scene: &RenderScene,
+    camera_to_table: &Matrix4<f64>,
+    k: &Intrinsics,
+    (width, height): (u32, u32),
     noise_seed: u64,
 ) -> Frame {
     let r = camera_to_table.fixed_view::<3, 3>(0, 0).into_owned();
@@ -240,7 +252,7 @@ pub fn render(
         })
         .collect();
     let light = (Vector3::new(0.3, 0.2, 1.0)).normalize();
-    let (w, h) = (WIDTH as usize, HEIGHT as usize);
+    let (w, h) = (width as usize, height as usize);
     let pixels: Vec<(f64, [u8; 3], u8, f64)> = (0..w * h)
         .into_par_iter()
         .map(|i| {
@@ -306,18 +318,18 @@ pub fn render(
     }
     Frame {
         rgb: Image {
-            width: WIDTH,
-            height: HEIGHT,
+            width,
+            height,
             data: pixels.iter().flat_map(|p| p.1).collect(),
         },
         depth: Image {
-            width: WIDTH,
-            height: HEIGHT,
+            width,
+            height,
             data: depth,
         },
         label: Image {
-            width: WIDTH,
-            height: HEIGHT,
+            width,
+            height,
             data: pixels.iter().map(|p| p.2).collect(),
         },
     }

@@ -1,0 +1,132 @@
+//! A trial's clutter: 5-10 objects of the synthetic library dropped into the workspace from 20 cm
+//! with random orientations and simulated until everything moves slower than 5 mm/s (the reference
+//! environment's procedure). Frames: the robot base (z up, the table top at z = 0).
+
+use mmgrasp_geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
+use mmgrasp_synth::objects::{ObjectInfo, ObjectLibrary};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rapier3d::prelude::RigidBodyHandle;
+
+use crate::cameras::WORKSPACE_M;
+use crate::gripper::World;
+
+/// Drop height of the first object, m, and the extra height per further object (so that drops do
+/// not start interpenetrating).
+pub const DROP_HEIGHT_M: f64 = 0.2;
+pub const DROP_STEP_M: f64 = 0.05;
+/// Objects are dropped this far inside the workspace's edges, m.
+pub const DROP_MARGIN_M: f64 = 0.06;
+/// Settled when every object moves slower than this, m/s.
+pub const SETTLED_SPEED_M_S: f32 = 0.005;
+/// Give up settling after this long, s.
+pub const MAX_SETTLE_S: f64 = 10.0;
+/// Friction of the objects.
+pub const OBJECT_FRICTION: f32 = 0.8;
+
+/// One object in the world.
+#[derive(Debug, Clone)]
+pub struct SimObject {
+    /// Library entry.
+    pub info: ObjectInfo,
+    pub body: RigidBodyHandle,
+}
+
+/// The objects of a trial, settled.
+#[derive(Debug, Clone)]
+pub struct Clutter {
+    pub objects: Vec<SimObject>,
+    /// Simulated time to rest, s, and whether rest was reached.
+    pub settle_time_s: f64,
+    pub settled: bool,
+}
+
+/// Drops `count` distinct objects drawn from `library` (with `seed`) and settles them.
+pub fn drop_clutter(
+    world: &mut World,
+    library: &ObjectLibrary,
+    count: usize,
+    seed: u64,
+) -> Result<Clutter, mmgrasp_data::DataError> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut pool: Vec<&ObjectInfo> = library.objects.iter().collect();
+    pool.shuffle(&mut rng);
+    let mut objects = Vec::new();
+    for (i, info) in pool.into_iter().take(count).enumerate() {
+        let object = info.object()?;
+        let parts: Vec<Vec<Point3<f64>>> = object
+            .part_meshes()
+            .into_iter()
+            .map(|m| m.vertices)
+            .collect();
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+        ));
+        let [wx, wy, _] = WORKSPACE_M;
+        let x = rng.random_range(wx.0 + DROP_MARGIN_M..wx.1 - DROP_MARGIN_M);
+        let y = rng.random_range(wy.0 + DROP_MARGIN_M..wy.1 - DROP_MARGIN_M);
+        let z = DROP_HEIGHT_M + DROP_STEP_M * i as f64;
+        let pose = Isometry3::from_parts(Vector3::new(x, y, z).into(), q);
+        let body = world.add_object(
+            &parts,
+            &pose,
+            info.category.density() as f32,
+            OBJECT_FRICTION,
+        );
+        objects.push(SimObject {
+            info: info.clone(),
+            body,
+        });
+    }
+    let (mut t, mut settled) = (0.0, false);
+    while t < MAX_SETTLE_S {
+        world.step();
+        t += crate::gripper::DT_S;
+        if t > 0.5 && at_rest(world, &objects) {
+            settled = true;
+            break;
+        }
+    }
+    Ok(Clutter {
+        objects,
+        settle_time_s: t,
+        settled,
+    })
+}
+
+/// Whether every object moves slower than [`SETTLED_SPEED_M_S`].
+pub fn at_rest(world: &World, objects: &[SimObject]) -> bool {
+    objects.iter().all(|o| {
+        let b = &world.physics.bodies[o.body];
+        b.linvel().length() < SETTLED_SPEED_M_S && b.angvel().length() < 0.05
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mmgrasp_synth::objects::LibraryConfig;
+
+    #[test]
+    fn dropped_objects_settle_in_the_workspace_deterministically() {
+        let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 0);
+        let run = || {
+            let mut w = World::new();
+            let c = drop_clutter(&mut w, &lib, 6, 3).unwrap();
+            let poses: Vec<_> = c.objects.iter().map(|o| w.pose(o.body)).collect();
+            (c.settled, c.settle_time_s, poses)
+        };
+        let (settled, t, poses) = run();
+        assert!(settled, "at rest after {t} s");
+        assert_eq!(poses.len(), 6);
+        for p in &poses {
+            let c = p.translation.vector;
+            assert!(c.z > -0.01 && c.z < 0.2, "on the table: {c:?}");
+            assert!(c.x > 0.1 && c.x < 0.9 && c.y.abs() < 0.4, "near the workspace: {c:?}");
+        }
+        assert_eq!(run().2, poses, "same seed, same clutter");
+    }
+}
