@@ -4,6 +4,10 @@
 //! ([`cameras`]); rendering, episodes and the `mmgrasp sim` command build on them (issue 6).
 
 pub mod cameras;
+pub mod episode;
+pub mod execute;
 pub mod gripper;
+pub mod observe;
+pub mod policy;
 pub mod scene;
 pub mod ur5;

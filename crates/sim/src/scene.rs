@@ -125,7 +125,10 @@ mod tests {
         for p in &poses {
             let c = p.translation.vector;
             assert!(c.z > -0.01 && c.z < 0.2, "on the table: {c:?}");
-            assert!(c.x > 0.1 && c.x < 0.9 && c.y.abs() < 0.4, "near the workspace: {c:?}");
+            assert!(
+                c.x > 0.1 && c.x < 0.9 && c.y.abs() < 0.4,
+                "near the workspace: {c:?}"
+            );
         }
         assert_eq!(run().2, poses, "same seed, same clutter");
     }

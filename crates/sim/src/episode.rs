@@ -1,0 +1,178 @@
+//! One trial of Table III: 5-10 objects dropped and settled, an instruction for a target, then up to
+//! [`MAX_ACTIONS`] grasp attempts by a policy. Success: the target is lifted and still held after
+//! 2 s, and no other object moved more than [`DISTURBANCE_M`]. Grasping a wrong object removes it
+//! and counts as an action; so do misses and aborted approaches. Unreachable grasps are skipped
+//! (the next candidate is tried) and do not count.
+
+use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_synth::instructions::{instructions_for, Instruction, ObjectFacts, Phrasing};
+use mmgrasp_synth::objects::ObjectLibrary;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::execute::{attempt, largest_displacement, positions, remove_object, Attempt, HOME};
+use crate::gripper::World;
+use crate::observe::{observe, Observation};
+use crate::scene::{drop_clutter, SimObject};
+
+/// Objects per trial (inclusive range).
+pub const OBJECTS: (usize, usize) = (5, 10);
+/// Grasp attempts per trial at most.
+pub const MAX_ACTIONS: usize = 8;
+/// The other objects may move at most this much, m.
+pub const DISTURBANCE_M: f64 = 0.02;
+/// Candidates a policy offers per action (tried in order until one is reachable).
+pub const CANDIDATES_PER_ACTION: usize = 10;
+
+/// What a policy sees and names.
+pub struct Decision<'a> {
+    pub observation: &'a Observation,
+    pub instruction: &'a Instruction,
+    /// The objects still on the table.
+    pub objects: &'a [SimObject],
+}
+
+/// A grasping policy: ranked grasps (base frame) for the instruction.
+pub trait Policy {
+    fn name(&self) -> &str;
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp>;
+}
+
+/// One action's record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionRecord {
+    pub attempt: Attempt,
+    /// Library id of the lifted object, if any.
+    pub lifted_id: Option<u32>,
+    /// Largest displacement of the other objects, m.
+    pub disturbance_m: f64,
+}
+
+/// How a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Outcome {
+    Success,
+    /// The target was held but another object moved too much.
+    Disturbed,
+    /// The target came up but slipped during the hold.
+    Dropped,
+    /// The policy offered no reachable grasp.
+    NoGrasp,
+    /// The attempts ran out.
+    OutOfActions,
+}
+
+/// One trial's record (written as JSON per trial).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    pub seed: u64,
+    pub instruction: String,
+    pub target_id: u32,
+    pub object_ids: Vec<u32>,
+    pub actions: Vec<ActionRecord>,
+    pub outcome: Outcome,
+    /// Simulated seconds and wall-clock seconds.
+    pub sim_s: f64,
+    pub wall_s: f64,
+}
+
+fn facts(world: &World, objects: &[SimObject]) -> Vec<ObjectFacts> {
+    objects
+        .iter()
+        .map(|o| {
+            let c = world.pose(o.body).translation.vector;
+            ObjectFacts {
+                id: o.info.id,
+                category: o.info.category,
+                colour: o.info.colour.clone(),
+                position: [c.x, c.y, c.z],
+            }
+        })
+        .collect()
+}
+
+/// Runs trial `seed` with `policy`.
+pub fn run_trial(
+    library: &ObjectLibrary,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> Result<TrialRecord, mmgrasp_data::DataError> {
+    let t0 = std::time::Instant::now();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let count = rng.random_range(OBJECTS.0..=OBJECTS.1);
+    let mut world = World::new();
+    let clutter = drop_clutter(&mut world, library, count, seed)?;
+    let mut objects = clutter.objects;
+    let mut sim_s = clutter.settle_time_s;
+    let object_ids = objects.iter().map(|o| o.info.id).collect();
+    let pool = instructions_for(&facts(&world, &objects), Phrasing::Seen, seed);
+    let instruction = pool[rng.random_range(0..pool.len().max(1)).min(pool.len() - 1)].clone();
+    let mut arm = HOME;
+    let mut actions = Vec::new();
+    let mut outcome = Outcome::OutOfActions;
+    while actions.len() < MAX_ACTIONS {
+        let obs = observe(&world, &objects, library, seed ^ actions.len() as u64)?;
+        let grasps = policy.grasps(&Decision {
+            observation: &obs,
+            instruction: &instruction,
+            objects: &objects,
+        });
+        let before = positions(&world, &objects);
+        let mut tried = None;
+        for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
+            let a = attempt(&mut world, &objects, g, &mut arm);
+            if !matches!(a, Attempt::Unreachable { .. }) {
+                tried = Some(a);
+                break;
+            }
+        }
+        let Some(a) = tried else {
+            outcome = Outcome::NoGrasp;
+            break;
+        };
+        sim_s += crate::execute::attempt_seconds();
+        let after = positions(&world, &objects);
+        let lifted = match &a {
+            Attempt::Lifted { object, .. } => Some(*object),
+            _ => None,
+        };
+        let disturbance = largest_displacement(&before, &after, lifted.unwrap_or(usize::MAX));
+        actions.push(ActionRecord {
+            attempt: a.clone(),
+            lifted_id: lifted.map(|i| objects[i].info.id),
+            disturbance_m: disturbance,
+        });
+        if let Attempt::Lifted { object, held } = a {
+            if instruction.satisfied_by.contains(&objects[object].info.id) {
+                outcome = match (held, disturbance <= DISTURBANCE_M) {
+                    (true, true) => Outcome::Success,
+                    (true, false) => Outcome::Disturbed,
+                    (false, _) => Outcome::Dropped,
+                };
+                break;
+            }
+            remove_object(&mut world, &objects[object]);
+            objects.remove(object);
+        }
+    }
+    Ok(TrialRecord {
+        seed,
+        instruction: instruction.text.clone(),
+        target_id: instruction.target,
+        object_ids,
+        actions,
+        outcome,
+        sim_s,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The points of the fused cloud that show one object (ground truth from the label images).
+pub fn object_points(obs: &Observation, id: u32) -> Vec<Point3<f64>> {
+    obs.cloud
+        .iter()
+        .zip(&obs.labels)
+        .filter(|(_, &l)| u32::from(l) == id + 1)
+        .map(|(p, _)| *p)
+        .collect()
+}

@@ -1,0 +1,315 @@
+//! One grasp attempt, the reference environment's primitive: the arm's inverse kinematics must
+//! reach the pre-grasp, grasp and lift poses; the open gripper appears at the pre-grasp pose 20 cm
+//! back along the approach, moves in 1 cm steps to the grasp (aborted when the contact force passes
+//! 300 N or the fingertips come within 5 mm of the table), closes, lifts 20 cm and holds 2 s. The
+//! grasped object is the one lifted highest. Frames: the robot base; grasps in GraspNet's
+//! convention (x approach, y closing; the fingertips `depth` ahead of the grasp point).
+
+use mmgrasp_geometry::{Grasp, Isometry3, Matrix3, Vector3};
+use nalgebra::{Rotation3, Translation3, UnitQuaternion};
+use rapier3d::prelude::*;
+
+use crate::gripper::{Gripper, World, DT_S, FINGER_LENGTH_M};
+use crate::scene::SimObject;
+use crate::ur5::{self, IkError, Joints};
+
+/// Pre-grasp distance back along the approach, m.
+///
+/// A grasp whose open fingers would end within [`MIN_FINGERTIP_HEIGHT_M`] of the table is rejected
+/// when planned (like an unreachable one), the approach's own check then guards the path to it.
+pub const PRE_GRASP_M: f64 = 0.2;
+/// Approach step, m, and physics steps per approach step.
+pub const APPROACH_STEP_M: f64 = 0.01;
+const STEPS_PER_APPROACH_STEP: usize = 4;
+/// The approach aborts above this contact force on the gripper, N.
+pub const MAX_CONTACT_FORCE_N: f64 = 300.0;
+/// ... or when a fingertip comes this close to the table, m.
+pub const MIN_FINGERTIP_HEIGHT_M: f64 = 0.005;
+/// Closing time, s; lift height, m, and time, s; hold time, s.
+pub const CLOSE_S: f64 = 1.0;
+pub const LIFT_M: f64 = 0.2;
+pub const LIFT_S: f64 = 1.0;
+pub const HOLD_S: f64 = 2.0;
+/// An object counts as lifted when it ends this much above where it started, m.
+pub const LIFTED_M: f64 = 0.1;
+/// The flange sits this far behind the palm along the approach (the gripper's body), m.
+pub const TCP_OFFSET_M: f64 = 0.1;
+/// Where the arm waits between attempts (joint angles, rad): above the workspace, out of view.
+pub const HOME: Joints = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
+
+/// How an attempt ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Attempt {
+    /// The arm cannot reach a pose of the primitive.
+    Unreachable { reason: String },
+    /// The approach stopped on a collision.
+    Aborted { reason: String },
+    /// Nothing came up with the gripper.
+    Missed,
+    /// An object (index into the trial's objects) came up; `held` when still held after the hold.
+    Lifted { object: usize, held: bool },
+}
+
+/// The palm pose (gripper frame → base) that puts the fingertips `depth` ahead of the grasp point.
+pub fn palm_pose(g: &Grasp) -> Isometry3<f64> {
+    let r = Rotation3::from_matrix_unchecked(orthonormal(&g.rotation));
+    let approach = r * Vector3::x();
+    let origin = g.translation.coords + approach * (g.depth - FINGER_LENGTH_M);
+    Isometry3::from_parts(
+        Translation3::from(origin),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+fn orthonormal(m: &Matrix3<f64>) -> Matrix3<f64> {
+    let svd = m.svd(true, true);
+    let (u, v) = (svd.u.expect("u"), svd.v_t.expect("v"));
+    u * v
+}
+
+/// The flange pose for a palm pose: flange z along the approach, `TCP_OFFSET_M` behind the palm.
+pub fn flange_for(palm: &Isometry3<f64>) -> nalgebra::Matrix4<f64> {
+    let r = palm.rotation.to_rotation_matrix();
+    let (x, y) = (r * Vector3::x(), r * Vector3::y());
+    let z_f = x;
+    let x_f = y;
+    let y_f = z_f.cross(&x_f);
+    let p = palm.translation.vector - x * TCP_OFFSET_M;
+    let mut t = nalgebra::Matrix4::identity();
+    for (c, axis) in [x_f, y_f, z_f].iter().enumerate() {
+        for r in 0..3 {
+            t[(r, c)] = axis[r];
+        }
+    }
+    t[(0, 3)] = p.x;
+    t[(1, 3)] = p.y;
+    t[(2, 3)] = p.z;
+    t
+}
+
+/// Joint solutions for each palm pose in turn, each nearest the previous (from `start`).
+pub fn plan(palms: &[Isometry3<f64>], start: &Joints) -> Result<Vec<Joints>, IkError> {
+    let mut q = *start;
+    let mut out = Vec::with_capacity(palms.len());
+    for p in palms {
+        q = ur5::inverse_nearest(&flange_for(p), &q)?;
+        out.push(q);
+    }
+    Ok(out)
+}
+
+fn contact_force(world: &World, gripper: &Gripper) -> f64 {
+    let w = &world.physics;
+    let mut total = 0.0;
+    for body in std::iter::once(gripper.palm).chain(gripper.fingers) {
+        for &c in w.bodies[body].colliders() {
+            for pair in w.narrow_phase.contact_pairs_with(c) {
+                total += f64::from(pair.total_impulse_magnitude()) / DT_S;
+            }
+        }
+    }
+    total
+}
+
+/// The lowest point of the open fingers (base frame z) with the palm at `palm`.
+fn fingertip_height(palm: &Isometry3<f64>) -> f64 {
+    use crate::gripper::{FINGER_HEIGHT_M, FINGER_THICKNESS_M, MAX_WIDTH_M};
+    let r = palm.rotation;
+    let half_y = (MAX_WIDTH_M + FINGER_THICKNESS_M) / 2.0;
+    let mut lowest = f64::INFINITY;
+    for x in [0.0, FINGER_LENGTH_M] {
+        for y in [
+            -half_y - FINGER_THICKNESS_M / 2.0,
+            half_y + FINGER_THICKNESS_M / 2.0,
+        ] {
+            for z in [-FINGER_HEIGHT_M / 2.0, FINGER_HEIGHT_M / 2.0] {
+                lowest = lowest.min((palm.translation.vector + r * Vector3::new(x, y, z)).z);
+            }
+        }
+    }
+    lowest
+}
+
+fn steps(world: &mut World, n: usize) {
+    for _ in 0..n {
+        world.step();
+    }
+}
+
+fn removes_gripper(world: &mut World, gripper: Gripper) {
+    for b in std::iter::once(gripper.palm).chain(gripper.fingers) {
+        world.physics.remove_body_with_colliders(b, true);
+    }
+}
+
+/// Runs one grasp attempt on `objects` from the arm's configuration `arm` (updated to the lift
+/// pose's joints when reached).
+pub fn attempt(
+    world: &mut World,
+    objects: &[SimObject],
+    grasp: &Grasp,
+    arm: &mut Joints,
+) -> Attempt {
+    let palm = palm_pose(grasp);
+    let approach = palm.rotation * Vector3::x();
+    let pre = Isometry3::from_parts(
+        Translation3::from(palm.translation.vector - approach * PRE_GRASP_M),
+        palm.rotation,
+    );
+    let lift = Isometry3::from_parts(
+        Translation3::from(palm.translation.vector + Vector3::z() * LIFT_M),
+        palm.rotation,
+    );
+    if fingertip_height(&palm) < MIN_FINGERTIP_HEIGHT_M {
+        return Attempt::Unreachable {
+            reason: format!(
+                "the fingertips would end within {:.0} mm of the table",
+                MIN_FINGERTIP_HEIGHT_M * 1e3
+            ),
+        };
+    }
+    let joints = match plan(&[pre, palm, lift], arm) {
+        Ok(j) => j,
+        Err(e) => {
+            return Attempt::Unreachable {
+                reason: e.to_string(),
+            }
+        }
+    };
+    let start: Vec<Vector3<f64>> = objects
+        .iter()
+        .map(|o| world.pose(o.body).translation.vector)
+        .collect();
+    let gripper = Gripper::add(world, &pre);
+    let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
+    for i in 1..=n {
+        let t = i as f64 / n as f64;
+        let p = Isometry3::from_parts(
+            Translation3::from(pre.translation.vector * (1.0 - t) + palm.translation.vector * t),
+            palm.rotation,
+        );
+        if fingertip_height(&p) < MIN_FINGERTIP_HEIGHT_M {
+            removes_gripper(world, gripper);
+            return Attempt::Aborted {
+                reason: format!(
+                    "the fingertips would come within {:.0} mm of the table",
+                    MIN_FINGERTIP_HEIGHT_M * 1e3
+                ),
+            };
+        }
+        gripper.move_palm(world, &p);
+        steps(world, STEPS_PER_APPROACH_STEP);
+        let f = contact_force(world, &gripper);
+        if f > MAX_CONTACT_FORCE_N {
+            removes_gripper(world, gripper);
+            return Attempt::Aborted {
+                reason: format!("contact force {f:.0} N on the approach"),
+            };
+        }
+    }
+    gripper.command(world, true);
+    steps(world, (CLOSE_S / DT_S).round() as usize);
+    if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+        eprintln!(
+            "grasp at {:?} approach {:?} width {:.3} depth {:.3}: closed to {:.3}",
+            grasp.translation.coords.as_slice(),
+            approach.as_slice(),
+            grasp.width,
+            grasp.depth,
+            gripper.width(world)
+        );
+    }
+    let lift_steps = (LIFT_S / DT_S).round() as usize;
+    for i in 1..=lift_steps {
+        let t = i as f64 / lift_steps as f64;
+        let p = Isometry3::from_parts(
+            Translation3::from(palm.translation.vector * (1.0 - t) + lift.translation.vector * t),
+            palm.rotation,
+        );
+        gripper.move_palm(world, &p);
+        world.step();
+    }
+    *arm = joints[2];
+    let rise = |world: &World| -> Vec<f64> {
+        objects
+            .iter()
+            .zip(&start)
+            .map(|(o, s)| world.pose(o.body).translation.vector.z - s.z)
+            .collect()
+    };
+    let highest = |r: &[f64]| {
+        r.iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .filter(|(_, &h)| h > LIFTED_M)
+            .map(|(i, _)| i)
+    };
+    let Some(object) = highest(&rise(world)) else {
+        removes_gripper(world, gripper);
+        return Attempt::Missed;
+    };
+    steps(world, (HOLD_S / DT_S).round() as usize);
+    let held = rise(world)[object] > LIFTED_M;
+    removes_gripper(world, gripper);
+    Attempt::Lifted { object, held }
+}
+
+/// Largest displacement (m) of the objects other than `except` between two snapshots.
+pub fn largest_displacement(before: &[Vector3<f64>], after: &[Vector3<f64>], except: usize) -> f64 {
+    before
+        .iter()
+        .zip(after)
+        .enumerate()
+        .filter(|(i, _)| *i != except)
+        .map(|(_, (a, b))| (a - b).norm())
+        .fold(0.0, f64::max)
+}
+
+/// Removes an object (grasped by mistake) from the world.
+pub fn remove_object(world: &mut World, object: &SimObject) {
+    world.physics.remove_body_with_colliders(object.body, true);
+}
+
+/// The bodies' current positions.
+pub fn positions(world: &World, objects: &[SimObject]) -> Vec<Vector3<f64>> {
+    objects
+        .iter()
+        .map(|o| world.pose(o.body).translation.vector)
+        .collect()
+}
+
+/// Rigid-body handles of the objects (for callers that track them).
+pub fn handles(objects: &[SimObject]) -> Vec<RigidBodyHandle> {
+    objects.iter().map(|o| o.body).collect()
+}
+
+/// Simulated seconds of one full attempt (approach, close, lift, hold).
+pub fn attempt_seconds() -> f64 {
+    (PRE_GRASP_M / APPROACH_STEP_M) * STEPS_PER_APPROACH_STEP as f64 * DT_S
+        + CLOSE_S
+        + LIFT_S
+        + HOLD_S
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_arm_reaches_a_top_grasp_over_the_workspace_and_not_beyond() {
+        // Straight down over the workspace centre, closing along y.
+        let rot = Matrix3::from_columns(&[-Vector3::z(), Vector3::y(), Vector3::x()]);
+        let g = Grasp::new(rot, nalgebra::Point3::new(0.5, 0.0, 0.05), 0.05, 0.02);
+        let palm = palm_pose(&g);
+        assert!((palm.translation.vector.z - (0.05 + 0.02)).abs() < 1e-9);
+        let pre = Isometry3::from_parts(
+            Translation3::from(palm.translation.vector + Vector3::z() * PRE_GRASP_M),
+            palm.rotation,
+        );
+        let q = plan(&[pre, palm], &HOME).expect("reachable");
+        let t = ur5::forward(&q[1]);
+        assert!((t - flange_for(&palm)).abs().max() < 1e-8);
+        let far = Grasp::new(rot, nalgebra::Point3::new(1.5, 0.0, 0.05), 0.05, 0.02);
+        assert!(plan(&[palm_pose(&far)], &HOME).is_err());
+    }
+}
