@@ -130,6 +130,15 @@ fn fingertip_height(palm: &Isometry3<f64>) -> f64 {
     lowest
 }
 
+/// The point a fraction `t` along the straight line from `a` to `b`, with `b`'s orientation (the
+/// primitive's moves keep the gripper's orientation).
+fn along(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(a.translation.vector * (1.0 - t) + b.translation.vector * t),
+        b.rotation,
+    )
+}
+
 fn steps(world: &mut World, n: usize) {
     for _ in 0..n {
         world.step();
@@ -183,11 +192,7 @@ pub fn attempt(
     let gripper = Gripper::add(world, &pre);
     let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
     for i in 1..=n {
-        let t = i as f64 / n as f64;
-        let p = Isometry3::from_parts(
-            Translation3::from(pre.translation.vector * (1.0 - t) + palm.translation.vector * t),
-            palm.rotation,
-        );
+        let p = along(&pre, &palm, i as f64 / n as f64);
         if fingertip_height(&p) < MIN_FINGERTIP_HEIGHT_M {
             removes_gripper(world, gripper);
             return Attempt::Aborted {
@@ -221,11 +226,7 @@ pub fn attempt(
     }
     let lift_steps = (LIFT_S / DT_S).round() as usize;
     for i in 1..=lift_steps {
-        let t = i as f64 / lift_steps as f64;
-        let p = Isometry3::from_parts(
-            Translation3::from(palm.translation.vector * (1.0 - t) + lift.translation.vector * t),
-            palm.rotation,
-        );
+        let p = along(&palm, &lift, i as f64 / lift_steps as f64);
         gripper.move_palm(world, &p);
         world.step();
     }
