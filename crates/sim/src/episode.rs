@@ -22,14 +22,15 @@ pub const MAX_ACTIONS: usize = 8;
 /// The other objects may move at most this much, m.
 pub const DISTURBANCE_M: f64 = 0.02;
 /// Candidates a policy offers per action (tried in order until one is reachable).
-pub const CANDIDATES_PER_ACTION: usize = 10;
+pub const CANDIDATES_PER_ACTION: usize = 30;
 
 /// What a policy sees and names.
 pub struct Decision<'a> {
     pub observation: &'a Observation,
     pub instruction: &'a Instruction,
-    /// The objects still on the table.
+    /// The objects still on the table and their true poses (for the oracle only).
     pub objects: &'a [SimObject],
+    pub poses: &'a [mmgrasp_geometry::Isometry3<f64>],
 }
 
 /// A grasping policy: ranked grasps (base frame) for the instruction.
@@ -112,19 +113,31 @@ pub fn run_trial(
     let mut outcome = Outcome::OutOfActions;
     while actions.len() < MAX_ACTIONS {
         let obs = observe(&world, &objects, library, seed ^ actions.len() as u64)?;
+        let poses: Vec<_> = objects.iter().map(|o| world.pose(o.body)).collect();
         let grasps = policy.grasps(&Decision {
             observation: &obs,
             instruction: &instruction,
             objects: &objects,
+            poses: &poses,
         });
         let before = positions(&world, &objects);
         let mut tried = None;
+        let mut rejected = Vec::new();
         for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
             let a = attempt(&mut world, &objects, g, &mut arm);
-            if !matches!(a, Attempt::Unreachable { .. }) {
+            if let Attempt::Unreachable { reason } = &a {
+                rejected.push(reason.clone());
+            } else {
                 tried = Some(a);
                 break;
             }
+        }
+        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+            eprintln!(
+                "action {}: {} candidates, rejected {rejected:?}, then {tried:?}",
+                actions.len(),
+                grasps.len()
+            );
         }
         let Some(a) = tried else {
             outcome = Outcome::NoGrasp;

@@ -15,12 +15,14 @@ use crate::ur5::{self, IkError, Joints};
 
 /// Pre-grasp distance back along the approach, m.
 ///
-/// A grasp whose open fingers would end within [`MIN_FINGERTIP_HEIGHT_M`] of the table is rejected
-/// when planned (like an unreachable one), the approach's own check then guards the path to it.
+/// A grasp whose open fingers would start or end within [`MIN_FINGERTIP_HEIGHT_M`] of the table is
+/// rejected when planned (like an unreachable one); the approach's own check guards the path.
 pub const PRE_GRASP_M: f64 = 0.2;
 /// Approach step, m, and physics steps per approach step.
 pub const APPROACH_STEP_M: f64 = 0.01;
-const STEPS_PER_APPROACH_STEP: usize = 4;
+const STEPS_PER_APPROACH_STEP: usize = 10;
+/// The gripper opens this much wider than the grasp's width before the approach, m.
+pub const OPENING_MARGIN_M: f64 = 0.02;
 /// The approach aborts above this contact force on the gripper, N.
 pub const MAX_CONTACT_FORCE_N: f64 = 300.0;
 /// ... or when a fingertip comes this close to the table, m.
@@ -111,11 +113,16 @@ fn contact_force(world: &World, gripper: &Gripper) -> f64 {
     total
 }
 
-/// The lowest point of the open fingers (base frame z) with the palm at `palm`.
-fn fingertip_height(palm: &Isometry3<f64>) -> f64 {
-    use crate::gripper::{FINGER_HEIGHT_M, FINGER_THICKNESS_M, MAX_WIDTH_M};
+/// How wide the gripper opens for a grasp, m.
+pub fn opening(g: &Grasp) -> f64 {
+    (g.width + OPENING_MARGIN_M).min(crate::gripper::MAX_WIDTH_M)
+}
+
+/// The lowest point of the fingers opened to `opening` (base frame z) with the palm at `palm`.
+fn fingertip_height(palm: &Isometry3<f64>, opening: f64) -> f64 {
+    use crate::gripper::{FINGER_HEIGHT_M, FINGER_THICKNESS_M};
     let r = palm.rotation;
-    let half_y = (MAX_WIDTH_M + FINGER_THICKNESS_M) / 2.0;
+    let half_y = (opening + FINGER_THICKNESS_M) / 2.0;
     let mut lowest = f64::INFINITY;
     for x in [0.0, FINGER_LENGTH_M] {
         for y in [
@@ -169,7 +176,10 @@ pub fn attempt(
         Translation3::from(palm.translation.vector + Vector3::z() * LIFT_M),
         palm.rotation,
     );
-    if fingertip_height(&palm) < MIN_FINGERTIP_HEIGHT_M {
+    // The path is a straight line: its ends bound the fingertips' height.
+    let lowest =
+        fingertip_height(&palm, opening(grasp)).min(fingertip_height(&pre, opening(grasp)));
+    if lowest < MIN_FINGERTIP_HEIGHT_M {
         return Attempt::Unreachable {
             reason: format!(
                 "the fingertips would end within {:.0} mm of the table",
@@ -189,11 +199,11 @@ pub fn attempt(
         .iter()
         .map(|o| world.pose(o.body).translation.vector)
         .collect();
-    let gripper = Gripper::add(world, &pre);
+    let gripper = Gripper::add(world, &pre, opening(grasp));
     let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
     for i in 1..=n {
         let p = along(&pre, &palm, i as f64 / n as f64);
-        if fingertip_height(&p) < MIN_FINGERTIP_HEIGHT_M {
+        if fingertip_height(&p, opening(grasp)) < MIN_FINGERTIP_HEIGHT_M {
             removes_gripper(world, gripper);
             return Attempt::Aborted {
                 reason: format!(
@@ -246,6 +256,14 @@ pub fn attempt(
             .map(|(i, _)| i)
     };
     let Some(object) = highest(&rise(world)) else {
+        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+            let r = rise(world);
+            eprintln!(
+                "missed: best rise {:.3} m, width after lift {:.3}",
+                r.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+                gripper.width(world)
+            );
+        }
         removes_gripper(world, gripper);
         return Attempt::Missed;
     };

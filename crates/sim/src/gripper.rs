@@ -118,7 +118,10 @@ impl World {
         let h = self.physics.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(to_pose(pose))
-                .ccd_enabled(true),
+                .ccd_enabled(true)
+                // A sleeping object squeezed by the fingers did not wake and stayed put while the
+                // fingers slid off it.
+                .can_sleep(false),
         );
         for part in parts {
             let pts: Vec<Vector> = part.iter().map(|p| v(&p.coords)).collect();
@@ -163,8 +166,9 @@ pub struct Gripper {
 }
 
 impl Gripper {
-    /// Adds an open gripper with its palm at `palm` (gripper frame → base frame).
-    pub fn add(world: &mut World, palm: &Isometry3<f64>) -> Self {
+    /// Adds a gripper open to `opening` (m, at most [`MAX_WIDTH_M`]) with its palm at `palm`
+    /// (gripper frame → base frame).
+    pub fn add(world: &mut World, palm: &Isometry3<f64>, opening: f64) -> Self {
         let w = &mut world.physics;
         let groups = InteractionGroups::new(GRIPPER_GROUP, WORLD_GROUP, InteractionTestMode::And);
         let palm_h =
@@ -175,7 +179,8 @@ impl Gripper {
                 .collision_groups(groups),
             Some(palm_h),
         );
-        let half = (MAX_WIDTH_M + FINGER_THICKNESS_M) / 2.0;
+        let opening = opening.clamp(0.0, MAX_WIDTH_M);
+        let half = (opening + FINGER_THICKNESS_M) / 2.0;
         let mut fingers = Vec::new();
         let mut joints = Vec::new();
         for side in [-1.0f64, 1.0] {
@@ -198,12 +203,16 @@ impl Gripper {
                 .collision_groups(groups),
                 Some(f),
             );
-            // Slides along the closing axis; position 0 = open, MAX_WIDTH/2 = closed on the centre.
+            // Slides along the closing axis from the open position: 0 = as opened, opening/2 =
+            // closed on the centre (negative: wider, up to the largest opening).
             let axis = Vector::new(0.0, -side as f32, 0.0);
             let joint = PrismaticJointBuilder::new(axis)
                 .local_anchor1(v(&local))
                 .local_anchor2(Vector::ZERO)
-                .limits([0.0, (MAX_WIDTH_M / 2.0) as f32])
+                .limits([
+                    ((opening - MAX_WIDTH_M) / 2.0) as f32,
+                    (opening / 2.0) as f32,
+                ])
                 .motor_model(MotorModel::ForceBased)
                 .motor_velocity(0.0, MOTOR_GAIN_N_S_M)
                 .motor_max_force(GRIP_FORCE_N)
@@ -292,7 +301,7 @@ mod tests {
         ]);
         let at = |z: f64| Isometry3::from_parts(Vector3::new(0.0, 0.0, z).into(), rot);
         let grasp_z = start.z + FINGER_LENGTH_M;
-        let gripper = Gripper::add(&mut world, &at(grasp_z));
+        let gripper = Gripper::add(&mut world, &at(grasp_z), MAX_WIDTH_M);
         gripper.command(&mut world, true);
         for _ in 0..240 {
             world.step();

@@ -40,10 +40,104 @@ pub fn on_points(grasps: Vec<Grasp>, points: &[Point3<f64>]) -> Vec<Grasp> {
         .collect()
 }
 
-/// Ground-truth target, antipodal grasps on it.
+/// Ground-truth target and labels: the synthetic benchmark's dense grasp labels of the target
+/// (force closure on the object's own geometry, computed once per object and kept), posed by the
+/// simulator's true pose, the ones that hold at μ ≤ 0.4 first, then the gripper's collision check
+/// against the observed cloud. Falls back to antipodal grasps on the target's points.
 pub struct Oracle {
     pub seed: u64,
+    labels: std::collections::HashMap<u32, std::sync::Arc<mmgrasp_synth::labels::ObjectLabels>>,
 }
+
+impl Oracle {
+    pub fn new(seed: u64) -> Self {
+        Self {
+            seed,
+            labels: Default::default(),
+        }
+    }
+
+    fn labels_of(
+        &mut self,
+        info: &mmgrasp_synth::objects::ObjectInfo,
+    ) -> Option<std::sync::Arc<mmgrasp_synth::labels::ObjectLabels>> {
+        if let Some(l) = self.labels.get(&info.id) {
+            return Some(l.clone());
+        }
+        let object = info.object().ok()?;
+        let points = object.surface_points(
+            mmgrasp_synth::objects::object::MODEL_POINTS,
+            u64::from(info.id),
+        );
+        let sdf = object
+            .grid_sdf(u64::from(info.id), Default::default())
+            .ok()?;
+        let l = std::sync::Arc::new(mmgrasp_synth::labels::label_object(
+            &object,
+            &sdf,
+            &points,
+            &mmgrasp_synth::labels::LabelConfig {
+                max_points: ORACLE_LABEL_POINTS,
+                spacing_m: 0.005,
+            },
+        ));
+        self.labels.insert(info.id, l.clone());
+        Some(l)
+    }
+
+    /// Label grasps of one object (base frame), best (lowest μ) first, collision-free against the
+    /// observed cloud.
+    fn label_grasps(
+        &mut self,
+        d: &Decision,
+        object: &crate::scene::SimObject,
+        pose: &mmgrasp_geometry::Isometry3<f64>,
+    ) -> Vec<Grasp> {
+        use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
+        let Some(labels) = self.labels_of(&object.info) else {
+            return Vec::new();
+        };
+        let grid = ViewGrid::default();
+        let mut scored: Vec<(f32, Grasp)> = Vec::new();
+        for p in 0..labels.points.len() {
+            for v in 0..NUM_VIEWS {
+                for a in 0..NUM_ANGLES {
+                    for k in 0..DEPTHS_M.len() {
+                        let i = mmgrasp_synth::labels::label_index(p, v, a, k);
+                        let mu = labels.mu[i];
+                        if mu > 0.0 && mu <= ORACLE_MU {
+                            let g = mmgrasp_synth::labels::label_grasp(&labels, &grid, p, v, a, k);
+                            scored.push((mu, g.transformed(pose).with_score(f64::from(1.0 - mu))));
+                        }
+                    }
+                }
+            }
+        }
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let scene = voxel_downsample(&d.observation.cloud, POLICY_VOXEL_M);
+        let gripper = mmgrasp_geometry::gripper::GripperModel::default();
+        scored
+            .into_iter()
+            .map(|(_, g)| g)
+            .filter(|g| {
+                let near: Vec<Point3<f64>> = scene
+                    .iter()
+                    .filter(|q| (*q - g.translation).norm() < 0.15)
+                    .copied()
+                    .collect();
+                !gripper.check(g, &near).collision
+            })
+            .take(ORACLE_CANDIDATES)
+            .collect()
+    }
+}
+
+/// Label points per object for the oracle.
+pub const ORACLE_LABEL_POINTS: usize = 24;
+/// The oracle takes label grasps holding at this friction coefficient or less.
+pub const ORACLE_MU: f32 = 0.4;
+/// Label grasps the oracle offers per action.
+pub const ORACLE_CANDIDATES: usize = 60;
 
 impl Policy for Oracle {
     fn name(&self) -> &str {
@@ -53,6 +147,19 @@ impl Policy for Oracle {
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
         // A fresh sample each action, so that a missed grasp is not simply repeated.
         self.seed = self.seed.wrapping_add(1);
+        let mut labelled = Vec::new();
+        for o in d.objects {
+            if d.instruction.satisfied_by.contains(&o.info.id) {
+                let pose = d.poses[d.objects.iter().position(|x| x.body == o.body).unwrap_or(0)];
+                labelled.extend(self.label_grasps(d, o, &pose));
+            }
+        }
+        if !labelled.is_empty() {
+            // The k-th action starts at the k-th best, so that a missed grasp is not repeated.
+            let n = labelled.len();
+            labelled.rotate_left(self.seed as usize % n);
+            return labelled;
+        }
         let all = antipodal_on_cloud(d, self.seed);
         let mut out = Vec::new();
         for &id in &d.instruction.satisfied_by {
@@ -75,14 +182,14 @@ mod tests {
         let mut successes = 0;
         let mut first = None;
         for seed in 0..3 {
-            let r = run_trial(&lib, &mut Oracle { seed: 0 }, seed).unwrap();
+            let r = run_trial(&lib, &mut Oracle::new(0), seed).unwrap();
             assert!(!r.actions.is_empty() && r.actions.len() <= crate::episode::MAX_ACTIONS);
             successes += usize::from(r.outcome == Outcome::Success);
             first.get_or_insert(r);
         }
         // Not yet the simulator's ceiling (issue 6): a miss is often a shallow grasp on a rim.
         assert!(successes >= 1, "{successes} of 3");
-        let again = run_trial(&lib, &mut Oracle { seed: 0 }, 0).unwrap();
+        let again = run_trial(&lib, &mut Oracle::new(0), 0).unwrap();
         let first = first.unwrap();
         assert_eq!(
             (again.actions, again.outcome, again.sim_s),
