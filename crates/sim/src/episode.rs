@@ -31,6 +31,8 @@ pub struct Decision<'a> {
     /// The objects still on the table and their true poses (for the oracle only).
     pub objects: &'a [SimObject],
     pub poses: &'a [mmgrasp_geometry::Isometry3<f64>],
+    /// The world itself (ground truth, for the oracle only).
+    pub world: &'a World,
 }
 
 /// A grasping policy: ranked grasps (base frame) for the instruction.
@@ -119,6 +121,7 @@ pub fn run_trial(
             instruction: &instruction,
             objects: &objects,
             poses: &poses,
+            world: &world,
         });
         let before = positions(&world, &objects);
         let mut tried = None;

@@ -113,6 +113,28 @@ fn contact_force(world: &World, gripper: &Gripper) -> f64 {
     total
 }
 
+/// Whether the gripper, opened for `grasp` and at its final pose, would overlap a collider of the
+/// world (the physics' convex parts, which fill what the true shapes leave open: a finger inside a
+/// mug's rim is inside its convex hull). Ground truth, for the oracle.
+pub fn gripper_overlaps(world: &World, grasp: &Grasp) -> bool {
+    use crate::gripper::{to_pose, FINGER_HEIGHT_M, FINGER_THICKNESS_M};
+    let palm = palm_pose(grasp);
+    let half_y = (opening(grasp) + FINGER_THICKNESS_M) / 2.0;
+    let finger = Cuboid::new(Vector::new(
+        (FINGER_LENGTH_M / 2.0) as f32,
+        (FINGER_THICKNESS_M / 2.0) as f32,
+        (FINGER_HEIGHT_M / 2.0) as f32,
+    ));
+    [-half_y, half_y].iter().any(|&y| {
+        let at = palm * Translation3::new(FINGER_LENGTH_M / 2.0, y, 0.0);
+        world
+            .physics
+            .intersect_shape(to_pose(&at), &finger, QueryFilter::default())
+            .next()
+            .is_some()
+    })
+}
+
 /// How wide the gripper opens for a grasp, m.
 pub fn opening(g: &Grasp) -> f64 {
     (g.width + OPENING_MARGIN_M).min(crate::gripper::MAX_WIDTH_M)

@@ -42,8 +42,8 @@ pub fn on_points(grasps: Vec<Grasp>, points: &[Point3<f64>]) -> Vec<Grasp> {
 
 /// Ground-truth target and labels: the synthetic benchmark's dense grasp labels of the target
 /// (force closure on the object's own geometry, computed once per object and kept), posed by the
-/// simulator's true pose, the ones that hold at μ ≤ 0.4 first, then the gripper's collision check
-/// against the observed cloud. Falls back to antipodal grasps on the target's points.
+/// simulator's true pose, the ones that hold at μ ≤ 0.4 first, kept when the fingers do not overlap
+/// the physics' colliders and pass the gripper's collision check against the observed cloud. Falls back to antipodal grasps on the target's points.
 pub struct Oracle {
     pub seed: u64,
     labels: std::collections::HashMap<u32, std::sync::Arc<mmgrasp_synth::labels::ObjectLabels>>,
@@ -119,6 +119,7 @@ impl Oracle {
         scored
             .into_iter()
             .map(|(_, g)| g)
+            .filter(|g| !crate::execute::gripper_overlaps(d.world, g))
             .filter(|g| {
                 let near: Vec<Point3<f64>> = scene
                     .iter()
