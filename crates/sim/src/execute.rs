@@ -247,8 +247,20 @@ pub fn attempt(
     gripper.command(world, true);
     steps(world, (CLOSE_S / DT_S).round() as usize);
     if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+        let touching: Vec<usize> = gripper
+            .fingers
+            .iter()
+            .map(|f| {
+                world.physics.bodies[*f]
+                    .colliders()
+                    .iter()
+                    .flat_map(|c| world.physics.narrow_phase.contact_pairs_with(*c))
+                    .filter(|p| p.has_any_active_contact())
+                    .count()
+            })
+            .collect();
         eprintln!(
-            "grasp at {:?} approach {:?} width {:.3} depth {:.3}: closed to {:.3}",
+            "grasp at {:?} approach {:?} width {:.3} depth {:.3}: closed to {:.3}, finger contacts {touching:?}",
             grasp.translation.coords.as_slice(),
             approach.as_slice(),
             grasp.width,
