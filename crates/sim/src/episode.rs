@@ -106,7 +106,6 @@ pub fn run_trial(
     let mut world = World::new();
     let clutter = drop_clutter(&mut world, library, count, seed)?;
     let mut objects = clutter.objects;
-    let mut sim_s = clutter.settle_time_s;
     let object_ids = objects.iter().map(|o| o.info.id).collect();
     let pool = instructions_for(&facts(&world, &objects), Phrasing::Seen, seed);
     let instruction = pool[rng.random_range(0..pool.len().max(1)).min(pool.len() - 1)].clone();
@@ -146,7 +145,6 @@ pub fn run_trial(
             outcome = Outcome::NoGrasp;
             break;
         };
-        sim_s += crate::execute::attempt_seconds();
         let after = positions(&world, &objects);
         let lifted = match &a {
             Attempt::Lifted { object, .. } => Some(*object),
@@ -178,7 +176,7 @@ pub fn run_trial(
         object_ids,
         actions,
         outcome,
-        sim_s,
+        sim_s: world.time_s(),
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

@@ -331,19 +331,6 @@ pub fn positions(world: &World, objects: &[SimObject]) -> Vec<Vector3<f64>> {
         .collect()
 }
 
-/// Rigid-body handles of the objects (for callers that track them).
-pub fn handles(objects: &[SimObject]) -> Vec<RigidBodyHandle> {
-    objects.iter().map(|o| o.body).collect()
-}
-
-/// Simulated seconds of one full attempt (approach, close, lift, hold).
-pub fn attempt_seconds() -> f64 {
-    (PRE_GRASP_M / APPROACH_STEP_M) * STEPS_PER_APPROACH_STEP as f64 * DT_S
-        + CLOSE_S
-        + LIFT_S
-        + HOLD_S
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

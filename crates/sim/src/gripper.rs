@@ -79,6 +79,8 @@ pub fn from_pose(p: &Pose) -> Isometry3<f64> {
 pub struct World {
     pub physics: PhysicsWorld,
     pub table: ColliderHandle,
+    /// Steps taken so far.
+    pub steps: u64,
 }
 
 impl World {
@@ -104,7 +106,11 @@ impl World {
                 )),
             None,
         );
-        Self { physics, table }
+        Self {
+            physics,
+            table,
+            steps: 0,
+        }
     }
 
     /// Adds a dynamic object made of convex parts (vertices in the object frame, m) at `pose`.
@@ -144,6 +150,12 @@ impl World {
     /// One physics step.
     pub fn step(&mut self) {
         self.physics.step();
+        self.steps += 1;
+    }
+
+    /// Simulated time so far, s.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * DT_S
     }
 
     /// The pose of a body.

@@ -4,7 +4,7 @@
 
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::Intrinsics;
-use mmgrasp_geometry::{Isometry3, Point3, Vector3};
+use mmgrasp_geometry::{Isometry3, Point3};
 use mmgrasp_synth::objects::ObjectLibrary;
 use mmgrasp_synth::render::{render_sized, Frame, RenderScene};
 use mmgrasp_synth::scene::{Placement, SettledScene};
@@ -98,11 +98,6 @@ pub fn in_camera(cloud: &[Point3<f64>], camera: &SimCamera) -> Vec<Point3<f64>> 
         .collect()
 }
 
-/// Direction of gravity in a camera's frame.
-pub fn down_in_camera(camera: &SimCamera) -> Vector3<f64> {
-    camera.pose.inverse_transform_vector(&-Vector3::z())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,6 +134,9 @@ mod tests {
         // Table points lie on z = 0.
         let near_table = obs.cloud.iter().filter(|p| p.z.abs() < 0.01).count();
         assert!(near_table > obs.cloud.len() / 2, "{near_table}");
-        assert!(down_in_camera(cam).y > 0.3, "down is roughly image-down");
+        let down = cam
+            .pose
+            .inverse_transform_vector(&-mmgrasp_geometry::Vector3::z());
+        assert!(down.y > 0.3, "down is roughly image-down");
     }
 }

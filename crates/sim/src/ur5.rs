@@ -9,7 +9,7 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix4, Vector3};
 
 /// Link offsets d_i (m).
 pub const D: [f64; 6] = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
@@ -70,16 +70,6 @@ fn dh(i: usize, theta: f64) -> Matrix4<f64> {
 /// The flange pose in the base frame, `T_base_flange` (4 x 4).
 pub fn forward(q: &Joints) -> Matrix4<f64> {
     (0..6).fold(Matrix4::identity(), |t, i| t * dh(i, q[i]))
-}
-
-/// The same as an isometry.
-pub fn forward_pose(q: &Joints) -> Isometry3<f64> {
-    let t = forward(q);
-    let r = nalgebra::Rotation3::from_matrix_unchecked(t.fixed_view::<3, 3>(0, 0).into_owned());
-    Isometry3::from_parts(
-        Translation3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]),
-        UnitQuaternion::from_rotation_matrix(&r),
-    )
 }
 
 fn wrap(a: f64) -> f64 {
