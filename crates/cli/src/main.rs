@@ -589,16 +589,18 @@ fn run_instructed_demo(
     .map(|(_, p)| p)
     .collect();
     let grounder = mmgrasp::instructed::load_grounder(model.as_deref(), None)?;
+    let start = std::time::Instant::now();
+    let prepared = grounder.prepare(&cloud, &rgb, &k)?;
     // The built-in instruction names an object the geometric branch proposes grasps on, so that the
     // choice is the semantic branch's to make: by class when one fits, else by affordance, else any.
     let (instruction, targets) = match text {
         Some(t) => (t, None),
         None => {
-            let probe = grounder.predict(&cloud, &rgb, &k, "pick up an object")?;
-            let proposed: Vec<u32> = probe
-                .ranked
+            let proposed: Vec<u32> = prepared
+                .grasps
+                .grasps
                 .iter()
-                .filter_map(|r| label_object_at(&label, &k, &r.grasp.translation))
+                .filter_map(|g| label_object_at(&label, &k, &g.translation))
                 .collect();
             let generated = instructions_for(&facts, Phrasing::Seen, seed);
             let reachable = |i: &&mmgrasp::synth::instructions::Instruction| {
@@ -614,8 +616,7 @@ fn run_instructed_demo(
         }
     };
     println!("instruction for view 0: {instruction:?}");
-    let start = std::time::Instant::now();
-    let g = grounder.predict(&cloud, &rgb, &k, &instruction)?;
+    let g = grounder.rank(&prepared, &instruction)?;
     println!(
         "grounded among {} candidates in {:.0} ms",
         g.ranked.len(),

@@ -204,9 +204,18 @@ impl Grounder {
         k: &Intrinsics,
         instruction: &str,
     ) -> Result<GroundedGrasps> {
-        let unknown_words = self.text.unknown_words(instruction)?;
-        let text = self.text.encode(&[instruction])?.tokens.squeeze(0)?;
-        let x = scene_inputs(
+        self.rank(&self.prepare(cloud, rgb, k)?, instruction)
+    }
+
+    /// The instruction-independent part: candidates, boxes and image tokens of a frame (to rank
+    /// several instructions on one frame without repeating it).
+    pub fn prepare(
+        &self,
+        cloud: &[Point3<f64>],
+        rgb: &RgbImage,
+        k: &Intrinsics,
+    ) -> Result<SceneInputs> {
+        scene_inputs(
             cloud,
             rgb,
             k,
@@ -214,21 +223,27 @@ impl Grounder {
             &self.image,
             &self.settings,
             &self.device,
-        )?;
+        )
+    }
+
+    /// Ranks a prepared frame's candidates for `instruction` (eq. 1-8).
+    pub fn rank(&self, x: &SceneInputs, instruction: &str) -> Result<GroundedGrasps> {
+        let unknown_words = self.text.unknown_words(instruction)?;
+        let text = self.text.encode(&[instruction])?.tokens.squeeze(0)?;
         if x.grasps.is_empty() {
             return Ok(GroundedGrasps {
                 ranked: Vec::new(),
-                boxes: x.boxes,
+                boxes: x.boxes.clone(),
                 unknown_words,
             });
         }
         let logits = self.policy.forward(&SemanticInput {
             text,
-            image: x.image,
+            image: x.image.clone(),
             grid: x.grid,
-            boxes: x.box_features,
-            candidates: x.candidates,
-            geometry: x.geometry,
+            boxes: x.box_features.clone(),
+            candidates: x.candidates.clone(),
+            geometry: x.geometry.clone(),
             candidate_boxes: x.candidate_boxes.clone(),
         })?;
         let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0)?.to_vec1()?;
@@ -247,7 +262,7 @@ impl Grounder {
         ranked.sort_by(|a, b| b.probability.total_cmp(&a.probability));
         Ok(GroundedGrasps {
             ranked,
-            boxes: x.boxes,
+            boxes: x.boxes.clone(),
             unknown_words,
         })
     }
