@@ -18,9 +18,10 @@ use crate::ur5::{self, IkError, Joints};
 /// A grasp whose open fingers would start or end within [`MIN_FINGERTIP_HEIGHT_M`] of the table is
 /// rejected when planned (like an unreachable one); the approach's own check guards the path.
 pub const PRE_GRASP_M: f64 = 0.2;
-/// Approach step, m, and physics steps per approach step.
+/// Approach step, m, and physics steps per approach step (0.1 m/s: at 0.6 m/s the kinematic palm
+/// hit objects hard enough to abort twice as many approaches).
 pub const APPROACH_STEP_M: f64 = 0.01;
-const STEPS_PER_APPROACH_STEP: usize = 10;
+const STEPS_PER_APPROACH_STEP: usize = 24;
 /// The gripper opens this much wider than the grasp's width before the approach, m.
 pub const OPENING_MARGIN_M: f64 = 0.02;
 /// The approach aborts above this contact force on the gripper, N.
