@@ -6,7 +6,6 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use candle_core::Device;
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::{GraspGroup, Point3};
@@ -30,7 +29,8 @@ const DRAWN: usize = 4;
 /// folder `policy` (config.json, model.safetensors; default built in), the encoders from the model
 /// home.
 pub fn load_grounder(model: Option<&Path>, policy: Option<&Path>) -> Result<Grounder> {
-    let device = Device::Cpu;
+    // The device the geometric branch runs on: its candidate features feed the policy.
+    let device = mmgrasp_net::train::compute_device();
     let geometric = TrainedModel::load(model)?;
     let (cfg, weights): (Stage2Config, Vec<u8>) = match policy {
         None => (

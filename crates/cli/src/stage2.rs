@@ -7,7 +7,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use candle_core::Device;
 use mmgrasp_data::Camera;
 use mmgrasp_semantic::assets::ModelHome;
 use mmgrasp_semantic::cascade::MatcherConfig;
@@ -157,7 +156,8 @@ fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
 /// present: delete them after changing the data or the geometric branch).
 pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
-    let device = Device::Cpu;
+    // The geometric branch's device (its candidate features are part of the samples).
+    let device = mmgrasp_net::train::compute_device();
     let geometric = TrainedModel::load(None)?;
     let home = ModelHome::from_env();
     let text = TextEncoder::load(&home.text_model(), &device)?;
@@ -179,38 +179,36 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
             .then(|| Stage2Data::load(&p, &device).ok())
             .flatten()
     };
-    let train_data = match cached("train_features") {
-        Some(d) => d,
-        None => {
-            let d = samples(
-                run,
-                &enc,
-                &run.train_scenes,
-                run.train_stride,
-                &[Phrasing::Seen],
-                false,
-                "training frames",
-            )?;
-            d.save(&run.out.join("train_features"))?;
-            d
+    let features = |stem: &str,
+                    scenes: &[u32],
+                    stride: usize,
+                    phrasings: &[Phrasing],
+                    cascade: bool,
+                    what: &str|
+     -> Result<Stage2Data> {
+        if let Some(d) = cached(stem) {
+            return Ok(d);
         }
+        let d = samples(run, &enc, scenes, stride, phrasings, cascade, what)?;
+        d.save(&run.out.join(stem))?;
+        Ok(d)
     };
-    let test_data = match cached("test_features") {
-        Some(d) => d,
-        None => {
-            let d = samples(
-                run,
-                &enc,
-                &run.test_scenes,
-                run.test_stride,
-                &[Phrasing::Seen, Phrasing::Unseen],
-                true,
-                "test frames",
-            )?;
-            d.save(&run.out.join("test_features"))?;
-            d
-        }
-    };
+    let train_data = features(
+        "train_features",
+        &run.train_scenes,
+        run.train_stride,
+        &[Phrasing::Seen],
+        false,
+        "training frames",
+    )?;
+    let test_data = features(
+        "test_features",
+        &run.test_scenes,
+        run.test_stride,
+        &[Phrasing::Seen, Phrasing::Unseen],
+        true,
+        "test frames",
+    )?;
     println!(
         "features: {} training frames ({} instructions), {} test frames ({} instructions) in {:.0} s",
         train_data.frames.len(),
