@@ -235,14 +235,20 @@ pub fn attempt(
                 ),
             };
         }
-        gripper.move_palm(world, &p);
-        steps(world, STEPS_PER_APPROACH_STEP);
-        let f = contact_force(world, &gripper);
-        if f > MAX_CONTACT_FORCE_N {
-            removes_gripper(world, gripper);
-            return Attempt::Aborted {
-                reason: format!("contact force {f:.0} N on the approach"),
-            };
+        // The kinematic palm moves one approach step over several physics steps; the force is
+        // watched at every one (checked per approach step, an object squeezed against the table
+        // was pushed through it between two checks).
+        for k in 1..=STEPS_PER_APPROACH_STEP {
+            let t = (i - 1) as f64 + k as f64 / STEPS_PER_APPROACH_STEP as f64;
+            gripper.move_palm(world, &along(&pre, &palm, t / n as f64));
+            world.step();
+            let f = contact_force(world, &gripper);
+            if f > MAX_CONTACT_FORCE_N {
+                removes_gripper(world, gripper);
+                return Attempt::Aborted {
+                    reason: format!("contact force {f:.0} N on the approach"),
+                };
+            }
         }
     }
     gripper.command(world, true);
@@ -342,7 +348,7 @@ mod tests {
         let rot = Matrix3::from_columns(&[-Vector3::z(), Vector3::y(), Vector3::x()]);
         let g = Grasp::new(rot, nalgebra::Point3::new(0.5, 0.0, 0.05), 0.05, 0.02);
         let palm = palm_pose(&g);
-        assert!((palm.translation.vector.z - (0.05 + 0.02)).abs() < 1e-9);
+        assert!((palm.translation.vector.z - (0.05 + FINGER_LENGTH_M - 0.02)).abs() < 1e-9);
         let pre = Isometry3::from_parts(
             Translation3::from(palm.translation.vector + Vector3::z() * PRE_GRASP_M),
             palm.rotation,

@@ -22,7 +22,11 @@ pub const SOLVER_ITERATIONS: usize = 4;
 /// Largest opening (GraspNet's gripper), m.
 pub const MAX_WIDTH_M: f64 = 0.1;
 /// Finger length along the approach, m; the fingertips' centre is this far ahead of the palm.
-pub const FINGER_LENGTH_M: f64 = 0.04;
+/// GraspNet's gripper model keeps the palm `depth_base` = 2 cm behind the grasp point and the
+/// fingertips up to 4 cm ahead of it (the deepest label), so 6 cm of finger never puts the palm in
+/// front of the region the labels checked. (With 4 cm, a 4 cm-deep grasp put the palm on the grasp
+/// point, on the object's surface, and pushed a lemon through the table.)
+pub const FINGER_LENGTH_M: f64 = 0.06;
 /// Finger thickness along the closing axis and height along z, m.
 pub const FINGER_THICKNESS_M: f64 = 0.01;
 pub const FINGER_HEIGHT_M: f64 = 0.02;

@@ -10,4 +10,5 @@ pub mod gripper;
 pub mod observe;
 pub mod policy;
 pub mod scene;
+pub mod shapes;
 pub mod ur5;

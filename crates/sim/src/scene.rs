@@ -2,7 +2,7 @@
 //! with random orientations and simulated until everything moves slower than 5 mm/s (the reference
 //! environment's procedure). Frames: the robot base (z up, the table top at z = 0).
 
-use mmgrasp_geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
+use mmgrasp_geometry::{Isometry3, UnitQuaternion, Vector3};
 use mmgrasp_synth::objects::{ObjectInfo, ObjectLibrary};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -55,12 +55,7 @@ pub fn drop_clutter(
     pool.shuffle(&mut rng);
     let mut objects = Vec::new();
     for (i, info) in pool.into_iter().take(count).enumerate() {
-        let object = info.object()?;
-        let parts: Vec<Vec<Point3<f64>>> = object
-            .part_meshes()
-            .into_iter()
-            .map(|m| m.vertices)
-            .collect();
+        let parts = crate::shapes::physics_pieces(info.id, &info.object()?);
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
             rng.random::<f64>() - 0.5,
             rng.random::<f64>() - 0.5,
