@@ -12,6 +12,7 @@
 //! | 3 | [`baseline`] | classical detectors: antipodal sampler, label oracle |
 //! | 4 | [`net`] | the seed paper's network (geometric branch, Stage 1) |
 //! | 4 | [`semantic`] | its semantic branch and policy (encoders, eq. 1-5 and 8, Stage 2) |
+//! | 5 | [`sim`] | the instruction-driven grasping simulation (UR5, gripper, cameras, trials) |
 
 pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;
@@ -19,6 +20,7 @@ pub use mmgrasp_eval as eval;
 pub use mmgrasp_geometry as geometry;
 pub use mmgrasp_net as net;
 pub use mmgrasp_semantic as semantic;
+pub use mmgrasp_sim as sim;
 pub use mmgrasp_synth as synth;
 
 pub mod bench;
@@ -28,4 +30,5 @@ pub mod model;
 pub mod plot;
 pub mod scene_list;
 pub mod show;
+pub mod simulate;
 pub mod stage2;

@@ -186,6 +186,40 @@ enum Command {
         #[arg(long, default_value = "grasps.png")]
         picture: PathBuf,
     },
+    /// Instruction-driven grasping in the physics simulation (the seed paper's Table III): UR5,
+    /// parallel-jaw gripper, 5-10 objects, three cameras; success = the target lifted and held 2 s
+    /// without moving the others more than 2 cm.
+    Sim {
+        /// Trials (seeds SEED .. SEED + TRIALS).
+        #[arg(long, default_value_t = 100)]
+        trials: u64,
+        /// First trial's seed (scene, instruction, sensor noise).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// mmgrasp (the whole pipeline), classical (antipodal detector + keyword target pick),
+        /// random (antipodal, instruction-blind) or oracle (ground-truth target and labels).
+        #[arg(long, value_enum, default_value = "mmgrasp")]
+        policy: mmgrasp::simulate::PolicyKind,
+        /// Per-trial JSON and summary.json go here.
+        #[arg(long, default_value = "runs/sim")]
+        out: PathBuf,
+        /// Write PNG frames (front camera, the tried grasp drawn) of the first --record-trials
+        /// trials here.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        #[arg(long, default_value_t = 5)]
+        record_trials: u64,
+        /// With --policy oracle: write the network's K candidates and the expert's choice per
+        /// decision (demonstrations.jsonl and the frames) here.
+        #[arg(long)]
+        demonstrations: Option<PathBuf>,
+        /// Geometric branch (training output folder; default built in).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Stage-2 semantic branch (default built in).
+        #[arg(long)]
+        semantic: Option<PathBuf>,
+    },
     /// Train the geometric branch (Stage 1) on a dataset with labels.
     Train {
         /// Training configuration (JSON, see `mmgrasp train --print-default`).
@@ -371,6 +405,35 @@ fn main() -> Result<()> {
                 seed,
             };
             run_train(config, print_default, paper, &overrides, &out, resume)
+        }
+        Command::Sim {
+            trials,
+            seed,
+            policy,
+            out,
+            record,
+            record_trials,
+            demonstrations,
+            model,
+            semantic,
+        } => {
+            if demonstrations.is_some() && policy != mmgrasp::simulate::PolicyKind::Oracle {
+                bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
+            }
+            let summary = mmgrasp::simulate::run(&mmgrasp::simulate::SimRequest {
+                trials,
+                seed,
+                policy,
+                out: out.clone(),
+                record,
+                record_trials,
+                demonstrations,
+                model,
+                semantic,
+            })?;
+            mmgrasp::simulate::print_summary(&summary);
+            println!("wrote {}", out.join("summary.json").display());
+            Ok(())
         }
         Command::Predict {
             cloud,

@@ -259,3 +259,76 @@ fn bad_input_is_a_clear_error() {
     ]);
     assert!(!o.status.success());
 }
+
+#[test]
+fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("sim");
+    let rec = tmp.path().join("rec");
+    let demos = tmp.path().join("demos");
+    let args = |policy: &'static str| {
+        vec![
+            "sim",
+            "--trials",
+            "1",
+            "--seed",
+            "3",
+            "--policy",
+            policy,
+            "--out",
+            out.to_str().unwrap(),
+        ]
+    };
+    let mut a = args("oracle");
+    a.extend([
+        "--record",
+        rec.to_str().unwrap(),
+        "--demonstrations",
+        demos.to_str().unwrap(),
+    ]);
+    let o = mmgrasp(&a);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("trials succeeded"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["trials"], 1);
+    let trial: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trial_0003.json")).unwrap()).unwrap();
+    assert_eq!(trial["seed"], 3);
+    assert!(!trial["actions"].as_array().unwrap().is_empty());
+    // The settled scene and one picture per action.
+    let png = std::fs::read(rec.join("trial_0003/00.png")).expect("the settled scene is drawn");
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(rec.join("trial_0003/01.png").exists());
+    // One demonstration per decision: K candidates, the expert's pick among them, the frame.
+    let jsonl = std::fs::read_to_string(demos.join("demonstrations.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
+    let k = first["candidates"].as_array().unwrap().len();
+    assert!(k > 0 && k <= 15, "{k} candidates");
+    assert_eq!(first["candidates"][0].as_array().unwrap().len(), 17);
+    if let Some(e) = first["expert"].as_u64() {
+        assert!(first["on_target"][e as usize].as_bool().unwrap());
+    }
+    assert!(demos
+        .join(first["frame"].as_str().unwrap())
+        .join("camK.npy")
+        .exists());
+    // Same seed, same trial.
+    let again = mmgrasp(&args("oracle"));
+    assert!(again.status.success());
+    let trial2: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trial_0003.json")).unwrap()).unwrap();
+    assert_eq!(trial["actions"], trial2["actions"]);
+    assert_eq!(trial["outcome"], trial2["outcome"]);
+    // Demonstrations need the oracle.
+    let mut bad = args("random");
+    bad.extend(["--demonstrations", demos.to_str().unwrap()]);
+    let o = mmgrasp(&bad);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--policy oracle"));
+}

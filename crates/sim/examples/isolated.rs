@@ -24,7 +24,10 @@ fn setup(lib: &ObjectLibrary, i: usize) -> (World, Vec<SimObject>) {
         info.category.density() as f32,
         OBJECT_FRICTION,
     );
-    let objects = vec![SimObject { info: info.clone(), body }];
+    let objects = vec![SimObject {
+        info: info.clone(),
+        body,
+    }];
     for k in 0..2400 {
         world.step();
         if k > 120 && mmgrasp_sim::scene::at_rest(&world, &objects) {
@@ -35,7 +38,10 @@ fn setup(lib: &ObjectLibrary, i: usize) -> (World, Vec<SimObject>) {
 }
 
 fn main() {
-    let args: Vec<usize> = std::env::args().skip(1).filter_map(|a| a.parse().ok()).collect();
+    let args: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
     let n = args.first().copied().unwrap_or(20);
     let tries = args.get(1).copied().unwrap_or(3);
     let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
@@ -110,7 +116,12 @@ fn main() {
             total += 1;
             line.push(s);
         }
-        println!("{i:3} {:?} {}: {}", objects[0].info.category, grasps.len(), line.join(" "));
+        println!(
+            "{i:3} {:?} {}: {}",
+            objects[0].info.category,
+            grasps.len(),
+            line.join(" ")
+        );
     }
     println!("held {ok}/{total}");
 }
@@ -119,7 +130,11 @@ fn main() {
 pub fn probe(lib: &ObjectLibrary, i: usize) {
     let (mut w, objs) = setup(lib, i);
     for k in 0..10 {
-        println!("t+{}s z {:.4}", k as f64 * 0.5, w.pose(objs[0].body).translation.vector.z);
+        println!(
+            "t+{}s z {:.4}",
+            k as f64 * 0.5,
+            w.pose(objs[0].body).translation.vector.z
+        );
         for _ in 0..120 {
             w.step();
         }

@@ -7,7 +7,10 @@ use rapier3d::prelude::*;
 
 fn main() {
     let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
-    let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(30);
     for (i, info) in lib.objects.iter().enumerate().take(n) {
         let o = info.object().unwrap();
         let t = std::time::Instant::now();
@@ -16,7 +19,10 @@ fn main() {
         let hulls: Vec<SharedShape> = pieces
             .iter()
             .filter_map(|p| {
-                let v: Vec<Vector> = p.iter().map(|q| Vector::new(q.x as f32, q.y as f32, q.z as f32)).collect();
+                let v: Vec<Vector> = p
+                    .iter()
+                    .map(|q| Vector::new(q.x as f32, q.y as f32, q.z as f32))
+                    .collect();
                 SharedShape::convex_hull(&v)
             })
             .collect();
@@ -30,7 +36,12 @@ fn main() {
                 rng.random_range(lo.z - 0.01..hi.z + 0.01),
             );
             let d = o.sdf(&p);
-            let c = hulls.iter().any(|h| h.contains_point(&Pose::IDENTITY, Vector::new(p.x as f32, p.y as f32, p.z as f32)));
+            let c = hulls.iter().any(|h| {
+                h.contains_point(
+                    &Pose::IDENTITY,
+                    Vector::new(p.x as f32, p.y as f32, p.z as f32),
+                )
+            });
             if d < -0.002 {
                 inside += 1;
                 covered += usize::from(c);

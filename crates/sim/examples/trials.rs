@@ -36,10 +36,14 @@ fn main() {
         wall += r.wall_s;
         sim += r.sim_s;
         println!(
-            "trial {seed}: {:?} in {} actions, {:?}",
+            "trial {seed}: {:?} in {} actions, {:?}, disturbance {:?} m",
             r.outcome,
             r.actions.len(),
-            r.instruction
+            r.instruction,
+            r.actions
+                .iter()
+                .map(|a| (a.disturbance_m * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
         );
     }
     let ok = outcomes

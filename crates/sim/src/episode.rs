@@ -94,11 +94,32 @@ fn facts(world: &World, objects: &[SimObject]) -> Vec<ObjectFacts> {
         .collect()
 }
 
+/// A moment of a trial worth a picture: the settled scene, and the world right after each action
+/// (a lifted object still in the air) with the grasp that was tried.
+pub struct Moment<'a> {
+    pub world: &'a World,
+    pub objects: &'a [SimObject],
+    pub grasp: Option<&'a Grasp>,
+    /// 0 for the settled scene, k for the world after action k.
+    pub index: usize,
+    pub caption: String,
+}
+
 /// Runs trial `seed` with `policy`.
 pub fn run_trial(
     library: &ObjectLibrary,
     policy: &mut dyn Policy,
     seed: u64,
+) -> Result<TrialRecord, mmgrasp_data::DataError> {
+    run_trial_recorded(library, policy, seed, &mut |_| {})
+}
+
+/// [`run_trial`], showing each [`Moment`] to `record`.
+pub fn run_trial_recorded(
+    library: &ObjectLibrary,
+    policy: &mut dyn Policy,
+    seed: u64,
+    record: &mut dyn FnMut(&Moment),
 ) -> Result<TrialRecord, mmgrasp_data::DataError> {
     let t0 = std::time::Instant::now();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -109,6 +130,13 @@ pub fn run_trial(
     let object_ids = objects.iter().map(|o| o.info.id).collect();
     let pool = instructions_for(&facts(&world, &objects), Phrasing::Seen, seed);
     let instruction = pool[rng.random_range(0..pool.len().max(1)).min(pool.len() - 1)].clone();
+    record(&Moment {
+        world: &world,
+        objects: &objects,
+        grasp: None,
+        index: 0,
+        caption: format!("{:?}", instruction.text),
+    });
     let mut arm = HOME;
     let mut actions = Vec::new();
     let mut outcome = Outcome::OutOfActions;
@@ -130,6 +158,13 @@ pub fn run_trial(
             if let Attempt::Unreachable { reason } = &a {
                 rejected.push(reason.clone());
             } else {
+                record(&Moment {
+                    world: &world,
+                    objects: &objects,
+                    grasp: Some(g),
+                    index: actions.len() + 1,
+                    caption: format!("{a:?}"),
+                });
                 tried = Some(a);
                 break;
             }
@@ -151,6 +186,19 @@ pub fn run_trial(
             _ => None,
         };
         let disturbance = largest_displacement(&before, &after, lifted.unwrap_or(usize::MAX));
+        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+            for (i, (b, a)) in before.iter().zip(&after).enumerate() {
+                if Some(i) != lifted && (a - b).norm() > DISTURBANCE_M {
+                    eprintln!(
+                        "  {:?} {} moved {:?} (lifted {:?})",
+                        objects[i].info.category,
+                        objects[i].info.id,
+                        (a - b).as_slice(),
+                        lifted.map(|l| objects[l].info.category)
+                    );
+                }
+            }
+        }
         actions.push(ActionRecord {
             attempt: a.clone(),
             lifted_id: lifted.map(|i| objects[i].info.id),

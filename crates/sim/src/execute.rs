@@ -114,25 +114,45 @@ fn contact_force(world: &World, gripper: &Gripper) -> f64 {
     total
 }
 
-/// Whether the gripper, opened for `grasp` and at its final pose, would overlap a collider of the
-/// world (the physics' convex parts, which fill what the true shapes leave open: a finger inside a
+/// Whether the gripper, opened for `grasp`, would overlap a collider of the world anywhere on its
+/// straight approach from the pre-grasp pose (checked every [`APPROACH_STEP_M`]): fingers and palm
+/// against the physics' convex parts (which fill what the true shapes leave open: a finger inside a
 /// mug's rim is inside its convex hull). Ground truth, for the oracle.
 pub fn gripper_overlaps(world: &World, grasp: &Grasp) -> bool {
-    use crate::gripper::{to_pose, FINGER_HEIGHT_M, FINGER_THICKNESS_M};
+    use crate::gripper::{to_pose, FINGER_HEIGHT_M, FINGER_THICKNESS_M, MAX_WIDTH_M};
     let palm = palm_pose(grasp);
+    let approach = palm.rotation * Vector3::x();
     let half_y = (opening(grasp) + FINGER_THICKNESS_M) / 2.0;
     let finger = Cuboid::new(Vector::new(
         (FINGER_LENGTH_M / 2.0) as f32,
         (FINGER_THICKNESS_M / 2.0) as f32,
         (FINGER_HEIGHT_M / 2.0) as f32,
     ));
-    [-half_y, half_y].iter().any(|&y| {
-        let at = palm * Translation3::new(FINGER_LENGTH_M / 2.0, y, 0.0);
+    let (palm_half, palm_offset) = crate::gripper::palm_box();
+    let palm_shape = Cuboid::new(Vector::new(
+        palm_half.x as f32,
+        palm_half.y as f32,
+        palm_half.z as f32,
+    ));
+    debug_assert!(palm_half.y >= MAX_WIDTH_M / 2.0);
+    let hits = |at: &Isometry3<f64>, shape: &Cuboid| {
         world
             .physics
-            .intersect_shape(to_pose(&at), &finger, QueryFilter::default())
+            .intersect_shape(to_pose(at), shape, QueryFilter::default())
             .next()
             .is_some()
+    };
+    let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
+    (0..=n).any(|k| {
+        let back = Translation3::from(-approach * (k as f64 * APPROACH_STEP_M));
+        let p = back * palm;
+        hits(&(p * Translation3::from(palm_offset)), &palm_shape)
+            || [-half_y, half_y].iter().any(|&y| {
+                hits(
+                    &(p * Translation3::new(FINGER_LENGTH_M / 2.0, y, 0.0)),
+                    &finger,
+                )
+            })
     })
 }
 

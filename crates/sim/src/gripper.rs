@@ -174,6 +174,15 @@ impl Default for World {
     }
 }
 
+/// The palm's box: half extents and centre in the gripper frame, m (behind the fingers' base,
+/// as wide as the widest opening).
+pub fn palm_box() -> (Vector3<f64>, Vector3<f64>) {
+    (
+        Vector3::new(0.01, MAX_WIDTH_M / 2.0 + FINGER_THICKNESS_M, 0.01),
+        Vector3::new(-0.01, 0.0, 0.0),
+    )
+}
+
 /// The gripper's bodies in a [`World`].
 pub struct Gripper {
     pub palm: RigidBodyHandle,
@@ -189,9 +198,10 @@ impl Gripper {
         let groups = InteractionGroups::new(GRIPPER_GROUP, WORLD_GROUP, InteractionTestMode::And);
         let palm_h =
             w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_pose(palm)));
+        let (half, offset) = palm_box();
         w.insert_collider(
-            ColliderBuilder::cuboid(0.01, (MAX_WIDTH_M / 2.0 + FINGER_THICKNESS_M) as f32, 0.01)
-                .translation(Vector::new(-0.01, 0.0, 0.0))
+            ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
+                .translation(v(&offset))
                 .collision_groups(groups),
             Some(palm_h),
         );

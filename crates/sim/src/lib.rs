@@ -1,7 +1,9 @@
 //! Layer 5 of mmgrasp: the instruction-driven grasping simulation of the seed paper's Table III, on
-//! rapier3d. So far: the UR5's kinematics ([`ur5`]), the parallel-jaw gripper in a world set up to
-//! hold a grip ([`gripper`]) and the three fixed cameras of the reference environment
-//! ([`cameras`]); rendering, episodes and the `mmgrasp sim` command build on them (issue 6).
+//! rapier3d: the UR5's kinematics ([`ur5`]), the parallel-jaw gripper in a world set up to hold a
+//! grip ([`gripper`]), the objects' physics pieces ([`shapes`]), the settled clutter ([`scene`]),
+//! the three fixed cameras ([`cameras`], [`observe`]), one grasp attempt ([`execute`]), a trial
+//! ([`episode`]) and the policies that need no network ([`policy`]). The `mmgrasp sim` command
+//! (crate `mmgrasp`) adds the network's policies, recording and demonstrations.
 
 pub mod cameras;
 pub mod episode;

@@ -42,8 +42,10 @@ pub fn on_points(grasps: Vec<Grasp>, points: &[Point3<f64>]) -> Vec<Grasp> {
 
 /// Ground-truth target and labels: the synthetic benchmark's dense grasp labels of the target
 /// (force closure on the object's own geometry, computed once per object and kept), posed by the
-/// simulator's true pose, the ones that hold at μ ≤ 0.4 first, kept when the fingers do not overlap
-/// the physics' colliders and pass the gripper's collision check against the observed cloud. Falls back to antipodal grasps on the target's points.
+/// simulator's true pose, lowest μ first (μ ≤ [`ORACLE_MU`]), kept when the gripper does not overlap
+/// the physics' colliders along its approach, closes on no other object's points and passes the
+/// gripper's collision check against the observed cloud; then antipodal grasps on the target's
+/// points.
 pub struct Oracle {
     pub seed: u64,
     labels: std::collections::HashMap<u32, std::sync::Arc<mmgrasp_synth::labels::ObjectLabels>>,
@@ -116,9 +118,18 @@ impl Oracle {
         scored.sort_by(|a, b| a.0.total_cmp(&b.0));
         let scene = voxel_downsample(&d.observation.cloud, POLICY_VOXEL_M);
         let gripper = mmgrasp_geometry::gripper::GripperModel::default();
+        let others: Vec<Point3<f64>> = d
+            .observation
+            .cloud
+            .iter()
+            .zip(&d.observation.labels)
+            .filter(|(_, &l)| l != 0 && u32::from(l) != object.info.id + 1)
+            .map(|(p, _)| *p)
+            .collect();
         scored
             .into_iter()
             .map(|(_, g)| g)
+            .filter(|g| !closes_on_others(g, &others))
             .filter(|g| !crate::execute::gripper_overlaps(d.world, g))
             .filter(|g| {
                 let near: Vec<Point3<f64>> = scene
@@ -133,10 +144,52 @@ impl Oracle {
     }
 }
 
+/// Points of other objects allowed between the fingers (sensor noise).
+pub const OTHERS_BETWEEN_FINGERS: usize = 5;
+
+/// Whether the closing region of `g` (GraspNet's: from `depth_base` behind the grasp point to the
+/// fingertips, the opening wide, the fingers high) holds more than [`OTHERS_BETWEEN_FINGERS`] of
+/// `others` (a marker lying in a bowl came up with the bowl).
+pub fn closes_on_others(g: &Grasp, others: &[Point3<f64>]) -> bool {
+    let m = mmgrasp_geometry::gripper::GripperModel::default();
+    let r = g.rotation;
+    let half = crate::execute::opening(g) / 2.0;
+    others
+        .iter()
+        .filter(|p| {
+            let q = r.transpose() * (*p - g.translation);
+            q.x > -m.depth_base && q.x < g.depth && q.y.abs() <= half && q.z.abs() < m.height / 2.0
+        })
+        .nth(OTHERS_BETWEEN_FINGERS)
+        .is_some()
+}
+
+/// The floor: the antipodal detector's grasps on the cloud in random order, blind to the
+/// instruction.
+pub struct RandomGrasps {
+    pub seed: u64,
+}
+
+impl Policy for RandomGrasps {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
+        use rand::seq::SliceRandom;
+        use rand::SeedableRng;
+        self.seed = self.seed.wrapping_add(1);
+        let mut g = antipodal_on_cloud(d, self.seed);
+        g.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(self.seed));
+        g
+    }
+}
+
 /// Label points per object for the oracle.
 pub const ORACLE_LABEL_POINTS: usize = 24;
-/// The oracle takes label grasps holding at this friction coefficient or less.
-pub const ORACLE_MU: f32 = 0.4;
+/// The oracle takes label grasps holding at this friction coefficient or less (best first; the
+/// objects' friction is 0.8).
+pub const ORACLE_MU: f32 = 0.8;
 /// Label grasps the oracle offers per action.
 pub const ORACLE_CANDIDATES: usize = 60;
 
@@ -159,15 +212,17 @@ impl Policy for Oracle {
             // The k-th action starts at the k-th best, so that a missed grasp is not repeated.
             let n = labelled.len();
             labelled.rotate_left(self.seed as usize % n);
-            return labelled;
         }
+        // Antipodal grasps on the target's points after the labels: for a target whose labels
+        // the arm cannot reach (a flat object's low grasps, too near the table).
         let all = antipodal_on_cloud(d, self.seed);
-        let mut out = Vec::new();
+        let mut fallback = Vec::new();
         for &id in &d.instruction.satisfied_by {
-            out.extend(on_points(all.clone(), &object_points(d.observation, id)));
+            fallback.extend(on_points(all.clone(), &object_points(d.observation, id)));
         }
-        out.sort_by(|a, b| b.score.total_cmp(&a.score));
-        out
+        fallback.sort_by(|a, b| b.score.total_cmp(&a.score));
+        labelled.extend(fallback);
+        labelled
     }
 }
 
@@ -188,7 +243,7 @@ mod tests {
             successes += usize::from(r.outcome == Outcome::Success);
             first.get_or_insert(r);
         }
-        // Not yet the simulator's ceiling (issue 6): a miss is often a shallow grasp on a rim.
+        // Over 100 trials the oracle succeeds in most (README); three quick ones need one.
         assert!(successes >= 1, "{successes} of 3");
         let again = run_trial(&lib, &mut Oracle::new(0), 0).unwrap();
         let first = first.unwrap();

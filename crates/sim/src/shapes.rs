@@ -51,17 +51,12 @@ fn part_pieces(part: &Part) -> Vec<Vec<Point3<f64>>> {
         .iter()
         .map(|p| Vector::new(p.x as f32, p.y as f32, p.z as f32))
         .collect();
-    let faces: Vec<[u32; 3]> = mesh
-        .faces
-        .iter()
-        .map(|f| [f[0] as u32, f[1] as u32, f[2] as u32])
-        .collect();
     let params = VHACDParameters {
         resolution: VHACD_RESOLUTION,
         concavity: VHACD_CONCAVITY,
         ..Default::default()
     };
-    let shape = SharedShape::convex_decomposition_with_params(&vertices, &faces, &params);
+    let shape = SharedShape::convex_decomposition_with_params(&vertices, &mesh.faces, &params);
     let Some(compound) = shape.as_compound() else {
         return vec![placed];
     };

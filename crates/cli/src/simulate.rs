@@ -1,0 +1,505 @@
+//! `mmgrasp sim`: the seed paper's Table III in the rapier simulation (crate `mmgrasp-sim`):
+//! seeded trials with one of four policies, a summary table, per-trial JSON, pictures of chosen
+//! trials, and the oracle's expert demonstrations for Stage 2.
+//!
+//! Policies: `mmgrasp` (the whole pipeline on the front camera's RGB-D frame: geometric branch, K
+//! candidates, semantic branch's choice first); `classical` (the antipodal detector, the target
+//! picked by instruction keywords from the cloud's object boxes: no ground truth); `random`
+//! (antipodal grasps in random order, blind to the instruction); `oracle` (ground-truth target and
+//! labels: the simulator's own ceiling).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
+use mmgrasp_data::image::RgbImage;
+use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_semantic::boxes::object_boxes;
+use mmgrasp_semantic::pipeline::Grounder;
+use mmgrasp_sim::episode::{object_points, run_trial_recorded, Decision, Moment, Outcome, Policy};
+use mmgrasp_sim::execute::{gripper_overlaps, Attempt};
+use mmgrasp_sim::observe::{observe, Observation, INTRINSICS};
+use mmgrasp_sim::policy::{antipodal_on_cloud, closes_on_others, on_points, Oracle, RandomGrasps};
+use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary, PALETTE};
+use serde::Serialize;
+
+/// The front camera's frame as the network takes it: its own cloud (camera frame, m) and RGB.
+fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
+    let (_, frame) = obs.front();
+    let cloud = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect();
+    (cloud, &frame.rgb)
+}
+
+/// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
+pub struct MmgraspPolicy {
+    pub grounder: Grounder,
+}
+
+impl Policy for MmgraspPolicy {
+    fn name(&self) -> &str {
+        "mmgrasp"
+    }
+
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
+        let (cam, _) = d.observation.front();
+        let (cloud, rgb) = front_frame(d.observation);
+        match self
+            .grounder
+            .predict(&cloud, rgb, &INTRINSICS, &d.instruction.text)
+        {
+            Ok(g) => g
+                .ranked
+                .iter()
+                .map(|r| r.grasp.transformed(&cam.pose))
+                .collect(),
+            Err(e) => {
+                tracing::warn!("mmgrasp policy: {e:#}");
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// Colour words and the rule that picks an object box for other keywords.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Pick {
+    Colour([f64; 3]),
+    Widest,
+    Tallest,
+    Longest,
+    Smallest,
+    Roundest,
+    Largest,
+}
+
+/// The keyword rule for an instruction (first match wins; colours before shapes).
+fn keyword_pick(instruction: &str) -> Pick {
+    let text = instruction.to_lowercase();
+    let words: Vec<&str> = text
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .collect();
+    let has = |list: &[&str]| words.iter().any(|w| list.contains(w));
+    if let Some((_, c)) = PALETTE.iter().find(|(name, _)| words.contains(name)) {
+        return Pick::Colour(c.map(|v| f64::from(v) / 255.0));
+    }
+    if has(&["container", "bowl", "plate", "things", "box"]) {
+        Pick::Widest
+    } else if has(&["drink", "cup", "mug", "can", "bottle", "spray"]) {
+        Pick::Tallest
+    } else if has(&["tool", "marker", "hammer", "drill", "banana"]) {
+        Pick::Longest
+    } else if has(&["eat", "fruit", "apple", "lemon", "donut"]) {
+        Pick::Smallest
+    } else if has(&["round", "ball", "toy", "play", "block"]) {
+        Pick::Roundest
+    } else {
+        Pick::Largest
+    }
+}
+
+/// The classical pipeline: the antipodal detector on the front view, restricted to the object box
+/// that the instruction's keywords pick (colour nearest the named colour; else by size and shape).
+pub struct ClassicalPolicy {
+    pub seed: u64,
+}
+
+impl Policy for ClassicalPolicy {
+    fn name(&self) -> &str {
+        "classical"
+    }
+
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
+        self.seed = self.seed.wrapping_add(1);
+        let (cam, _) = d.observation.front();
+        let (cloud, rgb) = front_frame(d.observation);
+        let boxes = object_boxes(&cloud, &INTRINSICS, Some(rgb), self.seed);
+        let all = antipodal_on_cloud(d, self.seed);
+        // Each box's points in the base frame (z up), and its size there.
+        let shapes: Vec<(Vec<Point3<f64>>, [f64; 3])> = boxes
+            .iter()
+            .map(|b| {
+                let pts: Vec<Point3<f64>> = b.points.iter().map(|&i| cam.pose * cloud[i]).collect();
+                let (mut lo, mut hi) = (
+                    Point3::from([f64::INFINITY; 3]),
+                    Point3::from([f64::NEG_INFINITY; 3]),
+                );
+                for p in &pts {
+                    lo = lo.inf(p);
+                    hi = hi.sup(p);
+                }
+                let e = hi - lo;
+                (pts, [e.x.max(e.y), e.x.min(e.y), hi.z])
+            })
+            .collect();
+        let score = |i: usize| -> f64 {
+            let [long, short, height] = shapes[i].1;
+            match keyword_pick(&d.instruction.text) {
+                Pick::Colour(c) => -(0..3)
+                    .map(|j| (boxes[i].colour[j] - c[j]).powi(2))
+                    .sum::<f64>(),
+                Pick::Widest => long * short / height.max(0.01),
+                Pick::Tallest => height,
+                Pick::Longest => long / short.max(0.005),
+                Pick::Smallest => -(long * short * height),
+                Pick::Roundest => -((long - short).abs() + (long - height).abs()),
+                Pick::Largest => boxes[i].points.len() as f64,
+            }
+        };
+        let target = (0..boxes.len()).max_by(|&a, &b| score(a).total_cmp(&score(b)));
+        let mut out = match target {
+            Some(t) => on_points(all.clone(), &shapes[t].0),
+            None => Vec::new(),
+        };
+        out.sort_by(|a, b| b.score.total_cmp(&a.score));
+        if out.is_empty() {
+            out = all;
+        }
+        out
+    }
+}
+
+/// One decision of the oracle's demonstrations: the network's K candidates and the expert's pick.
+#[derive(Debug, Serialize)]
+struct Demonstration {
+    trial: u64,
+    action: usize,
+    instruction: String,
+    /// Library ids that satisfy the instruction.
+    targets: Vec<u32>,
+    /// The frame (rgb.png, depth.png in mm, camK.npy) under the dataset folder.
+    frame: String,
+    /// The candidates, camera frame, GraspNet's 17 columns, the geometric branch's order.
+    candidates: Vec<[f64; 17]>,
+    /// Per candidate: on a correct target (within `ON_OBJECT_M` of its points), and free of the
+    /// world's colliders along the approach with nothing else between the fingers.
+    on_target: Vec<bool>,
+    feasible: Vec<bool>,
+    /// The expert's choice: the best-scored candidate that is on a target and feasible.
+    expert: Option<usize>,
+}
+
+/// The oracle, also writing the network's candidates and the expert's choice per decision.
+pub struct Demonstrator {
+    pub oracle: Oracle,
+    pub grounder: Grounder,
+    pub dir: PathBuf,
+    pub trial: u64,
+    action: usize,
+    log: std::fs::File,
+    pub written: usize,
+}
+
+impl Demonstrator {
+    pub fn new(grounder: Grounder, dir: &Path, seed: u64) -> Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join("demonstrations.jsonl");
+        Ok(Self {
+            oracle: Oracle::new(seed),
+            grounder,
+            dir: dir.to_path_buf(),
+            trial: 0,
+            action: 0,
+            log: std::fs::File::create(&path)
+                .with_context(|| format!("creating {}", path.display()))?,
+            written: 0,
+        })
+    }
+
+    /// Starts a new trial's records.
+    pub fn start(&mut self, trial: u64) {
+        self.trial = trial;
+        self.action = 0;
+    }
+
+    fn demonstrate(&mut self, d: &Decision) -> Result<()> {
+        let (cam, frame) = d.observation.front();
+        let (cloud, rgb) = front_frame(d.observation);
+        let x = self.grounder.prepare(&cloud, rgb, &INTRINSICS)?;
+        let name = format!("trial_{:04}/action_{}", self.trial, self.action);
+        let at = self.dir.join(&name);
+        std::fs::create_dir_all(&at)?;
+        mmgrasp_data::image::write_rgb(&at.join("rgb.png"), &frame.rgb)?;
+        mmgrasp_data::image::write_depth(&at.join("depth.png"), &frame.depth)?;
+        mmgrasp_data::npy::write_matrix3(&at.join("camK.npy"), &INTRINSICS.matrix())?;
+        let target_points: Vec<Point3<f64>> = d
+            .instruction
+            .satisfied_by
+            .iter()
+            .flat_map(|&id| object_points(d.observation, id))
+            .collect();
+        let others: Vec<Point3<f64>> = d
+            .observation
+            .cloud
+            .iter()
+            .zip(&d.observation.labels)
+            .filter(|(_, &l)| l != 0 && !d.instruction.satisfied_by.contains(&(u32::from(l) - 1)))
+            .map(|(p, _)| *p)
+            .collect();
+        let mut on_target = Vec::new();
+        let mut feasible = Vec::new();
+        for g in &x.grasps.grasps {
+            let b = g.transformed(&cam.pose);
+            on_target.push(!on_points(vec![b], &target_points).is_empty());
+            feasible.push(!gripper_overlaps(d.world, &b) && !closes_on_others(&b, &others));
+        }
+        let expert = (0..on_target.len()).find(|&i| on_target[i] && feasible[i]);
+        let record = Demonstration {
+            trial: self.trial,
+            action: self.action,
+            instruction: d.instruction.text.clone(),
+            targets: d.instruction.satisfied_by.clone(),
+            frame: name,
+            candidates: x.grasps.grasps.iter().map(|g| g.to_row()).collect(),
+            on_target,
+            feasible,
+            expert,
+        };
+        writeln!(self.log, "{}", serde_json::to_string(&record)?)?;
+        self.written += 1;
+        Ok(())
+    }
+}
+
+impl Policy for Demonstrator {
+    fn name(&self) -> &str {
+        "oracle"
+    }
+
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
+        if let Err(e) = self.demonstrate(d) {
+            tracing::warn!("demonstration not written: {e:#}");
+        }
+        self.action += 1;
+        self.oracle.grasps(d)
+    }
+}
+
+/// Which policy `mmgrasp sim` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    Mmgrasp,
+    Classical,
+    Random,
+    Oracle,
+}
+
+/// What `mmgrasp sim` is asked to do.
+pub struct SimRequest {
+    pub trials: u64,
+    pub seed: u64,
+    pub policy: PolicyKind,
+    pub out: PathBuf,
+    /// Pictures of the first `record_trials` trials go here.
+    pub record: Option<PathBuf>,
+    pub record_trials: u64,
+    /// With the oracle: the expert demonstrations' folder.
+    pub demonstrations: Option<PathBuf>,
+    pub model: Option<PathBuf>,
+    pub semantic: Option<PathBuf>,
+}
+
+/// The summary written to `summary.json` and printed.
+#[derive(Debug, Serialize)]
+pub struct SimSummary {
+    pub policy: PolicyKind,
+    pub trials: u64,
+    pub first_seed: u64,
+    pub successes: u64,
+    pub success_rate: f64,
+    /// Mean actions per trial (every trial), and over successful trials.
+    pub mean_actions: f64,
+    pub mean_actions_successful: f64,
+    pub outcomes: BTreeMap<String, u64>,
+    /// Attempts by how they ended.
+    pub attempts: BTreeMap<String, u64>,
+    pub wall_s_per_trial: f64,
+    pub real_time_factor: f64,
+}
+
+fn attempt_kind(a: &Attempt) -> String {
+    match a {
+        Attempt::Lifted { held: true, .. } => "lifted and held".into(),
+        Attempt::Lifted { held: false, .. } => "lifted, dropped in the hold".into(),
+        Attempt::Missed => "missed".into(),
+        Attempt::Aborted { reason } if reason.starts_with("contact force") => {
+            "aborted: contact force".into()
+        }
+        Attempt::Aborted { .. } => "aborted: near the table".into(),
+        Attempt::Unreachable { .. } => "unreachable".into(),
+    }
+}
+
+/// Draws the front camera's view of a moment (the tried grasp in yellow) to `path`.
+fn picture(moment: &Moment, library: &ObjectLibrary, path: &Path) -> Result<()> {
+    let obs = observe(moment.world, moment.objects, library, 0)?;
+    let (cam, frame) = obs.front();
+    let grasps: Vec<(Grasp, [u8; 3])> = moment
+        .grasp
+        .map(|g| (g.transformed(&cam.pose.inverse()), [255, 220, 0]))
+        .into_iter()
+        .collect();
+    crate::show::draw_on_image(&frame.rgb, &INTRINSICS, &[], &grasps, path)
+}
+
+/// Runs the trials.
+pub fn run(req: &SimRequest) -> Result<SimSummary> {
+    let library = ObjectLibrary::generate(&LibraryConfig::default(), 0);
+    std::fs::create_dir_all(&req.out).with_context(|| format!("creating {}", req.out.display()))?;
+    let load = || crate::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref());
+    let mut demonstrator = None;
+    let mut policy: Box<dyn Policy> = match req.policy {
+        PolicyKind::Mmgrasp => Box::new(MmgraspPolicy { grounder: load()? }),
+        PolicyKind::Classical => Box::new(ClassicalPolicy { seed: req.seed }),
+        PolicyKind::Random => Box::new(RandomGrasps { seed: req.seed }),
+        PolicyKind::Oracle => match &req.demonstrations {
+            Some(dir) => {
+                demonstrator = Some(Demonstrator::new(load()?, dir, req.seed)?);
+                Box::new(Oracle::new(req.seed))
+            }
+            None => Box::new(Oracle::new(req.seed)),
+        },
+    };
+    let bar = indicatif::ProgressBar::new(req.trials);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} trials {msg} ({elapsed}, eta {eta})",
+        )
+        .expect("template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("sim {:?}", req.policy).to_lowercase());
+    let mut outcomes = BTreeMap::new();
+    let mut attempts = BTreeMap::new();
+    let (mut successes, mut actions, mut actions_ok) = (0u64, 0usize, 0usize);
+    let (mut wall, mut sim) = (0.0, 0.0);
+    for seed in req.seed..req.seed + req.trials {
+        let record_dir = req
+            .record
+            .as_ref()
+            .filter(|_| seed - req.seed < req.record_trials)
+            .map(|d| d.join(format!("trial_{seed:04}")));
+        if let Some(d) = &record_dir {
+            std::fs::create_dir_all(d)?;
+        }
+        let mut frames = Vec::new();
+        let mut show = |m: &Moment| {
+            if let Some(d) = &record_dir {
+                let path = d.join(format!("{:02}.png", m.index));
+                match picture(m, &library, &path) {
+                    Ok(()) => frames.push((path, m.caption.clone())),
+                    Err(e) => tracing::warn!("picture {}: {e:#}", path.display()),
+                }
+            }
+        };
+        let r = match demonstrator.as_mut() {
+            Some(dm) => {
+                dm.start(seed);
+                run_trial_recorded(&library, dm, seed, &mut show)?
+            }
+            None => run_trial_recorded(&library, policy.as_mut(), seed, &mut show)?,
+        };
+        if let Some(d) = &record_dir {
+            let captions: Vec<String> = frames
+                .iter()
+                .map(|(p, c)| {
+                    format!(
+                        "{}: {c}",
+                        p.file_name().unwrap_or_default().to_string_lossy()
+                    )
+                })
+                .collect();
+            std::fs::write(d.join("captions.txt"), captions.join("\n") + "\n")?;
+        }
+        *outcomes.entry(format!("{:?}", r.outcome)).or_insert(0) += 1;
+        for a in &r.actions {
+            *attempts.entry(attempt_kind(&a.attempt)).or_insert(0) += 1;
+        }
+        if r.outcome == Outcome::Success {
+            successes += 1;
+            actions_ok += r.actions.len();
+        }
+        actions += r.actions.len();
+        wall += r.wall_s;
+        sim += r.sim_s;
+        let path = req.out.join(format!("trial_{seed:04}.json"));
+        std::fs::write(&path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        bar.set_message(format!("{successes} successes"));
+        bar.inc(1);
+    }
+    bar.finish();
+    let n = req.trials.max(1) as f64;
+    let summary = SimSummary {
+        policy: req.policy,
+        trials: req.trials,
+        first_seed: req.seed,
+        successes,
+        success_rate: successes as f64 / n,
+        mean_actions: actions as f64 / n,
+        mean_actions_successful: actions_ok as f64 / successes.max(1) as f64,
+        outcomes,
+        attempts,
+        wall_s_per_trial: wall / n,
+        real_time_factor: sim / wall.max(1e-9),
+    };
+    std::fs::write(
+        req.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    if let Some(d) = &demonstrator {
+        println!(
+            "wrote {} demonstrations to {}",
+            d.written,
+            d.dir.join("demonstrations.jsonl").display()
+        );
+    }
+    Ok(summary)
+}
+
+/// Prints a summary as a table.
+pub fn print_summary(s: &SimSummary) {
+    println!(
+        "policy {:?}: {} / {} trials succeeded ({:.1} %), {:.2} actions per trial ({:.2} in successful ones)",
+        s.policy,
+        s.successes,
+        s.trials,
+        100.0 * s.success_rate,
+        s.mean_actions,
+        s.mean_actions_successful
+    );
+    println!("outcome                      trials");
+    for (k, v) in &s.outcomes {
+        println!("{k:<28} {v:>6}");
+    }
+    println!("attempt                      count");
+    for (k, v) in &s.attempts {
+        println!("{k:<28} {v:>6}");
+    }
+    println!(
+        "{:.2} s per trial (wall, 2 threads), real-time factor {:.1}",
+        s.wall_s_per_trial, s.real_time_factor
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keywords_pick_colours_before_shapes() {
+        assert!(matches!(keyword_pick("grasp a yellow object"), Pick::Colour(c) if c[0] > 0.9));
+        assert_eq!(keyword_pick("I need a container"), Pick::Widest);
+        assert_eq!(keyword_pick("get something to drink"), Pick::Tallest);
+        assert_eq!(keyword_pick("I need a tool"), Pick::Longest);
+        assert_eq!(keyword_pick("give me the apple"), Pick::Smallest);
+        assert_eq!(keyword_pick("grasp a round object"), Pick::Roundest);
+        assert_eq!(keyword_pick("hand me that"), Pick::Largest);
+    }
+}
