@@ -9,6 +9,7 @@ use mmgrasp_geometry::{Grasp, Isometry3, Matrix3, Vector3};
 use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use rapier3d::prelude::*;
 
+use crate::arm::Arm;
 use crate::gripper::{Gripper, World, DT_S, FINGER_LENGTH_M};
 use crate::scene::SimObject;
 use crate::ur5::{self, IkError, Joints};
@@ -195,10 +196,11 @@ fn steps(world: &mut World, n: usize) {
     }
 }
 
-fn removes_gripper(world: &mut World, gripper: Gripper) {
+fn removes_gripper(world: &mut World, gripper: Gripper, links: Arm) {
     for b in std::iter::once(gripper.palm).chain(gripper.fingers) {
         world.physics.remove_body_with_colliders(b, true);
     }
+    links.remove(world);
 }
 
 /// Runs one grasp attempt on `objects` from the arm's configuration `arm` (updated to the lift
@@ -238,16 +240,25 @@ pub fn attempt(
             }
         }
     };
+    for (q, pose) in joints.iter().zip(["pre-grasp", "grasp", "lift"]) {
+        if crate::arm::overlaps(world, q) {
+            return Attempt::Unreachable {
+                reason: format!("the arm would touch the scene at the {pose} pose"),
+            };
+        }
+    }
     let start: Vec<Vector3<f64>> = objects
         .iter()
         .map(|o| world.pose(o.body).translation.vector)
         .collect();
     let gripper = Gripper::add(world, &pre, opening(grasp));
+    let links = Arm::add(world, &joints[0]);
+    let mut q = joints[0];
     let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
     for i in 1..=n {
         let p = along(&pre, &palm, i as f64 / n as f64);
         if fingertip_height(&p, opening(grasp)) < MIN_FINGERTIP_HEIGHT_M {
-            removes_gripper(world, gripper);
+            removes_gripper(world, gripper, links);
             return Attempt::Aborted {
                 reason: format!(
                     "the fingertips would come within {:.0} mm of the table",
@@ -260,11 +271,23 @@ pub fn attempt(
         // was pushed through it between two checks).
         for k in 1..=STEPS_PER_APPROACH_STEP {
             let t = (i - 1) as f64 + k as f64 / STEPS_PER_APPROACH_STEP as f64;
-            gripper.move_palm(world, &along(&pre, &palm, t / n as f64));
+            let p = along(&pre, &palm, t / n as f64);
+            gripper.move_palm(world, &p);
+            // The arm follows the palm's straight line (inverse kinematics each step).
+            match ur5::inverse_nearest(&flange_for(&p), &q) {
+                Ok(next) => q = next,
+                Err(e) => {
+                    removes_gripper(world, gripper, links);
+                    return Attempt::Aborted {
+                        reason: format!("the arm cannot follow the approach: {e}"),
+                    };
+                }
+            }
+            links.move_to(world, &q);
             world.step();
-            let f = contact_force(world, &gripper);
+            let f = contact_force(world, &gripper) + links.contact_force(world);
             if f > MAX_CONTACT_FORCE_N {
-                removes_gripper(world, gripper);
+                removes_gripper(world, gripper, links);
                 return Attempt::Aborted {
                     reason: format!("contact force {f:.0} N on the approach"),
                 };
@@ -299,6 +322,10 @@ pub fn attempt(
     for i in 1..=lift_steps {
         let p = along(&palm, &lift, i as f64 / lift_steps as f64);
         gripper.move_palm(world, &p);
+        if let Ok(next) = ur5::inverse_nearest(&flange_for(&p), &q) {
+            q = next;
+            links.move_to(world, &q);
+        }
         world.step();
     }
     *arm = joints[2];
@@ -325,12 +352,12 @@ pub fn attempt(
                 gripper.width(world)
             );
         }
-        removes_gripper(world, gripper);
+        removes_gripper(world, gripper, links);
         return Attempt::Missed;
     };
     steps(world, (HOLD_S / DT_S).round() as usize);
     let held = rise(world)[object] > LIFTED_M;
-    removes_gripper(world, gripper);
+    removes_gripper(world, gripper, links);
     Attempt::Lifted { object, held }
 }
 

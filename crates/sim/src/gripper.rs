@@ -48,9 +48,12 @@ pub const TABLE_FRICTION: f32 = 1.1;
 pub const TABLE_HALF_M: f32 = 0.6;
 pub const TABLE_CENTRE_X_M: f32 = 0.5;
 
-/// Collision groups: the gripper's bodies never collide with each other.
-const GRIPPER_GROUP: Group = Group::GROUP_1;
-const WORLD_GROUP: Group = Group::GROUP_2;
+/// Collision groups: the gripper's bodies never collide with each other or with the arm.
+pub(crate) const GRIPPER_GROUP: Group = Group::GROUP_1;
+pub(crate) const WORLD_GROUP: Group = Group::GROUP_2;
+/// The arm's links: they touch the world, never each other or the gripper (adjacent links overlap
+/// at their joints, and the wrist overlaps the palm).
+pub(crate) const ARM_GROUP: Group = Group::GROUP_3;
 
 fn v(p: &Vector3<f64>) -> Vector {
     Vector::new(p.x as f32, p.y as f32, p.z as f32)

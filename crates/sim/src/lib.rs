@@ -5,6 +5,7 @@
 //! ([`episode`]) and the policies that need no network ([`policy`]). The `mmgrasp sim` command
 //! (crate `mmgrasp`) adds the network's policies, recording and demonstrations.
 
+pub mod arm;
 pub mod cameras;
 pub mod episode;
 pub mod execute;

@@ -72,6 +72,18 @@ pub fn forward(q: &Joints) -> Matrix4<f64> {
     (0..6).fold(Matrix4::identity(), |t, i| t * dh(i, q[i]))
 }
 
+/// The origins of the DH frames 0..=6 in the base frame (base, shoulder, elbow, wrist 1-3,
+/// flange): the arm's centreline, for its link bodies.
+pub fn frame_origins(q: &Joints) -> [Vector3<f64>; 7] {
+    let mut out = [Vector3::zeros(); 7];
+    let mut t = Matrix4::identity();
+    for i in 0..6 {
+        t *= dh(i, q[i]);
+        out[i + 1] = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    }
+    out
+}
+
 fn wrap(a: f64) -> f64 {
     let mut a = a % (2.0 * PI);
     if a > PI {
