@@ -192,7 +192,6 @@ pub struct Demonstrator {
     pub trial: u64,
     action: usize,
     log: std::fs::File,
-    pub written: usize,
 }
 
 impl Demonstrator {
@@ -207,14 +206,7 @@ impl Demonstrator {
             action: 0,
             log: std::fs::File::create(&path)
                 .with_context(|| format!("creating {}", path.display()))?,
-            written: 0,
         })
-    }
-
-    /// Starts a new trial's records.
-    pub fn start(&mut self, trial: u64) {
-        self.trial = trial;
-        self.action = 0;
     }
 
     fn demonstrate(&mut self, d: &Decision) -> Result<()> {
@@ -261,7 +253,6 @@ impl Demonstrator {
             expert,
         };
         writeln!(self.log, "{}", serde_json::to_string(&record)?)?;
-        self.written += 1;
         Ok(())
     }
 }
@@ -269,6 +260,11 @@ impl Demonstrator {
 impl Policy for Demonstrator {
     fn name(&self) -> &str {
         "oracle"
+    }
+
+    fn begin_trial(&mut self, seed: u64) {
+        self.trial = seed;
+        self.action = 0;
     }
 
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
@@ -353,18 +349,12 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
     let library = ObjectLibrary::generate(&LibraryConfig::default(), 0);
     std::fs::create_dir_all(&req.out).with_context(|| format!("creating {}", req.out.display()))?;
     let load = || crate::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref());
-    let mut demonstrator = None;
-    let mut policy: Box<dyn Policy> = match req.policy {
-        PolicyKind::Mmgrasp => Box::new(MmgraspPolicy { grounder: load()? }),
-        PolicyKind::Classical => Box::new(ClassicalPolicy { seed: req.seed }),
-        PolicyKind::Random => Box::new(RandomGrasps { seed: req.seed }),
-        PolicyKind::Oracle => match &req.demonstrations {
-            Some(dir) => {
-                demonstrator = Some(Demonstrator::new(load()?, dir, req.seed)?);
-                Box::new(Oracle::new(req.seed))
-            }
-            None => Box::new(Oracle::new(req.seed)),
-        },
+    let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
+        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy { grounder: load()? }),
+        (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
+        (PolicyKind::Random, _) => Box::new(RandomGrasps { seed: req.seed }),
+        (PolicyKind::Oracle, None) => Box::new(Oracle::new(req.seed)),
+        (PolicyKind::Oracle, Some(dir)) => Box::new(Demonstrator::new(load()?, dir, req.seed)?),
     };
     let bar = indicatif::ProgressBar::new(req.trials);
     bar.set_style(
@@ -398,13 +388,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
                 }
             }
         };
-        let r = match demonstrator.as_mut() {
-            Some(dm) => {
-                dm.start(seed);
-                run_trial_recorded(&library, dm, seed, &mut show)?
-            }
-            None => run_trial_recorded(&library, policy.as_mut(), seed, &mut show)?,
-        };
+        let r = run_trial_recorded(&library, policy.as_mut(), seed, &mut show)?;
         if let Some(d) = &record_dir {
             let captions: Vec<String> = frames
                 .iter()
@@ -453,12 +437,10 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         req.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    if let Some(d) = &demonstrator {
-        println!(
-            "wrote {} demonstrations to {}",
-            d.written,
-            d.dir.join("demonstrations.jsonl").display()
-        );
+    if let Some(dir) = &req.demonstrations {
+        let path = dir.join("demonstrations.jsonl");
+        let n = std::fs::read_to_string(&path).map_or(0, |t| t.lines().count());
+        println!("wrote {n} demonstrations to {}", path.display());
     }
     Ok(summary)
 }

@@ -18,7 +18,11 @@ fn main() {
     let mut attempts: BTreeMap<String, usize> = BTreeMap::new();
     let (mut actions, mut wall, mut sim) = (0usize, 0.0, 0.0);
     let mut oracle = Oracle::new(0);
-    for seed in 0..n {
+    let start: u64 = std::env::var("START")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    for seed in start..start + n {
         let r = run_trial(&lib, &mut oracle, seed).expect("trial");
         *outcomes.entry(format!("{:?}", r.outcome)).or_default() += 1;
         for a in &r.actions {

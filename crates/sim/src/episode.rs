@@ -39,6 +39,8 @@ pub struct Decision<'a> {
 pub trait Policy {
     fn name(&self) -> &str;
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp>;
+    /// Called when trial `seed` starts.
+    fn begin_trial(&mut self, _seed: u64) {}
 }
 
 /// One action's record.
@@ -122,6 +124,7 @@ pub fn run_trial_recorded(
     record: &mut dyn FnMut(&Moment),
 ) -> Result<TrialRecord, mmgrasp_data::DataError> {
     let t0 = std::time::Instant::now();
+    policy.begin_trial(seed);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let count = rng.random_range(OBJECTS.0..=OBJECTS.1);
     let mut world = World::new();

@@ -1,8 +1,9 @@
 //! One grasp attempt, the reference environment's primitive: the arm's inverse kinematics must
-//! reach the pre-grasp, grasp and lift poses; the open gripper appears at the pre-grasp pose 20 cm
-//! back along the approach, moves in 1 cm steps to the grasp (aborted when the contact force passes
-//! 300 N or the fingertips come within 5 mm of the table), closes, lifts 20 cm and holds 2 s. The
-//! grasped object is the one lifted highest. Frames: the robot base; grasps in GraspNet's
+//! reach the pre-grasp, grasp and lift poses without its links touching the scene; the open gripper
+//! and the arm's links appear at the pre-grasp pose 20 cm back along the approach and move at
+//! 0.1 m/s to the grasp, the arm solved at every step (aborted when the contact force on gripper and
+//! links passes 300 N or the fingertips come within 5 mm of the table), closes, lifts 20 cm and holds
+//! 2 s. The grasped object is the one lifted highest. Frames: the robot base; grasps in GraspNet's
 //! convention (x approach, y closing; the fingertips `depth` ahead of the grasp point).
 
 use mmgrasp_geometry::{Grasp, Isometry3, Matrix3, Vector3};

@@ -185,6 +185,34 @@ impl Policy for RandomGrasps {
     }
 }
 
+/// An object that rests on a target (touching it, its centre higher), if any: ground truth from
+/// the physics' contacts.
+pub fn resting_on_targets(d: &Decision) -> Option<u32> {
+    let w = &d.world.physics;
+    let centre = |i: usize| d.poses[i].translation.vector.z;
+    for (ti, t) in d.objects.iter().enumerate() {
+        if !d.instruction.satisfied_by.contains(&t.info.id) {
+            continue;
+        }
+        for (oi, o) in d.objects.iter().enumerate() {
+            if d.instruction.satisfied_by.contains(&o.info.id) || centre(oi) <= centre(ti) {
+                continue;
+            }
+            let touching = w.bodies[t.body].colliders().iter().any(|&a| {
+                w.bodies[o.body].colliders().iter().any(|&b| {
+                    w.narrow_phase
+                        .contact_pair(a, b)
+                        .is_some_and(|p| p.has_any_active_contact())
+                })
+            });
+            if touching {
+                return Some(o.info.id);
+            }
+        }
+    }
+    None
+}
+
 /// Label points per object for the oracle.
 pub const ORACLE_LABEL_POINTS: usize = 24;
 /// The oracle takes label grasps holding at this friction coefficient or less (best first; the
@@ -202,8 +230,13 @@ impl Policy for Oracle {
         // A fresh sample each action, so that a missed grasp is not simply repeated.
         self.seed = self.seed.wrapping_add(1);
         let mut labelled = Vec::new();
+        // What rests on a target falls when the target comes up (a disturbance): clear it first.
+        let wanted: Vec<u32> = match resting_on_targets(d) {
+            Some(id) => vec![id],
+            None => d.instruction.satisfied_by.clone(),
+        };
         for o in d.objects {
-            if d.instruction.satisfied_by.contains(&o.info.id) {
+            if wanted.contains(&o.info.id) {
                 let pose = d.poses[d.objects.iter().position(|x| x.body == o.body).unwrap_or(0)];
                 labelled.extend(self.label_grasps(d, o, &pose));
             }
@@ -217,7 +250,7 @@ impl Policy for Oracle {
         // the arm cannot reach (a flat object's low grasps, too near the table).
         let all = antipodal_on_cloud(d, self.seed);
         let mut fallback = Vec::new();
-        for &id in &d.instruction.satisfied_by {
+        for &id in &wanted {
             fallback.extend(on_points(all.clone(), &object_points(d.observation, id)));
         }
         fallback.sort_by(|a, b| b.score.total_cmp(&a.score));
