@@ -204,14 +204,20 @@ fn removes_gripper(world: &mut World, gripper: Gripper, links: Arm) {
     links.remove(world);
 }
 
-/// Runs one grasp attempt on `objects` from the arm's configuration `arm` (updated to the lift
-/// pose's joints when reached).
-pub fn attempt(
-    world: &mut World,
-    objects: &[SimObject],
-    grasp: &Grasp,
-    arm: &mut Joints,
-) -> Attempt {
+/// The planned primitive of a grasp: palm poses (pre-grasp, grasp, lift) and the arm's joints at
+/// each.
+#[derive(Debug, Clone)]
+pub struct PlannedGrasp {
+    pub pre: Isometry3<f64>,
+    pub palm: Isometry3<f64>,
+    pub lift: Isometry3<f64>,
+    pub joints: Vec<Joints>,
+}
+
+/// Plans a grasp from the arm's joints `arm`: the fingertips stay above the table's margin, the
+/// inverse kinematics reaches all three poses and the arm's links touch nothing there. `Err` says
+/// why not.
+pub fn plan_grasp(world: &World, grasp: &Grasp, arm: &Joints) -> Result<PlannedGrasp, String> {
     let palm = palm_pose(grasp);
     let approach = palm.rotation * Vector3::x();
     let pre = Isometry3::from_parts(
@@ -226,28 +232,43 @@ pub fn attempt(
     let lowest =
         fingertip_height(&palm, opening(grasp)).min(fingertip_height(&pre, opening(grasp)));
     if lowest < MIN_FINGERTIP_HEIGHT_M {
-        return Attempt::Unreachable {
-            reason: format!(
-                "the fingertips would end within {:.0} mm of the table",
-                MIN_FINGERTIP_HEIGHT_M * 1e3
-            ),
-        };
+        return Err(format!(
+            "the fingertips would end within {:.0} mm of the table",
+            MIN_FINGERTIP_HEIGHT_M * 1e3
+        ));
     }
-    let joints = match plan(&[pre, palm, lift], arm) {
-        Ok(j) => j,
-        Err(e) => {
-            return Attempt::Unreachable {
-                reason: e.to_string(),
-            }
-        }
-    };
+    let joints = plan(&[pre, palm, lift], arm).map_err(|e| e.to_string())?;
     for (q, pose) in joints.iter().zip(["pre-grasp", "grasp", "lift"]) {
         if crate::arm::overlaps(world, q) {
-            return Attempt::Unreachable {
-                reason: format!("the arm would touch the scene at the {pose} pose"),
-            };
+            return Err(format!("the arm would touch the scene at the {pose} pose"));
         }
     }
+    Ok(PlannedGrasp {
+        pre,
+        palm,
+        lift,
+        joints,
+    })
+}
+
+/// Runs one grasp attempt on `objects` from the arm's configuration `arm` (updated to the lift
+/// pose's joints when reached).
+pub fn attempt(
+    world: &mut World,
+    objects: &[SimObject],
+    grasp: &Grasp,
+    arm: &mut Joints,
+) -> Attempt {
+    let PlannedGrasp {
+        pre,
+        palm,
+        lift,
+        joints,
+    } = match plan_grasp(world, grasp, arm) {
+        Ok(p) => p,
+        Err(reason) => return Attempt::Unreachable { reason },
+    };
+    let approach = palm.rotation * Vector3::x();
     let start: Vec<Vector3<f64>> = objects
         .iter()
         .map(|o| world.pose(o.body).translation.vector)
