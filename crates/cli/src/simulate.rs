@@ -114,6 +114,10 @@ impl Policy for ClassicalPolicy {
         "classical"
     }
 
+    fn begin_trial(&mut self, seed: u64) {
+        self.seed = mmgrasp_sim::policy::trial_seed(seed);
+    }
+
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
         self.seed = self.seed.wrapping_add(1);
         let (cam, _) = d.observation.front();
@@ -265,6 +269,7 @@ impl Policy for Demonstrator {
     fn begin_trial(&mut self, seed: u64) {
         self.trial = seed;
         self.action = 0;
+        self.oracle.begin_trial(seed);
     }
 
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {

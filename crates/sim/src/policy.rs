@@ -175,6 +175,10 @@ impl Policy for RandomGrasps {
         "random"
     }
 
+    fn begin_trial(&mut self, seed: u64) {
+        self.seed = trial_seed(seed);
+    }
+
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
         use rand::seq::SliceRandom;
         use rand::SeedableRng;
@@ -221,9 +225,18 @@ pub const ORACLE_MU: f32 = 0.8;
 /// Label grasps the oracle offers per action.
 pub const ORACLE_CANDIDATES: usize = 60;
 
+/// A policy's per-trial seed: a trial plays the same whatever ran before it in the process.
+pub fn trial_seed(trial: u64) -> u64 {
+    trial.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5EED
+}
+
 impl Policy for Oracle {
     fn name(&self) -> &str {
         "oracle"
+    }
+
+    fn begin_trial(&mut self, seed: u64) {
+        self.seed = trial_seed(seed);
     }
 
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
@@ -270,14 +283,25 @@ mod tests {
         let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 0);
         let mut successes = 0;
         let mut first = None;
+        // One oracle for all three: a trial must not depend on the ones before it.
+        let mut shared = Oracle::new(0);
+        let mut last = None;
         for seed in 0..3 {
-            let r = run_trial(&lib, &mut Oracle::new(0), seed).unwrap();
+            let r = run_trial(&lib, &mut shared, seed).unwrap();
+            last = Some(r.clone());
             assert!(!r.actions.is_empty() && r.actions.len() <= crate::episode::MAX_ACTIONS);
             successes += usize::from(r.outcome == Outcome::Success);
             first.get_or_insert(r);
         }
         // Over 100 trials the oracle succeeds in most (README); three quick ones need one.
         assert!(successes >= 1, "{successes} of 3");
+        let alone = run_trial(&lib, &mut Oracle::new(0), 2).unwrap();
+        let last = last.unwrap();
+        assert_eq!(
+            (alone.actions, alone.outcome),
+            (last.actions, last.outcome),
+            "trial 2 alone plays as after trials 0 and 1"
+        );
         let again = run_trial(&lib, &mut Oracle::new(0), 0).unwrap();
         let first = first.unwrap();
         assert_eq!(
