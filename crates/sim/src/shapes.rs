@@ -78,19 +78,28 @@ fn part_pieces(part: &Part) -> Vec<Vec<Point3<f64>>> {
         .collect()
 }
 
-/// The convex pieces of an object, decomposed once per library id and kept for the process (the
-/// decomposition is a pure function of the object; ~0.2-0.4 s per hollow part on one core).
+/// The convex pieces of an object, decomposed once and kept for the process (the decomposition is
+/// a pure function of the object; ~0.2-0.4 s per hollow part on one core). Keyed by the library id
+/// and the object's own mesh, so that two libraries in one process never share an entry.
 pub fn physics_pieces(id: u32, object: &Object) -> Pieces {
-    static CACHE: OnceLock<Mutex<HashMap<u32, Pieces>>> = OnceLock::new();
+    use std::hash::{Hash, Hasher};
+    static CACHE: OnceLock<Mutex<HashMap<(u32, u64), Pieces>>> = OnceLock::new();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for m in object.part_meshes() {
+        for v in &m.vertices {
+            v.coords.iter().for_each(|c| c.to_bits().hash(&mut h));
+        }
+    }
+    let key = (id, h.finish());
     let cache = CACHE.get_or_init(Default::default);
-    if let Some(p) = cache.lock().expect("pieces cache").get(&id) {
+    if let Some(p) = cache.lock().expect("pieces cache").get(&key) {
         return p.clone();
     }
     let pieces: Pieces = Arc::new(object.parts.iter().flat_map(part_pieces).collect());
     cache
         .lock()
         .expect("pieces cache")
-        .insert(id, pieces.clone());
+        .insert(key, pieces.clone());
     pieces
 }
 
