@@ -1,6 +1,6 @@
 //! Depth (uint16 mm), label (uint8 object id + 1) and RGB images as PNG.
 
-use std::io::{BufReader, BufWriter};
+use std::io::BufWriter;
 use std::path::Path;
 
 use png::{BitDepth, ColorType, Transformations};
@@ -33,15 +33,16 @@ struct Decoded {
     bytes: Vec<u8>,
 }
 
-fn decode(path: &Path) -> Result<Decoded, DataError> {
-    let f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
-    let mut decoder = png::Decoder::new(BufReader::new(f));
+/// Decodes PNG bytes; the png crate's limit (64 MiB of pixels) bounds the memory a lying header can
+/// ask for.
+fn decode_bytes(bytes: &[u8]) -> Result<Decoded, String> {
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(Transformations::EXPAND);
-    let bad = |e: png::DecodingError| DataError::format(path, format!("not a readable PNG: {e}"));
+    let bad = |e: png::DecodingError| format!("not a readable PNG: {e}");
     let mut reader = decoder.read_info().map_err(bad)?;
     let size = reader
         .output_buffer_size()
-        .ok_or_else(|| DataError::format(path, "PNG too large"))?;
+        .ok_or_else(|| "PNG too large".to_string())?;
     let mut bytes = vec![0; size];
     let info = reader.next_frame(&mut bytes).map_err(bad)?;
     bytes.truncate(info.buffer_size());
@@ -74,14 +75,17 @@ fn encode(
 
 /// Reads a 16-bit single-channel depth PNG.
 pub fn read_depth(path: &Path) -> Result<DepthImage, DataError> {
-    let d = decode(path)?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    parse_depth(&bytes).map_err(|m| DataError::format(path, m))
+}
+
+/// Decodes a 16-bit single-channel depth PNG from its bytes.
+pub fn parse_depth(bytes: &[u8]) -> Result<DepthImage, String> {
+    let d = decode_bytes(bytes)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Sixteen {
-        return Err(DataError::format(
-            path,
-            format!(
-                "depth must be 16-bit grayscale, found {:?} {:?}",
-                d.color, d.depth
-            ),
+        return Err(format!(
+            "depth must be 16-bit grayscale, found {:?} {:?}",
+            d.color, d.depth
         ));
     }
     let data = d
@@ -111,14 +115,17 @@ pub fn write_depth(path: &Path, img: &DepthImage) -> Result<(), DataError> {
 
 /// Reads an 8-bit single-channel label PNG.
 pub fn read_label(path: &Path) -> Result<LabelImage, DataError> {
-    let d = decode(path)?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    parse_label(&bytes).map_err(|m| DataError::format(path, m))
+}
+
+/// Decodes an 8-bit single-channel PNG (labels, masks) from its bytes.
+pub fn parse_label(bytes: &[u8]) -> Result<LabelImage, String> {
+    let d = decode_bytes(bytes)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Eight {
-        return Err(DataError::format(
-            path,
-            format!(
-                "label must be 8-bit grayscale, found {:?} {:?}",
-                d.color, d.depth
-            ),
+        return Err(format!(
+            "must be 8-bit grayscale, found {:?} {:?}",
+            d.color, d.depth
         ));
     }
     Ok(Image {
@@ -142,7 +149,13 @@ pub fn write_label(path: &Path, img: &LabelImage) -> Result<(), DataError> {
 
 /// Reads an 8-bit RGB (or RGBA, alpha dropped) PNG.
 pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
-    let d = decode(path)?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    parse_rgb(&bytes).map_err(|m| DataError::format(path, m))
+}
+
+/// Decodes an 8-bit RGB (or RGBA, alpha dropped) PNG from its bytes.
+pub fn parse_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+    let d = decode_bytes(bytes)?;
     let data = match (d.color, d.depth) {
         (ColorType::Rgb, BitDepth::Eight) => d.bytes,
         (ColorType::Rgba, BitDepth::Eight) => d
@@ -150,12 +163,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
             .chunks_exact(4)
             .flat_map(|p| [p[0], p[1], p[2]])
             .collect(),
-        (c, b) => {
-            return Err(DataError::format(
-                path,
-                format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}"),
-            ))
-        }
+        (c, b) => return Err(format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}")),
     };
     Ok(Image {
         width: d.width,

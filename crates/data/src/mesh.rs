@@ -3,7 +3,7 @@
 //! PLY goes through `ply-rs-bw`. OBJ is parsed here: only `v` and `f` records matter for geometry,
 //! and a dozen lines cover them (faces with `v/vt/vn` forms and polygons, fan-triangulated).
 
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use mmgrasp_geometry::{Point3, Vector3};
@@ -286,37 +286,48 @@ fn scalar(p: &Property) -> Option<f64> {
 
 /// Reads a PLY mesh or point cloud (ASCII or binary): vertices, and faces when present.
 pub fn read_ply(path: &Path) -> Result<TriMesh, DataError> {
-    let f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let (mesh, _) = parse_ply(&bytes).map_err(|m| DataError::format(path, m))?;
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// Parses PLY bytes (ASCII or binary): the vertices, faces when present, and per-vertex colours
+/// when the vertices carry `red`, `green`, `blue`. The mesh is not validated (a point cloud's
+/// vertices may be NaN; the caller decides).
+pub fn parse_ply(bytes: &[u8]) -> Result<(TriMesh, Option<Vec<[u8; 3]>>), String> {
     let ply = Parser::<DefaultElement>::new()
-        .read_ply(&mut BufReader::new(f))
-        .map_err(|e| DataError::format(path, format!("not a PLY file: {e}")))?;
-    let vertices = ply
-        .payload
-        .get("vertex")
-        .ok_or_else(|| DataError::format(path, "no vertex element"))?;
+        .read_ply(&mut std::io::Cursor::new(bytes))
+        .map_err(|e| format!("not a PLY file: {e}"))?;
+    let vertices = ply.payload.get("vertex").ok_or("no vertex element")?;
     let mut mesh = TriMesh::default();
+    let has_colour = vertices
+        .first()
+        .is_some_and(|v| ["red", "green", "blue"].iter().all(|k| v.contains_key(*k)));
+    let mut colours = has_colour.then(|| Vec::with_capacity(vertices.len()));
     for (i, v) in vertices.iter().enumerate() {
         let c = |k: &str| {
             v.get(k)
                 .and_then(scalar)
-                .ok_or_else(|| DataError::format(path, format!("vertex {i} lacks a numeric {k}")))
+                .ok_or_else(|| format!("vertex {i} lacks a numeric {k}"))
         };
         mesh.vertices.push(Point3::new(c("x")?, c("y")?, c("z")?));
+        if let Some(colours) = colours.as_mut() {
+            let byte = |k: &str| c(k).map(|x| x.clamp(0.0, 255.0) as u8);
+            colours.push([byte("red")?, byte("green")?, byte("blue")?]);
+        }
     }
     for (i, f) in ply.payload.get("face").into_iter().flatten().enumerate() {
         let list = f
             .get("vertex_indices")
             .or_else(|| f.get("vertex_index"))
             .and_then(|p| p.to_u32_list())
-            .ok_or_else(|| {
-                DataError::format(path, format!("face {i} has no vertex_indices list"))
-            })?;
+            .ok_or_else(|| format!("face {i} has no vertex_indices list"))?;
         for k in 1..list.len().saturating_sub(1) {
             mesh.faces.push([list[0], list[k], list[k + 1]]);
         }
     }
-    mesh.validate(path)?;
-    Ok(mesh)
+    Ok((mesh, colours))
 }
 
 /// Writes a binary little-endian PLY with double vertices and, if any, triangle faces.

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use mmgrasp_geometry::{Matrix3, Matrix4};
 use ndarray::{Array2, Array3, ArrayD, IxDyn};
+use ndarray_npy::npy::header::Header;
 use ndarray_npy::{ReadNpyError, ReadNpyExt, WriteNpyExt};
 
 use crate::error::DataError;
@@ -11,12 +12,38 @@ use crate::error::DataError;
 /// Reads any float `.npy` as f64 with its shape.
 pub fn read_f64_array(path: &Path) -> Result<ArrayD<f64>, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    match ArrayD::<f64>::read_npy(bytes.as_slice()) {
+    parse_f64_array(&bytes).map_err(|m| DataError::format(path, m))
+}
+
+/// Parses `.npy` bytes of any float dtype as f64 with its shape. The header's shape is checked
+/// against the bytes that follow it first: ndarray-npy allocates what the header says, so a lying
+/// header would otherwise ask for unbounded memory.
+pub fn parse_f64_array(bytes: &[u8]) -> Result<ArrayD<f64>, String> {
+    let mut reader = bytes;
+    let header = Header::from_reader(&mut reader).map_err(|e| format!("not a .npy file: {e}"))?;
+    let item = match header.type_descriptor.as_string().map(String::as_str) {
+        Some(d) if d.ends_with("f8") => 8,
+        Some(d) if d.ends_with("f4") => 4,
+        _ => return Err(format!("not a float array: dtype {}", header.type_descriptor)),
+    };
+    let elements = header
+        .shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| format!("shape {:?} overflows", header.shape))?;
+    if elements.checked_mul(item).is_none_or(|n| n > reader.len()) {
+        return Err(format!(
+            "truncated: shape {:?} needs {elements} values of {item} bytes, {} bytes follow the header",
+            header.shape,
+            reader.len()
+        ));
+    }
+    match ArrayD::<f64>::read_npy(bytes) {
         Ok(a) => Ok(a),
-        Err(ReadNpyError::WrongDescriptor(_)) => ArrayD::<f32>::read_npy(bytes.as_slice())
+        Err(ReadNpyError::WrongDescriptor(_)) => ArrayD::<f32>::read_npy(bytes)
             .map(|a| a.mapv(f64::from))
-            .map_err(|e| DataError::format(path, format!("not a float array: {e}"))),
-        Err(e) => Err(DataError::format(path, e.to_string())),
+            .map_err(|e| format!("not a float array: {e}")),
+        Err(e) => Err(e.to_string()),
     }
 }
 

@@ -227,8 +227,13 @@ impl Sdf {
         let resolution: f64 = res[0]
             .parse()
             .map_err(|e| format!("line {ln}: bad resolution: {e}"))?;
-        let n = dims[0] * dims[1] * dims[2];
-        let mut data = Vec::with_capacity(n);
+        let n = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|n| n.checked_mul(dims[2]))
+            .ok_or_else(|| format!("dims {dims:?} overflow"))?;
+        // Each value takes at least two bytes of text: a header that lies about the grid must not
+        // reserve more than the text can hold.
+        let mut data = Vec::with_capacity(n.min(text.len() / 2));
         for (i, l) in lines {
             let l = l.trim();
             if l.is_empty() {

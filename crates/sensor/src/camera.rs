@@ -1,0 +1,175 @@
+//! The camera file: pinhole intrinsics, the depth unit, the hand-eye transform (TOML or JSON).
+//!
+//! ```toml
+//! # Intel RealSense D435, depth aligned to colour, 640x480 (`rs2_intrinsics` names work too).
+//! width = 640
+//! height = 480
+//! fx = 615.3
+//! fy = 615.7
+//! ppx = 326.1            # or cx
+//! ppy = 240.9            # or cy
+//! depth_scale = 0.001    # metres per depth unit (the device's get_depth_scale()); or
+//! # factor_depth = 1000  # depth units per metre (GraspNet's meta.mat)
+//! # base_from_camera = [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0.6], [0, 0, 0, 1]]
+//! ```
+
+use mmgrasp_data::Intrinsics;
+use serde::Deserialize;
+
+use crate::error::SensorError;
+use crate::transform::BaseFromCamera;
+
+/// Lens distortion larger than this (any coefficient) is refused: mmgrasp back-projects with the
+/// pinhole model, so a distorted depth image would bend the cloud. RealSense depth streams report
+/// zeros; rectify other images first.
+pub const MAX_DISTORTION: f64 = 1e-6;
+
+/// The camera file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraFile {
+    /// Image columns the intrinsics are for, px.
+    pub width: u32,
+    /// Image rows, px.
+    pub height: u32,
+    /// Focal length along u, px.
+    pub fx: f64,
+    /// Focal length along v, px.
+    pub fy: f64,
+    /// Principal point u, px (RealSense: `ppx`).
+    #[serde(alias = "ppx")]
+    pub cx: f64,
+    /// Principal point v, px (RealSense: `ppy`).
+    #[serde(alias = "ppy")]
+    pub cy: f64,
+    /// Metres per depth unit (RealSense `get_depth_scale()`, 0.001 on D4xx, 0.00025 on L515).
+    #[serde(default)]
+    pub depth_scale: Option<f64>,
+    /// Depth units per metre (GraspNet's `factor_depth`, 1000): the inverse of `depth_scale`.
+    #[serde(default)]
+    pub factor_depth: Option<f64>,
+    /// Distortion coefficients (RealSense: `coeffs`), must be zero.
+    #[serde(default, alias = "coeffs")]
+    pub distortion: Vec<f64>,
+    /// RealSense's distortion model name (informational).
+    #[serde(default)]
+    pub model: Option<String>,
+    /// Readings nearer than this are dropped, m.
+    #[serde(default)]
+    pub min_depth_m: Option<f64>,
+    /// Readings farther than this are dropped, m.
+    #[serde(default)]
+    pub max_depth_m: Option<f64>,
+    /// The camera's pose in the robot base frame, row-major 4x4, m.
+    #[serde(default)]
+    pub base_from_camera: Option<[[f64; 4]; 4]>,
+}
+
+/// A checked camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Image size the intrinsics are for, px.
+    pub size: (u32, u32),
+    /// Pinhole intrinsics, px.
+    pub intrinsics: Intrinsics,
+    /// Metres per depth unit.
+    pub depth_scale: f64,
+    /// Readings kept, m.
+    pub depth_range: (f64, f64),
+    /// Hand-eye transform, when given.
+    pub base_from_camera: Option<BaseFromCamera>,
+}
+
+/// GraspNet-1Billion's RealSense D435 camera (`camK.npy` of its scenes, 1280x720, factor 1000).
+pub fn graspnet_realsense() -> Camera {
+    Camera {
+        size: (1280, 720),
+        intrinsics: Intrinsics { fx: 927.17, fy: 927.37, cx: 651.32, cy: 349.62 },
+        depth_scale: 0.001,
+        depth_range: (0.0, f64::INFINITY),
+        base_from_camera: None,
+    }
+}
+
+impl CameraFile {
+    /// Checks the file: positive focal lengths, the principal point inside the image, exactly one
+    /// depth unit, zero distortion, a rigid hand-eye transform.
+    pub fn check(&self, input: &str) -> Result<Camera, SensorError> {
+        let bad = |m: String| SensorError::invalid(input, m);
+        if self.width == 0 || self.height == 0 {
+            return Err(bad(format!("image size {}x{} must be positive", self.width, self.height)));
+        }
+        let k = Intrinsics::from_matrix(&mmgrasp_geometry::Matrix3::new(
+            self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
+        ))
+        .map_err(bad)?;
+        if !(0.0..=f64::from(self.width)).contains(&k.cx) || !(0.0..=f64::from(self.height)).contains(&k.cy) {
+            return Err(bad(format!(
+                "principal point ({}, {}) lies outside the {}x{} image: are width/height or cx/cy swapped?",
+                k.cx, k.cy, self.width, self.height
+            )));
+        }
+        let depth_scale = match (self.depth_scale, self.factor_depth) {
+            (Some(s), None) => s,
+            (None, Some(f)) if f != 0.0 => 1.0 / f,
+            (None, Some(_)) => return Err(bad("factor_depth must not be 0".into())),
+            (None, None) => {
+                return Err(bad(
+                    "no depth unit: give depth_scale (metres per unit, RealSense 0.001) or factor_depth (units per metre, GraspNet 1000)".into(),
+                ))
+            }
+            (Some(_), Some(_)) => {
+                return Err(bad("give depth_scale or factor_depth, not both (one is the other's inverse)".into()))
+            }
+        };
+        if !(depth_scale.is_finite() && depth_scale > 0.0) {
+            return Err(bad(format!("depth scale {depth_scale} must be a positive number of metres per unit")));
+        }
+        if let Some(c) = self.distortion.iter().find(|c| c.abs() > MAX_DISTORTION) {
+            return Err(bad(format!(
+                "distortion coefficient {c}: mmgrasp back-projects with a pinhole model; rectify the images (or align depth to a rectified stream) first"
+            )));
+        }
+        let range = (self.min_depth_m.unwrap_or(0.0), self.max_depth_m.unwrap_or(f64::INFINITY));
+        if !(range.0 >= 0.0 && range.1 > range.0) {
+            return Err(bad(format!("depth range {range:?} m is empty")));
+        }
+        let base_from_camera = self.base_from_camera.as_ref().map(|m| BaseFromCamera::from_rows(input, m)).transpose()?;
+        Ok(Camera { size: (self.width, self.height), intrinsics: k, depth_scale, depth_range: range, base_from_camera })
+    }
+}
+
+/// Parses and checks a camera file's text (TOML or JSON).
+pub fn parse_camera(input: &str, text: &str) -> Result<Camera, SensorError> {
+    crate::config::parse_config::<CameraFile>(input, text)?.check(input)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const D435: &str = "width = 640\nheight = 480\nfx = 615.0\nfy = 615.0\nppx = 320.0\nppy = 240.0\ndepth_scale = 0.001\n";
+
+    #[test]
+    fn realsense_toml_and_graspnet_json_read() {
+        let c = parse_camera("cam.toml", D435).unwrap();
+        assert_eq!(c.intrinsics.cx, 320.0);
+        let j = r#"{"width": 1280, "height": 720, "fx": 927.17, "fy": 927.37, "cx": 651.32, "cy": 349.62, "factor_depth": 1000}"#;
+        let g = parse_camera("cam.json", j).unwrap();
+        assert!((g.depth_scale - 0.001).abs() < 1e-15);
+    }
+
+    #[test]
+    fn mistakes_are_named() {
+        let e = parse_camera("cam.toml", &format!("{D435}fxx = 1\n")).unwrap_err();
+        assert!(e.message.contains("unknown field `fxx`"), "{e}");
+        let e = parse_camera("cam.toml", &D435.replace("depth_scale = 0.001\n", "")).unwrap_err();
+        assert!(e.message.contains("no depth unit"), "{e}");
+        let e = parse_camera("cam.toml", &D435.replace("ppx = 320.0", "ppx = 900.0")).unwrap_err();
+        assert!(e.message.contains("outside"), "{e}");
+        let e = parse_camera("cam.toml", &format!("{D435}coeffs = [0.1, 0, 0, 0, 0]\n")).unwrap_err();
+        assert!(e.message.contains("rectify"), "{e}");
+        let e = parse_camera("cam.toml", "width = 640\n").unwrap_err();
+        assert!(e.message.contains("missing field"), "{e}");
+    }
+}
