@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
-use mmgrasp_geometry::{GraspGroup, Point3};
+use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::assets::ModelHome;
 use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::pipeline::{FrameSettings, GroundedGrasps, Grounder};
@@ -153,36 +153,4 @@ pub fn draw_grounded(g: &GroundedGrasps, rgb: &RgbImage, k: &Intrinsics, out: &P
         .map(|(i, r)| (r.grasp, if i == 0 { [255, 230, 0] } else { [0, 200, 255] }))
         .collect();
     crate::show::draw_on_image(rgb, k, &rects, &grasps, out)
-}
-
-/// One RGB-D frame: the cloud (camera frame, m), the registered RGB image, the intrinsics.
-pub struct RgbdFrame {
-    pub cloud: Vec<Point3<f64>>,
-    pub rgb: RgbImage,
-    pub k: Intrinsics,
-}
-
-/// `mmgrasp predict --rgbd DIR --text "..."`: writes the ranked candidates to `out` and the picture
-/// to `picture`.
-pub fn run(
-    frame: &RgbdFrame,
-    instruction: &str,
-    (model, policy): (Option<&Path>, Option<&Path>),
-    out: &Path,
-    picture: &Path,
-) -> Result<()> {
-    let grounder = load_grounder(model, policy)?;
-    let start = std::time::Instant::now();
-    let (rgb, k) = (&frame.rgb, &frame.k);
-    let g = grounder.predict(&frame.cloud, rgb, k, instruction)?;
-    println!(
-        "{} candidates ranked for the instruction in {:.0} ms",
-        g.ranked.len(),
-        start.elapsed().as_secs_f64() * 1e3
-    );
-    print_grounded(&g, instruction);
-    write_ranked(&g, out)?;
-    draw_grounded(&g, rgb, k, picture)?;
-    println!("wrote {} and {}", out.display(), picture.display());
-    Ok(())
 }

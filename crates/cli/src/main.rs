@@ -153,38 +153,31 @@ enum Command {
         #[arg(long)]
         no_collision_filter: bool,
     },
-    /// Predict grasps for a point cloud (PLY, camera frame, metres) with a trained geometric branch.
-    Predict {
-        /// The cloud: PLY vertices in the camera frame (OpenCV axes), m.
-        #[arg(long, required_unless_present = "rgbd", conflicts_with = "rgbd")]
-        cloud: Option<PathBuf>,
-        /// Or a folder with `depth.png` (uint16, millimetres, 0 = no reading) and `camK.npy` (3 x 3
-        /// intrinsics), the GraspNet conventions.
-        #[arg(long)]
-        rgbd: Option<PathBuf>,
-        /// A training output folder with config.json and model.safetensors (default: the built-in
-        /// model).
+    /// Predict grasps for a point cloud (PLY / PCD / NPY) or an RGB-D frame, optionally for an
+    /// instruction: a GraspNet .npy, a JSON report (4x4 poses, quaternions, camera or base frame)
+    /// and a picture.
+    Predict(Box<mmgrasp::predict::PredictArgs>),
+    /// Serve grasps over HTTP: POST /v1/grasps (a cloud or RGB-D + instruction), GET /health,
+    /// GET /openapi.json, and the 3-D viewer at /.
+    Serve {
+        /// Address to listen on (0.0.0.0:8080 to accept other machines).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// Largest request body, MiB.
+        #[arg(long, default_value_t = 64)]
+        max_body_mib: usize,
+        /// Inferences at once.
+        #[arg(long, default_value_t = 2)]
+        max_concurrent: usize,
+        /// Longest wait for a free inference slot before 503, s.
+        #[arg(long, default_value_t = 30.0)]
+        queue_timeout_s: f64,
+        /// A training output folder (default: the built-in model).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Write the ranked grasps here as a GraspNet (N, 17) .npy.
-        #[arg(long, default_value = "grasps.npy")]
-        out: PathBuf,
-        /// Points sampled from the cloud (default: as many as the model was trained with).
-        #[arg(long)]
-        points: Option<usize>,
-        /// Keep grasps that collide with the cloud.
-        #[arg(long)]
-        no_collision_filter: bool,
-        /// An instruction ("pick up the red mug"): the semantic branch chooses among the K
-        /// candidates (needs --rgbd with rgb.png, and `bash scripts/setup.sh`).
-        #[arg(long)]
-        text: Option<String>,
-        /// With --text: a `mmgrasp train --stage 2` output folder (default: the built-in one).
+        /// A Stage-2 output folder for instructions (default: the built-in one).
         #[arg(long)]
         policy: Option<PathBuf>,
-        /// With --text: the picture of the choice.
-        #[arg(long, default_value = "grasps.png")]
-        picture: PathBuf,
     },
     /// Instruction-driven grasping in the physics simulation (the seed paper's Table III): UR5,
     /// parallel-jaw gripper, 5-10 objects, three cameras; success = the target lifted and held 2 s
@@ -435,54 +428,29 @@ fn main() -> Result<()> {
             println!("wrote {}", out.join("summary.json").display());
             Ok(())
         }
-        Command::Predict {
-            cloud,
-            rgbd,
+        Command::Serve {
+            addr,
+            max_body_mib,
+            max_concurrent,
+            queue_timeout_s,
             model,
-            out,
-            points,
-            no_collision_filter,
-            text,
             policy,
-            picture,
         } => {
-            if let Some(text) = text {
-                let Some(dir) = rgbd else {
-                    bail!("--text needs the RGB image: give --rgbd DIR with rgb.png, depth.png and camK.npy");
-                };
-                let (cloud, k) = read_rgbd(&dir)?;
-                let rgb_path = dir.join("rgb.png");
-                let rgb = mmgrasp::data::image::read_rgb(&rgb_path)?;
-                let depth_size = mmgrasp::data::image::read_depth(&dir.join("depth.png"))
-                    .map(|d| (d.width, d.height))?;
-                if (rgb.width, rgb.height) != depth_size {
-                    bail!(
-                        "{}: {}x{} pixels, but depth.png is {}x{}: the RGB image must be registered to the depth image",
-                        rgb_path.display(), rgb.width, rgb.height, depth_size.0, depth_size.1
-                    );
-                }
-                return mmgrasp::instructed::run(
-                    &mmgrasp::instructed::RgbdFrame { cloud, rgb, k },
-                    &text,
-                    (model.as_deref(), policy.as_deref()),
-                    &out,
-                    &picture,
-                );
+            if !(queue_timeout_s.is_finite() && queue_timeout_s > 0.0) {
+                bail!("--queue-timeout-s must be a positive number of seconds");
             }
-            let (pts, source) = match (cloud, rgbd) {
-                (Some(c), _) => (mmgrasp::data::mesh::read_ply(&c)?.vertices, c),
-                (None, Some(d)) => (read_rgbd(&d)?.0, d),
-                (None, None) => bail!("give --cloud FILE.ply or --rgbd DIR"),
-            };
-            run_predict(
-                &pts,
-                &source,
-                model.as_deref(),
-                &out,
-                points,
-                !no_collision_filter,
+            let predictor = mmgrasp::service::Predictor::load(model, policy)?;
+            mmgrasp::serve::serve(
+                predictor,
+                mmgrasp::serve::ServerConfig {
+                    addr,
+                    max_body_bytes: max_body_mib << 20,
+                    max_concurrent,
+                    queue_timeout: std::time::Duration::from_secs_f64(queue_timeout_s),
+                },
             )
         }
+        Command::Predict(args) => mmgrasp::predict::run(&args),
         Command::Detect {
             root,
             dump,
@@ -750,62 +718,6 @@ fn mesh_files(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     Ok(out)
-}
-
-/// The camera-frame cloud of a `--rgbd` folder (`depth.png` in millimetres, `camK.npy`).
-/// The cloud (camera frame, m) of an RGB-D folder and its intrinsics.
-fn read_rgbd(
-    dir: &std::path::Path,
-) -> Result<(
-    Vec<mmgrasp::geometry::Point3<f64>>,
-    mmgrasp::data::Intrinsics,
-)> {
-    use mmgrasp::data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
-    let k_path = dir.join("camK.npy");
-    let k = mmgrasp::data::Intrinsics::from_matrix(&mmgrasp::data::npy::read_matrix3(&k_path)?)
-        .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
-    let depth = mmgrasp::data::image::read_depth(&dir.join("depth.png"))?;
-    let cloud = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
-        .into_iter()
-        .map(|(_, p)| p)
-        .collect();
-    Ok((cloud, k))
-}
-
-fn run_predict(
-    pts: &[mmgrasp::geometry::Point3<f64>],
-    cloud: &std::path::Path,
-    model: Option<&std::path::Path>,
-    out: &std::path::Path,
-    points: Option<usize>,
-    collision_filter: bool,
-) -> Result<()> {
-    if pts.is_empty() {
-        bail!("{}: the cloud has no points", cloud.display());
-    }
-    if let Some(i) = pts
-        .iter()
-        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
-    {
-        bail!("{}: point {i} is not finite", cloud.display());
-    }
-    let model = mmgrasp::model::TrainedModel::load(model)?;
-    let start = std::time::Instant::now();
-    let grasps = model.predict(pts, points, 0, collision_filter)?;
-    println!(
-        "{} grasps from {} points with {} in {:.0} ms (camera frame, m)",
-        grasps.len(),
-        pts.len(),
-        model.source,
-        start.elapsed().as_secs_f64() * 1e3
-    );
-    for (i, g) in grasps.grasps.iter().take(5).enumerate() {
-        let t = g.translation;
-        println!("#{i}: score {:.3}  width {:.3} m  depth {:.2} m  at ({:.3}, {:.3}, {:.3})  approach {:?}", g.score, g.width, g.depth, t.x, t.y, t.z, g.approach().as_slice());
-    }
-    grasps.write_npy(out)?;
-    println!("wrote {}", out.display());
-    Ok(())
 }
 
 /// Command-line changes to a training configuration.

@@ -235,6 +235,17 @@ pub fn draw_on_image(
     grasps: &[(Grasp, [u8; 3])],
     out: &Path,
 ) -> Result<()> {
+    write_rgb(out, &render_on_image(rgb, k, rects, grasps))
+        .with_context(|| format!("writing {}", out.display()))
+}
+
+/// [`draw_on_image`]'s picture, in memory.
+pub fn render_on_image(
+    rgb: &RgbImage,
+    k: &mmgrasp_data::Intrinsics,
+    rects: &[([f64; 4], [u8; 3])],
+    grasps: &[(Grasp, [u8; 3])],
+) -> RgbImage {
     let (w, h) = (rgb.width as usize, rgb.height as usize);
     let mut canvas = Canvas::new(w, h);
     canvas.blit(rgb, 0, 0);
@@ -257,13 +268,70 @@ pub fn draw_on_image(
             }
         }
     }
-    write_rgb(
-        out,
-        &Image {
-            width: rgb.width,
-            height: rgb.height,
-            data: canvas.px.iter().flatten().copied().collect(),
-        },
-    )
-    .with_context(|| format!("writing {}", out.display()))
+    Image {
+        width: rgb.width,
+        height: rgb.height,
+        data: canvas.px.iter().flatten().copied().collect(),
+    }
+}
+
+/// Pixels of a cloud picture without a camera image.
+pub const SPLAT_SIZE: (u32, u32) = (640, 480);
+/// Margin around the cloud in a splat picture, as a fraction of the image.
+const SPLAT_MARGIN: f64 = 0.08;
+
+/// A picture of a camera-frame cloud seen from the camera (its colours, or shaded by depth: near
+/// light, far dark), z-buffered, with the intrinsics of the virtual camera that fits it into
+/// [`SPLAT_SIZE`]; grasps can then be drawn on it with [`render_on_image`].
+pub fn splat_cloud(points: &[Point3<f64>], colors: Option<&[[u8; 3]]>) -> (RgbImage, mmgrasp_data::Intrinsics) {
+    let (w, h) = (f64::from(SPLAT_SIZE.0), f64::from(SPLAT_SIZE.1));
+    let front: Vec<usize> = (0..points.len()).filter(|&i| points[i].z > 1e-3).collect();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let (mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &i in &front {
+        let p = points[i];
+        for (a, v) in [p.x / p.z, p.y / p.z].into_iter().enumerate() {
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v);
+        }
+        zmin = zmin.min(p.z);
+        zmax = zmax.max(p.z);
+    }
+    let span = ((hi[0] - lo[0]) / w).max((hi[1] - lo[1]) / h).max(1e-6);
+    let f = (1.0 - 2.0 * SPLAT_MARGIN) / span;
+    let k = mmgrasp_data::Intrinsics {
+        fx: f,
+        fy: f,
+        cx: w / 2.0 - f * (lo[0] + hi[0]) / 2.0,
+        cy: h / 2.0 - f * (lo[1] + hi[1]) / 2.0,
+    };
+    let (wi, hi_px) = (SPLAT_SIZE.0 as usize, SPLAT_SIZE.1 as usize);
+    let mut depth = vec![f64::INFINITY; wi * hi_px];
+    let mut px = vec![[20u8, 20, 24]; wi * hi_px];
+    for &i in &front {
+        let p = points[i];
+        let Some((u, v)) = k.project(&p) else { continue };
+        let c = colors.map_or_else(
+            || {
+                let t = if zmax > zmin { (p.z - zmin) / (zmax - zmin) } else { 0.0 };
+                let g = (230.0 - 160.0 * t) as u8;
+                [g, g, g]
+            },
+            |c| c[i],
+        );
+        // 2x2 splats so sparse clouds read as surfaces.
+        for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (x, y) = (u as i64 + du, v as i64 + dv);
+            if x < 0 || y < 0 || x as usize >= wi || y as usize >= hi_px {
+                continue;
+            }
+            let j = y as usize * wi + x as usize;
+            if p.z < depth[j] {
+                depth[j] = p.z;
+                px[j] = c;
+            }
+        }
+    }
+    let img = Image { width: SPLAT_SIZE.0, height: SPLAT_SIZE.1, data: px.into_iter().flatten().collect() };
+    (img, k)
 }

@@ -157,7 +157,7 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
     write_ply(&ply, &cloud(&vertices)).unwrap();
     let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("vertex 7 is not finite"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("(the first is point 7)"));
     write_ply(&ply, &cloud(&[])).unwrap();
     let o = mmgrasp(&["predict", "--cloud", ply.to_str().unwrap()]);
     assert!(!o.status.success());

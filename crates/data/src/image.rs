@@ -172,6 +172,19 @@ pub fn parse_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
     })
 }
 
+/// An 8-bit RGB PNG's bytes (for answers over HTTP).
+pub fn rgb_png_bytes(img: &RgbImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, img.width, img.height);
+        enc.set_color(ColorType::Rgb);
+        enc.set_depth(BitDepth::Eight);
+        let mut w = enc.write_header().expect("in-memory PNG header");
+        w.write_image_data(&img.data).expect("in-memory PNG data of the image's size");
+    }
+    out
+}
+
 /// Writes an 8-bit RGB PNG.
 pub fn write_rgb(path: &Path, img: &RgbImage) -> Result<(), DataError> {
     encode(

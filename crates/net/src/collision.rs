@@ -3,7 +3,7 @@
 //! the evaluator's 10 points, is dropped, by the same check the evaluator runs against the models.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use mmgrasp_geometry::gripper::GripperModel;
+use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_geometry::{GraspGroup, Point3};
 use rayon::prelude::*;
 
@@ -13,7 +13,12 @@ const REACH_M: f64 = 0.15;
 
 /// The grasps of `grasps` that pass the gripper check against `cloud` (same frame), in their order.
 pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGroup {
-    let keep = collision_mask(grasps, cloud);
+    collision_filter_with(grasps, cloud, &GripperSpec::default())
+}
+
+/// [`collision_filter`] for the given gripper (grasps it cannot make are dropped too).
+pub fn collision_filter_with(grasps: &GraspGroup, cloud: &[Point3<f64>], gripper: &GripperSpec) -> GraspGroup {
+    let keep = collision_mask_with(grasps, cloud, gripper);
     GraspGroup::new(
         grasps
             .grasps
@@ -27,20 +32,29 @@ pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGrou
 
 /// Per grasp of `grasps`, whether it passes the gripper check against `cloud` (same frame).
 pub fn collision_mask(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> Vec<bool> {
+    collision_mask_with(grasps, cloud, &GripperSpec::default())
+}
+
+/// Per grasp, whether `gripper` can make it (stroke, finger length) and its fingers and palm
+/// (sized by `gripper`) pass the check against `cloud`.
+pub fn collision_mask_with(grasps: &GraspGroup, cloud: &[Point3<f64>], gripper: &GripperSpec) -> Vec<bool> {
     let coords: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
-    let gripper = GripperModel::default();
+    let reach = REACH_M.max(gripper.reach_m());
     grasps
         .grasps
         .par_iter()
         .map(|g| {
+            if !gripper.can_make(g) {
+                return false;
+            }
             let t = g.translation;
             let near: Vec<Point3<f64>> = tree
-                .within_unsorted::<SquaredEuclidean>(&[t.x, t.y, t.z], REACH_M * REACH_M)
+                .within_unsorted::<SquaredEuclidean>(&[t.x, t.y, t.z], reach * reach)
                 .iter()
                 .map(|n| cloud[n.item as usize])
                 .collect();
-            !gripper.check(g, &near).failed()
+            !gripper.model_for(g).check(g, &near).failed()
         })
         .collect()
 }

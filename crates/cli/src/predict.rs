@@ -1,0 +1,242 @@
+//! `mmgrasp predict`: grasps for a cloud file or an RGB-D frame, optionally for an instruction,
+//! as a GraspNet `.npy`, a JSON report (4x4 poses, quaternions; camera or base frame) and a
+//! picture.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use mmgrasp_geometry::gripper_spec::GripperSpec;
+use mmgrasp_sensor::camera::Camera;
+use mmgrasp_sensor::config::read_config;
+use mmgrasp_sensor::error::read_bounded;
+use mmgrasp_sensor::limits::MAX_IMAGE_BYTES;
+use mmgrasp_sensor::rgbd::decode_images;
+use mmgrasp_sensor::{BaseFromCamera, Frame, NonFinite, Workspace};
+use serde::Deserialize;
+
+use crate::service::{PredictRequest, Predictor, Scene, DEFAULT_TOP_K};
+
+/// The frame of the output.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FrameArg {
+    /// The camera's optical frame (OpenCV: x right, y down, z forward).
+    Camera,
+    /// The robot base frame (needs the hand-eye transform).
+    Base,
+}
+
+/// Arguments of `mmgrasp predict`.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// A point cloud in the camera frame, m: PLY, PCD (ascii / binary / binary_compressed) or
+    /// `.npy` ((N, 3), (N, 6) with colour, or organised (H, W, 3)).
+    #[arg(long, conflicts_with_all = ["rgbd", "depth"])]
+    pub cloud: Option<PathBuf>,
+    /// A GraspNet-style folder: `depth.png` (uint16 mm), `camK.npy`, optional `rgb.png`.
+    #[arg(long, conflicts_with = "depth")]
+    pub rgbd: Option<PathBuf>,
+    /// A 16-bit depth PNG (with --camera).
+    #[arg(long, requires = "camera")]
+    pub depth: Option<PathBuf>,
+    /// The RGB PNG registered to --depth (needed by --text).
+    #[arg(long, requires = "depth")]
+    pub rgb: Option<PathBuf>,
+    /// The camera file of --depth (TOML / JSON: width, height, fx, fy, cx|ppx, cy|ppy,
+    /// depth_scale | factor_depth, optional base_from_camera); see docs/frames.md.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// A mask PNG (8-bit, non-zero = keep) of the depth image's size.
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+    /// Only grasp inside this box, m: `x0,y0,z0,x1,y1,z1` in the camera frame, or
+    /// `base:x0,...` in the base frame.
+    #[arg(long, allow_hyphen_values = true)]
+    pub workspace: Option<String>,
+    /// The gripper (TOML / JSON: max_width_m, finger_length_m, finger_width_m,
+    /// finger_height_m, tcp_offset_m, approach_axis = "x" | "z"); default GraspNet's.
+    #[arg(long)]
+    pub gripper: Option<PathBuf>,
+    /// The hand-eye transform for --cloud (TOML / JSON `base_from_camera = [[..4 rows..]]`, or a
+    /// (4, 4) `.npy`); with --camera it comes from the camera file.
+    #[arg(long)]
+    pub base_from_camera: Option<PathBuf>,
+    /// Frame of the output poses.
+    #[arg(long, value_enum, default_value = "camera")]
+    pub frame: FrameArg,
+    /// An instruction ("pick up the red mug"): the semantic branch chooses among the K
+    /// candidates (needs RGB, and `bash scripts/setup.sh`).
+    #[arg(long)]
+    pub text: Option<String>,
+    /// A training output folder (config.json, model.safetensors); default: the built-in model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// With --text: a `mmgrasp train --stage 2` output folder (default: the built-in one).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// The ranked grasps as a GraspNet (N, 17) `.npy` (in --frame; GraspNet's axes).
+    #[arg(long, default_value = "grasps.npy")]
+    pub out: PathBuf,
+    /// The JSON report: 4x4 poses, quaternions, TCP poses, in --frame.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// The picture of the grasps.
+    #[arg(long, default_value = "grasps.png")]
+    pub picture: PathBuf,
+    /// Grasps kept.
+    #[arg(long, default_value_t = DEFAULT_TOP_K)]
+    pub top: usize,
+    /// Drop NaN / infinite points (organised clouds mark missing readings so) instead of
+    /// refusing the cloud.
+    #[arg(long)]
+    pub drop_non_finite: bool,
+    /// Keep grasps whose gripper meets the cloud.
+    #[arg(long)]
+    pub no_collision_filter: bool,
+    /// Points fed to the network (default: as many as it was trained with).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Seed of the point sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// A file holding only the hand-eye transform.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HandEyeFile {
+    base_from_camera: [[f64; 4]; 4],
+}
+
+fn read_hand_eye(path: &Path) -> Result<BaseFromCamera> {
+    let input = path.display().to_string();
+    if path.extension().is_some_and(|e| e == "npy") {
+        let m = mmgrasp_data::npy::read_matrix4(path)?;
+        return Ok(BaseFromCamera::from_matrix(&input, &m)?);
+    }
+    let f: HandEyeFile = read_config(path)?;
+    Ok(BaseFromCamera::from_rows(&input, &f.base_from_camera)?)
+}
+
+fn read_image(path: &Path) -> Result<Vec<u8>> {
+    Ok(read_bounded(path, MAX_IMAGE_BYTES)?)
+}
+
+/// The scene of the arguments.
+fn scene(a: &PredictArgs) -> Result<Scene> {
+    let mask = a.mask.as_deref().map(read_image).transpose()?;
+    if let Some(c) = &a.cloud {
+        if a.mask.is_some() {
+            bail!("--mask is for depth images; crop a cloud with --workspace");
+        }
+        return Ok(Scene::Cloud(mmgrasp_sensor::cloud::read_cloud(c)?));
+    }
+    if let Some(dir) = &a.rgbd {
+        let depth = read_image(&dir.join("depth.png"))?;
+        let rgb_path = dir.join("rgb.png");
+        if a.text.is_some() && !rgb_path.exists() {
+            bail!("--text needs the RGB image: {} is missing", rgb_path.display());
+        }
+        let rgb = rgb_path.exists().then(|| read_image(&rgb_path)).transpose()?;
+        let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())
+            .with_context(|| format!("in {}", dir.display()))?;
+        let k_path = dir.join("camK.npy");
+        let k = mmgrasp_data::Intrinsics::from_matrix(&mmgrasp_data::npy::read_matrix3(&k_path)?)
+            .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
+        let camera = Camera {
+            size: (images.depth.width, images.depth.height),
+            intrinsics: k,
+            depth_scale: 1.0 / mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
+            depth_range: (0.0, f64::INFINITY),
+            base_from_camera: None,
+        };
+        return Ok(Scene::Rgbd { images, camera });
+    }
+    if let Some(d) = &a.depth {
+        let cam_path = a.camera.as_deref().expect("clap: --depth requires --camera");
+        let camera = read_config::<mmgrasp_sensor::CameraFile>(cam_path)?.check(&cam_path.display().to_string())?;
+        let depth = read_image(d)?;
+        let rgb = a.rgb.as_deref().map(read_image).transpose()?;
+        let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())?;
+        return Ok(Scene::Rgbd { images, camera });
+    }
+    bail!("give a scene: --cloud FILE, --rgbd DIR, or --depth PNG --camera FILE [--rgb PNG]")
+}
+
+/// The request of the arguments.
+pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
+    let mut req = PredictRequest::new(scene(a)?);
+    req.instruction = a.text.clone();
+    req.workspace = a.workspace.as_deref().map(Workspace::parse).transpose()?;
+    req.base_from_camera = a.base_from_camera.as_deref().map(read_hand_eye).transpose()?;
+    req.frame = match a.frame {
+        FrameArg::Camera => Frame::Camera,
+        FrameArg::Base => Frame::Base,
+    };
+    req.gripper = match &a.gripper {
+        Some(p) => read_config::<GripperSpec>(p)?,
+        None => GripperSpec::default(),
+    };
+    req.non_finite = if a.drop_non_finite { NonFinite::Drop } else { NonFinite::Reject };
+    req.top_k = a.top;
+    req.seed = a.seed;
+    req.collision_filter = !a.no_collision_filter;
+    req.points = a.points;
+    Ok(req)
+}
+
+/// Runs `mmgrasp predict`.
+pub fn run(a: &PredictArgs) -> Result<()> {
+    let req = request(a)?;
+    let predictor = Predictor::load(a.model.clone(), a.policy.clone())?;
+    let p = predictor.predict(&req)?;
+    let r = &p.report;
+    for w in &r.warnings {
+        println!("warning: {w}");
+    }
+    println!(
+        "{} grasps ({} dropped by the gripper / collision check) from {} points ({} in the workspace) with {} in {:.0} ms; {:?} frame, m",
+        r.grasps.len(),
+        r.dropped_by_gripper,
+        r.input.points_read,
+        r.input.points_in_workspace,
+        predictor.source(),
+        r.elapsed_ms,
+        r.frame
+    );
+    if let (Some(i), Some(best)) = (&r.instruction, r.grasps.first()) {
+        let [x, y, z] = best.position_m;
+        println!(
+            "chosen grasp ({:?} frame, m): at ({x:.3}, {y:.3}, {z:.3}), width {:.3} m, probability {:.2}",
+            r.frame,
+            best.width_m,
+            best.probability.unwrap_or_default()
+        );
+        match i.object_centroid_m {
+            Some(c) => println!("{:?} → object at ({:.3}, {:.3}, {:.3}) m, of {} found", i.text, c[0], c[1], c[2], i.objects_found),
+            None => println!("{:?} → a grasp outside the {} objects found", i.text, i.objects_found),
+        }
+    }
+    println!("rank  score  p      width (m)  position (m)              quaternion (x, y, z, w)");
+    for g in r.grasps.iter().take(5) {
+        let [x, y, z] = g.position_m;
+        let [qx, qy, qz, qw] = g.quaternion_xyzw;
+        println!(
+            "{:>4}  {:.3}  {}  {:.3}      ({x:>6.3}, {y:>6.3}, {z:>6.3})  ({qx:.3}, {qy:.3}, {qz:.3}, {qw:.3})",
+            g.rank,
+            g.score,
+            g.probability.map_or("  -  ".into(), |p| format!("{p:.3}")),
+            g.width_m
+        );
+    }
+    let npy = p.output_grasps();
+    npy.write_npy(&a.out)?;
+    println!("wrote {}", a.out.display());
+    if let Some(j) = &a.json {
+        std::fs::write(j, serde_json::to_vec_pretty(r)?).with_context(|| format!("writing {}", j.display()))?;
+        println!("wrote {}", j.display());
+    }
+    mmgrasp_data::image::write_rgb(&a.picture, &p.picture())?;
+    println!("wrote {}", a.picture.display());
+    Ok(())
+}

@@ -1,0 +1,347 @@
+//! One prediction, whatever asked for it (`mmgrasp predict` or `POST /v1/grasps`): checked sensor
+//! input in, a [`GraspReport`] out. The models load once ([`Predictor`]) and serve any number of
+//! requests, from any number of threads.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+use mmgrasp_data::image::RgbImage;
+use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::gripper_spec::GripperSpec;
+use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
+use mmgrasp_semantic::pipeline::Grounder;
+use mmgrasp_sensor::rgbd::RgbdImages;
+use mmgrasp_sensor::{BaseFromCamera, Camera, ErrorKind, Frame, NonFinite, PointCloud, SensorError, Workspace};
+
+use crate::model::TrainedModel;
+use crate::report::{grasp_out, GraspReport, InputOut, InstructionOut};
+
+/// Grasps in an answer unless asked otherwise.
+pub const DEFAULT_TOP_K: usize = 50;
+/// A cloud with fewer points than this in the workspace gets a warning: the network was trained
+/// on 20 k-point tabletop scenes.
+const FEW_POINTS: usize = 1000;
+
+/// The scene of a request.
+#[derive(Debug, Clone)]
+pub enum Scene {
+    /// A point cloud (camera frame, m), e.g. from a PLY / PCD / `.npy` file.
+    Cloud(PointCloud),
+    /// An RGB-D frame and its camera.
+    Rgbd {
+        /// Depth (and RGB, mask).
+        images: RgbdImages,
+        /// Intrinsics, depth unit, hand-eye transform.
+        camera: Camera,
+    },
+}
+
+/// Everything a prediction needs besides the models.
+#[derive(Debug, Clone)]
+pub struct PredictRequest {
+    /// The scene.
+    pub scene: Scene,
+    /// An instruction ("pick up the red mug"); needs an RGB-D scene with RGB.
+    pub instruction: Option<String>,
+    /// Only grasp points inside this box.
+    pub workspace: Option<Workspace>,
+    /// The hand-eye transform for a cloud scene (an RGB-D scene's camera carries its own).
+    pub base_from_camera: Option<BaseFromCamera>,
+    /// Frame of the answer.
+    pub frame: Frame,
+    /// The gripper.
+    pub gripper: GripperSpec,
+    /// NaN / Inf points: refuse or drop.
+    pub non_finite: NonFinite,
+    /// Grasps in the answer.
+    pub top_k: usize,
+    /// Seed of the point sampling.
+    pub seed: u64,
+    /// Drop grasps whose gripper meets the cloud.
+    pub collision_filter: bool,
+    /// Points fed to the network (default: the training budget).
+    pub points: Option<usize>,
+}
+
+impl PredictRequest {
+    /// A request with the defaults: camera frame, GraspNet gripper, NaN refused, 50 grasps.
+    pub fn new(scene: Scene) -> Self {
+        Self {
+            scene,
+            instruction: None,
+            workspace: None,
+            base_from_camera: None,
+            frame: Frame::Camera,
+            gripper: GripperSpec::default(),
+            non_finite: NonFinite::Reject,
+            top_k: DEFAULT_TOP_K,
+            seed: 0,
+            collision_filter: true,
+            points: None,
+        }
+    }
+}
+
+/// Why a request got no answer.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ServiceError {
+    /// The input is wrong (the caller can fix it).
+    #[error(transparent)]
+    Input(#[from] SensorError),
+    /// The request asks for something this installation cannot do (e.g. instructions without the
+    /// encoders installed).
+    #[error("{0}")]
+    Unavailable(String),
+    /// A failure inside the models.
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// A prediction: the answer, and what pictures are drawn from.
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    /// The answer.
+    pub report: GraspReport,
+    /// The ranked grasps in the camera frame (what `.npy` files and pictures hold).
+    pub camera_grasps: GraspGroup,
+    /// The cloud the grasps were found in (camera frame, m) and its colours.
+    pub cloud: PointCloud,
+    /// The RGB image and intrinsics, for an RGB-D scene.
+    pub image: Option<(RgbImage, Intrinsics)>,
+    /// The grounded object's image box, with an instruction.
+    pub object_box: Option<[f64; 4]>,
+    /// The hand-eye transform, when the answer is in the base frame.
+    pub base_from_camera: Option<BaseFromCamera>,
+}
+
+/// The models, loaded once: the geometric branch now, the semantic pipeline at the first
+/// instruction (it needs the encoders of `scripts/setup.sh`).
+pub struct Predictor {
+    model: TrainedModel,
+    model_dir: Option<PathBuf>,
+    policy_dir: Option<PathBuf>,
+    grounder: OnceLock<Result<Grounder, String>>,
+}
+
+impl Predictor {
+    /// Loads the geometric branch (`None`: the built-in one); `policy` is the Stage-2 folder the
+    /// instructions will use (`None`: built in).
+    pub fn load(model: Option<PathBuf>, policy: Option<PathBuf>) -> anyhow::Result<Self> {
+        Ok(Self {
+            model: TrainedModel::load(model.as_deref())?,
+            model_dir: model,
+            policy_dir: policy,
+            grounder: OnceLock::new(),
+        })
+    }
+
+    /// Where the geometric branch came from.
+    pub fn source(&self) -> &str {
+        &self.model.source
+    }
+
+    /// Whether instructions can be served (loads the semantic pipeline if not yet loaded).
+    pub fn grounder(&self) -> Result<&Grounder, ServiceError> {
+        self.grounder
+            .get_or_init(|| {
+                crate::instructed::load_grounder(self.model_dir.as_deref(), self.policy_dir.as_deref())
+                    .map_err(|e| format!("{e:#}"))
+            })
+            .as_ref()
+            .map_err(|e| ServiceError::Unavailable(format!("instructions need the semantic pipeline, which did not load ({e}); run `bash scripts/setup.sh`")))
+    }
+
+    /// Runs one request.
+    pub fn predict(&self, req: &PredictRequest) -> Result<Prediction, ServiceError> {
+        let start = Instant::now();
+        req.gripper.check().map_err(|m| SensorError::invalid("gripper", m))?;
+        if req.top_k == 0 {
+            return Err(SensorError::invalid("top_k", "must be at least 1").into());
+        }
+        let mut warnings = Vec::new();
+        let (cloud, image, base) = match &req.scene {
+            Scene::Cloud(c) => (c.clone(), None, req.base_from_camera),
+            Scene::Rgbd { images, camera } => {
+                let f = images.cloud(camera)?;
+                let image = images.rgb.clone().map(|rgb| (rgb, camera.intrinsics));
+                (f.cloud, image, camera.base_from_camera.or(req.base_from_camera))
+            }
+        };
+        let (cloud, read) = cloud.validated("cloud", req.non_finite)?;
+        if read.dropped_non_finite > 0 {
+            warnings.push(format!("dropped {} NaN / infinite points of {}", read.dropped_non_finite, read.read));
+        }
+        if req.frame == Frame::Base && base.is_none() {
+            return Err(SensorError::invalid("frame", "base-frame output needs the hand-eye transform (base_from_camera)").into());
+        }
+        let cloud = match &req.workspace {
+            None => cloud,
+            Some(w) => {
+                w.check()?;
+                let keep = w.select(&cloud.points, base.as_ref())?;
+                PointCloud {
+                    points: keep.iter().map(|&i| cloud.points[i]).collect(),
+                    colors: cloud.colors.as_ref().map(|c| keep.iter().map(|&i| c[i]).collect()),
+                }
+            }
+        };
+        if cloud.points.len() < FEW_POINTS {
+            warnings.push(format!(
+                "only {} points in the workspace: the network was trained on full tabletop frames",
+                cloud.points.len()
+            ));
+        }
+        let input = InputOut {
+            points_read: read.read,
+            dropped_non_finite: read.dropped_non_finite,
+            points_in_workspace: cloud.points.len(),
+        };
+        let internal = |e: anyhow::Error| ServiceError::Internal(format!("{e:#}"));
+        let (ranked, probabilities, objects, instruction, object_box) = match &req.instruction {
+            None => {
+                let g = self
+                    .model
+                    .predict(&cloud.points, req.points, req.seed, false)
+                    .map_err(internal)?;
+                let n = g.len();
+                (g.grasps, vec![None; n], vec![None; n], None, None)
+            }
+            Some(text) => {
+                let text = text.trim();
+                if text.is_empty() {
+                    return Err(SensorError::invalid("instruction", "is empty").into());
+                }
+                let Some((rgb, k)) = &image else {
+                    return Err(SensorError::invalid(
+                        "instruction",
+                        "needs the RGB image: send an RGB-D frame with rgb (a bare cloud has no image to ground the words in)",
+                    )
+                    .into());
+                };
+                let g = self
+                    .grounder()?
+                    .predict(&cloud.points, rgb, k, text)
+                    .map_err(|e| ServiceError::Internal(e.to_string()))?;
+                if !g.unknown_words.is_empty() {
+                    warnings.push(format!("the text encoder does not know {:?} (split into word pieces)", g.unknown_words));
+                }
+                let object = g.grounded_object().cloned();
+                let to_frame = |p: Point3<f64>| match (req.frame, base) {
+                    (Frame::Base, Some(t)) => t.0 * p,
+                    _ => p,
+                };
+                let out = InstructionOut {
+                    text: text.to_string(),
+                    unknown_words: g.unknown_words.clone(),
+                    object_centroid_m: object.as_ref().map(|b| to_frame(b.centroid).coords.into()),
+                    object_box_px: object.as_ref().map(|b| b.image),
+                    objects_found: g.boxes.len(),
+                };
+                (
+                    g.ranked.iter().map(|r| r.grasp).collect::<Vec<Grasp>>(),
+                    g.ranked.iter().map(|r| Some(r.probability)).collect(),
+                    g.ranked.iter().map(|r| r.object).collect(),
+                    Some(out),
+                    object.map(|b| b.image),
+                )
+            }
+        };
+        // The gripper: grasps it cannot make, or whose fingers / palm meet the cloud, go.
+        let group = GraspGroup::new(ranked.clone());
+        let keep = if req.collision_filter {
+            mmgrasp_net::collision::collision_mask_with(&group, &cloud.points, &req.gripper)
+        } else {
+            ranked.iter().map(|g| req.gripper.can_make(g)).collect()
+        };
+        let kept: Vec<usize> = (0..ranked.len()).filter(|&i| keep[i]).take(req.top_k).collect();
+        let dropped = keep.iter().filter(|k| !**k).count();
+        // With an instruction the policy's probabilities are renormalised over the candidates
+        // the gripper can make (the policy chooses among feasible grasps), and they are the
+        // score column of the `.npy`.
+        let mass: f64 = kept.iter().filter_map(|&i| probabilities[i]).sum();
+        let probabilities: Vec<Option<f64>> = probabilities
+            .iter()
+            .map(|p| p.map(|p| if mass > 0.0 { p / mass } else { p }))
+            .collect();
+        let camera_grasps = GraspGroup::new(
+            kept.iter()
+                .map(|&i| probabilities[i].map_or(ranked[i], |p| ranked[i].with_score(p)))
+                .collect(),
+        );
+        let grasps = kept
+            .iter()
+            .enumerate()
+            .map(|(rank, &i)| {
+                let g = match (req.frame, base) {
+                    (Frame::Base, Some(t)) => ranked[i].transformed(&t.0),
+                    _ => ranked[i],
+                };
+                let mut o = grasp_out(rank, &g, &req.gripper);
+                o.probability = probabilities[i];
+                o.object = objects[i];
+                o
+            })
+            .collect();
+        if kept.is_empty() {
+            warnings.push("no grasp survived the gripper and collision checks".into());
+        }
+        let report = GraspReport {
+            frame: req.frame,
+            units: "m".into(),
+            approach_axis: req.gripper.approach_axis,
+            gripper: req.gripper,
+            input,
+            instruction,
+            dropped_by_gripper: dropped,
+            grasps,
+            warnings,
+            elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+        };
+        let base_from_camera = (req.frame == Frame::Base).then_some(base).flatten();
+        Ok(Prediction { report, camera_grasps, cloud, image, object_box, base_from_camera })
+    }
+}
+
+impl ServiceError {
+    /// The sensor error kind, for an input error.
+    pub fn input_kind(&self) -> Option<ErrorKind> {
+        match self {
+            ServiceError::Input(e) => Some(e.kind),
+            _ => None,
+        }
+    }
+}
+
+/// Candidates drawn after the first.
+const DRAWN_AFTER_BEST: usize = 4;
+
+impl Prediction {
+    /// The ranked grasps in the answer's frame, GraspNet's axes (what the `.npy` output holds).
+    pub fn output_grasps(&self) -> GraspGroup {
+        match &self.base_from_camera {
+            None => self.camera_grasps.clone(),
+            Some(t) => GraspGroup::new(self.camera_grasps.grasps.iter().map(|g| g.transformed(&t.0)).collect()),
+        }
+    }
+
+    /// The picture of the answer: the RGB image (or, for a bare cloud, the cloud seen from the
+    /// camera) with the grounded object's box (green), the best grasp (yellow) and the next ones
+    /// (blue).
+    pub fn picture(&self) -> RgbImage {
+        let (img, k) = match &self.image {
+            Some((rgb, k)) => (rgb.clone(), *k),
+            None => crate::show::splat_cloud(&self.cloud.points, self.cloud.colors.as_deref()),
+        };
+        let rects: Vec<_> = self.object_box.map(|b| (b, [40, 230, 60])).into_iter().collect();
+        let grasps: Vec<_> = self
+            .camera_grasps
+            .grasps
+            .iter()
+            .take(DRAWN_AFTER_BEST + 1)
+            .enumerate()
+            .map(|(i, g)| (*g, if i == 0 { [255, 230, 0] } else { [0, 200, 255] }))
+            .collect();
+        crate::show::render_on_image(&img, &k, &rects, &grasps)
+    }
+}
