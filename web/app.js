@@ -72,16 +72,18 @@ function show(answer) {
   const pts = answer.cloud ? answer.cloud.points : [];
   const pos = new Float32Array(pts.length * 3), col = new Float32Array(pts.length * 3);
   const centre = new THREE.Vector3();
+  // Colours arrive as sRGB bytes; three.js lights and blends in linear space.
+  const linear = Array.from({ length: 256 }, (_, v) => new THREE.Color().setRGB(v / 255, 0, 0, THREE.SRGBColorSpace).r);
   pts.forEach((p, i) => {
     pos.set(p, 3 * i);
     centre.add(new THREE.Vector3(p[0], p[1], p[2]));
     const c = answer.cloud.colors ? answer.cloud.colors[i] : [180, 180, 180];
-    col.set([c[0] / 255, c[1] / 255, c[2] / 255], 3 * i);
+    col.set([linear[c[0]], linear[c[1]], linear[c[2]]], 3 * i);
   });
   const geom = new THREE.BufferGeometry();
   geom.setAttribute('position', new THREE.BufferAttribute(pos, 3));
   geom.setAttribute('color', new THREE.BufferAttribute(col, 3));
-  content.add(new THREE.Points(geom, new THREE.PointsMaterial({ size: 0.003, vertexColors: true })));
+  content.add(new THREE.Points(geom, new THREE.PointsMaterial({ size: 0.004, vertexColors: true })));
   const rows = answer.camera_grasps || [];
   rows.slice(0, 10).reverse().forEach((row, i, all) => {
     content.add(graspLines(row, i === all.length - 1 ? 0xffe600 : 0x00c8ff));
@@ -90,7 +92,8 @@ function show(answer) {
   if (pts.length) {
     centre.divideScalar(pts.length);
     target = centre;
-    orbit = { yaw: 0, pitch: 0, dist: centre.length() };
+    // A little off the sensor's viewpoint, so that depth shows.
+    orbit = { yaw: 0.45, pitch: 0.3, dist: centre.length() };
   }
   if (answer.picture_png_base64) document.getElementById('picture').src = 'data:image/png;base64,' + answer.picture_png_base64;
   const body = document.getElementById('grasps');

@@ -220,7 +220,14 @@ async fn grasps(State(s): State<Arc<AppState>>, req: Request) -> Result<Json<Gra
     } else if content_type.starts_with("application/json") {
         let Json(body) = Json::<request::JsonBody>::from_request(req, &s)
             .await
-            .map_err(|e| ApiError(e.status(), "bad_format", format!("body: {}", e.body_text())))?;
+            .map_err(|e| {
+                // Syntax and shape errors alike are a malformed body (axum says 422 for shapes).
+                let (status, kind) = match e.status() {
+                    StatusCode::PAYLOAD_TOO_LARGE => (StatusCode::PAYLOAD_TOO_LARGE, "too_large"),
+                    _ => (StatusCode::BAD_REQUEST, "bad_format"),
+                };
+                ApiError(status, kind, format!("body: {}", e.body_text()))
+            })?;
         request::from_json(body)?
     } else {
         return Err(ApiError(
@@ -235,8 +242,12 @@ async fn grasps(State(s): State<Arc<AppState>>, req: Request) -> Result<Json<Gra
 }
 
 fn multipart_error(e: &axum::extract::multipart::MultipartError) -> ApiError {
-    let status = e.status();
-    let kind = if status == StatusCode::PAYLOAD_TOO_LARGE { "too_large" } else { "bad_format" };
+    // A body cut short (a lying Content-Length) is the client's fault whatever axum's status says.
+    let (status, kind) = if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        (StatusCode::PAYLOAD_TOO_LARGE, "too_large")
+    } else {
+        (StatusCode::BAD_REQUEST, "bad_format")
+    };
     ApiError(status, kind, format!("body: {}", e.body_text()))
 }
 
