@@ -276,6 +276,14 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
     let p: Vec<f64> = r["grasps"].as_array().unwrap().iter().map(|g| g["probability"].as_f64().unwrap()).collect();
     assert!(!p.is_empty() && p.windows(2).all(|w| w[0] >= w[1]), "{p:?}");
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
+    // Odd but valid instructions are served, their unknown words reported.
+    for odd in ["🍎 pick up the apple", "أمسك الكوب", "MUG!!!", "the the the"] {
+        let mut parts = sample_parts("{}");
+        parts.push(("instruction", odd.as_bytes()));
+        let (status, r) = post_parts(addr, &parts);
+        assert_eq!(status, 200, "{odd}: {r}");
+        assert_eq!(r["instruction"]["text"], odd);
+    }
 }
 
 /// The viewer in headless Chromium (Debian's `chromium`): the page loads three.js from the server,
@@ -334,4 +342,25 @@ fn the_viewer_draws_the_sample_in_headless_chromium() {
     }
     assert!(drawn > 50_000, "the cloud is drawn: {drawn} lit pixels");
     assert!(yellow > 20, "the best grasp is drawn: {yellow} yellow pixels");
+}
+
+/// The hostile clouds and images of tests/corpus, posted: each answered 4xx, the server serving on.
+#[test]
+fn the_hostile_corpus_is_answered_4xx() {
+    let addr = server();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/corpus");
+    for (kind, part) in [("cloud", "cloud"), ("png", "depth")] {
+        for f in std::fs::read_dir(dir.join(kind)).unwrap() {
+            let path = f.unwrap().path();
+            let bytes = std::fs::read(&path).unwrap();
+            let (status, body) = if part == "cloud" {
+                post_parts(addr, &[("cloud", &bytes)])
+            } else {
+                post_parts(addr, &[("depth", &bytes), ("camera", SAMPLE_CAMERA.as_bytes())])
+            };
+            assert!((400..500).contains(&status), "{}: {status} {body}", path.display());
+            assert!(body["message"].as_str().is_some_and(|m| !m.is_empty()), "{}: {body}", path.display());
+        }
+    }
+    assert_eq!(get(addr, "/health").0, 200);
 }

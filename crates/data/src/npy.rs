@@ -4,7 +4,6 @@ use std::path::Path;
 
 use mmgrasp_geometry::{Matrix3, Matrix4};
 use ndarray::{Array2, Array3, ArrayD, IxDyn};
-use ndarray_npy::npy::header::Header;
 use ndarray_npy::{ReadNpyError, ReadNpyExt, WriteNpyExt};
 
 use crate::error::DataError;
@@ -15,29 +14,10 @@ pub fn read_f64_array(path: &Path) -> Result<ArrayD<f64>, DataError> {
     parse_f64_array(&bytes).map_err(|m| DataError::format(path, m))
 }
 
-/// Parses `.npy` bytes of any float dtype as f64 with its shape. The header's shape is checked
-/// against the bytes that follow it first: ndarray-npy allocates what the header says, so a lying
-/// header would otherwise ask for unbounded memory.
+/// Parses `.npy` bytes of a float dtype as f64 with its shape (the header checked against the
+/// bytes first: [`mmgrasp_geometry::npy_guard`]).
 pub fn parse_f64_array(bytes: &[u8]) -> Result<ArrayD<f64>, String> {
-    let mut reader = bytes;
-    let header = Header::from_reader(&mut reader).map_err(|e| format!("not a .npy file: {e}"))?;
-    let item = match header.type_descriptor.as_string().map(String::as_str) {
-        Some(d) if d.ends_with("f8") => 8,
-        Some(d) if d.ends_with("f4") => 4,
-        _ => return Err(format!("not a float array: dtype {}", header.type_descriptor)),
-    };
-    let elements = header
-        .shape
-        .iter()
-        .try_fold(1usize, |n, &d| n.checked_mul(d))
-        .ok_or_else(|| format!("shape {:?} overflows", header.shape))?;
-    if elements.checked_mul(item).is_none_or(|n| n > reader.len()) {
-        return Err(format!(
-            "truncated: shape {:?} needs {elements} values of {item} bytes, {} bytes follow the header",
-            header.shape,
-            reader.len()
-        ));
-    }
+    mmgrasp_geometry::npy_guard::check_npy_size(bytes)?;
     match ArrayD::<f64>::read_npy(bytes) {
         Ok(a) => Ok(a),
         Err(ReadNpyError::WrongDescriptor(_)) => ArrayD::<f32>::read_npy(bytes)

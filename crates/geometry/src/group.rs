@@ -86,6 +86,10 @@ impl GraspGroup {
             path: path.into(),
             message: e.to_string(),
         };
+        crate::npy_guard::check_npy_size(&bytes).map_err(|message| GeometryError::Npy {
+            path: path.into(),
+            message,
+        })?;
         match Array2::<f64>::read_npy(bytes.as_slice()) {
             Ok(a) => Self::from_array(&a, path),
             Err(ReadNpyError::WrongDescriptor(_)) => {

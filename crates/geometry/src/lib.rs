@@ -28,6 +28,7 @@ pub mod gripper_spec;
 pub mod group;
 pub mod local_geometry;
 pub mod manifold;
+pub mod npy_guard;
 pub mod sampling;
 pub mod sdf;
 pub mod table;

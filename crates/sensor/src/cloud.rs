@@ -142,7 +142,13 @@ pub fn parse_cloud(input: &str, bytes: &[u8]) -> Result<PointCloud, SensorError>
                 SensorError::format(input, m)
             }
         }),
-        CloudFormat::Npy => parse_npy_cloud(bytes).map_err(fail),
+        CloudFormat::Npy => parse_npy_cloud(bytes).map_err(|m| {
+            if m.contains("limit") {
+                SensorError::too_large(input, m)
+            } else {
+                SensorError::format(input, m)
+            }
+        }),
     }
 }
 
@@ -163,6 +169,18 @@ fn ply_vertex_count(bytes: &[u8]) -> Option<usize> {
 }
 
 fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
+    // Refuse an over-large cloud by its header, before reading (and widening to f64) its data.
+    let mut head = bytes;
+    if let Ok(h) = ndarray_npy::npy::header::Header::from_reader(&mut head) {
+        let rows = match h.shape.as_slice() {
+            [n, _] => Some(*n),
+            [a, b, _] => a.checked_mul(*b),
+            _ => None,
+        };
+        if rows.is_none_or(|n| n > MAX_CLOUD_POINTS) && h.shape.len() >= 2 {
+            return Err(format!("shape {:?}: over the {MAX_CLOUD_POINTS}-point limit", h.shape));
+        }
+    }
     let a = mmgrasp_data::npy::parse_f64_array(bytes)?;
     let shape = a.shape().to_vec();
     let rows = match shape.as_slice() {
@@ -178,9 +196,6 @@ fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
         }
     };
     let (a, n) = rows;
-    if n > MAX_CLOUD_POINTS {
-        return Err(format!("{n} points, over the {MAX_CLOUD_POINTS}-point limit"));
-    }
     let with_colour = a.shape()[1] == 6;
     // Colours 0-1 (Open3D) or 0-255.
     let scale = if with_colour && a.slice(ndarray::s![.., 3..]).iter().all(|&c| c <= 1.0) { 255.0 } else { 1.0 };

@@ -1,0 +1,1 @@
+<?xml version="1.0"?><!DOCTYPE a [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">]><scene><obj><obj_id>&b;</obj_id></obj></scene>

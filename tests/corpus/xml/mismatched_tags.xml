@@ -1,0 +1,1 @@
+<scene><obj></scene></obj>

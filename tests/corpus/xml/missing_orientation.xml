@@ -1,0 +1,1 @@
+<scene><obj><obj_id>3</obj_id><pos_in_world>0 0 0</pos_in_world></obj></scene>
