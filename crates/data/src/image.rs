@@ -33,6 +33,10 @@ struct Decoded {
     bytes: Vec<u8>,
 }
 
+/// Largest image decoded, pixels (4096 x 4096): the png crate allocates the whole image from the
+/// header's size before reading any data.
+pub const MAX_PIXELS: u64 = 4096 * 4096;
+
 /// Decodes PNG bytes; the png crate's limit (64 MiB of pixels) bounds the memory a lying header can
 /// ask for.
 fn decode_bytes(bytes: &[u8]) -> Result<Decoded, String> {
@@ -40,6 +44,10 @@ fn decode_bytes(bytes: &[u8]) -> Result<Decoded, String> {
     decoder.set_transformations(Transformations::EXPAND);
     let bad = |e: png::DecodingError| format!("not a readable PNG: {e}");
     let mut reader = decoder.read_info().map_err(bad)?;
+    let (w, h) = (reader.info().width, reader.info().height);
+    if u64::from(w) * u64::from(h) > MAX_PIXELS {
+        return Err(format!("{w}x{h} pixels, over the {MAX_PIXELS}-pixel limit"));
+    }
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| "PNG too large".to_string())?;

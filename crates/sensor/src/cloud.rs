@@ -170,8 +170,7 @@ fn ply_vertex_count(bytes: &[u8]) -> Option<usize> {
 
 fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
     // Refuse an over-large cloud by its header, before reading (and widening to f64) its data.
-    let mut head = bytes;
-    if let Ok(h) = ndarray_npy::npy::header::Header::from_reader(&mut head) {
+    if let Ok((h, _)) = mmgrasp_geometry::npy_guard::read_header(bytes) {
         let rows = match h.shape.as_slice() {
             [n, _] => Some(*n),
             [a, b, _] => a.checked_mul(*b),

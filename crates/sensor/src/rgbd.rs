@@ -6,7 +6,6 @@ use mmgrasp_data::image::{parse_depth, parse_label, parse_rgb, DepthImage, RgbIm
 use crate::camera::Camera;
 use crate::cloud::PointCloud;
 use crate::error::SensorError;
-use crate::limits::MAX_IMAGE_PIXELS;
 
 /// The median reading of a sound depth image lies in this range, m: tabletop cameras see the table
 /// at 0.2-2 m; a median outside says the depth unit is wrong.
@@ -43,16 +42,17 @@ pub struct FrameCloud {
 
 /// Decodes the frame's PNGs; each error names the image.
 pub fn decode_images(depth: &[u8], rgb: Option<&[u8]>, mask: Option<&[u8]>) -> Result<RgbdImages, SensorError> {
-    let size_ok = |name: &str, w: u32, h: u32| {
-        if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
-            return Err(SensorError::too_large(name, format!("{w}x{h} pixels, over the {MAX_IMAGE_PIXELS}-pixel limit")));
+    // The decoder refuses images over MAX_IMAGE_PIXELS before allocating them.
+    let decode_error = |name: &str, m: String| {
+        if m.contains("-pixel limit") {
+            SensorError::too_large(name, m)
+        } else {
+            SensorError::format(name, m)
         }
-        Ok(())
     };
-    let depth = parse_depth(depth).map_err(|m| SensorError::format("depth", m))?;
-    size_ok("depth", depth.width, depth.height)?;
-    let rgb = rgb.map(|b| parse_rgb(b).map_err(|m| SensorError::format("rgb", m))).transpose()?;
-    let mask = mask.map(|b| parse_label(b).map_err(|m| SensorError::format("mask", format!("a mask {m}")))).transpose()?;
+    let depth = parse_depth(depth).map_err(|m| decode_error("depth", m))?;
+    let rgb = rgb.map(|b| parse_rgb(b).map_err(|m| decode_error("rgb", m))).transpose()?;
+    let mask = mask.map(|b| parse_label(b).map_err(|m| decode_error("mask", format!("a mask {m}")))).transpose()?;
     for (name, size) in [("rgb", rgb.as_ref().map(|i| (i.width, i.height))), ("mask", mask.as_ref().map(|i| (i.width, i.height)))] {
         if let Some((w, h)) = size {
             if (w, h) != (depth.width, depth.height) {
