@@ -17,4 +17,4 @@ for t in cloud png text_formats npy; do
   cargo +nightly fuzz run "$t" corpus/$t $seeds -- -max_total_time="$secs" -rss_limit_mb=2048 -max_len=262144 -print_final_stats=1 2>&1 \
     | grep -E "^(stat::number_of_executed_units|stat::peak_rss_mb|==[0-9]+==|SUMMARY|Done)" || true
 done
-ls artifacts/*/ 2>/dev/null || echo "fuzz: no crashes"
+if find artifacts -type f 2>/dev/null | grep -q .; then find artifacts -type f; else echo "fuzz: no crashes"; fi

@@ -12,7 +12,12 @@
 //! | 3 | [`baseline`] | classical detectors: antipodal sampler, label oracle |
 //! | 4 | [`net`] | the seed paper's network (geometric branch, Stage 1) |
 //! | 4 | [`semantic`] | its semantic branch and policy (encoders, eq. 1-5 and 8, Stage 2) |
+//! | 2 | [`sensor`] | real sensor input: PLY / PCD / NPY clouds, RGB-D with a camera file, workspace, hand-eye |
 //! | 5 | [`sim`] | the instruction-driven grasping simulation (UR5, gripper, cameras, trials) |
+//!
+//! The application layer: [`service`] (one prediction from checked sensor input to a
+//! [`report::GraspReport`], models loaded once), [`predict`] (`mmgrasp predict`), [`serve`]
+//! (`mmgrasp serve`, HTTP), [`show`] (pictures). Frames and units: `docs/frames.md`.
 
 pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;

@@ -135,9 +135,15 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         let depth = read_image(&dir.join("depth.png"))?;
         let rgb_path = dir.join("rgb.png");
         if a.text.is_some() && !rgb_path.exists() {
-            bail!("--text needs the RGB image: {} is missing", rgb_path.display());
+            bail!(
+                "--text needs the RGB image: {} is missing",
+                rgb_path.display()
+            );
         }
-        let rgb = rgb_path.exists().then(|| read_image(&rgb_path)).transpose()?;
+        let rgb = rgb_path
+            .exists()
+            .then(|| read_image(&rgb_path))
+            .transpose()?;
         let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())
             .with_context(|| format!("in {}", dir.display()))?;
         let k_path = dir.join("camK.npy");
@@ -153,8 +159,12 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         return Ok(Scene::Rgbd { images, camera });
     }
     if let Some(d) = &a.depth {
-        let cam_path = a.camera.as_deref().expect("clap: --depth requires --camera");
-        let camera = read_config::<mmgrasp_sensor::CameraFile>(cam_path)?.check(&cam_path.display().to_string())?;
+        let cam_path = a
+            .camera
+            .as_deref()
+            .expect("clap: --depth requires --camera");
+        let camera = read_config::<mmgrasp_sensor::CameraFile>(cam_path)?
+            .check(&cam_path.display().to_string())?;
         let depth = read_image(d)?;
         let rgb = a.rgb.as_deref().map(read_image).transpose()?;
         let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())?;
@@ -168,7 +178,11 @@ pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
     let mut req = PredictRequest::new(scene(a)?);
     req.instruction = a.text.clone();
     req.workspace = a.workspace.as_deref().map(Workspace::parse).transpose()?;
-    req.base_from_camera = a.base_from_camera.as_deref().map(read_hand_eye).transpose()?;
+    req.base_from_camera = a
+        .base_from_camera
+        .as_deref()
+        .map(read_hand_eye)
+        .transpose()?;
     req.frame = match a.frame {
         FrameArg::Camera => Frame::Camera,
         FrameArg::Base => Frame::Base,
@@ -177,7 +191,11 @@ pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
         Some(p) => read_config::<GripperSpec>(p)?,
         None => GripperSpec::default(),
     };
-    req.non_finite = if a.drop_non_finite { NonFinite::Drop } else { NonFinite::Reject };
+    req.non_finite = if a.drop_non_finite {
+        NonFinite::Drop
+    } else {
+        NonFinite::Reject
+    };
     req.top_k = a.top;
     req.seed = a.seed;
     req.collision_filter = !a.no_collision_filter;
@@ -213,8 +231,14 @@ pub fn run(a: &PredictArgs) -> Result<()> {
             best.probability.unwrap_or_default()
         );
         match i.object_centroid_m {
-            Some(c) => println!("{:?} → object at ({:.3}, {:.3}, {:.3}) m, of {} found", i.text, c[0], c[1], c[2], i.objects_found),
-            None => println!("{:?} → a grasp outside the {} objects found", i.text, i.objects_found),
+            Some(c) => println!(
+                "{:?} → object at ({:.3}, {:.3}, {:.3}) m, of {} found",
+                i.text, c[0], c[1], c[2], i.objects_found
+            ),
+            None => println!(
+                "{:?} → a grasp outside the {} objects found",
+                i.text, i.objects_found
+            ),
         }
     }
     println!("rank  score  p      width (m)  position (m)              quaternion (x, y, z, w)");
@@ -233,7 +257,8 @@ pub fn run(a: &PredictArgs) -> Result<()> {
     npy.write_npy(&a.out)?;
     println!("wrote {}", a.out.display());
     if let Some(j) = &a.json {
-        std::fs::write(j, serde_json::to_vec_pretty(r)?).with_context(|| format!("writing {}", j.display()))?;
+        std::fs::write(j, serde_json::to_vec_pretty(r)?)
+            .with_context(|| format!("writing {}", j.display()))?;
         println!("wrote {}", j.display());
     }
     mmgrasp_data::image::write_rgb(&a.picture, &p.picture())?;

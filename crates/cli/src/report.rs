@@ -113,7 +113,8 @@ pub fn grasp_out(rank: usize, g: &Grasp, gripper: &GripperSpec) -> GraspOut {
     let approach = g.orthonormal_rotation().into_inner().column(0).into_owned();
     let mut pose = Matrix4::identity();
     pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&axes);
-    pose.fixed_view_mut::<3, 1>(0, 3).copy_from(&g.translation.coords);
+    pose.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&g.translation.coords);
     let mut tcp = pose;
     tcp.fixed_view_mut::<3, 1>(0, 3)
         .copy_from(&(g.translation.coords - gripper.tcp_offset_m * approach));
@@ -144,15 +145,33 @@ mod tests {
         // Approach -z (towards the camera), closing +y.
         let r = Matrix3::from_columns(&[-Vector3::z(), Vector3::y(), Vector3::x()]);
         let g = Grasp::new(r, Point3::new(0.1, 0.0, 0.5), 0.04, 0.02);
-        let spec = GripperSpec { tcp_offset_m: 0.1, ..Default::default() };
+        let spec = GripperSpec {
+            tcp_offset_m: 0.1,
+            ..Default::default()
+        };
         let o = grasp_out(0, &g, &spec);
         assert_eq!(o.pose[0][0], 0.0);
-        assert!((o.tcp_pose[2][3] - 0.6).abs() < 1e-12, "TCP moved back along -approach: {:?}", o.tcp_pose);
+        assert!(
+            (o.tcp_pose[2][3] - 0.6).abs() < 1e-12,
+            "TCP moved back along -approach: {:?}",
+            o.tcp_pose
+        );
         let [x, y, z, w] = o.quaternion_xyzw;
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         assert!((q.to_rotation_matrix().into_inner() - r).abs().max() < 1e-12);
-        let z = grasp_out(0, &g, &GripperSpec { approach_axis: ApproachAxis::Z, ..Default::default() });
+        let z = grasp_out(
+            0,
+            &g,
+            &GripperSpec {
+                approach_axis: ApproachAxis::Z,
+                ..Default::default()
+            },
+        );
         assert_eq!([z.pose[0][2], z.pose[1][2], z.pose[2][2]], [0.0, 0.0, -1.0]);
-        assert!((z.pose[0][0] + 1.0).abs() < 1e-12, "x = y × z: {:?}", z.pose);
+        assert!(
+            (z.pose[0][0] + 1.0).abs() < 1e-12,
+            "x = y × z: {:?}",
+            z.pose
+        );
     }
 }

@@ -1,6 +1,29 @@
 //! One prediction, whatever asked for it (`mmgrasp predict` or `POST /v1/grasps`): checked sensor
 //! input in, a [`GraspReport`] out. The models load once ([`Predictor`]) and serve any number of
 //! requests, from any number of threads.
+//!
+//! ```
+//! use mmgrasp::sensor::{camera::parse_camera, rgbd::decode_images, Frame};
+//! use mmgrasp::service::{PredictRequest, Predictor, Scene};
+//!
+//! // The sample frame shipped in docs/sample: 16-bit depth in mm, its camera file (with the
+//! // hand-eye transform), and the registered RGB image.
+//! let camera = parse_camera("camera.toml", include_str!("../../../docs/sample/camera.toml"))?;
+//! let images = decode_images(
+//!     include_bytes!("../../../docs/sample/depth.png"),
+//!     Some(include_bytes!("../../../docs/sample/rgb.png")),
+//!     None,
+//! )?;
+//! let predictor = Predictor::load(None, None)?; // the built-in model; load once, share
+//! let mut request = PredictRequest::new(Scene::Rgbd { images, camera });
+//! request.frame = Frame::Base; // poses in the robot base frame
+//! request.top_k = 5;
+//! let answer = predictor.predict(&request)?.report;
+//! let best = &answer.grasps[0];
+//! println!("TCP pose in the base frame: {:?}", best.tcp_pose);
+//! assert!(best.width_m <= request.gripper.max_width_m);
+//! # Ok::<(), anyhow::Error>(())
+//! ```
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -12,7 +35,9 @@ use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_sensor::rgbd::RgbdImages;
-use mmgrasp_sensor::{BaseFromCamera, Camera, ErrorKind, Frame, NonFinite, PointCloud, SensorError, Workspace};
+use mmgrasp_sensor::{
+    BaseFromCamera, Camera, ErrorKind, Frame, NonFinite, PointCloud, SensorError, Workspace,
+};
 
 use crate::model::TrainedModel;
 use crate::report::{grasp_out, GraspReport, InputOut, InstructionOut};
@@ -155,7 +180,9 @@ impl Predictor {
     /// Runs one request.
     pub fn predict(&self, req: &PredictRequest) -> Result<Prediction, ServiceError> {
         let start = Instant::now();
-        req.gripper.check().map_err(|m| SensorError::invalid("gripper", m))?;
+        req.gripper
+            .check()
+            .map_err(|m| SensorError::invalid("gripper", m))?;
         if req.top_k == 0 {
             return Err(SensorError::invalid("top_k", "must be at least 1").into());
         }
@@ -165,15 +192,26 @@ impl Predictor {
             Scene::Rgbd { images, camera } => {
                 let f = images.cloud(camera)?;
                 let image = images.rgb.clone().map(|rgb| (rgb, camera.intrinsics));
-                (f.cloud, image, camera.base_from_camera.or(req.base_from_camera))
+                (
+                    f.cloud,
+                    image,
+                    camera.base_from_camera.or(req.base_from_camera),
+                )
             }
         };
         let (cloud, read) = cloud.validated("cloud", req.non_finite)?;
         if read.dropped_non_finite > 0 {
-            warnings.push(format!("dropped {} NaN / infinite points of {}", read.dropped_non_finite, read.read));
+            warnings.push(format!(
+                "dropped {} NaN / infinite points of {}",
+                read.dropped_non_finite, read.read
+            ));
         }
         if req.frame == Frame::Base && base.is_none() {
-            return Err(SensorError::invalid("frame", "base-frame output needs the hand-eye transform (base_from_camera)").into());
+            return Err(SensorError::invalid(
+                "frame",
+                "base-frame output needs the hand-eye transform (base_from_camera)",
+            )
+            .into());
         }
         let cloud = match &req.workspace {
             None => cloud,
@@ -182,7 +220,10 @@ impl Predictor {
                 let keep = w.select(&cloud.points, base.as_ref())?;
                 PointCloud {
                     points: keep.iter().map(|&i| cloud.points[i]).collect(),
-                    colors: cloud.colors.as_ref().map(|c| keep.iter().map(|&i| c[i]).collect()),
+                    colors: cloud
+                        .colors
+                        .as_ref()
+                        .map(|c| keep.iter().map(|&i| c[i]).collect()),
                 }
             }
         };
@@ -224,7 +265,10 @@ impl Predictor {
                     .predict(&cloud.points, rgb, k, text)
                     .map_err(|e| ServiceError::Internal(e.to_string()))?;
                 if !g.unknown_words.is_empty() {
-                    warnings.push(format!("the text encoder does not know {:?} (split into word pieces)", g.unknown_words));
+                    warnings.push(format!(
+                        "the text encoder does not know {:?} (split into word pieces)",
+                        g.unknown_words
+                    ));
                 }
                 let object = g.grounded_object().cloned();
                 let to_frame = |p: Point3<f64>| match (req.frame, base) {
@@ -254,7 +298,10 @@ impl Predictor {
         } else {
             ranked.iter().map(|g| req.gripper.can_make(g)).collect()
         };
-        let kept: Vec<usize> = (0..ranked.len()).filter(|&i| keep[i]).take(req.top_k).collect();
+        let kept: Vec<usize> = (0..ranked.len())
+            .filter(|&i| keep[i])
+            .take(req.top_k)
+            .collect();
         let dropped = keep.iter().filter(|k| !**k).count();
         // With an instruction the policy's probabilities are renormalised over the candidates
         // the gripper can make (the policy chooses among feasible grasps), and they are the
@@ -299,7 +346,14 @@ impl Predictor {
             elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
         };
         let base_from_camera = (req.frame == Frame::Base).then_some(base).flatten();
-        Ok(Prediction { report, camera_grasps, cloud, image, object_box, base_from_camera })
+        Ok(Prediction {
+            report,
+            camera_grasps,
+            cloud,
+            image,
+            object_box,
+            base_from_camera,
+        })
     }
 }
 
@@ -321,7 +375,13 @@ impl Prediction {
     pub fn output_grasps(&self) -> GraspGroup {
         match &self.base_from_camera {
             None => self.camera_grasps.clone(),
-            Some(t) => GraspGroup::new(self.camera_grasps.grasps.iter().map(|g| g.transformed(&t.0)).collect()),
+            Some(t) => GraspGroup::new(
+                self.camera_grasps
+                    .grasps
+                    .iter()
+                    .map(|g| g.transformed(&t.0))
+                    .collect(),
+            ),
         }
     }
 
@@ -333,7 +393,11 @@ impl Prediction {
             Some((rgb, k)) => (rgb.clone(), *k),
             None => crate::show::splat_cloud(&self.cloud.points, self.cloud.colors.as_deref()),
         };
-        let rects: Vec<_> = self.object_box.map(|b| (b, [40, 230, 60])).into_iter().collect();
+        let rects: Vec<_> = self
+            .object_box
+            .map(|b| (b, [40, 230, 60]))
+            .into_iter()
+            .collect();
         let grasps: Vec<_> = self
             .camera_grasps
             .grasps

@@ -283,7 +283,10 @@ const SPLAT_MARGIN: f64 = 0.08;
 /// A picture of a camera-frame cloud seen from the camera (its colours, or shaded by depth: near
 /// light, far dark), z-buffered, with the intrinsics of the virtual camera that fits it into
 /// [`SPLAT_SIZE`]; grasps can then be drawn on it with [`render_on_image`].
-pub fn splat_cloud(points: &[Point3<f64>], colors: Option<&[[u8; 3]]>) -> (RgbImage, mmgrasp_data::Intrinsics) {
+pub fn splat_cloud(
+    points: &[Point3<f64>],
+    colors: Option<&[[u8; 3]]>,
+) -> (RgbImage, mmgrasp_data::Intrinsics) {
     let (w, h) = (f64::from(SPLAT_SIZE.0), f64::from(SPLAT_SIZE.1));
     let front: Vec<usize> = (0..points.len()).filter(|&i| points[i].z > 1e-3).collect();
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
@@ -310,10 +313,16 @@ pub fn splat_cloud(points: &[Point3<f64>], colors: Option<&[[u8; 3]]>) -> (RgbIm
     let mut px = vec![[20u8, 20, 24]; wi * hi_px];
     for &i in &front {
         let p = points[i];
-        let Some((u, v)) = k.project(&p) else { continue };
+        let Some((u, v)) = k.project(&p) else {
+            continue;
+        };
         let c = colors.map_or_else(
             || {
-                let t = if zmax > zmin { (p.z - zmin) / (zmax - zmin) } else { 0.0 };
+                let t = if zmax > zmin {
+                    (p.z - zmin) / (zmax - zmin)
+                } else {
+                    0.0
+                };
                 let g = (230.0 - 160.0 * t) as u8;
                 [g, g, g]
             },
@@ -332,6 +341,10 @@ pub fn splat_cloud(points: &[Point3<f64>], colors: Option<&[[u8; 3]]>) -> (RgbIm
             }
         }
     }
-    let img = Image { width: SPLAT_SIZE.0, height: SPLAT_SIZE.1, data: px.into_iter().flatten().collect() };
+    let img = Image {
+        width: SPLAT_SIZE.0,
+        height: SPLAT_SIZE.1,
+        data: px.into_iter().flatten().collect(),
+    };
     (img, k)
 }

@@ -341,19 +341,59 @@ fn predict_from_sensor_files_in_camera_or_base_frame() {
     let tmp = tempfile::tempdir().unwrap();
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
-    let (depth, rgb, camera) = (sample.join("depth.png"), sample.join("rgb.png"), sample.join("camera.toml"));
+    let (depth, rgb, camera) = (
+        sample.join("depth.png"),
+        sample.join("rgb.png"),
+        sample.join("camera.toml"),
+    );
     let gripper = tmp.path().join("gripper.toml");
-    std::fs::write(&gripper, "max_width_m = 0.085\nfinger_length_m = 0.05\ntcp_offset_m = 0.05\napproach_axis = \"z\"\n").unwrap();
-    let (json, npy, png) = (tmp.path().join("g.json"), tmp.path().join("g.npy"), tmp.path().join("g.png"));
+    std::fs::write(
+        &gripper,
+        "max_width_m = 0.085\nfinger_length_m = 0.05\ntcp_offset_m = 0.05\napproach_axis = \"z\"\n",
+    )
+    .unwrap();
+    let (json, npy, png) = (
+        tmp.path().join("g.json"),
+        tmp.path().join("g.npy"),
+        tmp.path().join("g.png"),
+    );
     let run = |args: &[String]| {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         mmgrasp(&a)
     };
-    let mut args: Vec<String> = ["predict", "--depth", &s(&depth), "--rgb", &s(&rgb), "--camera", &s(&camera)]
-        .map(String::from)
-        .to_vec();
-    args.extend(["--frame", "base", "--gripper", &s(&gripper), "--workspace", "base:0.2,-0.4,-0.05,0.9,0.4,0.4"].map(String::from));
-    args.extend(["--json", &s(&json), "--out", &s(&npy), "--picture", &s(&png)].map(String::from));
+    let mut args: Vec<String> = [
+        "predict",
+        "--depth",
+        &s(&depth),
+        "--rgb",
+        &s(&rgb),
+        "--camera",
+        &s(&camera),
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(
+        [
+            "--frame",
+            "base",
+            "--gripper",
+            &s(&gripper),
+            "--workspace",
+            "base:0.2,-0.4,-0.05,0.9,0.4,0.4",
+        ]
+        .map(String::from),
+    );
+    args.extend(
+        [
+            "--json",
+            &s(&json),
+            "--out",
+            &s(&npy),
+            "--picture",
+            &s(&png),
+        ]
+        .map(String::from),
+    );
     let o = run(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
@@ -365,19 +405,31 @@ fn predict_from_sensor_files_in_camera_or_base_frame() {
         let pose: Vec<Vec<f64>> = serde_json::from_value(g["pose"].clone()).unwrap();
         let approach: Vec<f64> = serde_json::from_value(g["approach"].clone()).unwrap();
         for i in 0..3 {
-            assert!((pose[i][2] - approach[i]).abs() < 1e-9, "z is the approach with approach_axis = z");
+            assert!(
+                (pose[i][2] - approach[i]).abs() < 1e-9,
+                "z is the approach with approach_axis = z"
+            );
         }
         // Inside the base-frame workspace.
-        assert!((0.2..=0.9).contains(&pose[0][3]) && (-0.4..=0.4).contains(&pose[1][3]), "{pose:?}");
+        assert!(
+            (0.2..=0.9).contains(&pose[0][3]) && (-0.4..=0.4).contains(&pose[1][3]),
+            "{pose:?}"
+        );
     }
     let rows = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
     assert_eq!(rows.len(), grasps.len());
-    assert!((rows.grasps[0].translation.x - grasps[0]["position_m"][0].as_f64().unwrap()).abs() < 1e-9, "the .npy is in the base frame too");
+    assert!(
+        (rows.grasps[0].translation.x - grasps[0]["position_m"][0].as_f64().unwrap()).abs() < 1e-9,
+        "the .npy is in the base frame too"
+    );
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 
     // The frame's cloud as PCD (binary), NPY and PLY: the same grasps from each.
-    let cam = mmgrasp::sensor::camera::parse_camera("c", &std::fs::read_to_string(&camera).unwrap()).unwrap();
-    let images = mmgrasp::sensor::rgbd::decode_images(&std::fs::read(&depth).unwrap(), None, None).unwrap();
+    let cam =
+        mmgrasp::sensor::camera::parse_camera("c", &std::fs::read_to_string(&camera).unwrap())
+            .unwrap();
+    let images =
+        mmgrasp::sensor::rgbd::decode_images(&std::fs::read(&depth).unwrap(), None, None).unwrap();
     let mut pts = images.cloud(&cam).unwrap().cloud.points;
     let pcd = tmp.path().join("scan.pcd");
     let mut bytes = format!(
@@ -396,16 +448,43 @@ fn predict_from_sensor_files_in_camera_or_base_frame() {
         *p = p.map(|v| f64::from(v as f32));
     }
     let ply = tmp.path().join("scan.ply");
-    mmgrasp::data::mesh::write_ply(&ply, &mmgrasp::data::mesh::TriMesh { vertices: pts.clone(), faces: vec![] }).unwrap();
+    mmgrasp::data::mesh::write_ply(
+        &ply,
+        &mmgrasp::data::mesh::TriMesh {
+            vertices: pts.clone(),
+            faces: vec![],
+        },
+    )
+    .unwrap();
     let cloud_npy = tmp.path().join("scan.npy");
     let arr = ndarray::Array2::from_shape_fn((pts.len(), 3), |(i, j)| pts[i][j]);
     ndarray_npy::write_npy(&cloud_npy, &arr).unwrap();
     let mut outputs = Vec::new();
     for (i, f) in [&pcd, &cloud_npy, &ply].iter().enumerate() {
         let out = tmp.path().join(format!("c{i}.npy"));
-        let o = run(&["predict", "--cloud", &s(f), "--out", &s(&out), "--picture", &s(&png), "--top", "20"].map(String::from));
-        assert!(o.status.success(), "{}: {}", f.display(), String::from_utf8_lossy(&o.stderr));
-        outputs.push(mmgrasp::geometry::GraspGroup::read_npy(&out).unwrap().grasps);
+        let o = run(&[
+            "predict",
+            "--cloud",
+            &s(f),
+            "--out",
+            &s(&out),
+            "--picture",
+            &s(&png),
+            "--top",
+            "20",
+        ]
+        .map(String::from));
+        assert!(
+            o.status.success(),
+            "{}: {}",
+            f.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        outputs.push(
+            mmgrasp::geometry::GraspGroup::read_npy(&out)
+                .unwrap()
+                .grasps,
+        );
     }
     assert_eq!(outputs[0].len(), 20);
     assert_eq!(outputs[0], outputs[1], "PCD and NPY");
@@ -413,14 +492,46 @@ fn predict_from_sensor_files_in_camera_or_base_frame() {
 
     // Errors that name the problem.
     let bad_unit = tmp.path().join("metres.toml");
-    std::fs::write(&bad_unit, std::fs::read_to_string(&camera).unwrap().replace("depth_scale = 0.001", "depth_scale = 1.0")).unwrap();
+    std::fs::write(
+        &bad_unit,
+        std::fs::read_to_string(&camera)
+            .unwrap()
+            .replace("depth_scale = 0.001", "depth_scale = 1.0"),
+    )
+    .unwrap();
     let typo = tmp.path().join("typo.toml");
-    std::fs::write(&typo, std::fs::read_to_string(&camera).unwrap().replace("fx =", "fxx =")).unwrap();
+    std::fs::write(
+        &typo,
+        std::fs::read_to_string(&camera)
+            .unwrap()
+            .replace("fx =", "fxx ="),
+    )
+    .unwrap();
     let cases: [(Vec<String>, &str); 4] = [
-        (["predict", "--depth", &s(&depth), "--camera", &s(&bad_unit)].map(String::from).to_vec(), "depth_scale = 0.001"),
-        (["predict", "--depth", &s(&depth), "--camera", &s(&typo)].map(String::from).to_vec(), "unknown field `fxx`"),
-        (["predict", "--cloud", &s(&pcd), "--frame", "base"].map(String::from).to_vec(), "base_from_camera"),
-        (["predict", "--cloud", &s(&pcd), "--workspace", "0,0,0,1"].map(String::from).to_vec(), "expected 6"),
+        (
+            ["predict", "--depth", &s(&depth), "--camera", &s(&bad_unit)]
+                .map(String::from)
+                .to_vec(),
+            "depth_scale = 0.001",
+        ),
+        (
+            ["predict", "--depth", &s(&depth), "--camera", &s(&typo)]
+                .map(String::from)
+                .to_vec(),
+            "unknown field `fxx`",
+        ),
+        (
+            ["predict", "--cloud", &s(&pcd), "--frame", "base"]
+                .map(String::from)
+                .to_vec(),
+            "base_from_camera",
+        ),
+        (
+            ["predict", "--cloud", &s(&pcd), "--workspace", "0,0,0,1"]
+                .map(String::from)
+                .to_vec(),
+            "expected 6",
+        ),
     ];
     for (a, needle) in cases {
         let o = run(&a);

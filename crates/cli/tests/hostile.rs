@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 use mmgrasp::geometry::gripper_spec::GripperSpec;
 
 fn corpus(kind: &str) -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/corpus").join(kind);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/corpus")
+        .join(kind);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|e| e.unwrap().path())
@@ -36,7 +38,9 @@ fn every_file_is_refused(kind: &str, read: impl Fn(&[u8]) -> Result<(), String>)
 fn clouds() {
     every_file_is_refused("cloud", |b| {
         let c = mmgrasp::sensor::cloud::parse_cloud("cloud", b).map_err(|e| e.to_string())?;
-        c.validated("cloud", mmgrasp::sensor::NonFinite::Reject).map(|_| ()).map_err(|e| e.to_string())
+        c.validated("cloud", mmgrasp::sensor::NonFinite::Reject)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     });
 }
 
@@ -58,7 +62,11 @@ fn images() {
 fn sdf_files() {
     every_file_is_refused("sdf", |b| {
         let text = String::from_utf8_lossy(b);
-        mmgrasp::geometry::Sdf::parse_text(&text, mmgrasp::geometry::OutOfGrid::SampledSurface { seed: 0 }).map(|_| ())
+        mmgrasp::geometry::Sdf::parse_text(
+            &text,
+            mmgrasp::geometry::OutOfGrid::SampledSurface { seed: 0 },
+        )
+        .map(|_| ())
     });
 }
 
@@ -78,7 +86,9 @@ fn annotation_xml() {
 fn camera_files() {
     every_file_is_refused("camera", |b| {
         let text = std::str::from_utf8(b).map_err(|e| e.to_string())?;
-        mmgrasp::sensor::camera::parse_camera("camera", text).map(|_| ()).map_err(|e| e.to_string())
+        mmgrasp::sensor::camera::parse_camera("camera", text)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     });
 }
 
@@ -86,7 +96,8 @@ fn camera_files() {
 fn gripper_files() {
     every_file_is_refused("gripper", |b| {
         let text = std::str::from_utf8(b).map_err(|e| e.to_string())?;
-        let g: GripperSpec = mmgrasp::sensor::config::parse_config("gripper", text).map_err(|e| e.to_string())?;
+        let g: GripperSpec =
+            mmgrasp::sensor::config::parse_config("gripper", text).map_err(|e| e.to_string())?;
         g.check()
     });
 }
@@ -95,7 +106,9 @@ fn gripper_files() {
 fn instructions() {
     every_file_is_refused("instruction", |b| {
         let text = std::str::from_utf8(b).map_err(|e| e.to_string())?;
-        mmgrasp::serve::request::check_instruction(text).map(|_| ()).map_err(|e| e.to_string())
+        mmgrasp::serve::request::check_instruction(text)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     });
 }
 

@@ -6,81 +6,73 @@ use std::net::{SocketAddr, TcpStream};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use mmgrasp::serve::loopback::{self, BOUNDARY};
 use mmgrasp::serve::{spawn, Running, ServerConfig};
 use mmgrasp::service::Predictor;
 
 const SAMPLE_DEPTH: &[u8] = include_bytes!("../../../docs/sample/depth.png");
 const SAMPLE_RGB: &[u8] = include_bytes!("../../../docs/sample/rgb.png");
 const SAMPLE_CAMERA: &str = include_str!("../../../docs/sample/camera.toml");
-const BOUNDARY: &str = "mmgraspTestBoundary7d1c";
 
 fn server() -> SocketAddr {
     static SERVER: OnceLock<Running> = OnceLock::new();
     SERVER
         .get_or_init(|| {
-            let config = ServerConfig { addr: "127.0.0.1:0".parse().unwrap(), ..ServerConfig::default() };
+            let config = ServerConfig {
+                addr: "127.0.0.1:0".parse().unwrap(),
+                ..ServerConfig::default()
+            };
             spawn(Predictor::load(None, None).unwrap(), config).unwrap()
         })
         .addr
 }
 
-/// One HTTP/1.1 exchange, written by hand so that broken requests can be sent too: (status, body).
-fn exchange(addr: SocketAddr, head: &str, body: &[u8]) -> (u16, Vec<u8>) {
-    let mut s = TcpStream::connect(addr).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(300))).unwrap();
-    s.write_all(head.as_bytes()).unwrap();
-    // The server may answer (413) and close before the whole body is written.
-    let _ = s.write_all(body);
-    let mut out = Vec::new();
-    let _ = s.read_to_end(&mut out);
-    let split = out.windows(4).position(|w| w == b"\r\n\r\n").expect("a response head");
-    let head = String::from_utf8_lossy(&out[..split]).to_string();
-    let status = head.split_whitespace().nth(1).unwrap().parse().unwrap();
-    (status, out[split + 4..].to_vec())
-}
-
-fn request(addr: SocketAddr, method: &str, path: &str, content_type: &str, body: &[u8]) -> (u16, serde_json::Value) {
-    let head = format!(
-        "{method} {path} HTTP/1.1\r\nHost: localhost\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    let (status, body) = exchange(addr, &head, body);
-    let json = serde_json::from_slice(&body).unwrap_or_else(|_| serde_json::Value::String(String::from_utf8_lossy(&body).into()));
-    (status, json)
+fn request(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    content_type: &str,
+    body: &[u8],
+) -> (u16, serde_json::Value) {
+    loopback::request(addr, method, path, content_type, body).unwrap()
 }
 
 fn get(addr: SocketAddr, path: &str) -> (u16, serde_json::Value) {
     request(addr, "GET", path, "text/plain", b"")
 }
 
-fn multipart(parts: &[(&str, &[u8])]) -> Vec<u8> {
-    let mut b = Vec::new();
-    for (name, bytes) in parts {
-        b.extend(format!("--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"{name}\"; filename=\"{name}\"\r\nContent-Type: application/octet-stream\r\n\r\n").as_bytes());
-        b.extend_from_slice(bytes);
-        b.extend(b"\r\n");
-    }
-    b.extend(format!("--{BOUNDARY}--\r\n").as_bytes());
-    b
-}
-
 fn post_parts(addr: SocketAddr, parts: &[(&str, &[u8])]) -> (u16, serde_json::Value) {
-    request(addr, "POST", "/v1/grasps", &format!("multipart/form-data; boundary={BOUNDARY}"), &multipart(parts))
+    loopback::post_grasps(addr, parts).unwrap()
 }
 
 fn sample_parts<'a>(options: &'a str) -> Vec<(&'a str, &'a [u8])> {
-    vec![("depth", SAMPLE_DEPTH), ("rgb", SAMPLE_RGB), ("camera", SAMPLE_CAMERA.as_bytes()), ("options", options.as_bytes())]
+    vec![
+        ("depth", SAMPLE_DEPTH),
+        ("rgb", SAMPLE_RGB),
+        ("camera", SAMPLE_CAMERA.as_bytes()),
+        ("options", options.as_bytes()),
+    ]
 }
 
 /// The sample frame's cloud (camera frame) as an (N, 3) float32 `.npy`.
 fn sample_cloud_npy(nan_at: Option<usize>) -> (Vec<u8>, Vec<[f64; 3]>) {
     let camera = mmgrasp::sensor::camera::parse_camera("camera", SAMPLE_CAMERA).unwrap();
     let images = mmgrasp::sensor::rgbd::decode_images(SAMPLE_DEPTH, None, None).unwrap();
-    let mut pts: Vec<[f64; 3]> = images.cloud(&camera).unwrap().cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let mut pts: Vec<[f64; 3]> = images
+        .cloud(&camera)
+        .unwrap()
+        .cloud
+        .points
+        .iter()
+        .map(|p| [p.x, p.y, p.z])
+        .collect();
     if let Some(i) = nan_at {
         pts[i][1] = f64::NAN;
     }
-    let mut npy = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 3), }}", pts.len());
+    let mut npy = format!(
+        "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 3), }}",
+        pts.len()
+    );
     while (npy.len() + 11) % 64 != 0 {
         npy.push(' ');
     }
@@ -100,7 +92,15 @@ fn sample_cloud_npy(nan_at: Option<usize>) -> (Vec<u8>, Vec<[f64; 3]>) {
 fn mask_png(w: u32, h: u32) -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("m.png");
-    mmgrasp::data::image::write_label(&p, &mmgrasp::data::image::Image { width: w, height: h, data: vec![1; (w * h) as usize] }).unwrap();
+    mmgrasp::data::image::write_label(
+        &p,
+        &mmgrasp::data::image::Image {
+            width: w,
+            height: h,
+            data: vec![1; (w * h) as usize],
+        },
+    )
+    .unwrap();
     std::fs::read(p).unwrap()
 }
 
@@ -134,7 +134,12 @@ fn health_and_openapi_describe_the_routes() {
 #[test]
 fn an_rgbd_frame_gives_rigid_base_frame_poses_and_a_picture() {
     let addr = server();
-    let (status, r) = post_parts(addr, &sample_parts(r#"{"frame": "base", "include_picture": true, "gripper": {"tcp_offset_m": 0.1}}"#));
+    let (status, r) = post_parts(
+        addr,
+        &sample_parts(
+            r#"{"frame": "base", "include_picture": true, "gripper": {"tcp_offset_m": 0.1}}"#,
+        ),
+    );
     assert_eq!(status, 200, "{r}");
     assert_eq!(r["frame"], "base");
     let grasps = r["grasps"].as_array().unwrap();
@@ -142,20 +147,30 @@ fn an_rgbd_frame_gives_rigid_base_frame_poses_and_a_picture() {
     for g in grasps {
         let m: Vec<Vec<f64>> = serde_json::from_value(g["pose"].clone()).unwrap();
         let r3 = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
-        assert!((r3.transpose() * r3 - nalgebra::Matrix3::identity()).abs().max() < 1e-9);
+        assert!(
+            (r3.transpose() * r3 - nalgebra::Matrix3::identity())
+                .abs()
+                .max()
+                < 1e-9
+        );
         assert!((r3.determinant() - 1.0).abs() < 1e-9);
         // The objects lie on the table (base z = 0): grasp points a few cm above it.
         assert!((-0.02..0.3).contains(&m[2][3]), "base z {}", m[2][3]);
         // The TCP 10 cm back along the approach.
         let tcp: Vec<Vec<f64>> = serde_json::from_value(g["tcp_pose"].clone()).unwrap();
-        let d: f64 = (0..3).map(|i| (tcp[i][3] - m[i][3]).powi(2)).sum::<f64>().sqrt();
+        let d: f64 = (0..3)
+            .map(|i| (tcp[i][3] - m[i][3]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!((d - 0.1).abs() < 1e-9);
         let [x, y, z, w]: [f64; 4] = serde_json::from_value(g["quaternion_xyzw"].clone()).unwrap();
         let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         assert!((q.to_rotation_matrix().into_inner() - r3).abs().max() < 1e-9);
     }
     use base64::Engine;
-    let png = base64::engine::general_purpose::STANDARD.decode(r["picture_png_base64"].as_str().unwrap()).unwrap();
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(r["picture_png_base64"].as_str().unwrap())
+        .unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }
 
@@ -166,7 +181,13 @@ fn a_cloud_as_npy_part_and_as_json_points_give_the_same_grasps() {
     let (status, a) = post_parts(addr, &[("cloud", &npy), ("options", br#"{"top_k": 10}"#)]);
     assert_eq!(status, 200, "{a}");
     let body = serde_json::json!({"points": pts, "options": {"top_k": 10}});
-    let (status, b) = request(addr, "POST", "/v1/grasps", "application/json", &serde_json::to_vec(&body).unwrap());
+    let (status, b) = request(
+        addr,
+        "POST",
+        "/v1/grasps",
+        "application/json",
+        &serde_json::to_vec(&body).unwrap(),
+    );
     assert_eq!(status, 200, "{b}");
     assert_eq!(a["grasps"], b["grasps"]);
     assert_eq!(a["grasps"].as_array().unwrap().len(), 10);
@@ -176,42 +197,219 @@ fn a_cloud_as_npy_part_and_as_json_points_give_the_same_grasps() {
 fn bad_requests_get_a_4xx_that_names_the_problem() {
     let addr = server();
     let cases: Vec<(u16, (u16, serde_json::Value), &str)> = vec![
-        (415, request(addr, "POST", "/v1/grasps", "text/plain", b"hello"), "multipart/form-data"),
-        (400, post_parts(addr, &[("clowd", b"x")]), "unknown part \"clowd\""),
-        (422, post_parts(addr, &[("depth", SAMPLE_DEPTH)]), "camera part"),
-        (400, post_parts(addr, &[("cloud", b"ply\nformat ascii 1.0\nelement vertex 9\n")]), "cloud"),
-        (400, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("camera", b"width = 640\nfxx = 1\n")]), "unknown field `fxx`"),
-        (422, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("camera", SAMPLE_CAMERA.replace("depth_scale = 0.001", "depth_scale = 1.0").as_bytes())]), "wrong depth unit"),
-        (400, post_parts(addr, &[("depth", SAMPLE_RGB), ("camera", SAMPLE_CAMERA.as_bytes())]), "16-bit"),
-        (400, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("rgb", &SAMPLE_RGB[..SAMPLE_RGB.len() / 2]), ("camera", SAMPLE_CAMERA.as_bytes())]), "rgb"),
-        (422, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("mask", &mask_png(64, 48)), ("camera", SAMPLE_CAMERA.as_bytes())]), "registered"),
-        (400, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("camera", SAMPLE_CAMERA.as_bytes()), ("options", br#"{"top": 3}"#)]), "unknown field `top`"),
-        (422, post_parts(addr, &[("depth", SAMPLE_DEPTH), ("camera", SAMPLE_CAMERA.as_bytes()), ("options", br#"{"workspace": {"min": [0, 0, 5], "max": [1, 1, 6]}}"#)]), "no point"),
-        (422, post_parts(addr, &[("cloud", &sample_cloud_npy(None).0), ("instruction", b"pick up the mug")]), "RGB"),
-        (413, post_parts(addr, &[("cloud", &sample_cloud_npy(None).0), ("instruction", "mug ".repeat(200).as_bytes())]), "limit"),
-        (422, post_parts(addr, &[("cloud", &sample_cloud_npy(None).0), ("instruction", b"pick\x07up")]), "control character"),
-        (422, post_parts(addr, &[("cloud", &sample_cloud_npy(None).0), ("options", br#"{"frame": "base"}"#)]), "base_from_camera"),
-        (422, request(addr, "POST", "/v1/grasps", "application/json", br#"{"points": []}"#), "no points"),
-        (400, request(addr, "POST", "/v1/grasps", "application/json", br#"{"points": [[0, 0]]}"#), "body"),
+        (
+            415,
+            request(addr, "POST", "/v1/grasps", "text/plain", b"hello"),
+            "multipart/form-data",
+        ),
+        (
+            400,
+            post_parts(addr, &[("clowd", b"x")]),
+            "unknown part \"clowd\"",
+        ),
+        (
+            422,
+            post_parts(addr, &[("depth", SAMPLE_DEPTH)]),
+            "camera part",
+        ),
+        (
+            400,
+            post_parts(
+                addr,
+                &[("cloud", b"ply\nformat ascii 1.0\nelement vertex 9\n")],
+            ),
+            "cloud",
+        ),
+        (
+            400,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    ("camera", b"width = 640\nfxx = 1\n"),
+                ],
+            ),
+            "unknown field `fxx`",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    (
+                        "camera",
+                        SAMPLE_CAMERA
+                            .replace("depth_scale = 0.001", "depth_scale = 1.0")
+                            .as_bytes(),
+                    ),
+                ],
+            ),
+            "wrong depth unit",
+        ),
+        (
+            400,
+            post_parts(
+                addr,
+                &[("depth", SAMPLE_RGB), ("camera", SAMPLE_CAMERA.as_bytes())],
+            ),
+            "16-bit",
+        ),
+        (
+            400,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    ("rgb", &SAMPLE_RGB[..SAMPLE_RGB.len() / 2]),
+                    ("camera", SAMPLE_CAMERA.as_bytes()),
+                ],
+            ),
+            "rgb",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    ("mask", &mask_png(64, 48)),
+                    ("camera", SAMPLE_CAMERA.as_bytes()),
+                ],
+            ),
+            "registered",
+        ),
+        (
+            400,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    ("camera", SAMPLE_CAMERA.as_bytes()),
+                    ("options", br#"{"top": 3}"#),
+                ],
+            ),
+            "unknown field `top`",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("depth", SAMPLE_DEPTH),
+                    ("camera", SAMPLE_CAMERA.as_bytes()),
+                    (
+                        "options",
+                        br#"{"workspace": {"min": [0, 0, 5], "max": [1, 1, 6]}}"#,
+                    ),
+                ],
+            ),
+            "no point",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("cloud", &sample_cloud_npy(None).0),
+                    ("instruction", b"pick up the mug"),
+                ],
+            ),
+            "RGB",
+        ),
+        (
+            413,
+            post_parts(
+                addr,
+                &[
+                    ("cloud", &sample_cloud_npy(None).0),
+                    ("instruction", "mug ".repeat(200).as_bytes()),
+                ],
+            ),
+            "limit",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("cloud", &sample_cloud_npy(None).0),
+                    ("instruction", b"pick\x07up"),
+                ],
+            ),
+            "control character",
+        ),
+        (
+            422,
+            post_parts(
+                addr,
+                &[
+                    ("cloud", &sample_cloud_npy(None).0),
+                    ("options", br#"{"frame": "base"}"#),
+                ],
+            ),
+            "base_from_camera",
+        ),
+        (
+            422,
+            request(
+                addr,
+                "POST",
+                "/v1/grasps",
+                "application/json",
+                br#"{"points": []}"#,
+            ),
+            "no points",
+        ),
+        (
+            400,
+            request(
+                addr,
+                "POST",
+                "/v1/grasps",
+                "application/json",
+                br#"{"points": [[0, 0]]}"#,
+            ),
+            "body",
+        ),
     ];
     for (want, (status, body), needle) in cases {
         assert_eq!(status, want, "{body}");
         let message = body["message"].as_str().unwrap_or_default();
-        assert!(message.contains(needle), "{want}: {message:?} lacks {needle:?}");
+        assert!(
+            message.contains(needle),
+            "{want}: {message:?} lacks {needle:?}"
+        );
     }
     // NaN points: refused with their count, or dropped on request.
     let (npy, _) = sample_cloud_npy(Some(5));
     let (status, e) = post_parts(addr, &[("cloud", &npy)]);
     assert_eq!(status, 422);
-    assert!(e["message"].as_str().unwrap().contains("the first is point 5"), "{e}");
-    let (status, ok) = post_parts(addr, &[("cloud", &npy), ("options", br#"{"drop_non_finite": true, "top_k": 3}"#)]);
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap()
+            .contains("the first is point 5"),
+        "{e}"
+    );
+    let (status, ok) = post_parts(
+        addr,
+        &[
+            ("cloud", &npy),
+            ("options", br#"{"drop_non_finite": true, "top_k": 3}"#),
+        ],
+    );
     assert_eq!(status, 200, "{ok}");
     assert_eq!(ok["input"]["dropped_non_finite"], 1);
 }
 
 #[test]
 fn limits_hold_a_lying_content_length_and_an_oversized_body() {
-    let config = ServerConfig { addr: "127.0.0.1:0".parse().unwrap(), max_body_bytes: 1 << 20, ..ServerConfig::default() };
+    let config = ServerConfig {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        max_body_bytes: 1 << 20,
+        ..ServerConfig::default()
+    };
     let small = spawn(Predictor::load(None, None).unwrap(), config).unwrap();
     let (status, e) = post_parts(small.addr, &[("cloud", &vec![b'x'; 2 << 20])]);
     assert_eq!(status, 413, "{e}");
@@ -222,7 +420,11 @@ fn limits_hold_a_lying_content_length_and_an_oversized_body() {
     let mut s = TcpStream::connect(small.addr).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
     s.write_all(head.as_bytes()).unwrap();
-    s.write_all(format!("--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"cloud\"\r\n\r\nply").as_bytes()).unwrap();
+    s.write_all(
+        format!("--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"cloud\"\r\n\r\nply")
+            .as_bytes(),
+    )
+    .unwrap();
     s.shutdown(std::net::Shutdown::Write).unwrap();
     let mut out = Vec::new();
     let start = Instant::now();
@@ -250,7 +452,10 @@ fn health_answers_while_requests_run_and_concurrent_requests_all_succeed() {
     let (status, h) = get(addr, "/health");
     let health_latency = start.elapsed();
     assert_eq!(status, 200);
-    assert!(health_latency < Duration::from_secs(2), "health took {health_latency:?} behind inference");
+    assert!(
+        health_latency < Duration::from_secs(2),
+        "health took {health_latency:?} behind inference"
+    );
     for p in posts {
         let (status, r) = p.join().unwrap();
         assert_eq!(status, 200, "{r}");
@@ -273,11 +478,21 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
     let (status, r) = post_parts(addr, &parts);
     assert_eq!(status, 200, "{r}");
     assert_eq!(r["instruction"]["text"], "I need a container");
-    let p: Vec<f64> = r["grasps"].as_array().unwrap().iter().map(|g| g["probability"].as_f64().unwrap()).collect();
+    let p: Vec<f64> = r["grasps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["probability"].as_f64().unwrap())
+        .collect();
     assert!(!p.is_empty() && p.windows(2).all(|w| w[0] >= w[1]), "{p:?}");
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
     // Odd but valid instructions are served, their unknown words reported.
-    for odd in ["🍎 pick up the apple", "أمسك الكوب", "MUG!!!", "the the the"] {
+    for odd in [
+        "🍎 pick up the apple",
+        "أمسك الكوب",
+        "MUG!!!",
+        "the the the",
+    ] {
         let mut parts = sample_parts("{}");
         parts.push(("instruction", odd.as_bytes()));
         let (status, r) = post_parts(addr, &parts);
@@ -293,12 +508,19 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
 fn the_viewer_draws_the_sample_in_headless_chromium() {
     let chromium = std::path::Path::new("/usr/bin/chromium");
     if !chromium.exists() {
-        assert!(std::env::var("MMGRASP_REQUIRE_CHROMIUM").is_err(), "MMGRASP_REQUIRE_CHROMIUM is set but /usr/bin/chromium is missing");
+        assert!(
+            std::env::var("MMGRASP_REQUIRE_CHROMIUM").is_err(),
+            "MMGRASP_REQUIRE_CHROMIUM is set but /usr/bin/chromium is missing"
+        );
         eprintln!("skipped: no /usr/bin/chromium (apt-get install chromium)");
         return;
     }
     let addr = server();
-    assert_eq!(get(addr, "/health").1["viewer"], true, "three.js vendored (bash scripts/setup.sh before building)");
+    assert_eq!(
+        get(addr, "/health").1["viewer"],
+        true,
+        "three.js vendored (bash scripts/setup.sh before building)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("viewer.png");
     let o = std::process::Command::new(chromium)
@@ -316,12 +538,19 @@ fn the_viewer_draws_the_sample_in_headless_chromium() {
             "--window-size=1280,800",
             "--virtual-time-budget=120000",
         ])
-        .arg(format!("--user-data-dir={}", dir.path().join("profile").display()))
+        .arg(format!(
+            "--user-data-dir={}",
+            dir.path().join("profile").display()
+        ))
         .arg(format!("--screenshot={}", shot.display()))
         .arg(format!("http://{addr}/"))
         .output()
         .unwrap();
-    assert!(shot.exists(), "no screenshot: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        shot.exists(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let img = mmgrasp::data::image::read_rgb(&shot).unwrap();
     if let Ok(keep) = std::env::var("MMGRASP_VIEWER_SCREENSHOT") {
         std::fs::copy(&shot, keep).unwrap();
@@ -341,7 +570,10 @@ fn the_viewer_draws_the_sample_in_headless_chromium() {
         }
     }
     assert!(drawn > 50_000, "the cloud is drawn: {drawn} lit pixels");
-    assert!(yellow > 20, "the best grasp is drawn: {yellow} yellow pixels");
+    assert!(
+        yellow > 20,
+        "the best grasp is drawn: {yellow} yellow pixels"
+    );
 }
 
 /// The hostile clouds and images of tests/corpus, posted: each answered 4xx, the server serving on.
@@ -356,10 +588,21 @@ fn the_hostile_corpus_is_answered_4xx() {
             let (status, body) = if part == "cloud" {
                 post_parts(addr, &[("cloud", &bytes)])
             } else {
-                post_parts(addr, &[("depth", &bytes), ("camera", SAMPLE_CAMERA.as_bytes())])
+                post_parts(
+                    addr,
+                    &[("depth", &bytes), ("camera", SAMPLE_CAMERA.as_bytes())],
+                )
             };
-            assert!((400..500).contains(&status), "{}: {status} {body}", path.display());
-            assert!(body["message"].as_str().is_some_and(|m| !m.is_empty()), "{}: {body}", path.display());
+            assert!(
+                (400..500).contains(&status),
+                "{}: {status} {body}",
+                path.display()
+            );
+            assert!(
+                body["message"].as_str().is_some_and(|m| !m.is_empty()),
+                "{}: {body}",
+                path.display()
+            );
         }
     }
     assert_eq!(get(addr, "/health").0, 200);

@@ -188,7 +188,8 @@ pub fn rgb_png_bytes(img: &RgbImage) -> Vec<u8> {
         enc.set_color(ColorType::Rgb);
         enc.set_depth(BitDepth::Eight);
         let mut w = enc.write_header().expect("in-memory PNG header");
-        w.write_image_data(&img.data).expect("in-memory PNG data of the image's size");
+        w.write_image_data(&img.data)
+            .expect("in-memory PNG data of the image's size");
     }
     out
 }

@@ -64,13 +64,19 @@ impl GripperSpec {
             ("finger_width_m", self.finger_width_m),
             ("finger_height_m", self.finger_height_m),
         ];
-        for (name, v) in positive.into_iter().chain(self.finger_length_m.map(|l| ("finger_length_m", l))) {
+        for (name, v) in positive
+            .into_iter()
+            .chain(self.finger_length_m.map(|l| ("finger_length_m", l)))
+        {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
                 return Err(format!("{name} = {v}: must be a positive length under 1 m"));
             }
         }
         if !self.tcp_offset_m.is_finite() || self.tcp_offset_m.abs() > 1.0 {
-            return Err(format!("tcp_offset_m = {}: must be a length under 1 m", self.tcp_offset_m));
+            return Err(format!(
+                "tcp_offset_m = {}: must be a length under 1 m",
+                self.tcp_offset_m
+            ));
         }
         Ok(())
     }
@@ -88,7 +94,9 @@ impl GripperSpec {
         GripperModel {
             height: self.finger_height_m,
             finger_width: self.finger_width_m,
-            depth_base: self.finger_length_m.map_or(base.depth_base, |l| (l - g.depth).max(0.0)),
+            depth_base: self
+                .finger_length_m
+                .map_or(base.depth_base, |l| (l - g.depth).max(0.0)),
             empty_thresh: base.empty_thresh,
         }
     }
@@ -109,11 +117,28 @@ mod tests {
     #[test]
     fn defaults_are_the_evaluator_gripper() {
         let g = Grasp::new(Matrix3::identity(), Point3::origin(), 0.05, 0.03);
-        assert_eq!(GripperSpec::default().model_for(&g), GripperModel::default());
-        let short = GripperSpec { finger_length_m: Some(0.04), max_width_m: 0.085, ..Default::default() };
+        assert_eq!(
+            GripperSpec::default().model_for(&g),
+            GripperModel::default()
+        );
+        let short = GripperSpec {
+            finger_length_m: Some(0.04),
+            max_width_m: 0.085,
+            ..Default::default()
+        };
         assert!((short.model_for(&g).depth_base - 0.01).abs() < 1e-12);
         assert!(short.can_make(&g));
-        assert!(!short.can_make(&Grasp::new(Matrix3::identity(), Point3::origin(), 0.09, 0.03)));
-        assert!(GripperSpec { max_width_m: -1.0, ..Default::default() }.check().is_err());
+        assert!(!short.can_make(&Grasp::new(
+            Matrix3::identity(),
+            Point3::origin(),
+            0.09,
+            0.03
+        )));
+        assert!(GripperSpec {
+            max_width_m: -1.0,
+            ..Default::default()
+        }
+        .check()
+        .is_err());
     }
 }

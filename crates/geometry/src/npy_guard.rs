@@ -14,7 +14,10 @@ pub fn read_header(bytes: &[u8]) -> Result<(Header, &[u8]), String> {
     // Version 1 stores the header length in 2 bytes, versions 2 and 3 in 4.
     let (len, start) = match bytes[6] {
         1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
         v => return Err(format!("not a .npy file: format version {v}")),
     };
     if len > bytes.len() - start {
@@ -32,7 +35,11 @@ pub fn read_header(bytes: &[u8]) -> Result<(Header, &[u8]), String> {
 /// dtype of at most 16 bytes; the error says what the header claims and what follows it.
 pub fn check_npy_size(bytes: &[u8]) -> Result<(), String> {
     let (header, reader) = read_header(bytes)?;
-    let descr = header.type_descriptor.as_string().cloned().unwrap_or_default();
+    let descr = header
+        .type_descriptor
+        .as_string()
+        .cloned()
+        .unwrap_or_default();
     let item: usize = descr
         .trim_start_matches(['<', '>', '|', '='])
         .get(1..)

@@ -17,7 +17,11 @@ pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGrou
 }
 
 /// [`collision_filter`] for the given gripper (grasps it cannot make are dropped too).
-pub fn collision_filter_with(grasps: &GraspGroup, cloud: &[Point3<f64>], gripper: &GripperSpec) -> GraspGroup {
+pub fn collision_filter_with(
+    grasps: &GraspGroup,
+    cloud: &[Point3<f64>],
+    gripper: &GripperSpec,
+) -> GraspGroup {
     let keep = collision_mask_with(grasps, cloud, gripper);
     GraspGroup::new(
         grasps
@@ -37,7 +41,11 @@ pub fn collision_mask(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> Vec<bool> {
 
 /// Per grasp, whether `gripper` can make it (stroke, finger length) and its fingers and palm
 /// (sized by `gripper`) pass the check against `cloud`.
-pub fn collision_mask_with(grasps: &GraspGroup, cloud: &[Point3<f64>], gripper: &GripperSpec) -> Vec<bool> {
+pub fn collision_mask_with(
+    grasps: &GraspGroup,
+    cloud: &[Point3<f64>],
+    gripper: &GripperSpec,
+) -> Vec<bool> {
     let coords: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
     let reach = REACH_M.max(gripper.reach_m());

@@ -84,7 +84,12 @@ pub struct Camera {
 pub fn graspnet_realsense() -> Camera {
     Camera {
         size: (1280, 720),
-        intrinsics: Intrinsics { fx: 927.17, fy: 927.37, cx: 651.32, cy: 349.62 },
+        intrinsics: Intrinsics {
+            fx: 927.17,
+            fy: 927.37,
+            cx: 651.32,
+            cy: 349.62,
+        },
         depth_scale: 0.001,
         depth_range: (0.0, f64::INFINITY),
         base_from_camera: None,
@@ -97,13 +102,18 @@ impl CameraFile {
     pub fn check(&self, input: &str) -> Result<Camera, SensorError> {
         let bad = |m: String| SensorError::invalid(input, m);
         if self.width == 0 || self.height == 0 {
-            return Err(bad(format!("image size {}x{} must be positive", self.width, self.height)));
+            return Err(bad(format!(
+                "image size {}x{} must be positive",
+                self.width, self.height
+            )));
         }
         let k = Intrinsics::from_matrix(&mmgrasp_geometry::Matrix3::new(
             self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
         ))
         .map_err(bad)?;
-        if !(0.0..=f64::from(self.width)).contains(&k.cx) || !(0.0..=f64::from(self.height)).contains(&k.cy) {
+        if !(0.0..=f64::from(self.width)).contains(&k.cx)
+            || !(0.0..=f64::from(self.height)).contains(&k.cy)
+        {
             return Err(bad(format!(
                 "principal point ({}, {}) lies outside the {}x{} image: are width/height or cx/cy swapped?",
                 k.cx, k.cy, self.width, self.height
@@ -123,19 +133,34 @@ impl CameraFile {
             }
         };
         if !(depth_scale.is_finite() && depth_scale > 0.0) {
-            return Err(bad(format!("depth scale {depth_scale} must be a positive number of metres per unit")));
+            return Err(bad(format!(
+                "depth scale {depth_scale} must be a positive number of metres per unit"
+            )));
         }
         if let Some(c) = self.distortion.iter().find(|c| c.abs() > MAX_DISTORTION) {
             return Err(bad(format!(
                 "distortion coefficient {c}: mmgrasp back-projects with a pinhole model; rectify the images (or align depth to a rectified stream) first"
             )));
         }
-        let range = (self.min_depth_m.unwrap_or(0.0), self.max_depth_m.unwrap_or(f64::INFINITY));
+        let range = (
+            self.min_depth_m.unwrap_or(0.0),
+            self.max_depth_m.unwrap_or(f64::INFINITY),
+        );
         if !(range.0 >= 0.0 && range.1 > range.0) {
             return Err(bad(format!("depth range {range:?} m is empty")));
         }
-        let base_from_camera = self.base_from_camera.as_ref().map(|m| BaseFromCamera::from_rows(input, m)).transpose()?;
-        Ok(Camera { size: (self.width, self.height), intrinsics: k, depth_scale, depth_range: range, base_from_camera })
+        let base_from_camera = self
+            .base_from_camera
+            .as_ref()
+            .map(|m| BaseFromCamera::from_rows(input, m))
+            .transpose()?;
+        Ok(Camera {
+            size: (self.width, self.height),
+            intrinsics: k,
+            depth_scale,
+            depth_range: range,
+            base_from_camera,
+        })
     }
 }
 
@@ -167,7 +192,8 @@ mod tests {
         assert!(e.message.contains("no depth unit"), "{e}");
         let e = parse_camera("cam.toml", &D435.replace("ppx = 320.0", "ppx = 900.0")).unwrap_err();
         assert!(e.message.contains("outside"), "{e}");
-        let e = parse_camera("cam.toml", &format!("{D435}coeffs = [0.1, 0, 0, 0, 0]\n")).unwrap_err();
+        let e =
+            parse_camera("cam.toml", &format!("{D435}coeffs = [0.1, 0, 0, 0, 0]\n")).unwrap_err();
         assert!(e.message.contains("rectify"), "{e}");
         let e = parse_camera("cam.toml", "width = 640\n").unwrap_err();
         assert!(e.message.contains("missing field"), "{e}");

@@ -38,7 +38,10 @@ impl CloudFormat {
             Some(Self::Ply)
         } else if head.starts_with(b"\x93NUMPY") {
             Some(Self::Npy)
-        } else if head.starts_with(b"# .PCD") || head.starts_with(b"VERSION") || head.starts_with(b"FIELDS") {
+        } else if head.starts_with(b"# .PCD")
+            || head.starts_with(b"VERSION")
+            || head.starts_with(b"FIELDS")
+        {
             Some(Self::Pcd)
         } else {
             None
@@ -75,7 +78,11 @@ impl PointCloud {
 
     /// Checks the cloud can give sound grasps: not empty, not over [`MAX_CLOUD_POINTS`], and
     /// non-finite points handled by `policy`.
-    pub fn validated(mut self, input: &str, policy: NonFinite) -> Result<(Self, CloudReport), SensorError> {
+    pub fn validated(
+        mut self,
+        input: &str,
+        policy: NonFinite,
+    ) -> Result<(Self, CloudReport), SensorError> {
         let read = self.points.len();
         if read > MAX_CLOUD_POINTS {
             return Err(SensorError::too_large(
@@ -88,7 +95,11 @@ impl PointCloud {
         if bad > 0 {
             match policy {
                 NonFinite::Reject => {
-                    let first = self.points.iter().position(|p| !finite(p)).unwrap_or_default();
+                    let first = self
+                        .points
+                        .iter()
+                        .position(|p| !finite(p))
+                        .unwrap_or_default();
                     return Err(SensorError::invalid(
                         input,
                         format!(
@@ -108,10 +119,20 @@ impl PointCloud {
             }
         }
         if self.points.is_empty() {
-            let why = if read == 0 { "the cloud has no points".to_string() } else { format!("all {read} points are NaN or infinite") };
+            let why = if read == 0 {
+                "the cloud has no points".to_string()
+            } else {
+                format!("all {read} points are NaN or infinite")
+            };
             return Err(SensorError::invalid(input, why));
         }
-        Ok((self, CloudReport { read, dropped_non_finite: bad }))
+        Ok((
+            self,
+            CloudReport {
+                read,
+                dropped_non_finite: bad,
+            },
+        ))
     }
 }
 
@@ -119,7 +140,10 @@ impl PointCloud {
 /// yet validated (see [`PointCloud::validated`]).
 pub fn parse_cloud(input: &str, bytes: &[u8]) -> Result<PointCloud, SensorError> {
     let format = CloudFormat::sniff(bytes).ok_or_else(|| {
-        SensorError::format(input, "not a point cloud: expected a PLY, PCD or .npy file (by its first bytes)")
+        SensorError::format(
+            input,
+            "not a point cloud: expected a PLY, PCD or .npy file (by its first bytes)",
+        )
     })?;
     let fail = |m: String| SensorError::format(input, m);
     match format {
@@ -133,7 +157,10 @@ pub fn parse_cloud(input: &str, bytes: &[u8]) -> Result<PointCloud, SensorError>
                 }
             }
             let (mesh, colors) = mmgrasp_data::mesh::parse_ply(bytes).map_err(fail)?;
-            Ok(PointCloud { points: mesh.vertices, colors })
+            Ok(PointCloud {
+                points: mesh.vertices,
+                colors,
+            })
         }
         CloudFormat::Pcd => crate::pcd::parse_pcd(bytes).map_err(|m| {
             if m.contains("limit") {
@@ -177,27 +204,39 @@ fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
             _ => None,
         };
         if rows.is_none_or(|n| n > MAX_CLOUD_POINTS) && h.shape.len() >= 2 {
-            return Err(format!("shape {:?}: over the {MAX_CLOUD_POINTS}-point limit", h.shape));
+            return Err(format!(
+                "shape {:?}: over the {MAX_CLOUD_POINTS}-point limit",
+                h.shape
+            ));
         }
     }
     let a = mmgrasp_data::npy::parse_f64_array(bytes)?;
     let shape = a.shape().to_vec();
     let rows = match shape.as_slice() {
-        [n, 3 | 6] => a.into_shape_with_order(IxDyn(&[shape[0], shape[1]])).map_err(|e| e.to_string()).map(|a| (a, *n))?,
+        [n, 3 | 6] => a
+            .into_shape_with_order(IxDyn(&[shape[0], shape[1]]))
+            .map_err(|e| e.to_string())
+            .map(|a| (a, *n))?,
         [h, w, 3] => {
             let n = h * w;
-            (a.into_shape_with_order(IxDyn(&[n, 3])).map_err(|e| e.to_string())?, n)
+            (
+                a.into_shape_with_order(IxDyn(&[n, 3]))
+                    .map_err(|e| e.to_string())?,
+                n,
+            )
         }
-        other => {
-            return Err(format!(
-                "shape {other:?}: expected (N, 3) x y z, (N, 6) x y z r g b or an organised (H, W, 3)"
-            ))
-        }
+        other => return Err(format!(
+            "shape {other:?}: expected (N, 3) x y z, (N, 6) x y z r g b or an organised (H, W, 3)"
+        )),
     };
     let (a, n) = rows;
     let with_colour = a.shape()[1] == 6;
     // Colours 0-1 (Open3D) or 0-255.
-    let scale = if with_colour && a.slice(ndarray::s![.., 3..]).iter().all(|&c| c <= 1.0) { 255.0 } else { 1.0 };
+    let scale = if with_colour && a.slice(ndarray::s![.., 3..]).iter().all(|&c| c <= 1.0) {
+        255.0
+    } else {
+        1.0
+    };
     let mut cloud = PointCloud::with_capacity(n, with_colour);
     for row in a.axis_iter(Axis(0)) {
         cloud.points.push(Point3::new(row[0], row[1], row[2]));
@@ -224,7 +263,11 @@ mod tests {
 
     #[test]
     fn npy_clouds_with_and_without_colour() {
-        let a = Array2::from_shape_vec((2, 6), vec![0.1, 0.2, 0.5, 1.0, 0.5, 0.0, 0.0, 0.0, 0.7, 0.0, 0.0, 1.0]).unwrap();
+        let a = Array2::from_shape_vec(
+            (2, 6),
+            vec![0.1, 0.2, 0.5, 1.0, 0.5, 0.0, 0.0, 0.0, 0.7, 0.0, 0.0, 1.0],
+        )
+        .unwrap();
         let c = parse_cloud("a.npy", &to_npy(&a)).unwrap();
         assert_eq!(c.points[1], Point3::new(0.0, 0.0, 0.7));
         assert_eq!(c.colors.unwrap(), vec![[255, 128, 0], [0, 0, 255]]);
@@ -236,14 +279,26 @@ mod tests {
     #[test]
     fn non_finite_points_are_refused_or_dropped_and_counted() {
         let cloud = PointCloud {
-            points: vec![Point3::new(0.0, 0.0, 0.5), Point3::new(f64::NAN, 0.0, 0.5), Point3::new(0.0, f64::INFINITY, 0.5)],
+            points: vec![
+                Point3::new(0.0, 0.0, 0.5),
+                Point3::new(f64::NAN, 0.0, 0.5),
+                Point3::new(0.0, f64::INFINITY, 0.5),
+            ],
             colors: None,
         };
-        let e = cloud.clone().validated("c.ply", NonFinite::Reject).unwrap_err();
-        assert!(e.message.contains("2 of 3 points") && e.message.contains("point 1"), "{e}");
+        let e = cloud
+            .clone()
+            .validated("c.ply", NonFinite::Reject)
+            .unwrap_err();
+        assert!(
+            e.message.contains("2 of 3 points") && e.message.contains("point 1"),
+            "{e}"
+        );
         let (kept, report) = cloud.validated("c.ply", NonFinite::Drop).unwrap();
         assert_eq!((kept.points.len(), report.dropped_non_finite), (1, 2));
-        let e = PointCloud::default().validated("d.ply", NonFinite::Drop).unwrap_err();
+        let e = PointCloud::default()
+            .validated("d.ply", NonFinite::Drop)
+            .unwrap_err();
         assert!(e.message.contains("no points"));
     }
 

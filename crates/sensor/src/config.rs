@@ -13,7 +13,8 @@ pub fn parse_config<T: DeserializeOwned>(input: &str, text: &str) -> Result<T, S
     if text.trim_start().starts_with('{') {
         serde_json::from_str(text).map_err(|e| SensorError::format(input, format!("JSON: {e}")))
     } else {
-        toml::from_str(text).map_err(|e| SensorError::format(input, format!("TOML: {}", e.to_string().trim_end())))
+        toml::from_str(text)
+            .map_err(|e| SensorError::format(input, format!("TOML: {}", e.to_string().trim_end())))
     }
 }
 
@@ -21,6 +22,7 @@ pub fn parse_config<T: DeserializeOwned>(input: &str, text: &str) -> Result<T, S
 pub fn read_config<T: DeserializeOwned>(path: &Path) -> Result<T, SensorError> {
     let bytes = read_bounded(path, MAX_CONFIG_BYTES)?;
     let input = path.display().to_string();
-    let text = std::str::from_utf8(&bytes).map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
+    let text =
+        std::str::from_utf8(&bytes).map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
     parse_config(&input, text)
 }

@@ -22,7 +22,9 @@ pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
                 .get(i..i + run)
                 .ok_or("LZF data ends inside a literal run")?;
             if out.len() + run > expected {
-                return Err(format!("LZF data inflates past the stated {expected} bytes"));
+                return Err(format!(
+                    "LZF data inflates past the stated {expected} bytes"
+                ));
             }
             out.extend_from_slice(lit);
             i += run;
@@ -44,7 +46,9 @@ pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
                 ));
             }
             if out.len() + len > expected {
-                return Err(format!("LZF data inflates past the stated {expected} bytes"));
+                return Err(format!(
+                    "LZF data inflates past the stated {expected} bytes"
+                ));
             }
             let start = out.len() - back;
             // Byte by byte: the reference may overlap what it writes.

@@ -73,7 +73,13 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
                         .map_err(|e| format!("SIZE {rest:?}: {e}"))?,
                 )
             }
-            "TYPE" => types = Some(rest.iter().map(|s| s.chars().next().unwrap_or('?')).collect::<Vec<_>>()),
+            "TYPE" => {
+                types = Some(
+                    rest.iter()
+                        .map(|s| s.chars().next().unwrap_or('?'))
+                        .collect::<Vec<_>>(),
+                )
+            }
             "COUNT" => {
                 counts = Some(
                     rest.iter()
@@ -90,7 +96,10 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
                 let sizes = sizes.ok_or("no SIZE line before DATA")?;
                 let types = types.ok_or("no TYPE line before DATA")?;
                 let counts = counts.unwrap_or_else(|| vec![1; names.len()]);
-                if sizes.len() != names.len() || types.len() != names.len() || counts.len() != names.len() {
+                if sizes.len() != names.len()
+                    || types.len() != names.len()
+                    || counts.len() != names.len()
+                {
                     return Err(format!(
                         "FIELDS, SIZE, TYPE and COUNT disagree: {} / {} / {} / {} entries",
                         names.len(),
@@ -100,20 +109,31 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
                     ));
                 }
                 let mut fields = Vec::new();
-                for (((name, size), kind), count) in names.into_iter().zip(sizes).zip(types).zip(counts) {
+                for (((name, size), kind), count) in
+                    names.into_iter().zip(sizes).zip(types).zip(counts)
+                {
                     if !matches!((kind, size), ('F', 4 | 8) | ('U' | 'I', 1 | 2 | 4)) {
-                        return Err(format!("field {name}: TYPE {kind} SIZE {size} is not a PCD type"));
+                        return Err(format!(
+                            "field {name}: TYPE {kind} SIZE {size} is not a PCD type"
+                        ));
                     }
                     if count == 0 || count > 1024 {
                         return Err(format!("field {name}: COUNT {count} out of range 1..=1024"));
                     }
-                    fields.push(Field { name, size, kind, count });
+                    fields.push(Field {
+                        name,
+                        size,
+                        kind,
+                        count,
+                    });
                 }
                 let organised = width
                     .zip(height)
                     .map(|(w, h)| w.checked_mul(h).ok_or("WIDTH x HEIGHT overflows"))
                     .transpose()?;
-                let points = points.or(organised).ok_or("no POINTS (or WIDTH and HEIGHT) line")?;
+                let points = points
+                    .or(organised)
+                    .ok_or("no POINTS (or WIDTH and HEIGHT) line")?;
                 if organised.is_some_and(|n| n != points) {
                     return Err(format!(
                         "POINTS {points} differs from WIDTH x HEIGHT = {}",
@@ -135,8 +155,10 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
 /// Parses PCD bytes into a cloud (fields `x y z`, and `rgb` / `rgba` when present).
 pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
     // The header is ASCII and ends with the DATA line.
-    let data_at = find_data_start(bytes).ok_or("no DATA line: not a PCD file, or its header is truncated")?;
-    let header_text = std::str::from_utf8(&bytes[..data_at]).map_err(|_| "the header is not ASCII")?;
+    let data_at =
+        find_data_start(bytes).ok_or("no DATA line: not a PCD file, or its header is truncated")?;
+    let header_text =
+        std::str::from_utf8(&bytes[..data_at]).map_err(|_| "the header is not ASCII")?;
     let header = parse_header(&mut header_text.lines())?;
     if header.points > MAX_CLOUD_POINTS {
         return Err(format!(
@@ -161,13 +183,17 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
             return Err(format!("fields {names:?} lack one of x, y, z"));
         }
     };
-    let rgb = at("rgb").or_else(|| at("rgba")).filter(|(_, f)| f.size == 4);
+    let rgb = at("rgb")
+        .or_else(|| at("rgba"))
+        .filter(|(_, f)| f.size == 4);
     let stride: usize = header.fields.iter().map(Field::bytes).sum();
     let body = &bytes[data_at..];
     let n = header.points;
     let record = match header.data.as_str() {
         "binary" => {
-            let need = n.checked_mul(stride).ok_or("POINTS x point size overflows")?;
+            let need = n
+                .checked_mul(stride)
+                .ok_or("POINTS x point size overflows")?;
             if body.len() < need {
                 return Err(format!(
                     "truncated: {n} points of {stride} bytes need {need} bytes, {} follow the header",
@@ -183,22 +209,31 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
                     .ok_or("truncated: no compressed / uncompressed sizes after DATA")
             };
             let (packed, unpacked) = (word(0)?, word(4)?);
-            let need = n.checked_mul(stride).ok_or("POINTS x point size overflows")?;
+            let need = n
+                .checked_mul(stride)
+                .ok_or("POINTS x point size overflows")?;
             if unpacked != need {
                 return Err(format!(
                     "the compressed block inflates to {unpacked} bytes, {n} points of {stride} bytes are {need}"
                 ));
             }
-            let data = body
-                .get(8..8 + packed)
-                .ok_or_else(|| format!("truncated: the compressed block is {packed} bytes, {} follow", body.len().saturating_sub(8)))?;
+            let data = body.get(8..8 + packed).ok_or_else(|| {
+                format!(
+                    "truncated: the compressed block is {packed} bytes, {} follow",
+                    body.len().saturating_sub(8)
+                )
+            })?;
             Record::Columns(crate::lzf::decompress(data, unpacked)?, n)
         }
         "ascii" => {
             let text = std::str::from_utf8(body).map_err(|_| "ASCII data is not text")?;
             return parse_ascii(text, &header, n, [&x, &y, &z], rgb.as_ref());
         }
-        other => return Err(format!("DATA {other:?}: expected ascii, binary or binary_compressed")),
+        other => {
+            return Err(format!(
+                "DATA {other:?}: expected ascii, binary or binary_compressed"
+            ))
+        }
     };
     let mut cloud = PointCloud::with_capacity(n, rgb.is_some());
     for i in 0..n {
@@ -212,7 +247,11 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
                 }
             }
         };
-        cloud.points.push(Point3::new(x.1.value(get(&x)), y.1.value(get(&y)), z.1.value(get(&z))));
+        cloud.points.push(Point3::new(
+            x.1.value(get(&x)),
+            y.1.value(get(&y)),
+            z.1.value(get(&z)),
+        ));
         if let (Some(c), Some(colors)) = (&rgb, cloud.colors.as_mut()) {
             colors.push(unpack_rgb(get(c)));
         }
@@ -265,7 +304,8 @@ fn parse_ascii(
                 .get(c)
                 .ok_or_else(|| format!("point {line_no}: {} values, expected more", words.len()))?;
             // PCL writes missing points as "nan".
-            w.parse::<f64>().map_err(|e| format!("point {line_no}: {w:?}: {e}"))
+            w.parse::<f64>()
+                .map_err(|e| format!("point {line_no}: {w:?}: {e}"))
         };
         cloud.points.push(Point3::new(num(cx)?, num(cy)?, num(cz)?));
         if let (Some(c), Some(colors)) = (crgb, cloud.colors.as_mut()) {
@@ -280,7 +320,10 @@ fn parse_ascii(
         }
     }
     if cloud.points.len() != n {
-        return Err(format!("truncated: {} data lines, POINTS says {n}", cloud.points.len()));
+        return Err(format!(
+            "truncated: {} data lines, POINTS says {n}",
+            cloud.points.len()
+        ));
     }
     Ok(cloud)
 }
@@ -291,7 +334,10 @@ fn find_data_start(bytes: &[u8]) -> Option<usize> {
     // PCD headers are a dozen short lines; do not scan a binary body for ever.
     let limit = bytes.len().min(64 << 10);
     while start < limit {
-        let end = bytes[start..limit].iter().position(|&b| b == b'\n').map(|e| start + e)?;
+        let end = bytes[start..limit]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|e| start + e)?;
         let line = &bytes[start..end];
         if line.len() >= 4 && line[..4].eq_ignore_ascii_case(b"DATA") {
             return Some(end + 1);
@@ -309,7 +355,10 @@ mod tests {
 
     fn binary_body() -> Vec<u8> {
         let mut b = Vec::new();
-        for (p, c) in [([0.1f32, 0.2, 0.5], 0x00ff_8000u32), ([-0.1, 0.0, 0.6], 0x0000_00ffu32)] {
+        for (p, c) in [
+            ([0.1f32, 0.2, 0.5], 0x00ff_8000u32),
+            ([-0.1, 0.0, 0.6], 0x0000_00ffu32),
+        ] {
             for v in p {
                 b.extend_from_slice(&v.to_le_bytes());
             }
@@ -320,7 +369,10 @@ mod tests {
 
     #[test]
     fn ascii_and_binary_agree() {
-        let ascii = format!("{HEAD}DATA ascii\n0.1 0.2 0.5 {}\n-0.1 0 0.6 {}\n", 0x00ff_8000u32, 0xffu32);
+        let ascii = format!(
+            "{HEAD}DATA ascii\n0.1 0.2 0.5 {}\n-0.1 0 0.6 {}\n",
+            0x00ff_8000u32, 0xffu32
+        );
         let a = parse_pcd(ascii.as_bytes()).unwrap();
         let mut bin = format!("{HEAD}DATA binary\n").into_bytes();
         bin.extend(binary_body());
@@ -361,10 +413,16 @@ mod tests {
     fn lying_headers_are_errors() {
         let bin = format!("{HEAD}DATA binary\n").into_bytes();
         assert!(parse_pcd(&bin).unwrap_err().contains("truncated"));
-        let huge = HEAD.replace("POINTS 2", "POINTS 99999999999").replace("WIDTH 2", "WIDTH 99999999999");
-        assert!(parse_pcd(format!("{huge}DATA binary\n").as_bytes()).unwrap_err().contains("limit"));
+        let huge = HEAD
+            .replace("POINTS 2", "POINTS 99999999999")
+            .replace("WIDTH 2", "WIDTH 99999999999");
+        assert!(parse_pcd(format!("{huge}DATA binary\n").as_bytes())
+            .unwrap_err()
+            .contains("limit"));
         assert!(parse_pcd(b"VERSION 0.7\nFIELDS a b\n").is_err());
         let no_xyz = HEAD.replace("FIELDS x y z rgb", "FIELDS a b c d");
-        assert!(parse_pcd(format!("{no_xyz}DATA ascii\n").as_bytes()).unwrap_err().contains("x, y, z"));
+        assert!(parse_pcd(format!("{no_xyz}DATA ascii\n").as_bytes())
+            .unwrap_err()
+            .contains("x, y, z"));
     }
 }

@@ -41,7 +41,11 @@ pub struct FrameCloud {
 }
 
 /// Decodes the frame's PNGs; each error names the image.
-pub fn decode_images(depth: &[u8], rgb: Option<&[u8]>, mask: Option<&[u8]>) -> Result<RgbdImages, SensorError> {
+pub fn decode_images(
+    depth: &[u8],
+    rgb: Option<&[u8]>,
+    mask: Option<&[u8]>,
+) -> Result<RgbdImages, SensorError> {
     // The decoder refuses images over MAX_IMAGE_PIXELS before allocating them.
     let decode_error = |name: &str, m: String| {
         if m.contains("-pixel limit") {
@@ -51,9 +55,16 @@ pub fn decode_images(depth: &[u8], rgb: Option<&[u8]>, mask: Option<&[u8]>) -> R
         }
     };
     let depth = parse_depth(depth).map_err(|m| decode_error("depth", m))?;
-    let rgb = rgb.map(|b| parse_rgb(b).map_err(|m| decode_error("rgb", m))).transpose()?;
-    let mask = mask.map(|b| parse_label(b).map_err(|m| decode_error("mask", format!("a mask {m}")))).transpose()?;
-    for (name, size) in [("rgb", rgb.as_ref().map(|i| (i.width, i.height))), ("mask", mask.as_ref().map(|i| (i.width, i.height)))] {
+    let rgb = rgb
+        .map(|b| parse_rgb(b).map_err(|m| decode_error("rgb", m)))
+        .transpose()?;
+    let mask = mask
+        .map(|b| parse_label(b).map_err(|m| decode_error("mask", format!("a mask {m}"))))
+        .transpose()?;
+    for (name, size) in [
+        ("rgb", rgb.as_ref().map(|i| (i.width, i.height))),
+        ("mask", mask.as_ref().map(|i| (i.width, i.height))),
+    ] {
         if let Some((w, h)) = size {
             if (w, h) != (depth.width, depth.height) {
                 return Err(SensorError::invalid(
@@ -86,7 +97,10 @@ impl RgbdImages {
         }
         let mut readings: Vec<u16> = d.data.iter().copied().filter(|&v| v > 0).collect();
         if readings.is_empty() {
-            return Err(SensorError::invalid("depth", "no pixel has a depth reading (all zero)"));
+            return Err(SensorError::invalid(
+                "depth",
+                "no pixel has a depth reading (all zero)",
+            ));
         }
         let mid = readings.len() / 2;
         let median = f64::from(*readings.select_nth_unstable(mid).1) * camera.depth_scale;
@@ -96,7 +110,9 @@ impl RgbdImages {
             let fits = COMMON_DEPTH_SCALES
                 .iter()
                 .find(|(s, _)| (0.2..=3.0).contains(&(raw * s)))
-                .map_or(String::new(), |(s, name)| format!("; the readings fit {name}: depth_scale = {s}"));
+                .map_or(String::new(), |(s, name)| {
+                    format!("; the readings fit {name}: depth_scale = {s}")
+                });
             return Err(SensorError::invalid(
                 "depth",
                 format!(
@@ -114,14 +130,21 @@ impl RgbdImages {
             if v == 0 || z < near || z > far || self.mask.as_ref().is_some_and(|m| m.data[i] == 0) {
                 continue;
             }
-            cloud.points.push(camera.intrinsics.unproject((i % w) as f64, (i / w) as f64, z));
+            cloud.points.push(
+                camera
+                    .intrinsics
+                    .unproject((i % w) as f64, (i / w) as f64, z),
+            );
             if let (Some(rgb), Some(c)) = (&self.rgb, cloud.colors.as_mut()) {
                 c.push([rgb.data[3 * i], rgb.data[3 * i + 1], rgb.data[3 * i + 2]]);
             }
             pixels.push(i);
         }
         if cloud.points.is_empty() {
-            return Err(SensorError::invalid("depth", "no reading is left inside the depth range and the mask"));
+            return Err(SensorError::invalid(
+                "depth",
+                "no reading is left inside the depth range and the mask",
+            ));
         }
         Ok(FrameCloud { cloud, pixels })
     }
@@ -136,7 +159,12 @@ mod tests {
     fn camera(scale: f64) -> Camera {
         Camera {
             size: (4, 2),
-            intrinsics: Intrinsics { fx: 100.0, fy: 100.0, cx: 2.0, cy: 1.0 },
+            intrinsics: Intrinsics {
+                fx: 100.0,
+                fy: 100.0,
+                cx: 2.0,
+                cy: 1.0,
+            },
             depth_scale: scale,
             depth_range: (0.0, f64::INFINITY),
             base_from_camera: None,
@@ -144,14 +172,25 @@ mod tests {
     }
 
     fn images(v: u16) -> RgbdImages {
-        RgbdImages { depth: Image { width: 4, height: 2, data: vec![v; 8] }, rgb: None, mask: None }
+        RgbdImages {
+            depth: Image {
+                width: 4,
+                height: 2,
+                data: vec![v; 8],
+            },
+            rgb: None,
+            mask: None,
+        }
     }
 
     #[test]
     fn a_wrong_depth_unit_names_the_one_that_fits() {
         // 600 mm read as metres: 600 m.
         let e = images(600).cloud(&camera(1.0)).unwrap_err();
-        assert!(e.message.contains("wrong depth unit") && e.message.contains("depth_scale = 0.001"), "{e}");
+        assert!(
+            e.message.contains("wrong depth unit") && e.message.contains("depth_scale = 0.001"),
+            "{e}"
+        );
         let c = images(600).cloud(&camera(0.001)).unwrap();
         assert_eq!(c.cloud.points.len(), 8);
         assert!((c.cloud.points[0].z - 0.6).abs() < 1e-12);
@@ -160,12 +199,24 @@ mod tests {
     #[test]
     fn masks_and_sizes_are_checked() {
         let mut im = images(700);
-        im.mask = Some(Image { width: 4, height: 2, data: vec![0, 1, 0, 0, 0, 0, 0, 1] });
+        im.mask = Some(Image {
+            width: 4,
+            height: 2,
+            data: vec![0, 1, 0, 0, 0, 0, 0, 1],
+        });
         let c = im.cloud(&camera(0.001)).unwrap();
         assert_eq!(c.pixels, vec![1, 7]);
         let mut cam = camera(0.001);
         cam.size = (8, 2);
-        assert!(images(700).cloud(&cam).unwrap_err().message.contains("camera file is for 8x2"));
-        assert!(images(0).cloud(&camera(0.001)).unwrap_err().message.contains("no pixel"));
+        assert!(images(700)
+            .cloud(&cam)
+            .unwrap_err()
+            .message
+            .contains("camera file is for 8x2"));
+        assert!(images(0)
+            .cloud(&camera(0.001))
+            .unwrap_err()
+            .message
+            .contains("no pixel"));
     }
 }

@@ -24,11 +24,17 @@ impl BaseFromCamera {
     /// From a homogeneous matrix.
     pub fn from_matrix(input: &str, m: &Matrix4<f64>) -> Result<Self, SensorError> {
         if m.iter().any(|v| !v.is_finite()) {
-            return Err(SensorError::invalid(input, "base_from_camera has a non-finite entry"));
+            return Err(SensorError::invalid(
+                input,
+                "base_from_camera has a non-finite entry",
+            ));
         }
         let last = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
         if last != [0.0, 0.0, 0.0, 1.0] {
-            return Err(SensorError::invalid(input, format!("base_from_camera's last row is {last:?}, must be [0, 0, 0, 1]")));
+            return Err(SensorError::invalid(
+                input,
+                format!("base_from_camera's last row is {last:?}, must be [0, 0, 0, 1]"),
+            ));
         }
         let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
         let off = (r.transpose() * r - Matrix3::identity()).abs().max();
@@ -49,7 +55,10 @@ impl BaseFromCamera {
             ));
         }
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-        Ok(Self(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), rot)))
+        Ok(Self(Isometry3::from_parts(
+            Translation3::new(t[0], t[1], t[2]),
+            rot,
+        )))
     }
 }
 
@@ -59,18 +68,32 @@ mod tests {
 
     #[test]
     fn refuses_what_is_not_a_rigid_transform() {
-        let id = [[1.0, 0.0, 0.0, 0.1], [0.0, 1.0, 0.0, 0.2], [0.0, 0.0, 1.0, 0.3], [0.0, 0.0, 0.0, 1.0]];
+        let id = [
+            [1.0, 0.0, 0.0, 0.1],
+            [0.0, 1.0, 0.0, 0.2],
+            [0.0, 0.0, 1.0, 0.3],
+            [0.0, 0.0, 0.0, 1.0],
+        ];
         let t = BaseFromCamera::from_rows("c", &id).unwrap();
         assert!((t.0.translation.vector.z - 0.3).abs() < 1e-12);
         let mut scaled = id;
         scaled[0][0] = 2.0;
-        assert!(BaseFromCamera::from_rows("c", &scaled).unwrap_err().message.contains("not a rotation"));
+        assert!(BaseFromCamera::from_rows("c", &scaled)
+            .unwrap_err()
+            .message
+            .contains("not a rotation"));
         let mut mm = id;
         mm[0][3] = 400.0;
-        assert!(BaseFromCamera::from_rows("c", &mm).unwrap_err().message.contains("metres"));
+        assert!(BaseFromCamera::from_rows("c", &mm)
+            .unwrap_err()
+            .message
+            .contains("metres"));
         let mut row = id;
         row[3][0] = 1.0;
-        assert!(BaseFromCamera::from_rows("c", &row).unwrap_err().message.contains("last row"));
+        assert!(BaseFromCamera::from_rows("c", &row)
+            .unwrap_err()
+            .message
+            .contains("last row"));
         let mut mirror = id;
         mirror[2][2] = -1.0;
         assert!(BaseFromCamera::from_rows("c", &mirror).is_err());

@@ -41,22 +41,42 @@ impl Workspace {
             .split(',')
             .map(|s| s.trim().parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|e| SensorError::format("workspace", format!("{text:?}: {e}; expected x0,y0,z0,x1,y1,z1 in metres")))?;
+            .map_err(|e| {
+                SensorError::format(
+                    "workspace",
+                    format!("{text:?}: {e}; expected x0,y0,z0,x1,y1,z1 in metres"),
+                )
+            })?;
         let [a, b, c, d, e, f] = v[..] else {
-            return Err(SensorError::format("workspace", format!("{text:?}: {} numbers, expected 6 (x0,y0,z0,x1,y1,z1)", v.len())));
+            return Err(SensorError::format(
+                "workspace",
+                format!(
+                    "{text:?}: {} numbers, expected 6 (x0,y0,z0,x1,y1,z1)",
+                    v.len()
+                ),
+            ));
         };
-        let w = Self { min: [a, b, c], max: [d, e, f], frame };
+        let w = Self {
+            min: [a, b, c],
+            max: [d, e, f],
+            frame,
+        };
         w.check()?;
         Ok(w)
     }
 
     /// A box must be finite with `min < max` on every axis.
     pub fn check(&self) -> Result<(), SensorError> {
-        let ok = (0..3).all(|i| self.min[i].is_finite() && self.max[i].is_finite() && self.min[i] < self.max[i]);
+        let ok = (0..3).all(|i| {
+            self.min[i].is_finite() && self.max[i].is_finite() && self.min[i] < self.max[i]
+        });
         if ok {
             Ok(())
         } else {
-            Err(SensorError::invalid("workspace", format!("box {:?}..{:?} is empty or not finite", self.min, self.max)))
+            Err(SensorError::invalid(
+                "workspace",
+                format!("box {:?}..{:?} is empty or not finite", self.min, self.max),
+            ))
         }
     }
 
@@ -70,15 +90,30 @@ impl Workspace {
     }
 
     /// The indices of camera-frame `points` inside; a base-frame box needs the hand-eye transform.
-    pub fn select(&self, points: &[Point3<f64>], base: Option<&BaseFromCamera>) -> Result<Vec<usize>, SensorError> {
+    pub fn select(
+        &self,
+        points: &[Point3<f64>],
+        base: Option<&BaseFromCamera>,
+    ) -> Result<Vec<usize>, SensorError> {
         if self.frame == Frame::Base && base.is_none() {
-            return Err(SensorError::invalid("workspace", "a base-frame box needs base_from_camera in the camera file"));
+            return Err(SensorError::invalid(
+                "workspace",
+                "a base-frame box needs base_from_camera in the camera file",
+            ));
         }
-        let keep: Vec<usize> = (0..points.len()).filter(|&i| self.contains(&points[i], base)).collect();
+        let keep: Vec<usize> = (0..points.len())
+            .filter(|&i| self.contains(&points[i], base))
+            .collect();
         if keep.is_empty() {
             return Err(SensorError::invalid(
                 "workspace",
-                format!("no point of the {} lies inside the box {:?}..{:?} ({:?} frame)", points.len(), self.min, self.max, self.frame),
+                format!(
+                    "no point of the {} lies inside the box {:?}..{:?} ({:?} frame)",
+                    points.len(),
+                    self.min,
+                    self.max,
+                    self.frame
+                ),
             ));
         }
         Ok(keep)
@@ -97,6 +132,10 @@ mod tests {
         assert!(Workspace::parse("1,2,3").is_err());
         assert!(Workspace::parse("0,0,0,0,1,1").is_err());
         let b = Workspace::parse("base:0,0,0,1,1,1").unwrap();
-        assert!(b.select(&pts, None).unwrap_err().message.contains("base_from_camera"));
+        assert!(b
+            .select(&pts, None)
+            .unwrap_err()
+            .message
+            .contains("base_from_camera"));
     }
 }

@@ -12,6 +12,7 @@
 //! | `GET /v1/sample` | the built-in sample frame's grasps (what the viewer shows first) |
 //! | `GET /` | the viewer |
 
+pub mod loopback;
 pub mod request;
 mod viewer;
 
@@ -29,7 +30,7 @@ use serde::Serialize;
 use tokio::sync::Semaphore;
 
 use crate::report::GraspReport;
-use crate::service::{Prediction, PredictRequest, Predictor, ServiceError};
+use crate::service::{PredictRequest, Prediction, Predictor, ServiceError};
 use mmgrasp_sensor::ErrorKind;
 
 /// Default request body limit, bytes: a 1280x720 depth + RGB pair is ~3 MB as PNG; a 1 M-point
@@ -84,7 +85,14 @@ pub struct ApiError(StatusCode, &'static str, String);
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.0, Json(ErrorBody { error: self.1, message: self.2 })).into_response()
+        (
+            self.0,
+            Json(ErrorBody {
+                error: self.1,
+                message: self.2,
+            }),
+        )
+            .into_response()
     }
 }
 
@@ -93,11 +101,17 @@ impl From<ServiceError> for ApiError {
         let m = e.to_string();
         match &e {
             ServiceError::Input(s) => match s.kind {
-                ErrorKind::Format | ErrorKind::Io => ApiError(StatusCode::BAD_REQUEST, "bad_format", m),
-                ErrorKind::Invalid => ApiError(StatusCode::UNPROCESSABLE_ENTITY, "invalid_input", m),
+                ErrorKind::Format | ErrorKind::Io => {
+                    ApiError(StatusCode::BAD_REQUEST, "bad_format", m)
+                }
+                ErrorKind::Invalid => {
+                    ApiError(StatusCode::UNPROCESSABLE_ENTITY, "invalid_input", m)
+                }
                 ErrorKind::TooLarge => ApiError(StatusCode::PAYLOAD_TOO_LARGE, "too_large", m),
             },
-            ServiceError::Unavailable(_) => ApiError(StatusCode::SERVICE_UNAVAILABLE, "unavailable", m),
+            ServiceError::Unavailable(_) => {
+                ApiError(StatusCode::SERVICE_UNAVAILABLE, "unavailable", m)
+            }
             ServiceError::Internal(_) => ApiError(StatusCode::INTERNAL_SERVER_ERROR, "internal", m),
         }
     }
@@ -140,21 +154,42 @@ fn response(p: Prediction, include_cloud: bool, include_picture: bool) -> GraspR
     let cloud = include_cloud.then(|| {
         let step = p.cloud.points.len().div_ceil(MAX_RETURNED_POINTS).max(1);
         CloudOut {
-            points: p.cloud.points.iter().step_by(step).map(|q| [q.x as f32, q.y as f32, q.z as f32]).collect(),
-            colors: p.cloud.colors.as_ref().map(|c| c.iter().step_by(step).copied().collect()),
+            points: p
+                .cloud
+                .points
+                .iter()
+                .step_by(step)
+                .map(|q| [q.x as f32, q.y as f32, q.z as f32])
+                .collect(),
+            colors: p
+                .cloud
+                .colors
+                .as_ref()
+                .map(|c| c.iter().step_by(step).copied().collect()),
         }
     });
     let picture_png_base64 = include_picture.then(|| {
-        base64::engine::general_purpose::STANDARD.encode(mmgrasp_data::image::rgb_png_bytes(&p.picture()))
+        base64::engine::general_purpose::STANDARD
+            .encode(mmgrasp_data::image::rgb_png_bytes(&p.picture()))
     });
-    let camera_grasps = include_cloud.then(|| p.camera_grasps.grasps.iter().map(|g| g.to_row()).collect());
-    GraspResponse { report: p.report, cloud, picture_png_base64, camera_grasps }
+    let camera_grasps =
+        include_cloud.then(|| p.camera_grasps.grasps.iter().map(|g| g.to_row()).collect());
+    GraspResponse {
+        report: p.report,
+        cloud,
+        picture_png_base64,
+        camera_grasps,
+    }
 }
 
 impl AppState {
     /// Loads the models.
     pub fn new(predictor: Predictor, config: ServerConfig) -> Self {
-        Self { slots: Semaphore::new(config.max_concurrent.max(1)), predictor, config }
+        Self {
+            slots: Semaphore::new(config.max_concurrent.max(1)),
+            predictor,
+            config,
+        }
     }
 
     /// Runs a prediction on the blocking pool once a slot is free.
@@ -165,14 +200,29 @@ impl AppState {
                 ApiError(
                     StatusCode::SERVICE_UNAVAILABLE,
                     "busy",
-                    format!("all {} inference slots stayed busy for {:?}; retry later", self.config.max_concurrent, self.config.queue_timeout),
+                    format!(
+                        "all {} inference slots stayed busy for {:?}; retry later",
+                        self.config.max_concurrent, self.config.queue_timeout
+                    ),
                 )
             })?
-            .map_err(|_| ApiError(StatusCode::SERVICE_UNAVAILABLE, "shutting_down", "the server is stopping".into()))?;
+            .map_err(|_| {
+                ApiError(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "shutting_down",
+                    "the server is stopping".into(),
+                )
+            })?;
         let state = self.clone();
         let out = tokio::task::spawn_blocking(move || state.predictor.predict(&req))
             .await
-            .map_err(|e| ApiError(StatusCode::INTERNAL_SERVER_ERROR, "internal", format!("inference panicked: {e}")))?;
+            .map_err(|e| {
+                ApiError(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    format!("inference panicked: {e}"),
+                )
+            })?;
         drop(permit);
         Ok(out?)
     }
@@ -197,7 +247,10 @@ async fn openapi() -> Response {
 /// The OpenAPI description served at `/openapi.json`.
 pub const OPENAPI: &str = include_str!("openapi.json");
 
-async fn grasps(State(s): State<Arc<AppState>>, req: Request) -> Result<Json<GraspResponse>, ApiError> {
+async fn grasps(
+    State(s): State<Arc<AppState>>,
+    req: Request,
+) -> Result<Json<GraspResponse>, ApiError> {
     let content_type = req
         .headers()
         .get(header::CONTENT_TYPE)
@@ -205,9 +258,13 @@ async fn grasps(State(s): State<Arc<AppState>>, req: Request) -> Result<Json<Gra
         .unwrap_or_default()
         .to_string();
     let (request, options) = if content_type.starts_with("multipart/form-data") {
-        let mut form = Multipart::from_request(req, &s)
-            .await
-            .map_err(|e| ApiError(StatusCode::BAD_REQUEST, "bad_format", format!("body: {}", e.body_text())))?;
+        let mut form = Multipart::from_request(req, &s).await.map_err(|e| {
+            ApiError(
+                StatusCode::BAD_REQUEST,
+                "bad_format",
+                format!("body: {}", e.body_text()),
+            )
+        })?;
         let mut parts = request::Parts::default();
         loop {
             let field = form.next_field().await.map_err(|e| multipart_error(&e))?;
@@ -258,7 +315,15 @@ async fn sample(State(s): State<Arc<AppState>>) -> Result<Json<GraspResponse>, A
 }
 
 async fn not_found(req: Request) -> ApiError {
-    ApiError(StatusCode::NOT_FOUND, "not_found", format!("no route {} {} (see /openapi.json)", req.method(), req.uri().path()))
+    ApiError(
+        StatusCode::NOT_FOUND,
+        "not_found",
+        format!(
+            "no route {} {} (see /openapi.json)",
+            req.method(),
+            req.uri().path()
+        ),
+    )
 }
 
 /// The routes over `state`.
@@ -302,7 +367,11 @@ pub fn spawn(predictor: Predictor, config: ServerConfig) -> anyhow::Result<Runni
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let state = Arc::new(AppState::new(predictor, config));
     let thread = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("tokio runtime");
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("tokio runtime");
         rt.block_on(async move {
             let listener = tokio::net::TcpListener::from_std(listener).expect("listener");
             let _ = axum::serve(listener, router(state))
@@ -312,12 +381,18 @@ pub fn spawn(predictor: Predictor, config: ServerConfig) -> anyhow::Result<Runni
                 .await;
         });
     });
-    Ok(Running { addr, stop: Some(tx), thread: Some(thread) })
+    Ok(Running {
+        addr,
+        stop: Some(tx),
+        thread: Some(thread),
+    })
 }
 
 /// `mmgrasp serve`: runs until Ctrl-C.
 pub fn serve(predictor: Predictor, config: ServerConfig) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(config.addr).await?;
         println!(

@@ -78,7 +78,15 @@ pub struct Parts {
 }
 
 /// The multipart part names.
-pub const PART_NAMES: [&str; 7] = ["cloud", "depth", "rgb", "mask", "camera", "instruction", "options"];
+pub const PART_NAMES: [&str; 7] = [
+    "cloud",
+    "depth",
+    "rgb",
+    "mask",
+    "camera",
+    "instruction",
+    "options",
+];
 
 impl Parts {
     /// Stores a part; an unknown or repeated name is an error naming it.
@@ -99,7 +107,10 @@ impl Parts {
             }
         };
         if slot.is_some() {
-            return Err(SensorError::format("body", format!("part {name:?} given twice")));
+            return Err(SensorError::format(
+                "body",
+                format!("part {name:?} given twice"),
+            ));
         }
         *slot = Some(bytes);
         Ok(())
@@ -115,11 +126,17 @@ pub fn check_instruction(s: &str) -> Result<String, SensorError> {
     if s.chars().count() > MAX_INSTRUCTION_CHARS {
         return Err(SensorError::too_large(
             "instruction",
-            format!("{} characters, over the {MAX_INSTRUCTION_CHARS}-character limit", s.chars().count()),
+            format!(
+                "{} characters, over the {MAX_INSTRUCTION_CHARS}-character limit",
+                s.chars().count()
+            ),
         ));
     }
     if let Some(c) = s.chars().find(|c| c.is_control() && !c.is_whitespace()) {
-        return Err(SensorError::invalid("instruction", format!("holds the control character {c:?}")));
+        return Err(SensorError::invalid(
+            "instruction",
+            format!("holds the control character {c:?}"),
+        ));
     }
     Ok(s.to_string())
 }
@@ -131,10 +148,17 @@ pub fn apply(options: &Options, mut req: PredictRequest) -> Result<PredictReques
     req.gripper = options.gripper;
     let top_k = options.top_k.unwrap_or(DEFAULT_TOP_K);
     if top_k > MAX_TOP_K {
-        return Err(SensorError::invalid("options.top_k", format!("{top_k} is over {MAX_TOP_K}")));
+        return Err(SensorError::invalid(
+            "options.top_k",
+            format!("{top_k} is over {MAX_TOP_K}"),
+        ));
     }
     req.top_k = top_k;
-    req.non_finite = if options.drop_non_finite { NonFinite::Drop } else { NonFinite::Reject };
+    req.non_finite = if options.drop_non_finite {
+        NonFinite::Drop
+    } else {
+        NonFinite::Reject
+    };
     req.seed = options.seed;
     req.collision_filter = options.collision_filter.unwrap_or(true);
     if let Some(m) = &options.base_from_camera {
@@ -146,29 +170,50 @@ pub fn apply(options: &Options, mut req: PredictRequest) -> Result<PredictReques
 /// The request of a multipart body.
 pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
     let options: Options = match &p.options {
-        Some(b) => serde_json::from_slice(b).map_err(|e| SensorError::format("options", format!("JSON: {e}")))?,
+        Some(b) => serde_json::from_slice(b)
+            .map_err(|e| SensorError::format("options", format!("JSON: {e}")))?,
         None => Options::default(),
     };
     let scene = match (&p.cloud, &p.depth) {
         (Some(c), None) => {
             if p.rgb.is_some() || p.mask.is_some() {
-                return Err(SensorError::invalid("body", "rgb and mask go with depth, not with cloud"));
+                return Err(SensorError::invalid(
+                    "body",
+                    "rgb and mask go with depth, not with cloud",
+                ));
             }
             Scene::Cloud(parse_cloud("cloud", c)?)
         }
         (None, Some(d)) => {
             let cam = p.camera.as_ref().ok_or_else(|| {
-                SensorError::invalid("camera", "a depth image needs the camera part (intrinsics and depth unit)")
+                SensorError::invalid(
+                    "camera",
+                    "a depth image needs the camera part (intrinsics and depth unit)",
+                )
             })?;
             let camera = mmgrasp_sensor::camera::parse_camera("camera", &text("camera", cam)?)?;
             let images = decode_images(d, p.rgb.as_deref(), p.mask.as_deref())?;
             Scene::Rgbd { images, camera }
         }
-        (Some(_), Some(_)) => return Err(SensorError::invalid("body", "give cloud or depth, not both")),
-        (None, None) => return Err(SensorError::invalid("body", "no scene: give a cloud part, or depth + camera parts")),
+        (Some(_), Some(_)) => {
+            return Err(SensorError::invalid(
+                "body",
+                "give cloud or depth, not both",
+            ))
+        }
+        (None, None) => {
+            return Err(SensorError::invalid(
+                "body",
+                "no scene: give a cloud part, or depth + camera parts",
+            ))
+        }
     };
     let mut req = apply(&options, PredictRequest::new(scene))?;
-    req.instruction = p.instruction.as_ref().map(|b| text("instruction", b).and_then(|s| check_instruction(&s))).transpose()?;
+    req.instruction = p
+        .instruction
+        .as_ref()
+        .map(|b| text("instruction", b).and_then(|s| check_instruction(&s)))
+        .transpose()?;
     Ok((req, options))
 }
 
@@ -176,14 +221,25 @@ pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
 pub fn from_json(b: JsonBody) -> Result<(PredictRequest, Options), SensorError> {
     if let Some(c) = &b.colors {
         if c.len() != b.points.len() {
-            return Err(SensorError::invalid("colors", format!("{} colours for {} points", c.len(), b.points.len())));
+            return Err(SensorError::invalid(
+                "colors",
+                format!("{} colours for {} points", c.len(), b.points.len()),
+            ));
         }
     }
     let cloud = PointCloud {
-        points: b.points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect(),
+        points: b
+            .points
+            .iter()
+            .map(|p| Point3::new(p[0], p[1], p[2]))
+            .collect(),
         colors: b.colors,
     };
     let mut req = apply(&b.options, PredictRequest::new(Scene::Cloud(cloud)))?;
-    req.instruction = b.instruction.as_deref().map(check_instruction).transpose()?;
+    req.instruction = b
+        .instruction
+        .as_deref()
+        .map(check_instruction)
+        .transpose()?;
     Ok((req, b.options))
 }

@@ -36,7 +36,14 @@ pub fn sample_request() -> Result<PredictRequest, mmgrasp_sensor::SensorError> {
 }
 
 fn asset(content_type: &'static str, body: &'static [u8]) -> Response {
-    ([(header::CONTENT_TYPE, content_type), (header::CACHE_CONTROL, "no-cache")], body).into_response()
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
 }
 
 async fn three() -> Response {
@@ -54,7 +61,13 @@ async fn three() -> Response {
 /// `/`, `/viewer/app.js`, `/viewer/three.module.min.js`.
 pub fn routes() -> Router<Arc<AppState>> {
     Router::new()
-        .route("/", get(|| async { asset("text/html; charset=utf-8", INDEX.as_bytes()) }))
-        .route("/viewer/app.js", get(|| async { asset("text/javascript", APP.as_bytes()) }))
+        .route(
+            "/",
+            get(|| async { asset("text/html; charset=utf-8", INDEX.as_bytes()) }),
+        )
+        .route(
+            "/viewer/app.js",
+            get(|| async { asset("text/javascript", APP.as_bytes()) }),
+        )
         .route("/viewer/three.module.min.js", get(three))
 }
