@@ -45,7 +45,7 @@ fn post_parts(addr: SocketAddr, parts: &[(&str, &[u8])]) -> (u16, serde_json::Va
     loopback::post_grasps(addr, parts).unwrap()
 }
 
-fn sample_parts<'a>(options: &'a str) -> Vec<(&'a str, &'a [u8])> {
+fn sample_parts(options: &str) -> Vec<(&str, &[u8])> {
     vec![
         ("depth", SAMPLE_DEPTH),
         ("rgb", SAMPLE_RGB),

@@ -292,10 +292,13 @@ pub fn read_ply(path: &Path) -> Result<TriMesh, DataError> {
     Ok(mesh)
 }
 
+/// One RGB colour per vertex.
+pub type VertexColours = Vec<[u8; 3]>;
+
 /// Parses PLY bytes (ASCII or binary): the vertices, faces when present, and per-vertex colours
 /// when the vertices carry `red`, `green`, `blue`. The mesh is not validated (a point cloud's
 /// vertices may be NaN; the caller decides).
-pub fn parse_ply(bytes: &[u8]) -> Result<(TriMesh, Option<Vec<[u8; 3]>>), String> {
+pub fn parse_ply(bytes: &[u8]) -> Result<(TriMesh, Option<VertexColours>), String> {
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut std::io::Cursor::new(bytes))
         .map_err(|e| format!("not a PLY file: {e}"))?;

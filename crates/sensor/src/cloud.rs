@@ -225,9 +225,11 @@ fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
                 n,
             )
         }
-        other => return Err(format!(
+        other => {
+            return Err(format!(
             "shape {other:?}: expected (N, 3) x y z, (N, 6) x y z r g b or an organised (H, W, 3)"
-        )),
+        ))
+        }
     };
     let (a, n) = rows;
     let with_colour = a.shape()[1] == 6;
