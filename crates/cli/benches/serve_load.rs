@@ -109,58 +109,46 @@ fn main() {
     }
     // Side by side: a process per frame.
     let exe = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/release/mmgrasp");
-    if exe.exists() {
-        let dir = tempfile::tempdir().unwrap();
-        let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
-        let mut times = Vec::new();
-        for _ in 0..3 {
+    if !exe.exists() {
+        println!("(build target/release/mmgrasp to compare with a process per frame)");
+        return;
+    }
+    println!(
+        "one `mmgrasp predict` process per frame (model load, PNG written): p50 {:.0} ms",
+        time_process(&exe, &[])
+    );
+    if instructed {
+        println!(
+            "one `mmgrasp predict --text` process per frame: p50 {:.0} ms",
+            time_process(&exe, &["--text", INSTRUCTION])
+        );
+    }
+}
+
+/// Median wall time of three `mmgrasp predict` processes on the sample frame, ms.
+fn time_process(exe: &std::path::Path, extra: &[&str]) -> f64 {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let mut times: Vec<Duration> = (0..3)
+        .map(|_| {
             let t = Instant::now();
-            let o = std::process::Command::new(&exe)
+            let o = std::process::Command::new(exe)
                 .args(["predict", "--depth"])
                 .arg(sample.join("depth.png"))
                 .arg("--rgb")
                 .arg(sample.join("rgb.png"))
                 .arg("--camera")
                 .arg(sample.join("camera.toml"))
+                .args(extra)
                 .arg("--out")
                 .arg(dir.path().join("g.npy"))
                 .arg("--picture")
                 .arg(dir.path().join("g.png"))
                 .output()
                 .unwrap();
-            assert!(o.status.success());
-            times.push(t.elapsed());
-        }
-        println!(
-            "one `mmgrasp predict` process per frame (model load, PNG written): p50 {:.0} ms",
-            percentile(&mut times, 0.5)
-        );
-        if instructed {
-            let mut times = Vec::new();
-            for _ in 0..3 {
-                let t = Instant::now();
-                let o = std::process::Command::new(&exe)
-                    .args(["predict", "--depth"])
-                    .arg(sample.join("depth.png"))
-                    .arg("--rgb")
-                    .arg(sample.join("rgb.png"))
-                    .arg("--camera")
-                    .arg(sample.join("camera.toml"))
-                    .args(["--text", INSTRUCTION, "--out"])
-                    .arg(dir.path().join("g.npy"))
-                    .arg("--picture")
-                    .arg(dir.path().join("g.png"))
-                    .output()
-                    .unwrap();
-                assert!(o.status.success());
-                times.push(t.elapsed());
-            }
-            println!(
-                "one `mmgrasp predict --text` process per frame: p50 {:.0} ms",
-                percentile(&mut times, 0.5)
-            );
-        }
-    } else {
-        println!("(build target/release/mmgrasp to compare with a process per frame)");
-    }
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            t.elapsed()
+        })
+        .collect();
+    percentile(&mut times, 0.5)
 }

@@ -91,7 +91,7 @@ pub struct GraspReport {
 
 /// The gripper axes of `g` as the output convention wants them (columns).
 fn output_axes(g: &Grasp, axis: ApproachAxis) -> Matrix3<f64> {
-    let r = g.orthonormal_rotation().into_inner();
+    let r = proper_rotation(g);
     match axis {
         ApproachAxis::X => r,
         // z = approach, y = closing, x = y × z.
@@ -99,6 +99,22 @@ fn output_axes(g: &Grasp, axis: ApproachAxis) -> Matrix3<f64> {
             let (a, c): (Vector3<f64>, Vector3<f64>) = (r.column(0).into(), r.column(1).into());
             Matrix3::from_columns(&[c.cross(&a), c, a])
         }
+    }
+}
+
+/// How far from orthonormal a stored rotation may be and still be output as stored (the network
+/// writes float32; the projection would add its own 1e-12 noise to exact matrices).
+const ORTHONORMAL_EPS: f64 = 1e-9;
+
+/// The grasp's rotation, projected onto SO(3) only when it is not already a rotation.
+fn proper_rotation(g: &Grasp) -> Matrix3<f64> {
+    let r = g.rotation;
+    if (r.transpose() * r - Matrix3::identity()).abs().max() < ORTHONORMAL_EPS
+        && r.determinant() > 0.0
+    {
+        r
+    } else {
+        g.orthonormal_rotation().into_inner()
     }
 }
 
@@ -110,7 +126,8 @@ fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
 pub fn grasp_out(rank: usize, g: &Grasp, gripper: &GripperSpec) -> GraspOut {
     let axes = output_axes(g, gripper.approach_axis);
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
-    let approach = g.orthonormal_rotation().into_inner().column(0).into_owned();
+    let r = proper_rotation(g);
+    let approach = r.column(0).into_owned();
     let mut pose = Matrix4::identity();
     pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&axes);
     pose.fixed_view_mut::<3, 1>(0, 3)
@@ -118,7 +135,7 @@ pub fn grasp_out(rank: usize, g: &Grasp, gripper: &GripperSpec) -> GraspOut {
     let mut tcp = pose;
     tcp.fixed_view_mut::<3, 1>(0, 3)
         .copy_from(&(g.translation.coords - gripper.tcp_offset_m * approach));
-    let closing = g.orthonormal_rotation().into_inner().column(1).into_owned();
+    let closing = r.column(1).into_owned();
     GraspOut {
         rank,
         score: g.score,
@@ -150,7 +167,7 @@ mod tests {
             ..Default::default()
         };
         let o = grasp_out(0, &g, &spec);
-        assert_eq!(o.pose[0][0], 0.0);
+        assert!(o.pose[0][0].abs() < 1e-9);
         assert!(
             (o.tcp_pose[2][3] - 0.6).abs() < 1e-12,
             "TCP moved back along -approach: {:?}",
@@ -158,7 +175,7 @@ mod tests {
         );
         let [x, y, z, w] = o.quaternion_xyzw;
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
-        assert!((q.to_rotation_matrix().into_inner() - r).abs().max() < 1e-12);
+        assert!((q.to_rotation_matrix().into_inner() - r).abs().max() < 1e-9);
         let z = grasp_out(
             0,
             &g,
@@ -168,10 +185,6 @@ mod tests {
             },
         );
         assert_eq!([z.pose[0][2], z.pose[1][2], z.pose[2][2]], [0.0, 0.0, -1.0]);
-        assert!(
-            (z.pose[0][0] + 1.0).abs() < 1e-12,
-            "x = y × z: {:?}",
-            z.pose
-        );
+        assert!((z.pose[0][0] + 1.0).abs() < 1e-9, "x = y × z: {:?}", z.pose);
     }
 }

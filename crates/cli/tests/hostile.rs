@@ -116,15 +116,9 @@ fn instructions() {
 #[test]
 fn ten_million_points() {
     let n = 10_000_000usize;
-    let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({n}, 3), }}");
-    while (h.len() + 11) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((h.len() as u16).to_le_bytes());
-    bytes.extend(h.as_bytes());
-    bytes.resize(bytes.len() + n * 12, 0);
+    let mut bytes = Vec::new();
+    ndarray_npy::WriteNpyExt::write_npy(&ndarray::Array2::<f32>::zeros((n, 3)), &mut bytes)
+        .unwrap();
     let e = mmgrasp::sensor::cloud::parse_cloud("big.npy", &bytes).unwrap_err();
     assert_eq!(e.kind, mmgrasp::sensor::ErrorKind::TooLarge, "{e}");
 }

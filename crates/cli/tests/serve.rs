@@ -69,22 +69,9 @@ fn sample_cloud_npy(nan_at: Option<usize>) -> (Vec<u8>, Vec<[f64; 3]>) {
     if let Some(i) = nan_at {
         pts[i][1] = f64::NAN;
     }
-    let mut npy = format!(
-        "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 3), }}",
-        pts.len()
-    );
-    while (npy.len() + 11) % 64 != 0 {
-        npy.push(' ');
-    }
-    npy.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((npy.len() as u16).to_le_bytes());
-    bytes.extend(npy.as_bytes());
-    for p in &pts {
-        for v in p {
-            bytes.extend(v.to_le_bytes());
-        }
-    }
+    let a = ndarray::Array2::from_shape_fn((pts.len(), 3), |(i, j)| pts[i][j]);
+    let mut bytes = Vec::new();
+    ndarray_npy::WriteNpyExt::write_npy(&a, &mut bytes).unwrap();
     (bytes, pts)
 }
 

@@ -46,6 +46,14 @@ struct Header {
     data: String,
 }
 
+/// The integers of a header line's values.
+fn integers(key: &str, rest: &[&str]) -> Result<Vec<usize>, String> {
+    rest.iter()
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("{key} {rest:?}: {e}"))
+}
+
 fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String> {
     let (mut names, mut sizes, mut types, mut counts) = (None, None, None, None);
     let (mut width, mut height, mut points) = (None, None, None);
@@ -65,14 +73,7 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
         match key.as_str() {
             "VERSION" | "VIEWPOINT" => {}
             "FIELDS" => names = Some(rest.iter().map(|s| s.to_string()).collect::<Vec<_>>()),
-            "SIZE" => {
-                sizes = Some(
-                    rest.iter()
-                        .map(|s| s.parse::<usize>())
-                        .collect::<Result<Vec<_>, _>>()
-                        .map_err(|e| format!("SIZE {rest:?}: {e}"))?,
-                )
-            }
+            "SIZE" => sizes = Some(integers(&key, &rest)?),
             "TYPE" => {
                 types = Some(
                     rest.iter()
@@ -80,14 +81,7 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
                         .collect::<Vec<_>>(),
                 )
             }
-            "COUNT" => {
-                counts = Some(
-                    rest.iter()
-                        .map(|s| s.parse::<usize>())
-                        .collect::<Result<Vec<_>, _>>()
-                        .map_err(|e| format!("COUNT {rest:?}: {e}"))?,
-                )
-            }
+            "COUNT" => counts = Some(integers(&key, &rest)?),
             "WIDTH" => width = Some(number("WIDTH")?),
             "HEIGHT" => height = Some(number("HEIGHT")?),
             "POINTS" => points = Some(number("POINTS")?),
