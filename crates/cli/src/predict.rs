@@ -152,7 +152,7 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         let camera = Camera {
             size: (images.depth.width, images.depth.height),
             intrinsics: k,
-            depth_scale: 1.0 / mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
+            factor_depth: mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
             depth_range: (0.0, f64::INFINITY),
             base_from_camera: None,
         };

@@ -72,8 +72,10 @@ pub struct Camera {
     pub size: (u32, u32),
     /// Pinhole intrinsics, px.
     pub intrinsics: Intrinsics,
-    /// Metres per depth unit.
-    pub depth_scale: f64,
+    /// Depth units per metre (GraspNet's `factor_depth`): a reading `v` is `v / factor_depth`
+    /// metres, computed as GraspNet computes it (dividing, so that a depth image and the cloud
+    /// GraspNet's tools make of it agree to the bit).
+    pub factor_depth: f64,
     /// Readings kept, m.
     pub depth_range: (f64, f64),
     /// Hand-eye transform, when given.
@@ -90,7 +92,7 @@ pub fn graspnet_realsense() -> Camera {
             cx: 651.32,
             cy: 349.62,
         },
-        depth_scale: 0.001,
+        factor_depth: 1000.0,
         depth_range: (0.0, f64::INFINITY),
         base_from_camera: None,
     }
@@ -121,8 +123,8 @@ impl CameraFile {
         }
         let depth_scale = match (self.depth_scale, self.factor_depth) {
             (Some(s), None) => s,
-            (None, Some(f)) if f != 0.0 => 1.0 / f,
-            (None, Some(_)) => return Err(bad("factor_depth must not be 0".into())),
+            (None, Some(f)) if f > 0.0 => 1.0 / f,
+            (None, Some(f)) => return Err(bad(format!("factor_depth {f} must be positive"))),
             (None, None) => {
                 return Err(bad(
                     "no depth unit: give depth_scale (metres per unit, RealSense 0.001) or factor_depth (units per metre, GraspNet 1000)".into(),
@@ -157,7 +159,7 @@ impl CameraFile {
         Ok(Camera {
             size: (self.width, self.height),
             intrinsics: k,
-            depth_scale,
+            factor_depth: self.factor_depth.unwrap_or(1.0 / depth_scale),
             depth_range: range,
             base_from_camera,
         })
@@ -181,7 +183,8 @@ mod tests {
         assert_eq!(c.intrinsics.cx, 320.0);
         let j = r#"{"width": 1280, "height": 720, "fx": 927.17, "fy": 927.37, "cx": 651.32, "cy": 349.62, "factor_depth": 1000}"#;
         let g = parse_camera("cam.json", j).unwrap();
-        assert!((g.depth_scale - 0.001).abs() < 1e-15);
+        assert_eq!(g.factor_depth, 1000.0);
+        assert_eq!(parse_camera("cam.toml", D435).unwrap().factor_depth, 1000.0);
     }
 
     #[test]

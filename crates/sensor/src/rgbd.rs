@@ -103,10 +103,10 @@ impl RgbdImages {
             ));
         }
         let mid = readings.len() / 2;
-        let median = f64::from(*readings.select_nth_unstable(mid).1) * camera.depth_scale;
+        let median = f64::from(*readings.select_nth_unstable(mid).1) / camera.factor_depth;
         let (lo, hi) = PLAUSIBLE_MEDIAN_DEPTH_M;
         if !(lo..=hi).contains(&median) {
-            let raw = median / camera.depth_scale;
+            let raw = median * camera.factor_depth;
             let fits = COMMON_DEPTH_SCALES
                 .iter()
                 .find(|(s, _)| (0.2..=3.0).contains(&(raw * s)))
@@ -117,7 +117,7 @@ impl RgbdImages {
                 "depth",
                 format!(
                     "median depth {median:.4} m at depth_scale {} m per unit is outside the plausible {lo}-{hi} m: wrong depth unit{fits}",
-                    camera.depth_scale
+                    1.0 / camera.factor_depth
                 ),
             ));
         }
@@ -126,7 +126,7 @@ impl RgbdImages {
         let mut cloud = PointCloud::with_capacity(readings.len(), self.rgb.is_some());
         let mut pixels = Vec::with_capacity(readings.len());
         for (i, &v) in d.data.iter().enumerate() {
-            let z = f64::from(v) * camera.depth_scale;
+            let z = f64::from(v) / camera.factor_depth;
             if v == 0 || z < near || z > far || self.mask.as_ref().is_some_and(|m| m.data[i] == 0) {
                 continue;
             }
@@ -165,7 +165,7 @@ mod tests {
                 cx: 2.0,
                 cy: 1.0,
             },
-            depth_scale: scale,
+            factor_depth: 1.0 / scale,
             depth_range: (0.0, f64::INFINITY),
             base_from_camera: None,
         }
