@@ -539,3 +539,31 @@ fn predict_from_sensor_files_in_camera_or_base_frame() {
         assert!(!o.status.success() && err.contains(needle), "{a:?}: {err}");
     }
 }
+
+/// `mmgrasp serve` as a process: it prints where it listens, answers `/health`, and stops.
+#[test]
+fn serve_command_listens_and_answers_health() {
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--max-concurrent", "1"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr: std::net::SocketAddr = line
+        .split("http://")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no address in {line:?}"))
+        .parse()
+        .unwrap();
+    let (status, health) =
+        mmgrasp::serve::loopback::request(addr, "GET", "/health", "text/plain", b"").unwrap();
+    child.kill().unwrap();
+    let _ = child.wait();
+    assert_eq!(status, 200);
+    assert_eq!(health["max_concurrent"], 1);
+}

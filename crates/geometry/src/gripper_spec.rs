@@ -23,6 +23,24 @@ pub enum ApproachAxis {
 
 /// The gripper, m. The defaults are GraspNet's evaluator gripper (fingers 1 cm thick and 2 cm
 /// high, reaching 2 cm behind the grasp point, 10 cm stroke), TCP at the grasp point.
+///
+/// ```
+/// use mmgrasp_geometry::gripper_spec::{ApproachAxis, GripperSpec};
+/// use mmgrasp_geometry::{Grasp, Matrix3, Point3};
+/// // A Robotiq-2F-85-sized gripper whose tool frame has z along the approach.
+/// let robotiq = GripperSpec {
+///     max_width_m: 0.085,
+///     finger_length_m: Some(0.045),
+///     approach_axis: ApproachAxis::Z,
+///     ..GripperSpec::default()
+/// };
+/// robotiq.check().unwrap();
+/// let wide = Grasp::new(Matrix3::identity(), Point3::origin(), 0.09, 0.02);
+/// assert!(!robotiq.can_make(&wide));
+/// // Its collision model: the palm 2.5 cm behind a grasp 2 cm deep.
+/// let narrow = Grasp::new(Matrix3::identity(), Point3::origin(), 0.05, 0.02);
+/// assert!((robotiq.model_for(&narrow).depth_base - 0.025).abs() < 1e-12);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GripperSpec {

@@ -32,6 +32,14 @@ pub struct Workspace {
 
 impl Workspace {
     /// Parses `x0,y0,z0,x1,y1,z1` (camera frame; prefix `base:` for the base frame).
+    ///
+    /// ```
+    /// use mmgrasp_sensor::{Frame, Workspace};
+    /// let table = Workspace::parse("base:0.2,-0.4,-0.02,0.9,0.4,0.4")?;
+    /// assert_eq!(table.frame, Frame::Base);
+    /// assert!(Workspace::parse("0,0,0,1").is_err()); // 4 numbers: the error says 6 are needed
+    /// # Ok::<(), mmgrasp_sensor::SensorError>(())
+    /// ```
     pub fn parse(text: &str) -> Result<Self, SensorError> {
         let (frame, rest) = match text.strip_prefix("base:") {
             Some(r) => (Frame::Base, r),
