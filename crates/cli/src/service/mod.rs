@@ -8,10 +8,10 @@
 //!
 //! // The sample frame shipped in docs/sample: 16-bit depth in mm, its camera file (with the
 //! // hand-eye transform), and the registered RGB image.
-//! let camera = parse_camera("camera.toml", include_str!("../../../docs/sample/camera.toml"))?;
+//! let camera = parse_camera("camera.toml", include_str!("../../../../docs/sample/camera.toml"))?;
 //! let images = decode_images(
-//!     include_bytes!("../../../docs/sample/depth.png"),
-//!     Some(include_bytes!("../../../docs/sample/rgb.png")),
+//!     include_bytes!("../../../../docs/sample/depth.png"),
+//!     Some(include_bytes!("../../../../docs/sample/rgb.png")),
 //!     None,
 //! )?;
 //! let predictor = Predictor::load(None, None)?; // the built-in model; load once, share
@@ -32,7 +32,7 @@ use std::time::Instant;
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::gripper_spec::GripperSpec;
-use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
+use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_sensor::rgbd::RgbdImages;
 use mmgrasp_sensor::{
@@ -40,7 +40,9 @@ use mmgrasp_sensor::{
 };
 
 use crate::model::TrainedModel;
-use crate::report::{grasp_out, GraspReport, InputOut, InstructionOut};
+use crate::report::{grasp_out, GraspReport, InputOut};
+
+mod rank;
 
 /// Grasps in an answer unless asked otherwise.
 pub const DEFAULT_TOP_K: usize = 50;
@@ -213,20 +215,7 @@ impl Predictor {
             )
             .into());
         }
-        let cloud = match &req.workspace {
-            None => cloud,
-            Some(w) => {
-                w.check()?;
-                let keep = w.select(&cloud.points, base.as_ref())?;
-                PointCloud {
-                    points: keep.iter().map(|&i| cloud.points[i]).collect(),
-                    colors: cloud
-                        .colors
-                        .as_ref()
-                        .map(|c| keep.iter().map(|&i| c[i]).collect()),
-                }
-            }
-        };
+        let cloud = crop(cloud, req.workspace.as_ref(), base.as_ref())?;
         if cloud.points.len() < FEW_POINTS {
             warnings.push(format!(
                 "only {} points in the workspace: the network was trained on full tabletop frames",
@@ -238,59 +227,13 @@ impl Predictor {
             dropped_non_finite: read.dropped_non_finite,
             points_in_workspace: cloud.points.len(),
         };
-        let internal = |e: anyhow::Error| ServiceError::Internal(format!("{e:#}"));
-        let (ranked, probabilities, objects, instruction, object_box) = match &req.instruction {
-            None => {
-                let g = self
-                    .model
-                    .predict(&cloud.points, req.points, req.seed, false)
-                    .map_err(internal)?;
-                let n = g.len();
-                (g.grasps, vec![None; n], vec![None; n], None, None)
-            }
-            Some(text) => {
-                let text = text.trim();
-                if text.is_empty() {
-                    return Err(SensorError::invalid("instruction", "is empty").into());
-                }
-                let Some((rgb, k)) = &image else {
-                    return Err(SensorError::invalid(
-                        "instruction",
-                        "needs the RGB image: send an RGB-D frame with rgb (a bare cloud has no image to ground the words in)",
-                    )
-                    .into());
-                };
-                let g = self
-                    .grounder()?
-                    .predict(&cloud.points, rgb, k, text)
-                    .map_err(|e| ServiceError::Internal(e.to_string()))?;
-                if !g.unknown_words.is_empty() {
-                    warnings.push(format!(
-                        "the text encoder does not know {:?} (split into word pieces)",
-                        g.unknown_words
-                    ));
-                }
-                let object = g.grounded_object().cloned();
-                let to_frame = |p: Point3<f64>| match (req.frame, base) {
-                    (Frame::Base, Some(t)) => t.0 * p,
-                    _ => p,
-                };
-                let out = InstructionOut {
-                    text: text.to_string(),
-                    unknown_words: g.unknown_words.clone(),
-                    object_centroid_m: object.as_ref().map(|b| to_frame(b.centroid).coords.into()),
-                    object_box_px: object.as_ref().map(|b| b.image),
-                    objects_found: g.boxes.len(),
-                };
-                (
-                    g.ranked.iter().map(|r| r.grasp).collect::<Vec<Grasp>>(),
-                    g.ranked.iter().map(|r| Some(r.probability)).collect(),
-                    g.ranked.iter().map(|r| r.object).collect(),
-                    Some(out),
-                    object.map(|b| b.image),
-                )
-            }
-        };
+        let rank::Ranked {
+            grasps: ranked,
+            probabilities,
+            objects,
+            instruction,
+            object_box,
+        } = self.rank(req, &cloud, image.as_ref(), base, &mut warnings)?;
         // The gripper: grasps it cannot make, or whose fingers / palm meet the cloud, go.
         let group = GraspGroup::new(ranked.clone());
         let keep = if req.collision_filter {
@@ -355,6 +298,26 @@ impl Predictor {
             base_from_camera,
         })
     }
+}
+
+/// The points of `cloud` inside `workspace` (all without one).
+fn crop(
+    cloud: PointCloud,
+    workspace: Option<&Workspace>,
+    base: Option<&BaseFromCamera>,
+) -> Result<PointCloud, SensorError> {
+    let Some(w) = workspace else {
+        return Ok(cloud);
+    };
+    w.check()?;
+    let keep = w.select(&cloud.points, base)?;
+    Ok(PointCloud {
+        points: keep.iter().map(|&i| cloud.points[i]).collect(),
+        colors: cloud
+            .colors
+            .as_ref()
+            .map(|c| keep.iter().map(|&i| c[i]).collect()),
+    })
 }
 
 impl ServiceError {

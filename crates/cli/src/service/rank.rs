@@ -1,0 +1,91 @@
+//! The ranking step of a prediction: the geometric branch's scored grasps, or, with an
+//! instruction, the semantic branch's choice among its K candidates (eq. 8).
+
+use mmgrasp_data::image::RgbImage;
+use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_sensor::{BaseFromCamera, Frame, PointCloud, SensorError};
+
+use super::{PredictRequest, Predictor, ServiceError};
+use crate::report::InstructionOut;
+
+/// Ranked grasps (camera frame), best first, with what the instruction added.
+pub(super) struct Ranked {
+    /// The grasps.
+    pub grasps: Vec<Grasp>,
+    /// The policy's probability of each, with an instruction.
+    pub probabilities: Vec<Option<f64>>,
+    /// The object box each lies in, with an instruction.
+    pub objects: Vec<Option<usize>>,
+    /// What the instruction grounded to.
+    pub instruction: Option<InstructionOut>,
+    /// The grounded object's image box, px.
+    pub object_box: Option<[f64; 4]>,
+}
+
+impl Predictor {
+    /// Ranks the grasps of `cloud` (camera frame) for `req`; warnings are appended.
+    pub(super) fn rank(
+        &self,
+        req: &PredictRequest,
+        cloud: &PointCloud,
+        image: Option<&(RgbImage, Intrinsics)>,
+        base: Option<BaseFromCamera>,
+        warnings: &mut Vec<String>,
+    ) -> Result<Ranked, ServiceError> {
+        let Some(text) = &req.instruction else {
+            let g = self
+                .model
+                .predict(&cloud.points, req.points, req.seed, false)
+                .map_err(|e| ServiceError::Internal(format!("{e:#}")))?;
+            let n = g.len();
+            return Ok(Ranked {
+                grasps: g.grasps,
+                probabilities: vec![None; n],
+                objects: vec![None; n],
+                instruction: None,
+                object_box: None,
+            });
+        };
+        let text = text.trim();
+        if text.is_empty() {
+            return Err(SensorError::invalid("instruction", "is empty").into());
+        }
+        let Some((rgb, k)) = image else {
+            return Err(SensorError::invalid(
+                "instruction",
+                "needs the RGB image: send an RGB-D frame with rgb (a bare cloud has no image to ground the words in)",
+            )
+            .into());
+        };
+        let g = self
+            .grounder()?
+            .predict(&cloud.points, rgb, k, text)
+            .map_err(|e| ServiceError::Internal(e.to_string()))?;
+        if !g.unknown_words.is_empty() {
+            warnings.push(format!(
+                "the text encoder does not know {:?} (split into word pieces)",
+                g.unknown_words
+            ));
+        }
+        let object = g.grounded_object().cloned();
+        let to_frame = |p: Point3<f64>| match (req.frame, base) {
+            (Frame::Base, Some(t)) => t.0 * p,
+            _ => p,
+        };
+        let instruction = InstructionOut {
+            text: text.to_string(),
+            unknown_words: g.unknown_words.clone(),
+            object_centroid_m: object.as_ref().map(|b| to_frame(b.centroid).coords.into()),
+            object_box_px: object.as_ref().map(|b| b.image),
+            objects_found: g.boxes.len(),
+        };
+        Ok(Ranked {
+            grasps: g.ranked.iter().map(|r| r.grasp).collect(),
+            probabilities: g.ranked.iter().map(|r| Some(r.probability)).collect(),
+            objects: g.ranked.iter().map(|r| r.object).collect(),
+            instruction: Some(instruction),
+            object_box: object.map(|b| b.image),
+        })
+    }
+}
