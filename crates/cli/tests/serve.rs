@@ -594,3 +594,30 @@ fn the_hostile_corpus_is_answered_4xx() {
     }
     assert_eq!(get(addr, "/health").0, 200);
 }
+
+/// A server whose semantic pipeline cannot load answers instructions 503 with what to do, every
+/// time (a failed load is retried, not remembered), and still serves plain requests.
+#[test]
+fn instructions_without_the_pipeline_are_503_and_plain_requests_still_work() {
+    let config = ServerConfig {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        ..ServerConfig::default()
+    };
+    let predictor = Predictor::load(None, Some("/nonexistent/stage2".into())).unwrap();
+    let s = spawn(predictor, config).unwrap();
+    let mut parts = sample_parts(r#"{"top_k": 3}"#);
+    parts.push(("instruction", b"pick up the mug"));
+    for _ in 0..2 {
+        let (status, e) = post_parts(s.addr, &parts);
+        assert_eq!(status, 503, "{e}");
+        assert!(
+            e["message"]
+                .as_str()
+                .unwrap()
+                .contains("/nonexistent/stage2"),
+            "{e}"
+        );
+    }
+    let (status, r) = post_parts(s.addr, &sample_parts(r#"{"top_k": 3}"#));
+    assert_eq!(status, 200, "{r}");
+}

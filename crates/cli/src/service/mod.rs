@@ -148,7 +148,8 @@ pub struct Predictor {
     model: TrainedModel,
     model_dir: Option<PathBuf>,
     policy_dir: Option<PathBuf>,
-    grounder: OnceLock<Result<Grounder, String>>,
+    grounder: OnceLock<Grounder>,
+    loading: std::sync::Mutex<()>,
 }
 
 impl Predictor {
@@ -160,6 +161,7 @@ impl Predictor {
             model_dir: model,
             policy_dir: policy,
             grounder: OnceLock::new(),
+            loading: std::sync::Mutex::new(()),
         })
     }
 
@@ -168,15 +170,24 @@ impl Predictor {
         &self.model.source
     }
 
-    /// Whether instructions can be served (loads the semantic pipeline if not yet loaded).
+    /// The semantic pipeline, loaded at the first call. A failed load is not kept: the next
+    /// instruction tries again (after `scripts/setup.sh` has fetched the encoders, say), while
+    /// concurrent first calls load it once.
     pub fn grounder(&self) -> Result<&Grounder, ServiceError> {
-        self.grounder
-            .get_or_init(|| {
-                crate::instructed::load_grounder(self.model_dir.as_deref(), self.policy_dir.as_deref())
-                    .map_err(|e| format!("{e:#}"))
-            })
-            .as_ref()
-            .map_err(|e| ServiceError::Unavailable(format!("instructions need the semantic pipeline, which did not load ({e}); run `bash scripts/setup.sh`")))
+        if let Some(g) = self.grounder.get() {
+            return Ok(g);
+        }
+        let _one_at_a_time = self.loading.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(g) = self.grounder.get() {
+            return Ok(g);
+        }
+        let g = crate::instructed::load_grounder(self.model_dir.as_deref(), self.policy_dir.as_deref())
+            .map_err(|e| {
+                ServiceError::Unavailable(format!(
+                    "instructions need the semantic pipeline, which did not load ({e:#}); run `bash scripts/setup.sh`"
+                ))
+            })?;
+        Ok(self.grounder.get_or_init(|| g))
     }
 
     /// Runs one request.
