@@ -72,6 +72,40 @@ fn colour_of(id: u8) -> [u8; 3] {
     ]
 }
 
+/// A depth buffer for drawing points as 2x2 splats, nearest wins (sparse clouds read as surfaces).
+struct ZBuffer {
+    w: usize,
+    h: usize,
+    depth: Vec<f64>,
+}
+
+impl ZBuffer {
+    fn new(w: usize, h: usize) -> Self {
+        Self {
+            w,
+            h,
+            depth: vec![f64::INFINITY; w * h],
+        }
+    }
+
+    /// The pixels (x, y) of the splat at `(u, v)` that a point at depth `z` wins.
+    fn splat(&mut self, u: f64, v: f64, z: f64) -> Vec<(usize, usize)> {
+        let mut won = Vec::with_capacity(4);
+        for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (x, y) = (u as i64 + du, v as i64 + dv);
+            if x < 0 || y < 0 || x as usize >= self.w || y as usize >= self.h {
+                continue;
+            }
+            let j = y as usize * self.w + x as usize;
+            if z < self.depth[j] {
+                self.depth[j] = z;
+                won.push((x as usize, y as usize));
+            }
+        }
+        won
+    }
+}
+
 /// Gripper wireframe segments in the gripper frame, m.
 fn gripper_segments(g: &Grasp) -> Vec<(Vector3<f64>, Vector3<f64>)> {
     let (w, d) = (g.width / 2.0, g.depth);
@@ -178,25 +212,15 @@ pub fn draw_frame(
         let (u, v) = k.project(&Point3::from(q))?;
         Some((u + w as f64, v + h as f64, q.z))
     };
-    let mut zbuf = vec![f64::INFINITY; w * h];
+    let mut zbuf = ZBuffer::new(w, h);
     for (i, p) in &cloud {
         let Some((u, v, z)) = view(p) else { continue };
-        let (x, y) = (u as i64 - w as i64, v as i64 - h as i64);
-        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let (xx, yy) = (x + dx, y + dy);
-            if xx >= 0
-                && yy >= 0
-                && (xx as usize) < w
-                && (yy as usize) < h
-                && z < zbuf[yy as usize * w + xx as usize]
-            {
-                zbuf[yy as usize * w + xx as usize] = z;
-                canvas.set(
-                    xx + w as i64,
-                    yy + h as i64,
-                    [rgb.data[3 * i], rgb.data[3 * i + 1], rgb.data[3 * i + 2]],
-                );
-            }
+        for (x, y) in zbuf.splat(u - w as f64, v - h as f64, z) {
+            canvas.set(
+                (x + w) as i64,
+                (y + h) as i64,
+                [rgb.data[3 * i], rgb.data[3 * i + 1], rgb.data[3 * i + 2]],
+            );
         }
     }
     let direct = |p: &Point3<f64>| -> Option<(f64, f64, f64)> {
@@ -309,7 +333,7 @@ pub fn splat_cloud(
         cy: h / 2.0 - f * (lo[1] + hi[1]) / 2.0,
     };
     let (wi, hi_px) = (SPLAT_SIZE.0 as usize, SPLAT_SIZE.1 as usize);
-    let mut depth = vec![f64::INFINITY; wi * hi_px];
+    let mut zbuf = ZBuffer::new(wi, hi_px);
     let mut px = vec![[20u8, 20, 24]; wi * hi_px];
     for &i in &front {
         let p = points[i];
@@ -328,17 +352,8 @@ pub fn splat_cloud(
             },
             |c| c[i],
         );
-        // 2x2 splats so sparse clouds read as surfaces.
-        for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let (x, y) = (u as i64 + du, v as i64 + dv);
-            if x < 0 || y < 0 || x as usize >= wi || y as usize >= hi_px {
-                continue;
-            }
-            let j = y as usize * wi + x as usize;
-            if p.z < depth[j] {
-                depth[j] = p.z;
-                px[j] = c;
-            }
+        for (x, y) in zbuf.splat(u, v, p.z) {
+            px[y * wi + x] = c;
         }
     }
     let img = Image {

@@ -1,6 +1,7 @@
 //! An RGB-D frame from PNGs and a camera: depth (16-bit, in the camera's depth unit), an optional
 //! registered RGB image and an optional mask, back-projected to a cloud in the camera frame.
 
+use mmgrasp_data::camera::depth_to_cloud;
 use mmgrasp_data::image::{parse_depth, parse_label, parse_rgb, DepthImage, RgbImage};
 
 use crate::camera::Camera;
@@ -121,20 +122,14 @@ impl RgbdImages {
                 ),
             ));
         }
-        let w = d.width as usize;
         let (near, far) = camera.depth_range;
         let mut cloud = PointCloud::with_capacity(readings.len(), self.rgb.is_some());
         let mut pixels = Vec::with_capacity(readings.len());
-        for (i, &v) in d.data.iter().enumerate() {
-            let z = f64::from(v) / camera.factor_depth;
-            if v == 0 || z < near || z > far || self.mask.as_ref().is_some_and(|m| m.data[i] == 0) {
+        for (i, p) in depth_to_cloud(d, &camera.intrinsics, camera.factor_depth) {
+            if p.z < near || p.z > far || self.mask.as_ref().is_some_and(|m| m.data[i] == 0) {
                 continue;
             }
-            cloud.points.push(
-                camera
-                    .intrinsics
-                    .unproject((i % w) as f64, (i / w) as f64, z),
-            );
+            cloud.points.push(p);
             if let (Some(rgb), Some(c)) = (&self.rgb, cloud.colors.as_mut()) {
                 c.push([rgb.data[3 * i], rgb.data[3 * i + 1], rgb.data[3 * i + 2]]);
             }
