@@ -36,7 +36,7 @@ use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_sensor::rgbd::RgbdImages;
 use mmgrasp_sensor::{
-    BaseFromCamera, Camera, ErrorKind, Frame, NonFinite, PointCloud, SensorError, Workspace,
+    BaseFromCamera, Camera, Frame, NonFinite, PointCloud, SensorError, Workspace,
 };
 
 use crate::model::TrainedModel;
@@ -329,16 +329,6 @@ fn crop(
             .as_ref()
             .map(|c| keep.iter().map(|&i| c[i]).collect()),
     })
-}
-
-impl ServiceError {
-    /// The sensor error kind, for an input error.
-    pub fn input_kind(&self) -> Option<ErrorKind> {
-        match self {
-            ServiceError::Input(e) => Some(e.kind),
-            _ => None,
-        }
-    }
 }
 
 /// Candidates drawn after the first.
