@@ -244,9 +244,18 @@ enum Command {
         /// Output folder (checkpoints, metrics, config).
         #[arg(long, default_value = "runs/default")]
         out: PathBuf,
-        /// Continue from the newest checkpoint in --out.
+        /// Continue from the checkpoint in --out, exactly where it stopped.
         #[arg(long)]
         resume: bool,
+        /// Stage 1: write a checkpoint and stop after this many minutes (resume later with --resume).
+        #[arg(long)]
+        max_minutes: Option<f64>,
+        /// Stage 1: override the supervision (quality: the first design; graspness: GSNet's).
+        #[arg(long)]
+        supervision: Option<mmgrasp::net::loss::Supervision>,
+        /// Stage 1: validate every this many steps (0: only at epoch ends).
+        #[arg(long)]
+        validate_every: Option<usize>,
         /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
         /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
         /// default 0-99; it tests on 100-189).
@@ -361,6 +370,9 @@ fn main() -> Result<()> {
             seed,
             out,
             resume,
+            max_minutes,
+            supervision,
+            validate_every,
             stage,
             test_scenes,
             image_size,
@@ -396,8 +408,18 @@ fn main() -> Result<()> {
                     .transpose()?,
                 epochs,
                 seed,
+                supervision,
+                validate_every,
             };
-            run_train(config, print_default, paper, &overrides, &out, resume)
+            run_train(
+                config,
+                print_default,
+                paper,
+                &overrides,
+                &out,
+                resume,
+                max_minutes,
+            )
         }
         Command::Sim {
             trials,
@@ -727,6 +749,8 @@ struct TrainOverrides {
     scenes: Option<Vec<u32>>,
     epochs: Option<usize>,
     seed: Option<u64>,
+    supervision: Option<mmgrasp::net::loss::Supervision>,
+    validate_every: Option<usize>,
 }
 
 impl TrainOverrides {
@@ -745,6 +769,17 @@ impl TrainOverrides {
         }
         if let Some(s) = self.seed {
             cfg.seed = s;
+        }
+        if let Some(s) = self.supervision {
+            cfg.supervision = s;
+        }
+        if let (Some(n), Some(v)) = (self.validate_every, cfg.validation.as_mut()) {
+            v.every = n;
+        }
+        // Validation scenes are never trained on.
+        if let Some(v) = cfg.validation.as_mut() {
+            let held_out = &v.scenes;
+            cfg.scenes.retain(|s| !held_out.contains(s));
         }
     }
 }
@@ -770,6 +805,7 @@ fn run_train(
     overrides: &TrainOverrides,
     out: &std::path::Path,
     resume: bool,
+    max_minutes: Option<f64>,
 ) -> Result<()> {
     use mmgrasp::net::train::{train, TrainConfig};
     let default = if paper {
@@ -799,31 +835,80 @@ fn run_train(
         .progress_chars("=> "),
     );
     let started = std::time::Instant::now();
-    let logs = train(&cfg, out, resume, &|epoch, step, steps| {
-        bar.set_length(steps as u64);
-        bar.set_message(format!("{epoch}"));
-        bar.set_position(step as u64);
+    let deadline = max_minutes.map(|m| started + std::time::Duration::from_secs_f64(m * 60.0));
+    let last_drawn = std::cell::Cell::new(None::<f64>);
+    let on_step = |p: &mmgrasp::net::train::Progress| {
+        bar.set_length(p.steps as u64);
+        bar.set_message(format!(
+            "{}{}",
+            p.epoch,
+            p.validation_ap
+                .map_or(String::new(), |ap| format!(" (validation AP {ap:.2})"))
+        ));
+        bar.set_position(p.step as u64);
         // Without a terminal the bar is hidden: a line every tenth of an epoch instead.
-        if bar.is_hidden() && (step * 10 / steps.max(1) != (step - 1) * 10 / steps.max(1)) {
+        if bar.is_hidden() && (p.step * 10 / p.steps.max(1) != (p.step - 1) * 10 / p.steps.max(1)) {
             eprintln!(
-                "epoch {epoch}: {step}/{steps} frames, {:.0} s",
-                started.elapsed().as_secs_f64()
+                "epoch {}: {}/{} frames, {:.0} s in this run{}",
+                p.epoch,
+                p.step,
+                p.steps,
+                p.seconds,
+                p.validation_ap
+                    .map_or(String::new(), |ap| format!(", validation AP {ap:.2}"))
             );
         }
-    })?;
+        // Redraw the learning curves after each validation, so a long run can be watched.
+        if p.validation_ap != last_drawn.get() {
+            last_drawn.set(p.validation_ap);
+            if let Err(e) = mmgrasp::plot::draw_learning_curves(out) {
+                tracing::warn!("learning curves: {e:#}");
+            }
+        }
+    };
+    let should_stop = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
+    let report = train(
+        &cfg,
+        out,
+        resume,
+        &mmgrasp::net::train::TrainHooks {
+            on_step: &on_step,
+            should_stop: &should_stop,
+        },
+    )?;
     bar.finish_and_clear();
-    for l in &logs {
+    for l in &report.validations {
+        println!(
+            "validation  epoch {:3} step {:4}  AP {:.2} / AP0.8 {:.2} / AP0.4 {:.2}{}  ({:.0} s)",
+            l.epoch,
+            l.step,
+            l.ap.ap,
+            l.ap.ap_08,
+            l.ap.ap_04,
+            if l.best { "  best" } else { "" },
+            l.seconds
+        );
+    }
+    for l in &report.epochs {
         println!(
             "epoch {:3}  lr {:.0e}  loss {:.4}  ({:.0} s)",
             l.epoch, l.lr, l.loss.total, l.seconds
         );
     }
-    println!(
-        "model written to {}",
-        out.join("model.safetensors").display()
-    );
-    if let Some(png) = mmgrasp::plot::draw_loss_curves(out)? {
-        println!("loss curves drawn to {}", png.display());
+    if report.finished {
+        println!(
+            "model written to {}",
+            out.join("model.safetensors").display()
+        );
+    } else {
+        println!(
+            "stopped after {:.1} min; checkpoint in {} (continue with --resume)",
+            started.elapsed().as_secs_f64() / 60.0,
+            out.join("checkpoint").display()
+        );
+    }
+    if let Some(png) = mmgrasp::plot::draw_learning_curves(out)? {
+        println!("learning curves drawn to {}", png.display());
     }
     Ok(())
 }

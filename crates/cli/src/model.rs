@@ -6,9 +6,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use mmgrasp_geometry::{GraspGroup, Point3};
-use mmgrasp_net::input::workspace_and_input;
 use mmgrasp_net::model::GeometricBranch;
-use mmgrasp_net::train::{compute_device, load_model, load_model_from_bytes, predict, TrainConfig};
+use mmgrasp_net::train::{compute_device, load_model, load_model_from_bytes, TrainConfig};
+use mmgrasp_net::validation::predict_frame;
 
 /// The shipped model's training configuration.
 const DEFAULT_CONFIG: &[u8] = include_bytes!("../../../models/default/config.json");
@@ -69,12 +69,13 @@ impl TrainedModel {
         seed: u64,
         collision_filter: bool,
     ) -> Result<GraspGroup> {
-        let (workspace, input) = workspace_and_input(cloud, points.unwrap_or(self.points), seed);
-        let mut g = predict(&self.net, &input, &compute_device())?;
-        if collision_filter {
-            g = mmgrasp_net::collision::collision_filter(&g, &workspace);
-        }
-        g.sort_by_score();
-        Ok(g)
+        Ok(predict_frame(
+            &self.net,
+            cloud,
+            points.unwrap_or(self.points),
+            seed,
+            collision_filter,
+            &compute_device(),
+        )?)
     }
 }

@@ -81,7 +81,7 @@ fn main() -> anyhow::Result<()> {
                 .indices
                 .iter()
                 .zip(&fwd.approaches)
-                .map(|(&i, a)| match reader.best_view(&sample, i) {
+                .map(|(&i, a)| match reader.best_view(&sample, i, cfg.supervision.views_by_fraction()) {
                     Some(v) => -reader.grid().views()[v],
                     None => *a,
                 })
@@ -89,9 +89,16 @@ fn main() -> anyhow::Result<()> {
             let gt = Teacher {
                 seeds: fwd.seeds.indices.clone(),
                 approaches: gt_approaches,
+                own_view: Vec::new(),
             };
             let fwd_gt = net.forward(&sample.points, Some(&gt), &dev)?;
-            let t = teacher(&reader, &sample, cfg.model.generation.seeds);
+            let t = teacher(
+                &reader,
+                &sample,
+                cfg.model.generation.seeds,
+                cfg.supervision,
+                0,
+            );
             let fwd_t = net.forward(&sample.points, Some(&t), &dev)?;
             for (mode, fw) in [("pred", &fwd), ("gt_view", &fwd_gt), ("teacher", &fwd_t)] {
                 let path = dump_path(&out.join(mode), s, Camera::Realsense, f);
@@ -101,7 +108,7 @@ fn main() -> anyhow::Result<()> {
             let (cells, cells_gt) = (DecodedCells::new(&fwd)?, DecodedCells::new(&fwd_gt)?);
             for (m, &seed) in fwd.seeds.indices.iter().enumerate() {
                 c.seeds += 1;
-                let Some(vt) = reader.view_target(&sample, &maps, seed) else {
+                let Some(vt) = reader.view_target(&sample, &maps, seed, cfg.supervision.views_by_fraction()) else {
                     continue;
                 };
                 c.labelled += 1;

@@ -72,10 +72,24 @@ fn main() -> anyhow::Result<()> {
     if std::env::var("NO_MANIFOLD").is_ok() {
         (w.hyperbolic, w.spherical) = (0.0, 0.0);
     }
-    let t = teacher(&reader, &sample, cfg.generation.seeds);
+    let t = teacher(
+                &reader,
+                &sample,
+                cfg.generation.seeds,
+                mmgrasp_net::loss::Supervision::Graspness,
+                0,
+            );
     for s in 0..steps {
         let fwd = net.forward(&sample.points, Some(&t), &dev)?;
-        let (loss, terms) = stage1_loss(&net, &fwd, &sample, &reader, &w, &dev)?;
+        let (loss, terms) = stage1_loss(
+            &net,
+            &fwd,
+            &sample,
+            &reader,
+            &w,
+            mmgrasp_net::loss::Supervision::Graspness,
+            &dev,
+        )?;
         opt.backward_step(&loss)?;
         if s % REPORT_EVERY == 0 || s + 1 == steps {
             let (n, any, hit) = hits(&reader, &sample, &fwd)?;

@@ -56,7 +56,13 @@ fn main() -> anyhow::Result<()> {
         let mut times = [0f64; 8];
         for _ in 0..n {
             let t = Instant::now();
-            let tf = teacher(&reader, &sample, cfg.generation.seeds);
+            let tf = teacher(
+                &reader,
+                &sample,
+                cfg.generation.seeds,
+                mmgrasp_net::loss::Supervision::Graspness,
+                0,
+            );
             times[0] += ms(t);
             let t = Instant::now();
             let h = Hierarchy::build(&sample.points, &cfg.encoder.strides, cfg.encoder.k, &dev)?;
@@ -77,7 +83,15 @@ fn main() -> anyhow::Result<()> {
             times[4] += ms(t);
             let t = Instant::now();
             let fwd = net.forward(&sample.points, Some(&tf), &dev)?;
-            let (loss, _) = stage1_loss(&net, &fwd, &sample, &reader, &w, &dev)?;
+            let (loss, _) = stage1_loss(
+            &net,
+            &fwd,
+            &sample,
+            &reader,
+            &w,
+            mmgrasp_net::loss::Supervision::Graspness,
+            &dev,
+        )?;
             times[5] += ms(t);
             let t = Instant::now();
             let grads = loss.backward()?;

@@ -5,7 +5,9 @@
 //! heads (eq. 6, [`grasp_head`]), the multi-manifold regulariser (eq. 14-19, [`manifold`]), the losses
 //! (eq. 7, 16, 17, [`loss`]) and training ([`train`]); [`model::GeometricBranch`] ties them together.
 
+pub mod adam;
 pub mod attention;
+pub mod checkpoint;
 pub mod collision;
 pub mod encoder;
 pub mod fused;
@@ -22,4 +24,6 @@ pub mod ops;
 pub mod seeded;
 pub mod targets;
 pub mod train;
+pub mod train_log;
+pub mod validation;
 pub mod view_head;

@@ -10,6 +10,67 @@ use serde::{Deserialize, Serialize};
 use crate::model::{Forward, GeometricBranch};
 use crate::targets::{Sample, SampleReader};
 
+/// How label grasps become head targets. Both keep eq. 7's terms; `docs/supervision.md` compares
+/// them with GraspNet-baseline / GSNet and with the seed paper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Supervision {
+    /// The first design: view targets are the best label score along each view; every seed is
+    /// grouped along its label-best view; widths regressed in decimetres; targets from the nearest
+    /// label point within [`crate::targets::LABEL_MATCH_M`].
+    #[default]
+    Quality,
+    /// GSNet's principles: view targets are the view graspness (fraction of good, collision-free
+    /// cells, per-seed normalised); half the seeds are grouped along the branch's own best view, so
+    /// the score head learns to rank the views inference will use; widths regressed in centimetres;
+    /// teacher seeds only where a label point lies within [`GRASPNESS_SEED_MATCH_M`].
+    Graspness,
+}
+
+/// Under [`Supervision::Graspness`], a point may be a teacher seed only if a label point of its
+/// object lies this close, m (the labels' point spacing is ~1-2 cm; a grasp at 2 cm is another grasp).
+pub const GRASPNESS_SEED_MATCH_M: f32 = 0.01;
+/// Under [`Supervision::Graspness`], the share of seeds grouped along the branch's own best view.
+pub const OWN_VIEW_SHARE: f64 = 0.5;
+
+impl std::str::FromStr for Supervision {
+    type Err = String;
+
+    /// `quality` or `graspness`.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "quality" => Ok(Self::Quality),
+            "graspness" => Ok(Self::Graspness),
+            _ => Err(format!(
+                "unknown supervision {s:?}: quality (the first design) or graspness (GSNet's)"
+            )),
+        }
+    }
+}
+
+impl Supervision {
+    /// View targets by view graspness (GSNet) rather than by the best grasp along the view.
+    pub fn views_by_fraction(self) -> bool {
+        self == Self::Graspness
+    }
+
+    /// Width regression units per metre.
+    fn width_units(self) -> f64 {
+        match self {
+            Self::Quality => 10.0,
+            Self::Graspness => 100.0,
+        }
+    }
+
+    /// Inverse temperature of L_reg^d's softmax over the predicted depth scores.
+    fn depth_sharpness(self) -> f64 {
+        match self {
+            Self::Quality => 1.0,
+            Self::Graspness => SCORE_UNITS,
+        }
+    }
+}
+
 /// Loss weights.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LossWeights {
@@ -57,6 +118,27 @@ pub struct LossTerms {
     pub manifold: f32,
 }
 
+impl LossTerms {
+    /// The mean of each term over `all`.
+    pub fn mean(all: &[LossTerms]) -> LossTerms {
+        let n = all.len().max(1) as f32;
+        let mut m = LossTerms::default();
+        for t in all {
+            m.total += t.total / n;
+            m.objectness += t.objectness / n;
+            m.graspness += t.graspness / n;
+            m.view += t.view / n;
+            m.rotation += t.rotation / n;
+            m.depth += t.depth / n;
+            m.width += t.width / n;
+            m.score += t.score / n;
+            m.tolerance += t.tolerance / n;
+            m.manifold += t.manifold / n;
+        }
+        m
+    }
+}
+
 /// Scores (grasp and view quality, 1.1 - μ ∈ [0.1, 1]) are regressed in tenths: smooth L1 on raw
 /// scores sits in its quadratic range, where a 0.1 error costs 0.005 and barely moves the heads.
 pub const SCORE_UNITS: f64 = 10.0;
@@ -83,6 +165,7 @@ pub fn stage1_loss(
     sample: &Sample,
     reader: &SampleReader,
     w: &LossWeights,
+    supervision: Supervision,
     device: &Device,
 ) -> Result<(Tensor, LossTerms)> {
     let n = sample.points.len();
@@ -111,11 +194,12 @@ pub fn stage1_loss(
         Vec::new(),
     );
     let maps = reader.view_maps(sample);
+    let wu = supervision.width_units() as f32;
     for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
         let Some(t) = reader.seed_target(sample, seed, a) else {
             continue;
         };
-        if let Some(v) = reader.view_target(sample, &maps, seed) {
+        if let Some(v) = reader.view_target(sample, &maps, seed, supervision.views_by_fraction()) {
             views.push((m as u32, v));
         }
         let (best, bs) = (0..cells).fold((0, 0f32), |b, c| {
@@ -132,7 +216,7 @@ pub fn stage1_loss(
         }
         rows.push(m as u32);
         score.extend(t.score);
-        width.extend(t.width.iter().map(|x| 10.0 * x));
+        width.extend(t.width.iter().map(|x| wu * x));
         tol.extend(t.tolerance);
     }
     let zero = || Tensor::zeros((), DType::F32, device);
@@ -167,7 +251,10 @@ pub fn stage1_loss(
         let valid = ts.gt(0f32)?.to_dtype(DType::F32)?;
         l_score = smooth_l1(&(&ps * SCORE_UNITS)?, &(&ts * SCORE_UNITS)?)?.mean_all()?;
         l_width = masked_mean(
-            &smooth_l1(&(pw * 10.0)?, &Tensor::from_vec(width, (r, cells), device)?)?,
+            &smooth_l1(
+                &(pw * f64::from(wu))?,
+                &Tensor::from_vec(width, (r, cells), device)?,
+            )?,
             &valid,
         )?;
         l_tol = masked_mean(
@@ -198,7 +285,7 @@ pub fn stage1_loss(
                 device,
             )?;
             let sel = at_angle.broadcast_mul(&onehot)?.sum(1)?; // [k, 4]
-            let p = candle_nn::ops::softmax(&sel, D::Minus1)?;
+            let p = candle_nn::ops::softmax(&(sel * supervision.depth_sharpness())?, D::Minus1)?;
             let depths = Tensor::from_vec(
                 DEPTHS_M
                     .iter()

@@ -100,6 +100,9 @@ pub struct Teacher {
     pub seeds: Vec<usize>,
     /// The approach of each seed (unit, camera frame).
     pub approaches: Vec<Vector3<f64>>,
+    /// Per seed: group it along the branch's own best view instead of `approaches` (so the heads
+    /// also learn to score the views inference picks; empty = none).
+    pub own_view: Vec<bool>,
 }
 
 /// Everything one forward pass produces.
@@ -177,6 +180,20 @@ impl GeometricBranch {
             self.generation
                 .forward(points, &feats, teacher.map(|t| t.seeds.as_slice()))?;
         let approaches = match teacher {
+            Some(t) if t.own_view.iter().any(|&o| o) => {
+                let best = top_views(&seeds.view_scores, 1)?;
+                t.approaches
+                    .iter()
+                    .enumerate()
+                    .map(|(m, a)| {
+                        if t.own_view.get(m).copied().unwrap_or(false) {
+                            -self.grid.views()[best[m][0]]
+                        } else {
+                            *a
+                        }
+                    })
+                    .collect()
+            }
             Some(t) => t.approaches.clone(),
             None => {
                 let n = self.cfg.views_per_seed.max(1);

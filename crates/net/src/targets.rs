@@ -40,6 +40,9 @@ pub struct FrameObject {
     pub points_cam: Vec<Point3<f64>>,
     /// Per label point: the quality (max label score over angles and depths) of each object-frame view.
     pub view_quality: Vec<[f32; NUM_VIEWS]>,
+    /// Per label point: the fraction of the 48 (angle, depth) cells of each object-frame view that
+    /// are good and collision-free (GSNet's view graspness).
+    pub view_fraction: Vec<[f32; NUM_VIEWS]>,
     /// Per label point: graspness, the fraction of its grasps that are good and collision-free.
     pub graspness: Vec<f32>,
 }
@@ -53,6 +56,8 @@ pub struct Sample {
     pub owner: Vec<Option<usize>>,
     /// Per point graspness target.
     pub graspness: Vec<f32>,
+    /// Per point: distance to the nearest label point of its object, m (infinite for the background).
+    pub label_distance: Vec<f32>,
     /// Objects of the frame.
     pub objects: Vec<FrameObject>,
 }
@@ -146,23 +151,29 @@ impl SampleReader {
                 .collect();
             let np = labels.points.len();
             let mut view_quality = vec![[0f32; NUM_VIEWS]; np];
+            let mut view_fraction = vec![[0f32; NUM_VIEWS]; np];
             let mut graspness = vec![0f32; np];
-            for (p, (vq, g)) in view_quality
+            let cells = (NUM_ANGLES * DEPTHS_M.len()) as f32;
+            for (p, ((vq, vf), g)) in view_quality
                 .iter_mut()
+                .zip(view_fraction.iter_mut())
                 .zip(graspness.iter_mut())
                 .enumerate()
             {
                 let mut good = 0usize;
-                for (v, q) in vq.iter_mut().enumerate() {
+                for (v, (q, f)) in vq.iter_mut().zip(vf.iter_mut()).enumerate() {
+                    let mut in_view = 0usize;
                     for a in 0..NUM_ANGLES {
                         for d in 0..DEPTHS_M.len() {
                             let idx = label_index(p, v, a, d);
                             if labels.mu[idx] > 0.0 && free[idx] {
                                 *q = q.max(label_score(labels.mu[idx]));
-                                good += 1;
+                                in_view += 1;
                             }
                         }
                     }
+                    *f = in_view as f32 / cells;
+                    good += in_view;
                 }
                 *g = good as f32 / PER_POINT as f32;
             }
@@ -178,6 +189,7 @@ impl SampleReader {
                 free: Arc::new(free),
                 points_cam,
                 view_quality,
+                view_fraction,
                 graspness,
             });
         }
@@ -200,6 +212,7 @@ impl SampleReader {
         let mut points = Vec::with_capacity(cloud.len());
         let mut owner = Vec::with_capacity(cloud.len());
         let mut graspness = Vec::with_capacity(cloud.len());
+        let mut label_distance = Vec::with_capacity(cloud.len());
         for (pix, p) in cloud {
             let l = label.data[pix];
             let o = if l > 0 {
@@ -207,22 +220,26 @@ impl SampleReader {
             } else {
                 None
             };
-            let g = o.map_or(0.0, |o| {
+            let (g, dist) = o.map_or((0.0, f32::INFINITY), |o| {
                 let nn = trees[o].nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z]);
-                if nn.distance.sqrt() < LABEL_MATCH_M {
+                let dist = nn.distance.sqrt();
+                let g = if dist < LABEL_MATCH_M {
                     objects[o].graspness[nn.item as usize]
                 } else {
                     0.0
-                }
+                };
+                (g, dist as f32)
             });
             points.push(p);
             owner.push(o);
             graspness.push(g);
+            label_distance.push(dist);
         }
         Ok(Sample {
             points,
             owner,
             graspness,
+            label_distance,
             objects,
         })
     }
@@ -242,11 +259,17 @@ impl SampleReader {
     }
 
     /// The best camera-frame view of a seed (its label point's best object view, rotated into the
-    /// camera), if it has a good label at all.
-    pub fn best_view(&self, sample: &Sample, seed: usize) -> Option<usize> {
+    /// camera), if it has a good label at all: best by the view's quality (its best grasp) or, with
+    /// `by_fraction`, by its view graspness (the fraction of its cells that hold).
+    pub fn best_view(&self, sample: &Sample, seed: usize, by_fraction: bool) -> Option<usize> {
         let (o, lp) = self.label_point(sample, seed)?;
         let obj = &sample.objects[o];
-        let (v, q) = obj.view_quality[lp]
+        let per_view = if by_fraction {
+            &obj.view_fraction[lp]
+        } else {
+            &obj.view_quality[lp]
+        };
+        let (v, q) = per_view
             .iter()
             .enumerate()
             .fold((0, 0f32), |b, (v, &q)| if q > b.1 { (v, q) } else { b });
@@ -276,17 +299,27 @@ impl SampleReader {
     }
 
     /// View-score target of a seed `[300]`: for each camera-frame view, the quality of the best good
-    /// collision-free label along it at the seed's label point (0 where none). `maps` from
-    /// [`Self::view_maps`].
+    /// collision-free label along it at the seed's label point (0 where none); with `by_fraction`,
+    /// GSNet's view graspness instead (the fraction of the view's cells that are good and free),
+    /// scaled so the seed's best view reads 1 (GSNet normalises it per point the same way). `maps`
+    /// from [`Self::view_maps`].
     pub fn view_target(
         &self,
         sample: &Sample,
         maps: &[Vec<usize>],
         seed: usize,
+        by_fraction: bool,
     ) -> Option<Vec<f32>> {
         let (o, lp) = self.label_point(sample, seed)?;
-        let q = &sample.objects[o].view_quality[lp];
-        Some(maps[o].iter().map(|&v| q[v]).collect())
+        let obj = &sample.objects[o];
+        if !by_fraction {
+            let q = &obj.view_quality[lp];
+            return Some(maps[o].iter().map(|&v| q[v]).collect());
+        }
+        let f = &obj.view_fraction[lp];
+        let max = f.iter().copied().fold(0.0f32, f32::max);
+        let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
+        Some(maps[o].iter().map(|&v| f[v] * scale).collect())
     }
 
     /// Head targets of a seed grouped along `approach` (camera frame): each camera-frame (angle, depth)

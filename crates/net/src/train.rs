@@ -1,29 +1,42 @@
 //! Stage-1 training: Adam (lr 1e-3, × 0.1 every `decay_every` epochs), augmentation by a random
-//! rotation about the optical axis and point jitter, a metrics log, and atomic safetensors
-//! checkpoints every epoch with resume.
+//! rotation about the optical axis and point jitter, per-step and validation logs, and a checkpoint
+//! (parameters, Adam's moments, the position in the epoch) every few steps, so a run stopped at any
+//! moment resumes bit for bit ([`crate::checkpoint`]).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use candle_core::{DType, Device, Result};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{VarBuilder, VarMap};
 use mmgrasp_data::Camera;
 use mmgrasp_geometry::{Point3, Rotation3, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::adam::Adam;
+use crate::checkpoint::{Checkpoint, TrainState};
 use crate::generation::utility_seeds;
-use crate::loss::{stage1_loss, LossTerms, LossWeights};
+use crate::loss::{stage1_loss, LossTerms, LossWeights, Supervision, OWN_VIEW_SHARE};
 use crate::model::{GeometricBranch, GeometricConfig, Teacher};
 use crate::seeded::seeded_var_builder;
 use crate::targets::{Sample, SampleReader};
+pub use crate::train_log::{read_step_log, read_validation_log, EpochLog, StepLog, ValidationLog};
+use crate::train_log::{MetricsLine, RunLogs};
+use crate::validation::{ValidationConfig, ValidationSet};
 
 /// Frames read ahead of the optimiser.
 const PREFETCH_FRAMES: usize = 2;
 /// Mixed into a frame's seed for its augmentation stream.
 const AUGMENT_STREAM: u64 = 0xA11C_E5ED;
+/// Mixed into a frame's seed for the teacher's choice of seeds grouped along their own view.
+const TEACHER_STREAM: u64 = 0x7EAC_4E55;
+/// Steps between checkpoints by default (~25 s on 2 CPU cores).
+pub const DEFAULT_CHECKPOINT_EVERY: usize = 25;
+
+fn default_checkpoint_every() -> usize {
+    DEFAULT_CHECKPOINT_EVERY
+}
 
 /// Point jitter σ, m, and its clip.
 const JITTER_M: (f64, f64) = (0.001, 0.003);
@@ -51,7 +64,19 @@ pub struct TrainConfig {
     pub augment: bool,
     /// Seed of every random choice.
     pub seed: u64,
+    /// How labels become head targets (configurations written before it existed: the first design).
+    #[serde(default)]
+    pub supervision: Supervision,
+    /// Validation frames scored during training (none: no validation).
+    #[serde(default)]
+    pub validation: Option<ValidationConfig>,
+    /// Steps between checkpoints.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
 }
+
+/// Training-split scenes of the default benchmark held out for validation.
+pub const VALIDATION_SCENES: std::ops::Range<u32> = 95..100;
 
 /// The device training and inference run on: the first CUDA GPU when built with the `cuda` feature
 /// and one is present, else the CPU.
@@ -64,22 +89,29 @@ pub fn compute_device() -> Device {
 }
 
 impl TrainConfig {
-    /// The default configuration: one epoch (~14 min on 2 CPU cores) over the 800 training frames of
-    /// the default synthetic benchmark at `data`. Measured: later epochs lower the loss but also the AP,
-    /// on training scenes as on test scenes (the objective does not yet track AP), so the default stops
-    /// at the best one.
+    /// The default configuration over the default synthetic benchmark at `data`: training scenes
+    /// 0-94 (760 frames, ~12 min an epoch on 2 CPU cores), scenes 95-99 held out for validation
+    /// (all 40 frames, every 200 steps), the graspness supervision, 12 epochs with the learning rate
+    /// × 0.1 after 8. A long run: resumable at any step, the best validated model kept.
     pub fn default_cpu(data: PathBuf) -> Self {
         Self {
             model: GeometricConfig::default(),
             loss: LossWeights::default(),
             data,
-            scenes: (0..100).collect(),
-            epochs: 1,
+            scenes: (0..VALIDATION_SCENES.start).collect(),
+            epochs: 12,
             lr: 1e-3,
-            decay_every: 4,
+            decay_every: 8,
             points: 4096,
             augment: true,
             seed: 0,
+            supervision: Supervision::Graspness,
+            validation: Some(ValidationConfig {
+                scenes: VALIDATION_SCENES.collect(),
+                frame_stride: 1,
+                every: 200,
+            }),
+            checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
         }
     }
 
@@ -179,54 +211,6 @@ impl Ablation {
     }
 }
 
-/// One epoch's log line.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct EpochLog {
-    /// Epoch index.
-    pub epoch: usize,
-    /// Learning rate used.
-    pub lr: f64,
-    /// Mean loss terms.
-    pub loss: LossTerms,
-    /// Wall time, s.
-    pub seconds: f64,
-}
-
-/// One training step's log line (`steps.jsonl`, written per finished epoch so a resumed run's file
-/// holds every step exactly once).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct StepLog {
-    /// Epoch index.
-    pub epoch: usize,
-    /// Step within the epoch.
-    pub step: usize,
-    /// Loss terms of the step.
-    pub loss: LossTerms,
-}
-
-/// Per-step log file of a training output folder.
-pub const STEP_LOG: &str = "steps.jsonl";
-
-/// Reads a training folder's per-step log (empty when there is none).
-pub fn read_step_log(out: &Path) -> std::io::Result<Vec<StepLog>> {
-    let path = out.join(STEP_LOG);
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    std::fs::read_to_string(&path)?
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            serde_json::from_str(l).map_err(|e| {
-                std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!("{}: {e}", path.display()),
-                )
-            })
-        })
-        .collect()
-}
-
 /// Rotates a sample about the camera's optical axis and jitters its points.
 pub fn augment(sample: &mut Sample, rng: &mut impl Rng) {
     let q = Rotation3::from_axis_angle(
@@ -248,146 +232,239 @@ pub fn augment(sample: &mut Sample, rng: &mut impl Rng) {
 }
 
 /// Teacher forcing: seeds by eq. 10 with the ground truth (σ_o = 1, σ_g = the graspness target) among
-/// the object points that have labels, each grouped along the approach of its best label view (the
-/// line of sight when it has none).
-pub fn teacher(reader: &SampleReader, sample: &Sample, m: usize) -> Teacher {
+/// the object points that have labels (under [`Supervision::Graspness`], a label point within
+/// [`crate::loss::GRASPNESS_SEED_MATCH_M`]), each grouped along the approach of its best label view
+/// (the line of sight when it has none); under [`Supervision::Graspness`] a share
+/// [`OWN_VIEW_SHARE`] of them, drawn with `seed`, along the branch's own best view instead.
+pub fn teacher(
+    reader: &SampleReader,
+    sample: &Sample,
+    m: usize,
+    supervision: Supervision,
+    seed: u64,
+) -> Teacher {
     let utility: Vec<f64> = sample
         .graspness
         .iter()
         .map(|&g| 1.0 + f64::from(g))
         .collect();
+    let near = match supervision {
+        Supervision::Quality => f32::INFINITY,
+        Supervision::Graspness => crate::loss::GRASPNESS_SEED_MATCH_M,
+    };
     let labelled: Vec<bool> = sample
         .owner
         .iter()
         .zip(&sample.graspness)
-        .map(|(o, &g)| o.is_some() && g > 0.0)
+        .zip(&sample.label_distance)
+        .map(|((o, &g), &d)| o.is_some() && g > 0.0 && d < near)
         .collect();
     let seeds = utility_seeds(&sample.points, &utility, &labelled, m);
+    let by_fraction = supervision.views_by_fraction();
     let approaches = seeds
         .iter()
-        .map(|&s| match reader.best_view(sample, s) {
+        .map(|&s| match reader.best_view(sample, s, by_fraction) {
             Some(v) => -reader.grid().views()[v],
             None => sample.points[s].coords.normalize(),
         })
         .collect();
-    Teacher { seeds, approaches }
+    let own_view = match supervision {
+        Supervision::Quality => Vec::new(),
+        Supervision::Graspness => {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ TEACHER_STREAM);
+            seeds
+                .iter()
+                .map(|_| rng.random_bool(OWN_VIEW_SHARE))
+                .collect()
+        }
+    };
+    Teacher {
+        seeds,
+        approaches,
+        own_view,
+    }
 }
 
-/// One optimisation step on a sample; returns the loss terms.
+/// One optimisation step on a sample (`seed`: the frame's, for the teacher's draws); returns the
+/// loss terms.
+#[allow(clippy::too_many_arguments)]
 pub fn train_step(
     net: &GeometricBranch,
-    opt: &mut AdamW,
+    opt: &mut Adam,
     sample: &Sample,
     reader: &SampleReader,
     w: &LossWeights,
+    supervision: Supervision,
+    seed: u64,
     device: &Device,
 ) -> Result<LossTerms> {
-    let t = teacher(reader, sample, net.cfg.generation.seeds);
+    let t = teacher(reader, sample, net.cfg.generation.seeds, supervision, seed);
     let fwd = net.forward(&sample.points, Some(&t), device)?;
-    let (loss, terms) = stage1_loss(net, &fwd, sample, reader, w, device)?;
+    let (loss, terms) = stage1_loss(net, &fwd, sample, reader, w, supervision, device)?;
     opt.backward_step(&loss)?;
     Ok(terms)
 }
 
-fn mean_terms(all: &[LossTerms]) -> LossTerms {
-    let n = all.len().max(1) as f32;
-    let mut m = LossTerms::default();
-    for t in all {
-        m.total += t.total / n;
-        m.objectness += t.objectness / n;
-        m.graspness += t.graspness / n;
-        m.view += t.view / n;
-        m.rotation += t.rotation / n;
-        m.depth += t.depth / n;
-        m.width += t.width / n;
-        m.score += t.score / n;
-        m.tolerance += t.tolerance / n;
-        m.manifold += t.manifold / n;
+/// What a call of [`train`] did.
+#[derive(Debug, Clone, Default)]
+pub struct TrainReport {
+    /// Epochs finished in this call.
+    pub epochs: Vec<EpochLog>,
+    /// Validations run in this call.
+    pub validations: Vec<ValidationLog>,
+    /// Whether every epoch of the configuration is done (false: stopped by the caller).
+    pub finished: bool,
+}
+
+/// Where a step leaves the run, for progress displays.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Epoch in progress.
+    pub epoch: usize,
+    /// Frames of it done.
+    pub step: usize,
+    /// Frames per epoch.
+    pub steps: usize,
+    /// Training wall time so far, over every session of the run, s.
+    pub seconds: f64,
+    /// The newest validation AP, %, if any.
+    pub validation_ap: Option<f64>,
+}
+
+/// How the caller follows and stops a run.
+pub struct TrainHooks<'a> {
+    /// Called after every step.
+    pub on_step: &'a dyn Fn(&Progress),
+    /// Checked after every step: `true` writes a checkpoint and returns (resume later).
+    pub should_stop: &'a dyn Fn() -> bool,
+}
+
+impl TrainHooks<'_> {
+    /// No display, never stops early.
+    pub fn silent() -> TrainHooks<'static> {
+        TrainHooks {
+            on_step: &|_| {},
+            should_stop: &|| false,
+        }
     }
-    m
 }
 
-/// Writes the parameters to `path` atomically.
-pub fn save_checkpoint(map: &VarMap, path: &Path) -> Result<()> {
-    let tmp = path.with_extension("safetensors.tmp");
-    map.save(&tmp)?;
-    std::fs::rename(&tmp, path).map_err(candle_core::Error::wrap)
+/// The frames of `scenes` in `root`, in order.
+fn scene_frames(root: &Path, scenes: &[u32]) -> Result<Vec<(u32, usize)>> {
+    let root = mmgrasp_data::GraspNetRoot::new(root);
+    let mut frames = Vec::new();
+    for &s in scenes {
+        let n = root
+            .frame_count(s, Camera::Realsense)
+            .map_err(candle_core::Error::wrap)?;
+        frames.extend((0..n).map(|f| (s, f)));
+    }
+    Ok(frames)
 }
 
-/// Trains into `out` (`config.json`, `metrics.jsonl`, `epoch_%03d.safetensors`, `model.safetensors`),
-/// resuming from the newest epoch checkpoint there if `resume`. `on_step` sees (epoch, step, steps).
+/// An epoch's frame order and per-frame seeds: a function of (run seed, epoch) alone, so a resumed
+/// run replays it.
+fn epoch_plan(cfg: &TrainConfig, frames: &[(u32, usize)], epoch: usize) -> Vec<((u32, usize), u64)> {
+    let mut rng =
+        rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
+    let mut order = frames.to_vec();
+    order.shuffle(&mut rng);
+    let seeds: Vec<u64> = order.iter().map(|_| rng.random()).collect();
+    order.into_iter().zip(seeds).collect()
+}
+
+/// Trains into `out`: `config.json`, `steps.jsonl` (every step's loss terms), `metrics.jsonl` (epoch
+/// means and validations), `checkpoint/` (resumable state, every `checkpoint_every` steps and when
+/// stopped), `model.safetensors` (the newest parameters), `best.safetensors` (the best validated
+/// ones), `epoch_%03d.safetensors`. With `resume`, continues from `out`'s checkpoint exactly where
+/// it stopped; a resumed run's files equal those of a run never stopped.
 pub fn train(
     cfg: &TrainConfig,
     out: &Path,
     resume: bool,
-    on_step: &dyn Fn(usize, usize, usize),
-) -> Result<Vec<EpochLog>> {
+    hooks: &TrainHooks,
+) -> Result<TrainReport> {
     let device = compute_device();
     std::fs::create_dir_all(out).map_err(candle_core::Error::wrap)?;
-    std::fs::write(
-        out.join("config.json"),
-        serde_json::to_vec_pretty(cfg).map_err(candle_core::Error::wrap)?,
-    )
-    .map_err(candle_core::Error::wrap)?;
-    let mut map = VarMap::new();
+    let map = VarMap::new();
     let net = GeometricBranch::load(seeded_var_builder(&map, cfg.seed, &device), &cfg.model)?;
-    let mut start = 0;
-    if resume {
-        let last = (0..cfg.epochs)
-            .rev()
-            .find(|e| out.join(format!("epoch_{e:03}.safetensors")).exists());
-        if let Some(e) = last {
-            map.load(out.join(format!("epoch_{e:03}.safetensors")))?;
-            start = e + 1;
+    let mut opt = Adam::new(&map, cfg.lr)?;
+    let checkpoint = Checkpoint::new(out);
+    let mut state = match resume.then(|| checkpoint.load(&map, &mut opt, &device)).transpose()? {
+        Some(Some(state)) => state,
+        _ => TrainState::default(),
+    };
+    let fresh = state == TrainState::default();
+    let config_json = serde_json::to_vec_pretty(cfg).map_err(candle_core::Error::wrap)?;
+    if !fresh {
+        let written = std::fs::read(out.join("config.json")).unwrap_or_default();
+        if written != config_json {
+            candle_core::bail!(
+                "{}: the checkpoint belongs to another configuration (config.json differs); \
+                 resume with the same configuration or train into a new folder",
+                out.display()
+            );
         }
     }
+    std::fs::write(out.join("config.json"), &config_json).map_err(candle_core::Error::wrap)?;
+    let mut logs = RunLogs::open(out, &state)?;
     let reader = SampleReader::new(&cfg.data, Camera::Realsense);
-    let root = mmgrasp_data::GraspNetRoot::new(&cfg.data);
-    let mut frames = Vec::new();
-    for &s in &cfg.scenes {
-        for f in 0..root
-            .frame_count(s, Camera::Realsense)
-            .map_err(candle_core::Error::wrap)?
-        {
-            frames.push((s, f));
-        }
+    let frames = scene_frames(&cfg.data, &cfg.scenes)?;
+    if frames.is_empty() {
+        candle_core::bail!("no training frames in scenes {:?} of {}", cfg.scenes, cfg.data.display());
     }
-    let mut opt = AdamW::new(
-        map.all_vars(),
-        ParamsAdamW {
-            lr: cfg.lr_at(start),
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )?;
-    let mut logs = Vec::new();
-    let mut log_file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(out.join("metrics.jsonl"))
-        .map_err(candle_core::Error::wrap)?;
-    let mut step_file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(out.join(STEP_LOG))
-        .map_err(candle_core::Error::wrap)?;
-    for epoch in start..cfg.epochs {
-        let t = Instant::now();
+    let validation = match &cfg.validation {
+        Some(v) => {
+            if let Some(s) = v.scenes.iter().find(|s| cfg.scenes.contains(s)) {
+                candle_core::bail!("validation scene {s} is also a training scene");
+            }
+            Some(ValidationSet::load(&cfg.data, Camera::Realsense, v).map_err(candle_core::Error::Msg)?)
+        }
+        None => None,
+    };
+    let mut report = TrainReport::default();
+    let session = Instant::now();
+    let base_seconds = state.seconds;
+    let elapsed = |_: &TrainState| base_seconds + session.elapsed().as_secs_f64();
+    let validate = |state: &mut TrainState, logs: &mut RunLogs, report: &mut TrainReport| -> Result<()> {
+        let Some(set) = &validation else {
+            return Ok(());
+        };
+        let ap = set.evaluate(&net, cfg.points, &device)?;
+        let best = state.best_validation_ap.is_none_or(|b| ap.ap > b);
+        if best {
+            state.best_validation_ap = Some(ap.ap);
+            crate::checkpoint::save_atomic(&map, &out.join("best.safetensors"))?;
+        }
+        let log = ValidationLog {
+            epoch: state.epoch,
+            step: state.step,
+            optimizer_steps: state.optimizer_steps,
+            seconds: elapsed(state),
+            frames: set.len(),
+            ap,
+            best,
+        };
+        logs.metrics(&MetricsLine::Validation(log.clone()))?;
+        report.validations.push(log);
+        Ok(())
+    };
+    if fresh && cfg.epochs > 0 {
+        validate(&mut state, &mut logs, &mut report)?;
+    }
+    let mut last_validation = state.best_validation_ap;
+    while state.epoch < cfg.epochs {
+        let epoch = state.epoch;
         opt.set_learning_rate(cfg.lr_at(epoch));
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-            cfg.seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9),
-        );
-        let mut order = frames.clone();
-        order.shuffle(&mut rng);
-        let seeds: Vec<u64> = order.iter().map(|_| rng.random()).collect();
-        let mut terms = Vec::with_capacity(order.len());
+        let plan = epoch_plan(cfg, &frames, epoch);
+        let todo = &plan[state.step..];
+        let mut stopped = false;
         // Reading a frame's targets (~0.3 s, single-threaded) overlaps the previous frame's step.
         std::thread::scope(|scope| -> Result<()> {
             let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_FRAMES);
             let reader = &reader;
-            let (order, seeds) = (&order, &seeds);
             scope.spawn(move || {
-                for (&(s, f), &seed) in order.iter().zip(seeds) {
+                for &((s, f), seed) in todo {
                     let sample = reader.read(s, f, cfg.points, seed).map(|mut sample| {
                         if cfg.augment {
                             let mut rng =
@@ -401,48 +478,82 @@ pub fn train(
                     }
                 }
             });
-            for i in 0..order.len() {
+            for &(_, seed) in todo {
                 let sample = rx
                     .recv()
                     .map_err(candle_core::Error::wrap)?
                     .map_err(candle_core::Error::wrap)?;
-                terms.push(train_step(
-                    &net, &mut opt, &sample, reader, &cfg.loss, &device,
-                )?);
-                on_step(epoch, i + 1, order.len());
+                let loss = train_step(
+                    &net,
+                    &mut opt,
+                    &sample,
+                    reader,
+                    &cfg.loss,
+                    cfg.supervision,
+                    seed,
+                    &device,
+                )?;
+                state.step += 1;
+                state.optimizer_steps = opt.steps();
+                logs.step(&StepLog {
+                    epoch,
+                    step: state.step - 1,
+                    loss,
+                    seconds: elapsed(&state),
+                })?;
+                let global = state.optimizer_steps;
+                if let Some(v) = &cfg.validation {
+                    if v.every > 0 && global % v.every == 0 && state.step < plan.len() {
+                        validate(&mut state, &mut logs, &mut report)?;
+                        last_validation = report.validations.last().map(|l| l.ap.ap);
+                    }
+                }
+                (hooks.on_step)(&Progress {
+                    epoch,
+                    step: state.step,
+                    steps: plan.len(),
+                    seconds: elapsed(&state),
+                    validation_ap: last_validation,
+                });
+                let stop = (hooks.should_stop)();
+                if stop || (cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0) {
+                    state.seconds = elapsed(&state);
+                    checkpoint.save(&map, &opt, &mut state, &mut logs)?;
+                }
+                if stop && state.step < plan.len() {
+                    stopped = true;
+                    break;
+                }
             }
             Ok(())
         })?;
+        if stopped {
+            crate::checkpoint::save_atomic(&map, &out.join("model.safetensors"))?;
+            return Ok(report);
+        }
+        validate(&mut state, &mut logs, &mut report)?;
+        last_validation = report.validations.last().map(|l| l.ap.ap).or(last_validation);
         let log = EpochLog {
             epoch,
             lr: cfg.lr_at(epoch),
-            loss: mean_terms(&terms),
-            seconds: t.elapsed().as_secs_f64(),
+            loss: logs.epoch_mean(epoch)?,
+            seconds: elapsed(&state),
         };
-        writeln!(
-            log_file,
-            "{}",
-            serde_json::to_string(&log).map_err(candle_core::Error::wrap)?
-        )
-        .map_err(candle_core::Error::wrap)?;
-        let mut lines = String::new();
-        for (i, loss) in terms.iter().enumerate() {
-            let l = StepLog {
-                epoch,
-                step: i,
-                loss: *loss,
-            };
-            lines += &serde_json::to_string(&l).map_err(candle_core::Error::wrap)?;
-            lines.push('\n');
+        logs.metrics(&MetricsLine::Epoch(log.clone()))?;
+        crate::checkpoint::save_atomic(&map, &out.join(format!("epoch_{epoch:03}.safetensors")))?;
+        report.epochs.push(log);
+        state.epoch += 1;
+        state.step = 0;
+        state.seconds = elapsed(&state);
+        checkpoint.save(&map, &opt, &mut state, &mut logs)?;
+        if (hooks.should_stop)() && state.epoch < cfg.epochs {
+            crate::checkpoint::save_atomic(&map, &out.join("model.safetensors"))?;
+            return Ok(report);
         }
-        step_file
-            .write_all(lines.as_bytes())
-            .map_err(candle_core::Error::wrap)?;
-        save_checkpoint(&map, &out.join(format!("epoch_{epoch:03}.safetensors")))?;
-        logs.push(log);
     }
-    save_checkpoint(&map, &out.join("model.safetensors"))?;
-    Ok(logs)
+    crate::checkpoint::save_atomic(&map, &out.join("model.safetensors"))?;
+    report.finished = true;
+    Ok(report)
 }
 
 /// Loads a trained branch from a checkpoint and its configuration.

@@ -1,16 +1,22 @@
-//! Stage 1 on a tiny synthetic benchmark: every parameter gets a gradient, the loss falls when fitting
-//! one frame, checkpoints are written and resumed, and a trained model predicts grasps.
+//! Stage 1 on a tiny synthetic benchmark: every parameter gets a gradient under both supervisions,
+//! the loss falls when fitting one frame, a run stopped mid-epoch resumes bit for bit, validation AP
+//! is logged, and a trained model predicts grasps.
 
 use candle_core::{DType, Device};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{VarBuilder, VarMap};
 use mmgrasp_data::Camera;
 use mmgrasp_net::encoder::EncoderConfig;
 use mmgrasp_net::generation::GenerationConfig;
 use mmgrasp_net::grasp_head::GraspHeadConfig;
-use mmgrasp_net::loss::{stage1_loss, LossWeights};
+use mmgrasp_net::adam::Adam;
+use mmgrasp_net::loss::{stage1_loss, LossWeights, Supervision};
 use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
-use mmgrasp_net::train::{load_model, predict, teacher, train, train_step, TrainConfig};
+use mmgrasp_net::train::{
+    load_model, predict, read_step_log, read_validation_log, teacher, train, train_step,
+    TrainConfig, TrainHooks,
+};
+use mmgrasp_net::validation::ValidationConfig;
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 
 fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
@@ -44,7 +50,7 @@ fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
 fn stage1_trains_on_a_tiny_benchmark() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("bench");
-    generate(&GenerateConfig::tiny(data.clone(), vec![0], 2, 48, 3)).unwrap();
+    generate(&GenerateConfig::tiny(data.clone(), vec![0, 1], 2, 48, 3)).unwrap();
     let dev = Device::Cpu;
     let reader = SampleReader::new(&data, Camera::Realsense);
     let sample = reader.read(0, 0, 1500, 1).unwrap();
@@ -58,17 +64,32 @@ fn stage1_trains_on_a_tiny_benchmark() {
     );
 
     // Every trainable parameter of every configuration gets a finite, non-zero gradient.
-    for (scene_aware, shared) in [(true, 4), (false, 0)] {
+    for (scene_aware, shared, sup) in [
+        (true, 4, Supervision::Graspness),
+        (true, 4, Supervision::Quality),
+        (false, 0, Supervision::Graspness),
+    ] {
         let map = VarMap::new();
         let net = GeometricBranch::load(
             VarBuilder::from_varmap(&map, DType::F32, &dev),
             &tiny_model(scene_aware, shared),
         )
         .unwrap();
-        let t = teacher(&reader, &sample, net.cfg.generation.seeds);
+        let t = teacher(&reader, &sample, net.cfg.generation.seeds, sup, 7);
+        if sup == Supervision::Graspness {
+            assert!(t.own_view.iter().any(|&o| o) && t.own_view.iter().any(|&o| !o));
+        }
         let fwd = net.forward(&sample.points, Some(&t), &dev).unwrap();
-        let (loss, terms) =
-            stage1_loss(&net, &fwd, &sample, &reader, &LossWeights::default(), &dev).unwrap();
+        let (loss, terms) = stage1_loss(
+            &net,
+            &fwd,
+            &sample,
+            &reader,
+            &LossWeights::default(),
+            sup,
+            &dev,
+        )
+        .unwrap();
         assert!(
             terms.total.is_finite() && terms.rotation > 0.0 && terms.manifold > 0.0,
             "{terms:?}"
@@ -86,15 +107,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
         &tiny_model(true, 4),
     )
     .unwrap();
-    let mut opt = AdamW::new(
-        map.all_vars(),
-        ParamsAdamW {
-            lr: 3e-3,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut opt = Adam::new(&map, 3e-3).unwrap();
     let mut step = || {
         train_step(
             &net,
@@ -102,6 +115,8 @@ fn stage1_trains_on_a_tiny_benchmark() {
             &sample,
             &reader,
             &LossWeights::default(),
+            Supervision::Graspness,
+            1,
             &dev,
         )
         .unwrap()
@@ -114,39 +129,77 @@ fn stage1_trains_on_a_tiny_benchmark() {
     }
     assert!(last < 0.7 * first, "loss {first} -> {last}");
 
-    // The training loop: checkpoints every epoch, resume, a usable model.
-    let out = tmp.path().join("run");
-    let mut cfg = TrainConfig {
+    // The training loop: the seed fixes the run; stopped mid-epoch and resumed, it ends where a run
+    // never stopped ends, bit for bit; validation AP is logged; a usable model.
+    let cfg = TrainConfig {
         model: tiny_model(true, 4),
         loss: LossWeights::default(),
         data: data.clone(),
         scenes: vec![0],
-        epochs: 1,
+        epochs: 2,
         lr: 1e-3,
         decay_every: 80,
         points: 1000,
         augment: true,
         seed: 0,
+        supervision: Supervision::Graspness,
+        validation: Some(ValidationConfig {
+            scenes: vec![1],
+            frame_stride: 1,
+            every: 3,
+        }),
+        checkpoint_every: 1,
     };
-    let logs = train(&cfg, &out, false, &|_, _, _| {}).unwrap();
-    assert_eq!(logs.len(), 1);
-    // The seed fixes the run: initial parameters, frame order, point draws, augmentation.
-    let again = tmp.path().join("run-again");
-    train(&cfg, &again, false, &|_, _, _| {}).unwrap();
-    assert!(
-        std::fs::read(out.join("epoch_000.safetensors")).unwrap()
-            == std::fs::read(again.join("epoch_000.safetensors")).unwrap(),
-        "same seed, same checkpoint"
-    );
-    assert!(out.join("epoch_000.safetensors").exists() && out.join("metrics.jsonl").exists());
-    cfg.epochs = 2;
-    let logs = train(&cfg, &out, true, &|_, _, _| {}).unwrap();
-    assert_eq!(
-        logs.iter().map(|l| l.epoch).collect::<Vec<_>>(),
-        vec![1],
-        "resumed after epoch 0"
-    );
-    let net = load_model(&out.join("model.safetensors"), &cfg.model, &dev).unwrap();
+    let straight = tmp.path().join("straight");
+    let report = train(&cfg, &straight, false, &TrainHooks::silent()).unwrap();
+    assert!(report.finished && report.epochs.len() == 2);
+    // 2 frames an epoch: validations at step 0, at every epoch's end, and every 3 optimiser steps.
+    let vals = read_validation_log(&straight).unwrap();
+    assert_eq!(vals.len(), 1 + 2 + 1, "{vals:?}");
+    assert!(vals.iter().all(|v| v.frames == 2 && v.ap.ap.is_finite()));
+    assert!(straight.join("best.safetensors").exists());
+    let again = tmp.path().join("again");
+    train(&cfg, &again, false, &TrainHooks::silent()).unwrap();
+    let bytes = |d: &std::path::Path| std::fs::read(d.join("model.safetensors")).unwrap();
+    assert!(bytes(&straight) == bytes(&again), "same seed, same model");
+
+    // Stop after every single step, resume each time.
+    let stopped = tmp.path().join("stopped");
+    let stop = || true;
+    let hooks = TrainHooks {
+        on_step: &|_| {},
+        should_stop: &stop,
+    };
+    let mut calls = 0;
+    loop {
+        let r = train(&cfg, &stopped, calls > 0, &hooks).unwrap();
+        calls += 1;
+        if r.finished {
+            break;
+        }
+        assert!(calls < 10, "never finished");
+    }
+    assert!(calls >= 4, "{calls} calls");
+    assert!(bytes(&straight) == bytes(&stopped), "resumed = never stopped");
+    let losses = |d: &std::path::Path| -> Vec<(usize, usize, f32)> {
+        read_step_log(d)
+            .unwrap()
+            .iter()
+            .map(|s| (s.epoch, s.step, s.loss.total))
+            .collect()
+    };
+    assert_eq!(losses(&straight), losses(&stopped), "every step once, same losses");
+    let val_ap = |d: &std::path::Path| -> Vec<f64> {
+        read_validation_log(d).unwrap().iter().map(|v| v.ap.ap).collect()
+    };
+    assert_eq!(val_ap(&straight), val_ap(&stopped));
+    // Resuming with another configuration is refused.
+    let mut other = cfg.clone();
+    other.lr = 5e-4;
+    let err = train(&other, &stopped, true, &TrainHooks::silent()).unwrap_err();
+    assert!(err.to_string().contains("another configuration"), "{err}");
+
+    let net = load_model(&straight.join("model.safetensors"), &cfg.model, &dev).unwrap();
     let g = predict(&net, &sample.points, &dev).unwrap();
     assert!(!g.is_empty());
 }
