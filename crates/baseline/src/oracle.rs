@@ -1,11 +1,11 @@
 //! The label oracle: the ground-truth grasps of a frame, from the object labels and the scene's
 //! collision labels, moved into the frame's camera. The ceiling a learned detector aims at.
 
+use mmgrasp_data::labels::{label_grasp, read_object_labels, PER_POINT};
 use mmgrasp_data::{Camera, DataError, GraspNetRoot};
 use mmgrasp_geometry::group::{NMS_ROTATION_DEG, NMS_TRANSLATION_M};
 use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use mmgrasp_geometry::{GraspGroup, Isometry3};
-use mmgrasp_synth::labels::{label_grasp, read_object_labels, PER_POINT};
 use nalgebra::{Translation3, UnitQuaternion};
 use ndarray::Array4;
 use ndarray_npy::NpzReader;

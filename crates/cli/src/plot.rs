@@ -63,8 +63,7 @@ pub fn smoothed(steps: &[StepLog]) -> Vec<Vec<(f64, f64)>> {
             rows.chunks(SMOOTHING_STEPS)
                 .enumerate()
                 .map(|(i, c)| {
-                    let mean =
-                        c.iter().map(|t| f64::from(get(&t.1))).sum::<f64>() / c.len() as f64;
+                    let mean = c.iter().map(|t| f64::from(get(&t.1))).sum::<f64>() / c.len() as f64;
                     let x = if timed {
                         c[c.len() - 1].0 / HOUR_S
                     } else {
@@ -90,7 +89,10 @@ fn draw_validation(
         * 1.1;
     let mut chart = ChartBuilder::on(area)
         .caption(
-            format!("validation AP ({} frames, official protocol)", vals.first().map_or(0, |v| v.frames)),
+            format!(
+                "validation AP ({} frames, official protocol)",
+                vals.first().map_or(0, |v| v.frames)
+            ),
             (FONT, 22),
         )
         .margin(12)
@@ -117,7 +119,9 @@ fn draw_validation(
             .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
             .context("plot line")?
             .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
             .context("plot points")?;
@@ -141,7 +145,10 @@ fn draw_losses(
 ) -> Result<()> {
     let y_max = curves.iter().flatten().map(|p| p.1).fold(0.1, f64::max) * 1.5;
     let mut chart = ChartBuilder::on(area)
-        .caption(format!("Stage-1 loss terms, {SMOOTHING_STEPS}-step means"), (FONT, 22))
+        .caption(
+            format!("Stage-1 loss terms, {SMOOTHING_STEPS}-step means"),
+            (FONT, 22),
+        )
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -149,7 +156,11 @@ fn draw_losses(
         .context("plot axes")?;
     chart
         .configure_mesh()
-        .x_desc(if timed { "training wall time (h)" } else { "training step (frames)" })
+        .x_desc(if timed {
+            "training wall time (h)"
+        } else {
+            "training step (frames)"
+        })
         .y_desc("loss (log)")
         .label_style((FONT, 14))
         .draw()
@@ -163,7 +174,9 @@ fn draw_losses(
             ))
             .context("plot line")?
             .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
     }
     chart
         .configure_series_labels()

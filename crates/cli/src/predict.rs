@@ -93,6 +93,10 @@ pub struct PredictArgs {
     /// Keep grasps whose gripper meets the cloud.
     #[arg(long)]
     pub no_collision_filter: bool,
+    /// Largest angle between a grasp's approach and straight down into the table found in the
+    /// cloud, degrees (90: horizontal approaches allowed, nothing from below the table; 180: off).
+    #[arg(long, default_value_t = mmgrasp_geometry::approach_cone::DEFAULT_MAX_APPROACH_DEG)]
+    pub max_approach_deg: f64,
     /// Points fed to the network (default: as many as it was trained with).
     #[arg(long)]
     pub points: Option<usize>,
@@ -199,6 +203,7 @@ pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
     req.top_k = a.top;
     req.seed = a.seed;
     req.collision_filter = !a.no_collision_filter;
+    req.max_approach_deg = a.max_approach_deg;
     req.points = a.points;
     Ok(req)
 }

@@ -567,3 +567,61 @@ fn serve_command_listens_and_answers_health() {
     assert_eq!(status, 200);
     assert_eq!(health["max_concurrent"], 1);
 }
+
+/// No grasp from below the support: on the sample frame (a table at z = 0 of the base frame) every
+/// approach of `predict` descends or runs level by default, stays within a narrower cone when asked,
+/// and widening the cone to 180° returns at least as many grasps.
+#[test]
+fn predict_keeps_approaches_within_the_cone_above_the_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let approaches = |cone: Option<&str>| -> Vec<[f64; 3]> {
+        let json = tmp
+            .path()
+            .join(format!("cone{}.json", cone.unwrap_or("default")));
+        let mut args = vec![
+            "predict".to_string(),
+            "--depth".into(),
+            s(&sample.join("depth.png")),
+            "--camera".into(),
+            s(&sample.join("camera.toml")),
+            "--frame".into(),
+            "base".into(),
+            "--top".into(),
+            "500".into(),
+            "--json".into(),
+            s(&json),
+            "--out".into(),
+            s(&tmp.path().join("g.npy")),
+            "--picture".into(),
+            s(&tmp.path().join("g.png")),
+        ];
+        if let Some(c) = cone {
+            args.extend(["--max-approach-deg".to_string(), c.to_string()]);
+        }
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = mmgrasp(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        r["grasps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|g| serde_json::from_value(g["approach"].clone()).unwrap())
+            .collect()
+    };
+    // The fitted plane is within a few degrees of z = 0.
+    let tilt = 3f64.to_radians().sin();
+    let default = approaches(None);
+    assert!(!default.is_empty());
+    assert!(default.iter().all(|a| a[2] <= tilt), "{default:?}");
+    let narrow = approaches(Some("45"));
+    assert!(
+        narrow.iter().all(|a| -a[2] >= (48f64).to_radians().cos()),
+        "{narrow:?}"
+    );
+    assert!(narrow.len() <= default.len());
+    let off = approaches(Some("180"));
+    assert!(off.len() >= default.len());
+}

@@ -7,9 +7,11 @@
 //! Units: metres, except depth PNGs (uint16 millimetres, divided by `factor_depth` = 1000).
 
 pub mod annotation;
+pub mod atomic;
 pub mod camera;
 pub mod error;
 pub mod image;
+pub mod labels;
 pub mod layout;
 pub mod mesh;
 pub mod npy;

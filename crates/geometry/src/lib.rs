@@ -18,6 +18,7 @@
 //! `t`. The jaws close around the point `t + depth · x`; the fingers reach from `x = -0.02` (the palm face)
 //! to `x = depth` (the finger tips); see [`gripper`].
 
+pub mod approach_cone;
 pub mod clusters;
 pub mod contact;
 pub mod error;

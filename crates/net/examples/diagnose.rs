@@ -81,9 +81,11 @@ fn main() -> anyhow::Result<()> {
                 .indices
                 .iter()
                 .zip(&fwd.approaches)
-                .map(|(&i, a)| match reader.best_view(&sample, i, cfg.supervision.views_by_fraction()) {
-                    Some(v) => -reader.grid().views()[v],
-                    None => *a,
+                .map(|(&i, a)| {
+                    match reader.best_view(&sample, i, cfg.supervision.views_by_fraction()) {
+                        Some(v) => -reader.grid().views()[v],
+                        None => *a,
+                    }
                 })
                 .collect();
             let gt = Teacher {
@@ -108,7 +110,9 @@ fn main() -> anyhow::Result<()> {
             let (cells, cells_gt) = (DecodedCells::new(&fwd)?, DecodedCells::new(&fwd_gt)?);
             for (m, &seed) in fwd.seeds.indices.iter().enumerate() {
                 c.seeds += 1;
-                let Some(vt) = reader.view_target(&sample, &maps, seed, cfg.supervision.views_by_fraction()) else {
+                let Some(vt) =
+                    reader.view_target(&sample, &maps, seed, cfg.supervision.views_by_fraction())
+                else {
                     continue;
                 };
                 c.labelled += 1;
@@ -161,7 +165,12 @@ fn main() -> anyhow::Result<()> {
                         &mut c.any_good_gt_view,
                     ),
                 ] {
-                    let Some(tg) = reader.seed_target(&sample, seed, &fw.approaches[m]) else {
+                    let Some(tg) = reader.seed_target(
+                        &sample,
+                        seed,
+                        &fw.approaches[m],
+                        cfg.supervision.log_scores(),
+                    ) else {
                         continue;
                     };
                     let (k, d) = cl.cell(m);

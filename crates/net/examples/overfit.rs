@@ -28,7 +28,7 @@ fn hits(
     let score: Vec<Vec<Vec<f32>>> = fwd.grasps.score.to_vec3()?;
     let (mut n, mut any, mut hit) = (0, 0, 0);
     for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
-        let Some(t) = reader.seed_target(sample, seed, a) else {
+        let Some(t) = reader.seed_target(sample, seed, a, true) else {
             continue;
         };
         n += 1;
@@ -73,12 +73,12 @@ fn main() -> anyhow::Result<()> {
         (w.hyperbolic, w.spherical) = (0.0, 0.0);
     }
     let t = teacher(
-                &reader,
-                &sample,
-                cfg.generation.seeds,
-                mmgrasp_net::loss::Supervision::Graspness,
-                0,
-            );
+        &reader,
+        &sample,
+        cfg.generation.seeds,
+        mmgrasp_net::loss::Supervision::Graspness,
+        0,
+    );
     for s in 0..steps {
         let fwd = net.forward(&sample.points, Some(&t), &dev)?;
         let (loss, terms) = stage1_loss(

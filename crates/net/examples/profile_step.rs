@@ -84,14 +84,14 @@ fn main() -> anyhow::Result<()> {
             let t = Instant::now();
             let fwd = net.forward(&sample.points, Some(&tf), &dev)?;
             let (loss, _) = stage1_loss(
-            &net,
-            &fwd,
-            &sample,
-            &reader,
-            &w,
-            mmgrasp_net::loss::Supervision::Graspness,
-            &dev,
-        )?;
+                &net,
+                &fwd,
+                &sample,
+                &reader,
+                &w,
+                mmgrasp_net::loss::Supervision::Graspness,
+                &dev,
+            )?;
             times[5] += ms(t);
             let t = Instant::now();
             let grads = loss.backward()?;

@@ -53,7 +53,12 @@ impl Checkpoint {
     }
 
     /// Loads the newest complete checkpoint into `map` and `opt`; `None` when there is none.
-    pub fn load(&self, map: &VarMap, opt: &mut Adam, device: &Device) -> Result<Option<TrainState>> {
+    pub fn load(
+        &self,
+        map: &VarMap,
+        opt: &mut Adam,
+        device: &Device,
+    ) -> Result<Option<TrainState>> {
         // A run killed between the two renames of `save` left only `checkpoint.old`.
         let dir = [&self.dir, &self.old]
             .into_iter()

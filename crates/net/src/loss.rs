@@ -20,8 +20,8 @@ pub enum Supervision {
     /// label point within [`crate::targets::LABEL_MATCH_M`].
     #[default]
     Quality,
-    /// GSNet's principles: view targets are the view graspness (fraction of good, collision-free
-    /// cells, per-seed normalised); half the seeds are grouped along the branch's own best view, so
+    /// GSNet's principles: view targets are the view graspness (fraction of collision-free cells
+    /// holding at μ ≤ 0.6, per-seed normalised); scores on GSNet's log scale of μ; half the seeds are grouped along the branch's own best view, so
     /// the score head learns to rank the views inference will use; widths regressed in centimetres;
     /// teacher seeds only where a label point lies within [`GRASPNESS_SEED_MATCH_M`].
     Graspness,
@@ -51,6 +51,11 @@ impl std::str::FromStr for Supervision {
 impl Supervision {
     /// View targets by view graspness (GSNet) rather than by the best grasp along the view.
     pub fn views_by_fraction(self) -> bool {
+        self == Self::Graspness
+    }
+
+    /// Score targets on GSNet's log scale of μ rather than 1.1 - μ.
+    pub fn log_scores(self) -> bool {
         self == Self::Graspness
     }
 
@@ -196,7 +201,7 @@ pub fn stage1_loss(
     let maps = reader.view_maps(sample);
     let wu = supervision.width_units() as f32;
     for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
-        let Some(t) = reader.seed_target(sample, seed, a) else {
+        let Some(t) = reader.seed_target(sample, seed, a, supervision.log_scores()) else {
             continue;
         };
         if let Some(v) = reader.view_target(sample, &maps, seed, supervision.views_by_fraction()) {

@@ -8,13 +8,14 @@ use std::sync::Arc;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::{read_depth, read_label};
+use mmgrasp_data::labels::{
+    label_index, read_collision_labels, read_object_labels, ObjectLabels, PER_POINT,
+};
 use mmgrasp_data::{Camera, DataError, GraspNetRoot};
 use mmgrasp_geometry::views::{
     angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS,
 };
 use mmgrasp_geometry::{Matrix3, Point3, Vector3};
-use mmgrasp_synth::labels::{label_index, read_object_labels, ObjectLabels, PER_POINT};
-use ndarray::Array4;
 
 use crate::input::input_indices;
 
@@ -23,6 +24,20 @@ pub const LABEL_MATCH_M: f64 = 0.02;
 /// GraspNet's label confidence: 1.1 - μ.
 pub fn label_score(mu: f32) -> f32 {
     1.1 - mu
+}
+
+/// The friction range of the labels, (smallest, largest) μ.
+pub const LABEL_MU_RANGE: (f32, f32) = (0.1, 1.2);
+/// A cell counts towards GSNet's view graspness when it holds at μ this low or lower.
+pub const VIEW_GRASPNESS_MU: f32 = 0.6;
+
+/// GSNet's score target: μ mapped to [0, 1] on a log scale, `ln(μ_max / μ) / ln(μ_max / μ_min)`
+/// (1 at μ = 0.1, 0 at μ = 1.2), so the grasps that hold at low friction, which decide AP0.4, are
+/// told apart more finely than 1.1 - μ does, and no valid label scores below an invalid one (1.1 - μ
+/// is -0.1 at μ = 1.2).
+pub fn log_label_score(mu: f32) -> f32 {
+    let (lo, hi) = LABEL_MU_RANGE;
+    ((hi / mu.clamp(lo, hi)).ln() / (hi / lo).ln()).clamp(0.0, 1.0)
 }
 
 /// One object of a frame with its labels in the camera frame.
@@ -41,7 +56,7 @@ pub struct FrameObject {
     /// Per label point: the quality (max label score over angles and depths) of each object-frame view.
     pub view_quality: Vec<[f32; NUM_VIEWS]>,
     /// Per label point: the fraction of the 48 (angle, depth) cells of each object-frame view that
-    /// are good and collision-free (GSNet's view graspness).
+    /// are collision-free and hold at μ ≤ [`VIEW_GRASPNESS_MU`] (GSNet's view graspness).
     pub view_fraction: Vec<[f32; NUM_VIEWS]>,
     /// Per label point: graspness, the fraction of its grasps that are good and collision-free.
     pub graspness: Vec<f32>,
@@ -133,14 +148,29 @@ impl SampleReader {
             .map(|i| full[i])
             .collect();
         let annotation = self.root.annotation(scene, cam, frame)?;
-        let coll_path = self.root.collision_label_path(scene);
-        let f = std::fs::File::open(&coll_path).map_err(|e| DataError::io(&coll_path, e))?;
-        let bad = |e: ndarray_npy::ReadNpzError| DataError::format(&coll_path, e.to_string());
-        let mut npz = ndarray_npy::NpzReader::new(f).map_err(bad)?;
+        let collisions = read_collision_labels(self.root.root(), scene)?;
+        if collisions.len() != annotation.len() {
+            return Err(DataError::format(
+                self.root.collision_label_path(scene),
+                format!(
+                    "{} objects' collision labels for {} annotated objects",
+                    collisions.len(),
+                    annotation.len()
+                ),
+            ));
+        }
         let mut objects = Vec::with_capacity(annotation.len());
-        for (i, a) in annotation.iter().enumerate() {
+        for (a, coll) in annotation.iter().zip(&collisions) {
             let labels = self.labels(a.object_id)?;
-            let coll: Array4<bool> = npz.by_name(&format!("arr_{i}")).map_err(bad)?;
+            if coll.len() != labels.mu.len() {
+                return Err(DataError::format(
+                    self.root.collision_label_path(scene),
+                    format!(
+                        "object {}: collision labels do not match its labels",
+                        a.object_id
+                    ),
+                ));
+            }
             let free: Vec<bool> = coll.iter().map(|c| !c).collect();
             let rotation = a.pose.fixed_view::<3, 3>(0, 0).into_owned();
             let t = Vector3::new(a.pose[(0, 3)], a.pose[(1, 3)], a.pose[(2, 3)]);
@@ -168,12 +198,14 @@ impl SampleReader {
                             let idx = label_index(p, v, a, d);
                             if labels.mu[idx] > 0.0 && free[idx] {
                                 *q = q.max(label_score(labels.mu[idx]));
-                                in_view += 1;
+                                good += 1;
+                                if labels.mu[idx] <= VIEW_GRASPNESS_MU {
+                                    in_view += 1;
+                                }
                             }
                         }
                     }
                     *f = in_view as f32 / cells;
-                    good += in_view;
                 }
                 *g = good as f32 / PER_POINT as f32;
             }
@@ -323,12 +355,14 @@ impl SampleReader {
     }
 
     /// Head targets of a seed grouped along `approach` (camera frame): each camera-frame (angle, depth)
-    /// cell is mapped to the nearest object-frame label cell of the seed's label point.
+    /// cell is mapped to the nearest object-frame label cell of the seed's label point; its score is
+    /// 1.1 - μ, or with `log_scores` [`log_label_score`].
     pub fn seed_target(
         &self,
         sample: &Sample,
         seed: usize,
         approach: &Vector3<f64>,
+        log_scores: bool,
     ) -> Option<SeedTarget> {
         let (o, lp) = self.label_point(sample, seed)?;
         let obj = &sample.objects[o];
@@ -345,7 +379,12 @@ impl SampleReader {
                 let idx = label_index(lp, cell.view, cell.angle, cell.depth);
                 if obj.labels.mu[idx] > 0.0 && obj.free[idx] {
                     let c = a * DEPTHS_M.len() + d;
-                    score[c] = label_score(obj.labels.mu[idx]);
+                    let mu = obj.labels.mu[idx];
+                    score[c] = if log_scores {
+                        log_label_score(mu)
+                    } else {
+                        label_score(mu)
+                    };
                     width[c] = obj.labels.width[idx];
                     tolerance[c] = obj.labels.tolerance.get(idx).copied().unwrap_or(0.0);
                 }

@@ -364,7 +364,11 @@ fn scene_frames(root: &Path, scenes: &[u32]) -> Result<Vec<(u32, usize)>> {
 
 /// An epoch's frame order and per-frame seeds: a function of (run seed, epoch) alone, so a resumed
 /// run replays it.
-fn epoch_plan(cfg: &TrainConfig, frames: &[(u32, usize)], epoch: usize) -> Vec<((u32, usize), u64)> {
+fn epoch_plan(
+    cfg: &TrainConfig,
+    frames: &[(u32, usize)],
+    epoch: usize,
+) -> Vec<((u32, usize), u64)> {
     let mut rng =
         rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
     let mut order = frames.to_vec();
@@ -390,7 +394,10 @@ pub fn train(
     let net = GeometricBranch::load(seeded_var_builder(&map, cfg.seed, &device), &cfg.model)?;
     let mut opt = Adam::new(&map, cfg.lr)?;
     let checkpoint = Checkpoint::new(out);
-    let mut state = match resume.then(|| checkpoint.load(&map, &mut opt, &device)).transpose()? {
+    let mut state = match resume
+        .then(|| checkpoint.load(&map, &mut opt, &device))
+        .transpose()?
+    {
         Some(Some(state)) => state,
         _ => TrainState::default(),
     };
@@ -411,14 +418,21 @@ pub fn train(
     let reader = SampleReader::new(&cfg.data, Camera::Realsense);
     let frames = scene_frames(&cfg.data, &cfg.scenes)?;
     if frames.is_empty() {
-        candle_core::bail!("no training frames in scenes {:?} of {}", cfg.scenes, cfg.data.display());
+        candle_core::bail!(
+            "no training frames in scenes {:?} of {}",
+            cfg.scenes,
+            cfg.data.display()
+        );
     }
     let validation = match &cfg.validation {
         Some(v) => {
             if let Some(s) = v.scenes.iter().find(|s| cfg.scenes.contains(s)) {
                 candle_core::bail!("validation scene {s} is also a training scene");
             }
-            Some(ValidationSet::load(&cfg.data, Camera::Realsense, v).map_err(candle_core::Error::Msg)?)
+            Some(
+                ValidationSet::load(&cfg.data, Camera::Realsense, v)
+                    .map_err(candle_core::Error::Msg)?,
+            )
         }
         None => None,
     };
@@ -426,29 +440,30 @@ pub fn train(
     let session = Instant::now();
     let base_seconds = state.seconds;
     let elapsed = |_: &TrainState| base_seconds + session.elapsed().as_secs_f64();
-    let validate = |state: &mut TrainState, logs: &mut RunLogs, report: &mut TrainReport| -> Result<()> {
-        let Some(set) = &validation else {
-            return Ok(());
+    let validate =
+        |state: &mut TrainState, logs: &mut RunLogs, report: &mut TrainReport| -> Result<()> {
+            let Some(set) = &validation else {
+                return Ok(());
+            };
+            let ap = set.evaluate(&net, cfg.points, &device)?;
+            let best = state.best_validation_ap.is_none_or(|b| ap.ap > b);
+            if best {
+                state.best_validation_ap = Some(ap.ap);
+                crate::checkpoint::save_atomic(&map, &out.join("best.safetensors"))?;
+            }
+            let log = ValidationLog {
+                epoch: state.epoch,
+                step: state.step,
+                optimizer_steps: state.optimizer_steps,
+                seconds: elapsed(state),
+                frames: set.len(),
+                ap,
+                best,
+            };
+            logs.metrics(&MetricsLine::Validation(log.clone()))?;
+            report.validations.push(log);
+            Ok(())
         };
-        let ap = set.evaluate(&net, cfg.points, &device)?;
-        let best = state.best_validation_ap.is_none_or(|b| ap.ap > b);
-        if best {
-            state.best_validation_ap = Some(ap.ap);
-            crate::checkpoint::save_atomic(&map, &out.join("best.safetensors"))?;
-        }
-        let log = ValidationLog {
-            epoch: state.epoch,
-            step: state.step,
-            optimizer_steps: state.optimizer_steps,
-            seconds: elapsed(state),
-            frames: set.len(),
-            ap,
-            best,
-        };
-        logs.metrics(&MetricsLine::Validation(log.clone()))?;
-        report.validations.push(log);
-        Ok(())
-    };
     if fresh && cfg.epochs > 0 {
         validate(&mut state, &mut logs, &mut report)?;
     }
@@ -532,7 +547,11 @@ pub fn train(
             return Ok(report);
         }
         validate(&mut state, &mut logs, &mut report)?;
-        last_validation = report.validations.last().map(|l| l.ap.ap).or(last_validation);
+        last_validation = report
+            .validations
+            .last()
+            .map(|l| l.ap.ap)
+            .or(last_validation);
         let log = EpochLog {
             epoch,
             lr: cfg.lr_at(epoch),

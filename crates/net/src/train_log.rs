@@ -163,7 +163,11 @@ impl RunLogs {
 
     /// Appends a step.
     pub fn step(&mut self, log: &StepLog) -> Result<()> {
-        if self.epoch_steps.first().is_some_and(|s| s.epoch != log.epoch) {
+        if self
+            .epoch_steps
+            .first()
+            .is_some_and(|s| s.epoch != log.epoch)
+        {
             self.epoch_steps.clear();
         }
         let line = serde_json::to_string(log).map_err(candle_core::Error::wrap)?;

@@ -9,6 +9,8 @@ use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::read_depth;
 use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_eval::{evaluate_frame, ApSummary, EvalOptions, FrameScene, ModelCache};
+use mmgrasp_geometry::approach_cone::{within_approach_cone, DEFAULT_MAX_APPROACH_DEG};
+use mmgrasp_geometry::workspace::fit_table_plane;
 use mmgrasp_geometry::{GraspGroup, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -31,7 +33,9 @@ const VALIDATION_SEED: u64 = 0x5EED_0FA1;
 
 /// The network's ranked grasps for a frame's full cloud (camera frame): its workspace, at most
 /// `points` drawn with `seed`, the branch, then (with `collision_filter`) the gripper check against
-/// the workspace cloud. The one prediction path of `detect`, `predict` and validation.
+/// the workspace cloud, and no grasp approaching more than [`DEFAULT_MAX_APPROACH_DEG`] from
+/// straight down into the table found in the cloud. The one prediction path of `detect`, `demo`
+/// and validation.
 pub fn predict_frame(
     net: &GeometricBranch,
     cloud: &[Point3<f64>],
@@ -44,6 +48,15 @@ pub fn predict_frame(
     let mut g = crate::train::predict(net, &input, device)?;
     if collision_filter {
         g = crate::collision::collision_filter(&g, &workspace);
+    }
+    // The same plane the workspace crop found (same points, same seed).
+    if let Some(table) = fit_table_plane(cloud, seed) {
+        g = GraspGroup::new(
+            g.grasps
+                .into_iter()
+                .filter(|x| within_approach_cone(x, &table, DEFAULT_MAX_APPROACH_DEG))
+                .collect(),
+        );
     }
     g.sort_by_score();
     Ok(g)

@@ -5,10 +5,10 @@
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use mmgrasp_data::Camera;
+use mmgrasp_net::adam::Adam;
 use mmgrasp_net::encoder::EncoderConfig;
 use mmgrasp_net::generation::GenerationConfig;
 use mmgrasp_net::grasp_head::GraspHeadConfig;
-use mmgrasp_net::adam::Adam;
 use mmgrasp_net::loss::{stage1_loss, LossWeights, Supervision};
 use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
@@ -180,7 +180,10 @@ fn stage1_trains_on_a_tiny_benchmark() {
         assert!(calls < 10, "never finished");
     }
     assert!(calls >= 4, "{calls} calls");
-    assert!(bytes(&straight) == bytes(&stopped), "resumed = never stopped");
+    assert!(
+        bytes(&straight) == bytes(&stopped),
+        "resumed = never stopped"
+    );
     let losses = |d: &std::path::Path| -> Vec<(usize, usize, f32)> {
         read_step_log(d)
             .unwrap()
@@ -188,9 +191,17 @@ fn stage1_trains_on_a_tiny_benchmark() {
             .map(|s| (s.epoch, s.step, s.loss.total))
             .collect()
     };
-    assert_eq!(losses(&straight), losses(&stopped), "every step once, same losses");
+    assert_eq!(
+        losses(&straight),
+        losses(&stopped),
+        "every step once, same losses"
+    );
     let val_ap = |d: &std::path::Path| -> Vec<f64> {
-        read_validation_log(d).unwrap().iter().map(|v| v.ap.ap).collect()
+        read_validation_log(d)
+            .unwrap()
+            .iter()
+            .map(|v| v.ap.ap)
+            .collect()
     };
     assert_eq!(val_ap(&straight), val_ap(&stopped));
     // Resuming with another configuration is refused.

@@ -5,10 +5,12 @@
 //! angles x 4 depths the jaw width, the minimum friction coefficient μ of force closure (<= 0 invalid)
 //! and the tolerance T. Per scene: whether each label grasp collides with the other objects or the table.
 
-use std::path::Path;
-
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use mmgrasp_data::DataError;
+pub use mmgrasp_data::labels::{
+    label_grasp, label_index, read_collision_labels, read_object_labels, write_collision_labels,
+    write_object_labels, ObjectLabels, INVALID, LABEL_FRICTIONS, MAX_WIDTH_M, PER_POINT,
+    WIDTH_MARGIN_M,
+};
 use mmgrasp_geometry::contact::{close_jaws, ContactOptions};
 use mmgrasp_geometry::force_closure::{antipodal_angles, in_force_closure};
 use mmgrasp_geometry::gripper::GripperModel;
@@ -16,20 +18,10 @@ use mmgrasp_geometry::sampling::farthest_point_sampling;
 use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, Isometry3, Point3, Sdf, Vector3};
-use ndarray::{Array2, Array4, Array5};
-use ndarray_npy::NpzWriter;
 use rayon::prelude::*;
 
 use crate::objects::Object;
 
-/// Widest jaw opening, m (the evaluator clips predictions to it).
-pub const MAX_WIDTH_M: f64 = 0.1;
-/// Added to the contact distance so the fingers clear the surface, m.
-pub const WIDTH_MARGIN_M: f64 = 0.01;
-/// Friction coefficients a label can take, ascending.
-pub const LABEL_FRICTIONS: [f64; 12] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2];
-/// Score of an invalid label grasp.
-pub const INVALID: f32 = -1.0;
 /// Views approaching from farther behind the surface than this (cosine to the normal) are skipped
 /// as certain self-collisions.
 const BEHIND_SURFACE_COS: f64 = -0.5;
@@ -56,46 +48,6 @@ impl Default for LabelConfig {
             spacing_m: 0.005,
         }
     }
-}
-
-/// Labels of one object; grasp arrays are `[Np, 300, 12, 4]` flattened in that order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ObjectLabels {
-    /// Label points, object frame.
-    pub points: Vec<Point3<f64>>,
-    /// Jaw width, m (0 when invalid).
-    pub width: Vec<f32>,
-    /// Minimum friction coefficient of force closure; [`INVALID`] when none holds or the grasp
-    /// collides with the object itself.
-    pub mu: Vec<f32>,
-    /// Largest view perturbation (rad) that keeps μ below [`TOLERANCE_MU`]; 0 when it does not hold.
-    pub tolerance: Vec<f32>,
-}
-
-/// Flat index of a label grasp.
-pub fn label_index(point: usize, view: usize, angle: usize, depth: usize) -> usize {
-    ((point * NUM_VIEWS + view) * NUM_ANGLES + angle) * DEPTHS_M.len() + depth
-}
-
-/// Grasps per label point.
-pub const PER_POINT: usize = NUM_VIEWS * NUM_ANGLES * 4;
-
-/// The label grasp of a cell, in the object frame.
-pub fn label_grasp(
-    labels: &ObjectLabels,
-    grid: &ViewGrid,
-    point: usize,
-    view: usize,
-    angle: usize,
-    depth: usize,
-) -> Grasp {
-    let i = label_index(point, view, angle, depth);
-    Grasp::new(
-        *grid.rotation(view, angle),
-        labels.points[point],
-        f64::from(labels.width[i]),
-        DEPTHS_M[depth],
-    )
 }
 
 fn normal_at(object: &Object, p: &Point3<f64>) -> Vector3<f64> {
@@ -290,96 +242,12 @@ pub fn collision_labels(placements: &[PlacedLabels<'_>], table: &[Point3<f64>]) 
         .collect()
 }
 
-/// Writes `grasp_label/%03d_labels.npz`, compressed, float32 as GraspNet's: `points`, `offsets` =
-/// [angle, depth, width], `scores` = μ, and `tolerance` (rad; GraspNet's tolerance labels travel in a
-/// separate `.npy`, which here would be ~5 MB an object uncompressed).
-pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Result<(), DataError> {
-    let np = labels.points.len();
-    let points = Array2::from_shape_fn((np, 3), |(i, c)| labels.points[i][c] as f32);
-    let shape = (np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len());
-    let offsets = Array5::from_shape_fn(
-        (np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len(), 3),
-        |(p, v, a, d, c)| match c {
-            0 => mmgrasp_geometry::views::angle_of(a) as f32,
-            1 => DEPTHS_M[d] as f32,
-            _ => labels.width[label_index(p, v, a, d)],
-        },
-    );
-    let scores = Array4::from_shape_vec(shape, labels.mu.clone()).expect("label sizes");
-    let tolerance = Array4::from_shape_vec(shape, labels.tolerance.clone()).expect("label sizes");
-    let dir = root.join("grasp_label");
-    std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
-    let path = dir.join(format!("{id:03}_labels.npz"));
-    crate::atomic::write_with(&path, |w| {
-        let mut npz = NpzWriter::new_compressed(w);
-        npz.add_array("points", &points)?;
-        npz.add_array("offsets", &offsets)?;
-        npz.add_array("scores", &scores)?;
-        npz.add_array("tolerance", &tolerance)?;
-        npz.finish()?;
-        Ok(())
-    })?;
-    Ok(())
-}
-
-/// Reads `grasp_label/%03d_labels.npz` back (points, widths, μ; tolerance left empty).
-pub fn read_object_labels(root: &Path, id: u32) -> Result<ObjectLabels, DataError> {
-    let path = root.join("grasp_label").join(format!("{id:03}_labels.npz"));
-    let f = std::fs::File::open(&path).map_err(|e| DataError::io(&path, e))?;
-    let bad = |e: ndarray_npy::ReadNpzError| DataError::format(&path, e.to_string());
-    let mut npz = ndarray_npy::NpzReader::new(f).map_err(bad)?;
-    let points: Array2<f32> = npz.by_name("points").map_err(bad)?;
-    let offsets: Array5<f32> = npz.by_name("offsets").map_err(bad)?;
-    let scores: Array4<f32> = npz.by_name("scores").map_err(bad)?;
-    let np = points.nrows();
-    if offsets.shape() != [np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len(), 3]
-        || scores.shape() != [np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len()]
-    {
-        return Err(DataError::format(
-            &path,
-            format!("label arrays do not match {np} points x 300 x 12 x 4"),
-        ));
-    }
-    Ok(ObjectLabels {
-        points: points
-            .rows()
-            .into_iter()
-            .map(|r| Point3::new(f64::from(r[0]), f64::from(r[1]), f64::from(r[2])))
-            .collect(),
-        width: offsets.iter().skip(2).step_by(3).copied().collect(),
-        mu: scores.iter().copied().collect(),
-        tolerance: Vec::new(),
-    })
-}
-
-/// Writes `collision_label/scene_%04d/collision_labels.npz` with one `arr_i` `[Np_i, 300, 12, 4]` bool
-/// array per object, in annotation order.
-pub fn write_collision_labels(
-    root: &Path,
-    scene: u32,
-    labels: &[(usize, Vec<bool>)],
-) -> Result<(), DataError> {
-    let dir = root
-        .join("collision_label")
-        .join(format!("scene_{scene:04}"));
-    std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
-    crate::atomic::write_with(&dir.join("collision_labels.npz"), |w| {
-        let mut npz = NpzWriter::new_compressed(w);
-        for (i, (np, l)) in labels.iter().enumerate() {
-            let a = Array4::from_shape_vec((*np, NUM_VIEWS, NUM_ANGLES, DEPTHS_M.len()), l.clone())
-                .expect("collision sizes");
-            npz.add_array(format!("arr_{i}"), &a)?;
-        }
-        npz.finish()?;
-        Ok(())
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::objects::{Part, Shape};
     use mmgrasp_geometry::OutOfGrid;
+    use ndarray::Array4;
 
     #[test]
     fn labels_round_trip_through_npz() {
@@ -403,6 +271,7 @@ mod tests {
         let back = read_object_labels(dir.path(), 5).unwrap();
         assert_eq!(back.mu, labels.mu);
         assert_eq!(back.width, labels.width);
+        assert_eq!(back.tolerance, labels.tolerance, "tolerance read back");
         assert!(back
             .points
             .iter()

@@ -4,7 +4,7 @@
 //! RGB-D and segmentation, and dense GraspNet-style labels computed with the evaluator's own gripper,
 //! collision and force-closure code, all written in the GraspNet on-disk layout.
 
-pub mod atomic;
+pub use mmgrasp_data::atomic;
 pub mod generate;
 pub mod instructions;
 pub mod labels;

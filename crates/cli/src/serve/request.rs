@@ -33,6 +33,9 @@ pub struct Options {
     pub seed: u64,
     /// Drop grasps whose gripper meets the cloud (default true).
     pub collision_filter: Option<bool>,
+    /// Largest angle between a grasp's approach and straight down into the found table, degrees
+    /// (default 90: nothing approaching from below the table).
+    pub max_approach_deg: Option<f64>,
     /// The hand-eye transform for a cloud (an RGB-D camera file carries its own).
     pub base_from_camera: Option<[[f64; 4]; 4]>,
     /// Return the cloud (at most [`super::MAX_RETURNED_POINTS`], camera frame) for viewers.
@@ -161,6 +164,9 @@ pub fn apply(options: &Options, mut req: PredictRequest) -> Result<PredictReques
     };
     req.seed = options.seed;
     req.collision_filter = options.collision_filter.unwrap_or(true);
+    if let Some(a) = options.max_approach_deg {
+        req.max_approach_deg = a;
+    }
     if let Some(m) = &options.base_from_camera {
         req.base_from_camera = Some(BaseFromCamera::from_rows("options.base_from_camera", m)?);
     }

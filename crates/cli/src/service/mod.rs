@@ -31,7 +31,9 @@ use std::time::Instant;
 
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::approach_cone::{within_approach_cone, DEFAULT_MAX_APPROACH_DEG};
 use mmgrasp_geometry::gripper_spec::GripperSpec;
+use mmgrasp_geometry::workspace::fit_table_plane;
 use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_sensor::rgbd::RgbdImages;
@@ -87,6 +89,9 @@ pub struct PredictRequest {
     pub seed: u64,
     /// Drop grasps whose gripper meets the cloud.
     pub collision_filter: bool,
+    /// Largest angle between a grasp's approach and straight down into the table found in the
+    /// cloud, degrees ([`DEFAULT_MAX_APPROACH_DEG`]: nothing from below the table).
+    pub max_approach_deg: f64,
     /// Points fed to the network (default: the training budget).
     pub points: Option<usize>,
 }
@@ -105,6 +110,7 @@ impl PredictRequest {
             top_k: DEFAULT_TOP_K,
             seed: 0,
             collision_filter: true,
+            max_approach_deg: DEFAULT_MAX_APPROACH_DEG,
             points: None,
         }
     }
@@ -252,6 +258,30 @@ impl Predictor {
         } else {
             ranked.iter().map(|g| req.gripper.can_make(g)).collect()
         };
+        // No grasp from below the support: the approach within the cone about straight down into
+        // the table found in the cloud (no table found: no cone).
+        let table = fit_table_plane(&cloud.points, req.seed);
+        let from_below = match &table {
+            Some(t) => ranked
+                .iter()
+                .map(|g| !within_approach_cone(g, t, req.max_approach_deg))
+                .collect(),
+            None => vec![false; ranked.len()],
+        };
+        let below = (0..ranked.len())
+            .filter(|&i| keep[i] && from_below[i])
+            .count();
+        if below > 0 {
+            warnings.push(format!(
+                "{below} grasps approaching more than {:.0}° from straight down into the table dropped",
+                req.max_approach_deg
+            ));
+        }
+        let keep: Vec<bool> = keep
+            .iter()
+            .zip(&from_below)
+            .map(|(k, b)| *k && !b)
+            .collect();
         let kept: Vec<usize> = (0..ranked.len())
             .filter(|&i| keep[i])
             .take(req.top_k)

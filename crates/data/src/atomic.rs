@@ -3,7 +3,7 @@
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use mmgrasp_data::DataError;
+use crate::DataError;
 
 /// Writes a file through `f` into `path.tmp`, then renames it to `path`: a killed run leaves no
 /// half-written file under the final name.
