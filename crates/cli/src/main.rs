@@ -879,12 +879,14 @@ fn run_train(
     bar.finish_and_clear();
     for l in &report.validations {
         println!(
-            "validation  epoch {:3} step {:4}  AP {:.2} / AP0.8 {:.2} / AP0.4 {:.2}{}  ({:.0} s)",
+            "validation  epoch {:3} step {:4}  AP {:.2} / AP0.8 {:.2} / AP0.4 {:.2}  width error {:.1} mm ({} matched){}  ({:.0} s)",
             l.epoch,
             l.step,
-            l.ap.ap,
-            l.ap.ap_08,
-            l.ap.ap_04,
+            l.scores.ap.ap,
+            l.scores.ap.ap_08,
+            l.scores.ap.ap_04,
+            l.scores.width.width_error_median_m * 1e3,
+            l.scores.width.width_matched,
             if l.best { "  best" } else { "" },
             l.seconds
         );

@@ -84,7 +84,7 @@ fn draw_validation(
 ) -> Result<()> {
     let y_max = vals
         .iter()
-        .map(|v| v.ap.ap.max(v.ap.ap_08).max(v.ap.ap_04))
+        .map(|v| v.scores.ap.ap.max(v.scores.ap.ap_08).max(v.scores.ap.ap_04))
         .fold(10.0, f64::max)
         * 1.1;
     let mut chart = ChartBuilder::on(area)
@@ -108,9 +108,9 @@ fn draw_validation(
         .draw()
         .context("plot grid")?;
     let series: [(&str, fn(&ValidationLog) -> f64); 3] = [
-        ("AP", |v| v.ap.ap),
-        ("AP0.8", |v| v.ap.ap_08),
-        ("AP0.4", |v| v.ap.ap_04),
+        ("AP", |v| v.scores.ap.ap),
+        ("AP0.8", |v| v.scores.ap.ap_08),
+        ("AP0.4", |v| v.scores.ap.ap_04),
     ];
     for (i, (name, get)) in series.into_iter().enumerate() {
         let colour = Palette99::pick(i).to_rgba();

@@ -15,12 +15,15 @@ use mmgrasp_data::{Camera, DataError, GraspNetRoot};
 use mmgrasp_geometry::views::{
     angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS,
 };
-use mmgrasp_geometry::{Matrix3, Point3, Vector3};
+use mmgrasp_geometry::{Grasp, Matrix3, Point3, Vector3};
 
 use crate::input::input_indices;
 
 /// A seed farther than this from every label point of its object gets no grasp target, m.
 pub const LABEL_MATCH_M: f64 = 0.02;
+/// A predicted grasp is matched to a label when a label point lies this close to its translation, m
+/// (the width metric; [`SampleReader::matched_label`]).
+pub const WIDTH_MATCH_M: f64 = 0.01;
 /// GraspNet's label confidence: 1.1 - μ.
 pub fn label_score(mu: f32) -> f32 {
     1.1 - mu
@@ -352,6 +355,33 @@ impl SampleReader {
         let max = f.iter().copied().fold(0.0f32, f32::max);
         let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
         Some(maps[o].iter().map(|&v| f[v] * scale).collect())
+    }
+
+    /// The label a predicted grasp (camera frame) is matched to: the nearest label point of any
+    /// object within [`WIDTH_MATCH_M`] of its translation, and there the label cell nearest to its
+    /// rotation and depth, if that cell is good (valid and collision-free). Returns the label's
+    /// width, m, and μ.
+    pub fn matched_label(&self, objects: &[FrameObject], grasp: &Grasp) -> Option<(f32, f32)> {
+        let (o, lp, d) = objects
+            .iter()
+            .enumerate()
+            .flat_map(|(o, obj)| {
+                obj.points_cam
+                    .iter()
+                    .enumerate()
+                    .map(move |(i, q)| (o, i, (q - grasp.translation).norm()))
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2))?;
+        if d >= WIDTH_MATCH_M {
+            return None;
+        }
+        let obj = &objects[o];
+        let cell = self
+            .grid
+            .nearest_param(&(obj.rotation.transpose() * grasp.rotation), grasp.depth);
+        let idx = label_index(lp, cell.view, cell.angle, cell.depth);
+        (obj.labels.mu[idx] > 0.0 && obj.free[idx])
+            .then(|| (obj.labels.width[idx], obj.labels.mu[idx]))
     }
 
     /// Head targets of a seed grouped along `approach` (camera frame): each camera-frame (angle, depth)

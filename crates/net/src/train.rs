@@ -445,10 +445,10 @@ pub fn train(
             let Some(set) = &validation else {
                 return Ok(());
             };
-            let ap = set.evaluate(&net, cfg.points, &device)?;
-            let best = state.best_validation_ap.is_none_or(|b| ap.ap > b);
+            let scores = set.evaluate(&net, cfg.points, &device)?;
+            let best = state.best_validation_ap.is_none_or(|b| scores.ap.ap > b);
             if best {
-                state.best_validation_ap = Some(ap.ap);
+                state.best_validation_ap = Some(scores.ap.ap);
                 crate::checkpoint::save_atomic(&map, &out.join("best.safetensors"))?;
             }
             let log = ValidationLog {
@@ -457,7 +457,7 @@ pub fn train(
                 optimizer_steps: state.optimizer_steps,
                 seconds: elapsed(state),
                 frames: set.len(),
-                ap,
+                scores,
                 best,
             };
             logs.metrics(&MetricsLine::Validation(log.clone()))?;
@@ -520,7 +520,7 @@ pub fn train(
                 if let Some(v) = &cfg.validation {
                     if v.every > 0 && global % v.every == 0 && state.step < plan.len() {
                         validate(&mut state, &mut logs, &mut report)?;
-                        last_validation = report.validations.last().map(|l| l.ap.ap);
+                        last_validation = report.validations.last().map(|l| l.scores.ap.ap);
                     }
                 }
                 (hooks.on_step)(&Progress {
@@ -550,7 +550,7 @@ pub fn train(
         last_validation = report
             .validations
             .last()
-            .map(|l| l.ap.ap)
+            .map(|l| l.scores.ap.ap)
             .or(last_validation);
         let log = EpochLog {
             epoch,

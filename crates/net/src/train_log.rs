@@ -7,11 +7,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use candle_core::Result;
-use mmgrasp_eval::ApSummary;
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::TrainState;
 use crate::loss::LossTerms;
+use crate::validation::ValidationScores;
 
 /// Per-step log file of a training output folder.
 pub const STEP_LOG: &str = "steps.jsonl";
@@ -58,9 +58,9 @@ pub struct ValidationLog {
     pub seconds: f64,
     /// Validation frames.
     pub frames: usize,
-    /// AP, AP0.8, AP0.4, %.
+    /// AP, AP0.8, AP0.4 (%) and the width metric.
     #[serde(flatten)]
-    pub ap: ApSummary,
+    pub scores: ValidationScores,
     /// Whether it is the best so far (and so `best.safetensors`).
     pub best: bool,
 }

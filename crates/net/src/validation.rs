@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::input::workspace_and_input;
 use crate::model::GeometricBranch;
+use crate::targets::{FrameObject, SampleReader};
 
 /// Which frames are validated, and how often.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,18 +66,93 @@ pub fn predict_frame(
 struct Frame {
     cloud: Vec<Point3<f64>>,
     scene: FrameScene,
+    /// The frame's objects with their labels, for the width metric.
+    objects: Vec<FrameObject>,
 }
 
-/// The validation frames, loaded once: clouds and the evaluator's scenes.
+/// The validation frames, loaded once: clouds, the evaluator's scenes and the labels.
 pub struct ValidationSet {
     frames: Vec<Frame>,
     options: EvalOptions,
+    reader: SampleReader,
+}
+
+/// What a validation measures.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ValidationScores {
+    /// AP, AP0.8, AP0.4 over the frames, %.
+    #[serde(flatten)]
+    pub ap: ApSummary,
+    /// Width against the matched labels (see [`WidthStats`]).
+    #[serde(flatten)]
+    pub width: WidthStats,
+}
+
+/// Predicted widths of the grasps matched to a good label ([`SampleReader::matched_label`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WidthStats {
+    /// Grasps matched.
+    pub width_matched: usize,
+    /// Median |predicted − label width|, m.
+    pub width_error_median_m: f64,
+    /// Pearson correlation of predicted with label width.
+    pub width_label_corr: f64,
+    /// Pearson correlation of predicted width with predicted score (near 1: width follows the score).
+    pub width_score_corr: f64,
+}
+
+fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    if x.len() < 2 {
+        return 0.0;
+    }
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    let d = (sxx * syy).sqrt();
+    if d > 0.0 {
+        sxy / d
+    } else {
+        0.0
+    }
+}
+
+impl WidthStats {
+    /// From (predicted width, label width, predicted score) triples.
+    pub fn of(matched: &[(f64, f64, f64)]) -> Self {
+        if matched.is_empty() {
+            return Self::default();
+        }
+        let mut err: Vec<f64> = matched.iter().map(|(p, l, _)| (p - l).abs()).collect();
+        err.sort_by(f64::total_cmp);
+        let median = if err.len() % 2 == 1 {
+            err[err.len() / 2]
+        } else {
+            0.5 * (err[err.len() / 2 - 1] + err[err.len() / 2])
+        };
+        let (p, l, s): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+            matched.iter().map(|m| m.0).collect(),
+            matched.iter().map(|m| m.1).collect(),
+            matched.iter().map(|m| m.2).collect(),
+        );
+        Self {
+            width_matched: matched.len(),
+            width_error_median_m: median,
+            width_label_corr: pearson(&p, &l),
+            width_score_corr: pearson(&p, &s),
+        }
+    }
 }
 
 impl ValidationSet {
     /// Loads the frames of `cfg` from the dataset at `root`.
     pub fn load(root: &Path, camera: Camera, cfg: &ValidationConfig) -> Result<Self, String> {
         let ds = GraspNetRoot::new(root);
+        let reader = SampleReader::new(root, camera);
         let options = EvalOptions::default();
         let models = ModelCache::default();
         let mut frames = Vec::new();
@@ -98,10 +174,23 @@ impl ValidationSet {
                     .collect();
                 let scene = mmgrasp_eval::frame_scene(&ds, camera, s, f, &objects)
                     .map_err(|e| format!("validation scene {s} frame {f}: {e}"))?;
-                frames.push(Frame { cloud, scene });
+                // Only the labelled objects are used (the sampled cloud is not).
+                let labelled = reader
+                    .read(s, f, 1, VALIDATION_SEED)
+                    .map_err(|e| format!("validation scene {s} frame {f}: {e}"))?
+                    .objects;
+                frames.push(Frame {
+                    cloud,
+                    scene,
+                    objects: labelled,
+                });
             }
         }
-        Ok(Self { frames, options })
+        Ok(Self {
+            frames,
+            options,
+            reader,
+        })
     }
 
     /// Number of frames.
@@ -114,14 +203,16 @@ impl ValidationSet {
         self.frames.is_empty()
     }
 
-    /// AP of `net` over the frames (input of `points` points, collision filter on, as `detect`).
+    /// AP of `net` over the frames (input of `points` points, collision filter on, as `detect`),
+    /// and its widths against the labels.
     pub fn evaluate(
         &self,
         net: &GeometricBranch,
         points: usize,
         device: &Device,
-    ) -> candle_core::Result<ApSummary> {
+    ) -> candle_core::Result<ValidationScores> {
         let mut precision = Vec::with_capacity(self.frames.len());
+        let mut matched = Vec::new();
         for (i, f) in self.frames.iter().enumerate() {
             let g = predict_frame(
                 net,
@@ -132,7 +223,37 @@ impl ValidationSet {
                 device,
             )?;
             precision.push(evaluate_frame(&g, &f.scene, &self.options).precision);
+            for x in &g.grasps {
+                if let Some((w, _)) = self.reader.matched_label(&f.objects, x) {
+                    matched.push((x.width, f64::from(w), x.score));
+                }
+            }
         }
-        Ok(ApSummary::of_frames(&precision))
+        Ok(ValidationScores {
+            ap: ApSummary::of_frames(&precision),
+            width: WidthStats::of(&matched),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn width_stats_median_and_correlations() {
+        // Predicted = label + 1 cm for three, + 3 cm for one: median error 1 cm.
+        let m = [
+            (0.03, 0.02, 0.9),
+            (0.05, 0.04, 0.1),
+            (0.07, 0.06, 0.5),
+            (0.09, 0.06, 0.7),
+        ];
+        let w = WidthStats::of(&m);
+        assert_eq!(w.width_matched, 4);
+        assert!((w.width_error_median_m - 0.01).abs() < 1e-12);
+        assert!(w.width_label_corr > 0.9);
+        assert!(w.width_score_corr.abs() < 0.5);
+        assert_eq!(WidthStats::of(&[]), WidthStats::default());
     }
 }

@@ -156,7 +156,9 @@ fn stage1_trains_on_a_tiny_benchmark() {
     // 2 frames an epoch: validations at step 0, at every epoch's end, and every 3 optimiser steps.
     let vals = read_validation_log(&straight).unwrap();
     assert_eq!(vals.len(), 1 + 2 + 1, "{vals:?}");
-    assert!(vals.iter().all(|v| v.frames == 2 && v.ap.ap.is_finite()));
+    assert!(vals
+        .iter()
+        .all(|v| v.frames == 2 && v.scores.ap.ap.is_finite()));
     assert!(straight.join("best.safetensors").exists());
     let again = tmp.path().join("again");
     train(&cfg, &again, false, &TrainHooks::silent()).unwrap();
@@ -200,7 +202,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
         read_validation_log(d)
             .unwrap()
             .iter()
-            .map(|v| v.ap.ap)
+            .map(|v| v.scores.ap.ap)
             .collect()
     };
     assert_eq!(val_ap(&straight), val_ap(&stopped));
