@@ -95,6 +95,7 @@ pub fn run_detector(
                         None,
                         seed ^ (u64::from(s) << 16) ^ f as u64,
                         *collision_filter,
+                        Some(mmgrasp_geometry::approach_cone::DEFAULT_MAX_APPROACH_DEG),
                     )
                     .map_err(|e| {
                         DataError::format(dir.clone().unwrap_or_default(), format!("{e:#}"))

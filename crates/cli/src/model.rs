@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use mmgrasp_geometry::{GraspGroup, Point3};
 use mmgrasp_net::model::GeometricBranch;
 use mmgrasp_net::train::{compute_device, load_model, load_model_from_bytes, TrainConfig};
-use mmgrasp_net::validation::predict_frame;
+use mmgrasp_net::validation::{predict_frame, FrameOptions};
 
 /// The shipped model's training configuration.
 const DEFAULT_CONFIG: &[u8] = include_bytes!("../../../models/default/config.json");
@@ -61,20 +61,25 @@ impl TrainedModel {
 
     /// Ranked grasps (camera frame) for a full cloud: the network's input is its workspace, at most
     /// `points` (default: the training budget) drawn with `seed`; with `collision_filter`, grasps whose
-    /// gripper meets the workspace cloud or closes on nothing are dropped.
+    /// gripper meets the workspace cloud or closes on nothing are dropped; with `max_approach_deg`,
+    /// grasps approaching from below the table found in the cloud.
     pub fn predict(
         &self,
         cloud: &[Point3<f64>],
         points: Option<usize>,
         seed: u64,
         collision_filter: bool,
+        max_approach_deg: Option<f64>,
     ) -> Result<GraspGroup> {
         Ok(predict_frame(
             &self.net,
             cloud,
-            points.unwrap_or(self.points),
-            seed,
-            collision_filter,
+            &FrameOptions {
+                points: points.unwrap_or(self.points),
+                seed,
+                collision_filter,
+                max_approach_deg,
+            },
             &compute_device(),
         )?)
     }

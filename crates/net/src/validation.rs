@@ -32,30 +32,56 @@ pub struct ValidationConfig {
 /// Seed of the validation frames' point draws: fixed, so every validation sees the same input.
 const VALIDATION_SEED: u64 = 0x5EED_0FA1;
 
+/// How [`predict_frame`] turns a cloud into grasps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameOptions {
+    /// Points fed to the network (drawn from the workspace).
+    pub points: usize,
+    /// Seed of the point draw and of the table fit.
+    pub seed: u64,
+    /// Drop grasps whose gripper meets the workspace cloud.
+    pub collision_filter: bool,
+    /// Drop grasps approaching more than this from straight down into the table found in the
+    /// cloud, degrees (`None`: no cone).
+    pub max_approach_deg: Option<f64>,
+}
+
+impl FrameOptions {
+    /// `detect`'s options: collision filter on, the default cone.
+    pub fn detect(points: usize, seed: u64) -> Self {
+        Self {
+            points,
+            seed,
+            collision_filter: true,
+            max_approach_deg: Some(DEFAULT_MAX_APPROACH_DEG),
+        }
+    }
+}
+
 /// The network's ranked grasps for a frame's full cloud (camera frame): its workspace, at most
 /// `points` drawn with `seed`, the branch, then (with `collision_filter`) the gripper check against
-/// the workspace cloud, and no grasp approaching more than [`DEFAULT_MAX_APPROACH_DEG`] from
-/// straight down into the table found in the cloud. The one prediction path of `detect`, `demo`
-/// and validation.
+/// the workspace cloud, and (with `max_approach_deg`) no grasp approaching from below the table
+/// found in the cloud. The one prediction path of `detect`, `predict` and validation.
 pub fn predict_frame(
     net: &GeometricBranch,
     cloud: &[Point3<f64>],
-    points: usize,
-    seed: u64,
-    collision_filter: bool,
+    options: &FrameOptions,
     device: &Device,
 ) -> candle_core::Result<GraspGroup> {
-    let (workspace, input) = workspace_and_input(cloud, points, seed);
+    let (workspace, input) = workspace_and_input(cloud, options.points, options.seed);
     let mut g = crate::train::predict(net, &input, device)?;
-    if collision_filter {
+    if options.collision_filter {
         g = crate::collision::collision_filter(&g, &workspace);
     }
     // The same plane the workspace crop found (same points, same seed).
-    if let Some(table) = fit_table_plane(cloud, seed) {
+    if let (Some(max), Some(table)) = (
+        options.max_approach_deg,
+        fit_table_plane(cloud, options.seed),
+    ) {
         g = GraspGroup::new(
             g.grasps
                 .into_iter()
-                .filter(|x| within_approach_cone(x, &table, DEFAULT_MAX_APPROACH_DEG))
+                .filter(|x| within_approach_cone(x, &table, max))
                 .collect(),
         );
     }
@@ -217,9 +243,7 @@ impl ValidationSet {
             let g = predict_frame(
                 net,
                 &f.cloud,
-                points,
-                VALIDATION_SEED ^ i as u64,
-                true,
+                &FrameOptions::detect(points, VALIDATION_SEED ^ i as u64),
                 device,
             )?;
             precision.push(evaluate_frame(&g, &f.scene, &self.options).precision);

@@ -36,7 +36,7 @@ impl Predictor {
         let Some(text) = &req.instruction else {
             let g = self
                 .model
-                .predict(&cloud.points, req.points, req.seed, false)
+                .predict(&cloud.points, req.points, req.seed, false, None)
                 .map_err(|e| ServiceError::Internal(format!("{e:#}")))?;
             let n = g.len();
             return Ok(Ranked {
