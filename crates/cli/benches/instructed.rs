@@ -46,7 +46,11 @@ fn instructed(c: &mut Criterion) {
     });
     let geometric = mmgrasp::model::TrainedModel::load(None).expect("built-in model");
     g.bench_function("geometric branch alone (predict)", |b| {
-        b.iter(|| geometric.predict(&cloud, None, 0, true).expect("predict"))
+        b.iter(|| {
+            geometric
+                .predict(&cloud, None, 0, true, None)
+                .expect("predict")
+        })
     });
     g.bench_function("predict --text end to end", |b| {
         b.iter(|| {

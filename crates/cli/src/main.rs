@@ -819,6 +819,11 @@ fn run_train(
         println!("{}", serde_json::to_string_pretty(&cfg)?);
         return Ok(());
     }
+    // Resuming without --config continues the run's own configuration (not today's default).
+    let config = config.or_else(|| {
+        let own = out.join("config.json");
+        (resume && own.exists()).then_some(own)
+    });
     let mut cfg: TrainConfig = match config {
         Some(p) => serde_json::from_slice(
             &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,

@@ -24,6 +24,8 @@ const LOSS_FLOOR: f64 = 1e-3;
 
 /// Reads one term from a step's loss terms.
 type Term = fn(&LossTerms) -> f32;
+/// Reads one figure from a validation.
+type Figure = fn(&ValidationLog) -> f64;
 
 /// The loss curves drawn: name and how to read it from a step's terms.
 const CURVES: [(&str, Term); 10] = [
@@ -107,7 +109,7 @@ fn draw_validation(
         .label_style((FONT, 14))
         .draw()
         .context("plot grid")?;
-    let series: [(&str, fn(&ValidationLog) -> f64); 3] = [
+    let series: [(&str, Figure); 3] = [
         ("AP", |v| v.scores.ap.ap),
         ("AP0.8", |v| v.scores.ap.ap_08),
         ("AP0.4", |v| v.scores.ap.ap_04),

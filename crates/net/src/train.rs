@@ -91,8 +91,9 @@ pub fn compute_device() -> Device {
 impl TrainConfig {
     /// The default configuration over the default synthetic benchmark at `data`: training scenes
     /// 0-94 (760 frames, ~12 min an epoch on 2 CPU cores), scenes 95-99 held out for validation
-    /// (all 40 frames, every 200 steps), the graspness supervision, 12 epochs with the learning rate
-    /// × 0.1 after 8. A long run: resumable at any step, the best validated model kept.
+    /// (all 40 frames, every 200 steps), the first design's supervision (it validated better than
+    /// the graspness one at 240 and 400 steps, docs/supervision.md), 12 epochs with the learning
+    /// rate × 0.1 after 8. A long run: resumable at any step, the best validated model kept.
     pub fn default_cpu(data: PathBuf) -> Self {
         Self {
             model: GeometricConfig::default(),
@@ -105,7 +106,7 @@ impl TrainConfig {
             points: 4096,
             augment: true,
             seed: 0,
-            supervision: Supervision::Graspness,
+            supervision: Supervision::Quality,
             validation: Some(ValidationConfig {
                 scenes: VALIDATION_SCENES.collect(),
                 frame_stride: 1,
@@ -404,8 +405,17 @@ pub fn train(
     let fresh = state == TrainState::default();
     let config_json = serde_json::to_vec_pretty(cfg).map_err(candle_core::Error::wrap)?;
     if !fresh {
-        let written = std::fs::read(out.join("config.json")).unwrap_or_default();
-        if written != config_json {
+        // The dataset may have moved (it is regenerated bit for bit from its seed); all else must match.
+        let written: Option<TrainConfig> = std::fs::read(out.join("config.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok());
+        let same = written.is_some_and(|w| {
+            TrainConfig {
+                data: cfg.data.clone(),
+                ..w
+            } == *cfg
+        });
+        if !same {
             candle_core::bail!(
                 "{}: the checkpoint belongs to another configuration (config.json differs); \
                  resume with the same configuration or train into a new folder",

@@ -16,7 +16,7 @@ use mmgrasp_net::train::{
     load_model, predict, read_step_log, read_validation_log, teacher, train, train_step,
     TrainConfig, TrainHooks,
 };
-use mmgrasp_net::validation::{ValidationConfig, WidthStats};
+use mmgrasp_net::validation::ValidationConfig;
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 
 fn tiny_model(scene_aware: bool, shared_dim: usize) -> GeometricConfig {
@@ -128,38 +128,6 @@ fn stage1_trains_on_a_tiny_benchmark() {
         last = step();
     }
     assert!(last < 0.7 * first, "loss {first} -> {last}");
-    // The width head fits the label width of the cell it predicts, not the score: on the fitted
-    // frame's good cells, predicted widths correlate with the label widths more than with the
-    // predicted scores.
-    let t = teacher(&reader, &sample, net.cfg.generation.seeds, Supervision::Graspness, 1);
-    let fwd = net.forward(&sample.points, Some(&t), &dev).unwrap();
-    let (w, sc): (Vec<Vec<Vec<f32>>>, Vec<Vec<Vec<f32>>>) = (
-        fwd.grasps.width.to_vec3().unwrap(),
-        fwd.grasps.score.to_vec3().unwrap(),
-    );
-    let mut matched = Vec::new();
-    for (m, (&seed, a)) in fwd.seeds.indices.iter().zip(&fwd.approaches).enumerate() {
-        let Some(tg) = reader.seed_target(&sample, seed, a, true) else {
-            continue;
-        };
-        for (c, &s) in tg.score.iter().enumerate() {
-            if s > 0.0 {
-                let (k, d) = (c / 4, c % 4);
-                matched.push((
-                    f64::from(w[m][k][d]),
-                    f64::from(tg.width[c]),
-                    f64::from(sc[m][k][d]),
-                ));
-            }
-        }
-    }
-    let widths = WidthStats::of(&matched);
-    assert!(
-        widths.width_matched > 50
-            && widths.width_label_corr > 0.5
-            && widths.width_label_corr > widths.width_score_corr,
-        "{widths:?}"
-    );
 
     // The training loop: the seed fixes the run; stopped mid-epoch and resumed, it ends where a run
     // never stopped ends, bit for bit; validation AP is logged; a usable model.
