@@ -145,8 +145,8 @@ enum Command {
         /// Seed of the sampler.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// With --method net: a training output folder (config.json, model.safetensors); default:
-        /// the built-in model.
+        /// With --method net: a training output folder (config.json, best.safetensors or
+        /// model.safetensors); default: the built-in model.
         #[arg(long)]
         model: Option<PathBuf>,
         /// With --method net: keep grasps that collide with the observed cloud.
@@ -256,6 +256,12 @@ enum Command {
         /// Stage 1: validate every this many steps (0: only at epoch ends).
         #[arg(long)]
         validate_every: Option<usize>,
+        /// Stage 1: validation scenes (default 95-99; never trained on), e.g. 7 or 90-94.
+        #[arg(long, conflicts_with = "no_validation")]
+        validation_scenes: Option<String>,
+        /// Stage 1: no validation during training.
+        #[arg(long)]
+        no_validation: bool,
         /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
         /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
         /// default 0-99; it tests on 100-189).
@@ -373,6 +379,8 @@ fn main() -> Result<()> {
             max_minutes,
             supervision,
             validate_every,
+            validation_scenes,
+            no_validation,
             stage,
             test_scenes,
             image_size,
@@ -410,6 +418,10 @@ fn main() -> Result<()> {
                 seed,
                 supervision,
                 validate_every,
+                validation_scenes: validation_scenes
+                    .map(|s| parse_scene_list(&s).map_err(anyhow::Error::msg))
+                    .transpose()?,
+                no_validation,
             };
             run_train(
                 config,
@@ -751,6 +763,8 @@ struct TrainOverrides {
     seed: Option<u64>,
     supervision: Option<mmgrasp::net::loss::Supervision>,
     validate_every: Option<usize>,
+    validation_scenes: Option<Vec<u32>>,
+    no_validation: bool,
 }
 
 impl TrainOverrides {
@@ -772,6 +786,12 @@ impl TrainOverrides {
         }
         if let Some(s) = self.supervision {
             cfg.supervision = s;
+        }
+        if self.no_validation {
+            cfg.validation = None;
+        }
+        if let (Some(s), Some(v)) = (&self.validation_scenes, cfg.validation.as_mut()) {
+            v.scenes = s.clone();
         }
         if let (Some(n), Some(v)) = (self.validate_every, cfg.validation.as_mut()) {
             v.every = n;

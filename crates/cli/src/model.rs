@@ -1,5 +1,5 @@
 //! The trained geometric branch the commands run: a training output folder (`config.json`,
-//! `model.safetensors`) or, by default, the model shipped in `models/default/` and built into the
+//! `best.safetensors` or `model.safetensors`) or, by default, the model shipped in `models/default/` and built into the
 //! binary, so `mmgrasp demo` and `mmgrasp predict` work from any directory.
 
 use std::path::Path;
@@ -26,7 +26,8 @@ pub struct TrainedModel {
 }
 
 impl TrainedModel {
-    /// Loads `dir` (a `mmgrasp train` output folder), or the built-in model for `None`.
+    /// Loads `dir` (a `mmgrasp train` output folder: its `best.safetensors`, the best validated
+    /// parameters, or else `model.safetensors`), or the built-in model for `None`.
     pub fn load(dir: Option<&Path>) -> Result<Self> {
         let device = compute_device();
         match dir {
@@ -46,7 +47,13 @@ impl TrainedModel {
                         .with_context(|| format!("reading {}", cfg_path.display()))?,
                 )
                 .with_context(|| format!("{}: not a training configuration", cfg_path.display()))?;
-                let weights = dir.join("model.safetensors");
+                // A training folder's best validated parameters, if it has them.
+                let best = dir.join("best.safetensors");
+                let weights = if best.exists() {
+                    best
+                } else {
+                    dir.join("model.safetensors")
+                };
                 let net = load_model(&weights, &cfg.model, &device).with_context(|| {
                     format!("{}: not weights of this configuration", weights.display())
                 })?;

@@ -68,7 +68,8 @@ pub struct PredictArgs {
     /// candidates (needs RGB, and `bash scripts/setup.sh`).
     #[arg(long)]
     pub text: Option<String>,
-    /// A training output folder (config.json, model.safetensors); default: the built-in model.
+    /// A training output folder (config.json, best.safetensors or model.safetensors); default: the
+    /// built-in model.
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// With --text: a `mmgrasp train --stage 2` output folder (default: the built-in one).

@@ -440,8 +440,12 @@ pub fn train(
                 candle_core::bail!("validation scene {s} is also a training scene");
             }
             Some(
-                ValidationSet::load(&cfg.data, Camera::Realsense, v)
-                    .map_err(candle_core::Error::Msg)?,
+                ValidationSet::load(&cfg.data, Camera::Realsense, v).map_err(|e| {
+                    candle_core::Error::Msg(format!(
+                        "{e} (choose other validation scenes, or train without validation: \
+                         `mmgrasp train --validation-scenes ...` / `--no-validation`)"
+                    ))
+                })?,
             )
         }
         None => None,
