@@ -453,7 +453,7 @@ pub fn train(
     let mut report = TrainReport::default();
     let session = Instant::now();
     let base_seconds = state.seconds;
-    let elapsed = |_: &TrainState| base_seconds + session.elapsed().as_secs_f64();
+    let elapsed = || base_seconds + session.elapsed().as_secs_f64();
     let validate =
         |state: &mut TrainState, logs: &mut RunLogs, report: &mut TrainReport| -> Result<()> {
             let Some(set) = &validation else {
@@ -469,7 +469,7 @@ pub fn train(
                 epoch: state.epoch,
                 step: state.step,
                 optimizer_steps: state.optimizer_steps,
-                seconds: elapsed(state),
+                seconds: elapsed(),
                 frames: set.len(),
                 scores,
                 best,
@@ -528,7 +528,7 @@ pub fn train(
                     epoch,
                     step: state.step - 1,
                     loss,
-                    seconds: elapsed(&state),
+                    seconds: elapsed(),
                 })?;
                 let global = state.optimizer_steps;
                 if let Some(v) = &cfg.validation {
@@ -541,12 +541,12 @@ pub fn train(
                     epoch,
                     step: state.step,
                     steps: plan.len(),
-                    seconds: elapsed(&state),
+                    seconds: elapsed(),
                     validation_ap: last_validation,
                 });
                 let stop = (hooks.should_stop)();
                 if stop || (cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0) {
-                    state.seconds = elapsed(&state);
+                    state.seconds = elapsed();
                     checkpoint.save(&map, &opt, &mut state, &mut logs)?;
                 }
                 if stop && state.step < plan.len() {
@@ -570,14 +570,14 @@ pub fn train(
             epoch,
             lr: cfg.lr_at(epoch),
             loss: logs.epoch_mean(epoch)?,
-            seconds: elapsed(&state),
+            seconds: elapsed(),
         };
         logs.metrics(&MetricsLine::Epoch(log.clone()))?;
         crate::checkpoint::save_atomic(&map, &out.join(format!("epoch_{epoch:03}.safetensors")))?;
         report.epochs.push(log);
         state.epoch += 1;
         state.step = 0;
-        state.seconds = elapsed(&state);
+        state.seconds = elapsed();
         checkpoint.save(&map, &opt, &mut state, &mut logs)?;
         if (hooks.should_stop)() && state.epoch < cfg.epochs {
             crate::checkpoint::save_atomic(&map, &out.join("model.safetensors"))?;
