@@ -4,8 +4,9 @@
 #   bash scripts/continue-training.sh MINUTES [RUN...]     e.g. bash scripts/continue-training.sh 90
 #
 # RUN: folders under models/training (default: all). Needs the default benchmark at $BENCH (default
-# ../data/bench beside the checkout; generated first if missing, ~20 min on 2 cores: every scene is a
-# pure function of the seed, so a regenerated benchmark is the same bytes). Several runs train at
+# ../data/bench beside the checkout; generated first if missing: ~7 min on 2 cores with the label
+# cache in data/label-cache, ~45 min without; every scene is a pure function of the seed, so a
+# regenerated benchmark is the same bytes). Several runs train at
 # once, one core each. Each stops cleanly after MINUTES with a checkpoint in its folder; commit the
 # folders afterwards. The best validated parameters are in RUN/best.safetensors.
 set -euo pipefail
@@ -19,8 +20,10 @@ if [ ${#runs[@]} -eq 0 ]; then
 fi
 cargo build --release --locked -p mmgrasp
 bin=target/release/mmgrasp
+# The object labels (most of the generation time) come from the repository's label cache when
+# their keys fit (the same bytes); the scenes take ~6 min.
 if [ ! -f "$bench/library.json" ] || [ "$(ls "$bench/scenes" 2>/dev/null | wc -l)" -lt 190 ]; then
-  "$bin" data generate --out "$bench"
+  "$bin" data generate --out "$bench" --label-cache data/label-cache
 fi
 pids=()
 for r in "${runs[@]}"; do

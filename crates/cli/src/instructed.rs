@@ -105,8 +105,8 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
     let q = mmgrasp_geometry::UnitQuaternion::from_matrix(&best.grasp.rotation);
     let t = best.grasp.translation;
     println!(
-        "chosen grasp (camera frame, m): at ({:.3}, {:.3}, {:.3}), quaternion (w, x, y, z) = ({:.3}, {:.3}, {:.3}, {:.3}), width {:.3} m, probability {:.2}",
-        t.x, t.y, t.z, q.w, q.i, q.j, q.k, best.grasp.width, best.probability
+        "chosen grasp (camera frame, m): at ({:.3}, {:.3}, {:.3}), quaternion (x, y, z, w) = ({:.3}, {:.3}, {:.3}, {:.3}), width {:.3} m, probability {:.2}",
+        t.x, t.y, t.z, q.i, q.j, q.k, q.w, best.grasp.width, best.probability
     );
     println!("rank  policy p  geometric rank  score  object  centre (m)");
     for (i, r) in g.ranked.iter().enumerate() {

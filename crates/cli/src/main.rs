@@ -40,8 +40,17 @@ enum SplitArg {
 enum MethodArg {
     Antipodal,
     Oracle,
-    /// A trained network (give --model DIR).
+    /// The geometric branch (--model DIR; default: the built-in one).
     Net,
+}
+
+/// `mmgrasp sim --protocol`.
+#[derive(Clone, Copy, ValueEnum)]
+enum ProtocolArg {
+    /// Up to 8 attempts, each wrong object lifted is removed (the seed paper's).
+    Seed,
+    /// One attempt, nothing removed.
+    Strict,
 }
 
 #[derive(Subcommand)]
@@ -70,6 +79,11 @@ enum DataCommand {
         /// (e.g. the meshes `bash scripts/fetch-random-urdfs.sh` unpacks).
         #[arg(long)]
         extra_unknown: Option<PathBuf>,
+        /// Reuse object labels made before from this folder (and keep new ones there): labelling
+        /// is most of the time; `data/label-cache` in the repository holds the default
+        /// benchmark's.
+        #[arg(long)]
+        label_cache: Option<PathBuf>,
     },
     /// Draw a frame: RGB, depth, segmentation and the cloud with the best labelled grasps.
     Show {
@@ -125,7 +139,8 @@ enum Command {
         #[command(subcommand)]
         command: DataCommand,
     },
-    /// Run a classical detector over a dataset and write a graspnetAPI dump.
+    /// Run a detector (the network, the antipodal baseline or the label oracle) over a dataset's
+    /// frames and write a graspnetAPI dump for `mmgrasp eval`.
     Detect {
         /// Dataset root in the GraspNet layout.
         #[arg(long)]
@@ -133,7 +148,8 @@ enum Command {
         /// Dump folder to write.
         #[arg(long)]
         dump: PathBuf,
-        /// antipodal (the baseline on the observed cloud) or oracle (the ground-truth labels).
+        /// net (the geometric branch), antipodal (the baseline on the observed cloud) or oracle
+        /// (the ground-truth labels).
         #[arg(long, value_enum)]
         method: MethodArg,
         /// Camera.
@@ -175,9 +191,9 @@ enum Command {
         /// A training output folder (default: the built-in model).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// A Stage-2 output folder for instructions (default: the built-in one).
-        #[arg(long)]
-        policy: Option<PathBuf>,
+        /// A `mmgrasp train --stage 2` output folder for instructions (default: the built-in one).
+        #[arg(long, alias = "policy")]
+        semantic: Option<PathBuf>,
     },
     /// Instruction-driven grasping in the physics simulation (the seed paper's Table III): UR5,
     /// parallel-jaw gripper, 5-10 objects, three cameras; success = the target lifted and held 2 s
@@ -209,11 +225,16 @@ enum Command {
         /// Geometric branch (training output folder; default built in).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Stage-2 semantic branch (default built in).
+        /// A `mmgrasp train --stage 2` output folder (default: the built-in one).
         #[arg(long)]
         semantic: Option<PathBuf>,
+        /// seed: the paper's (up to 8 attempts, wrong objects removed; its first actions give the
+        /// strict figures too); strict: one attempt, nothing removed.
+        #[arg(long, value_enum, default_value = "seed")]
+        protocol: ProtocolArg,
     },
-    /// Train the geometric branch (Stage 1) on a dataset with labels.
+    /// Train on a dataset with labels: Stage 1 the geometric branch (default), Stage 2 (`--stage
+    /// 2`) the semantic branch and its policy on the geometric branch's candidates.
     Train {
         /// Training configuration (JSON, see `mmgrasp train --print-default`).
         #[arg(long)]
@@ -262,6 +283,10 @@ enum Command {
         /// Stage 1: no validation during training.
         #[arg(long)]
         no_validation: bool,
+        /// Stage 1: decay of the parameter average that is validated and kept as best.safetensors
+        /// (default 0.999; 0: validate the raw parameters). May change on --resume.
+        #[arg(long)]
+        average_decay: Option<f64>,
         /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
         /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
         /// default 0-99; it tests on 100-189).
@@ -276,6 +301,10 @@ enum Command {
         /// Stage 2: without the grounding head (the policy of eq. 8 alone), an ablation.
         #[arg(long)]
         no_grounding_head: bool,
+        /// Stage 2: the geometric branch (a Stage-1 output folder) whose candidates the policy
+        /// learns to choose from (default: the built-in one); use the pair together afterwards.
+        #[arg(long)]
+        model: Option<PathBuf>,
     },
     /// Measure the evaluator against the official tool's figures and print a table.
     Bench {
@@ -381,10 +410,12 @@ fn main() -> Result<()> {
             validate_every,
             validation_scenes,
             no_validation,
+            average_decay,
             stage,
             test_scenes,
             image_size,
             no_grounding_head,
+            model,
         } => {
             if stage == 2 {
                 let scenes = match scenes {
@@ -403,10 +434,14 @@ fn main() -> Result<()> {
                     image_size: parse_image_size(&image_size)?,
                     resume,
                     grounding_head: !no_grounding_head,
+                    geometric: model,
                 });
             }
             if stage != 1 {
                 bail!("--stage is 1 or 2, not {stage}");
+            }
+            if model.is_some() {
+                bail!("--model is for --stage 2 (the geometric branch its policy chooses from); Stage 1 starts afresh or continues with --resume");
             }
             let overrides = TrainOverrides {
                 ablation,
@@ -422,6 +457,7 @@ fn main() -> Result<()> {
                     .map(|s| parse_scene_list(&s).map_err(anyhow::Error::msg))
                     .transpose()?,
                 no_validation,
+                average_decay,
             };
             run_train(
                 config,
@@ -443,6 +479,7 @@ fn main() -> Result<()> {
             demonstrations,
             model,
             semantic,
+            protocol,
         } => {
             if demonstrations.is_some() && policy != mmgrasp::simulate::PolicyKind::Oracle {
                 bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -457,6 +494,10 @@ fn main() -> Result<()> {
                 demonstrations,
                 model,
                 semantic,
+                protocol: match protocol {
+                    ProtocolArg::Seed => mmgrasp::sim::episode::Protocol::Seed,
+                    ProtocolArg::Strict => mmgrasp::sim::episode::Protocol::Strict,
+                },
             })?;
             mmgrasp::simulate::print_summary(&summary);
             println!("wrote {}", out.join("summary.json").display());
@@ -468,12 +509,12 @@ fn main() -> Result<()> {
             max_concurrent,
             queue_timeout_s,
             model,
-            policy,
+            semantic,
         } => {
             if !(queue_timeout_s.is_finite() && queue_timeout_s > 0.0) {
                 bail!("--queue-timeout-s must be a positive number of seconds");
             }
-            let predictor = mmgrasp::service::Predictor::load(model, policy)?;
+            let predictor = mmgrasp::service::Predictor::load(model, semantic)?;
             mmgrasp::serve::serve(
                 predictor,
                 mmgrasp::serve::ServerConfig {
@@ -606,8 +647,8 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
     };
     let q = mmgrasp::geometry::UnitQuaternion::from_matrix(&best.rotation);
     println!(
-        "best grasp of view 0 (camera frame, m): at ({:.3}, {:.3}, {:.3}), quaternion (w, x, y, z) = ({:.3}, {:.3}, {:.3}, {:.3}), width {:.3} m, depth {:.2} m, score {:.3}",
-        best.translation.x, best.translation.y, best.translation.z, q.w, q.i, q.j, q.k, best.width, best.depth, best.score
+        "best grasp of view 0 (camera frame, m): at ({:.3}, {:.3}, {:.3}), quaternion (x, y, z, w) = ({:.3}, {:.3}, {:.3}, {:.3}), width {:.3} m, depth {:.2} m, score {:.3}",
+        best.translation.x, best.translation.y, best.translation.z, q.i, q.j, q.k, q.w, best.width, best.depth, best.score
     );
     let overlay: Vec<_> = grasps
         .grasps
@@ -765,6 +806,7 @@ struct TrainOverrides {
     validate_every: Option<usize>,
     validation_scenes: Option<Vec<u32>>,
     no_validation: bool,
+    average_decay: Option<f64>,
 }
 
 impl TrainOverrides {
@@ -789,6 +831,9 @@ impl TrainOverrides {
         }
         if self.no_validation {
             cfg.validation = None;
+        }
+        if let Some(d) = self.average_decay {
+            cfg.average_decay = (d > 0.0).then_some(d);
         }
         if let (Some(s), Some(v)) = (&self.validation_scenes, cfg.validation.as_mut()) {
             v.scenes = s.clone();
@@ -951,6 +996,7 @@ fn run_data(command: DataCommand) -> Result<()> {
             shard,
             quick,
             extra_unknown,
+            label_cache,
         } => {
             let mut cfg = if quick {
                 GenerateConfig::quick(out.clone(), seed)
@@ -967,6 +1013,7 @@ fn run_data(command: DataCommand) -> Result<()> {
                 cfg.views = v;
             }
             cfg.shard = parse_shard(&shard)?;
+            cfg.label_cache = label_cache;
             if let Some(dir) = extra_unknown {
                 cfg.extra_meshes = mesh_files(&dir)?;
                 println!(
@@ -977,9 +1024,10 @@ fn run_data(command: DataCommand) -> Result<()> {
             }
             let r = generate(&cfg)?;
             println!(
-                "{}: {} objects labelled in {:.1} s ({:.1} s each), {} scenes written in {:.1} s ({:.1} s each), {} already complete",
+                "{}: {} objects labelled ({} from the label cache) in {:.1} s ({:.1} s each), {} scenes written in {:.1} s ({:.1} s each), {} already complete",
                 out.display(),
                 r.objects_labelled,
+                r.objects_from_cache,
                 r.object_seconds,
                 r.object_seconds / r.objects_labelled.max(1) as f64,
                 r.scenes_written,

@@ -2,6 +2,7 @@
 //! as a GraspNet `.npy`, a JSON report (4x4 poses, quaternions; camera or base frame) and a
 //! picture.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -33,10 +34,17 @@ pub struct PredictArgs {
     /// `.npy` ((N, 3), (N, 6) with colour, or organised (H, W, 3)).
     #[arg(long, conflicts_with_all = ["rgbd", "depth"])]
     pub cloud: Option<PathBuf>,
-    /// A GraspNet-style folder: `depth.png` (uint16 mm), `camK.npy`, optional `rgb.png`.
+    /// An RGB-D folder: `depth.png` (uint16 mm), `camK.npy`, optional `rgb.png`; or GraspNet's
+    /// own layout, a camera folder `scene_xxxx/realsense` (`depth/NNNN.png`, `rgb/NNNN.png`,
+    /// `camK.npy`) or its scene folder (RealSense), with --image.
     #[arg(long, conflicts_with = "depth")]
     pub rgbd: Option<PathBuf>,
-    /// A 16-bit depth PNG (with --camera).
+    /// With --rgbd in GraspNet's layout: the frame (`NNNN` of `depth/NNNN.png`). For many frames,
+    /// `mmgrasp detect --method net` writes the dump `mmgrasp eval` reads.
+    #[arg(long, requires = "rgbd")]
+    pub image: Option<usize>,
+    /// Depth (with --camera): a 16-bit PNG or uint16 `.npy` in the camera file's unit, or a
+    /// float32 / float64 `.npy` in metres (ROS 32FC1; NaN = no reading).
     #[arg(long, requires = "camera")]
     pub depth: Option<PathBuf>,
     /// The RGB PNG registered to --depth (needed by --text).
@@ -73,17 +81,18 @@ pub struct PredictArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// With --text: a `mmgrasp train --stage 2` output folder (default: the built-in one).
+    #[arg(long, alias = "policy")]
+    pub semantic: Option<PathBuf>,
+    /// Write the ranked grasps as a GraspNet (N, 17) `.npy` (in --frame; GraspNet's axes).
     #[arg(long)]
-    pub policy: Option<PathBuf>,
-    /// The ranked grasps as a GraspNet (N, 17) `.npy` (in --frame; GraspNet's axes).
-    #[arg(long, default_value = "grasps.npy")]
-    pub out: PathBuf,
-    /// The JSON report: 4x4 poses, quaternions, TCP poses, in --frame.
+    pub out: Option<PathBuf>,
+    /// Write the JSON report (4x4 poses, quaternions, TCP poses, in --frame); `-`: standard
+    /// output (the summary then goes to standard error).
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// The picture of the grasps.
-    #[arg(long, default_value = "grasps.png")]
-    pub picture: PathBuf,
+    /// Write the picture of the grasps (PNG).
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
     /// Grasps kept.
     #[arg(long, default_value_t = DEFAULT_TOP_K)]
     pub top: usize,
@@ -127,6 +136,43 @@ fn read_image(path: &Path) -> Result<Vec<u8>> {
     Ok(read_bounded(path, MAX_IMAGE_BYTES)?)
 }
 
+/// The depth, RGB and `camK.npy` paths of an `--rgbd` folder: flat (`depth.png`, `rgb.png`), or
+/// GraspNet's camera folder (`depth/NNNN.png`, `rgb/NNNN.png`) or scene folder (its `realsense`).
+fn rgbd_files(dir: &Path, image: Option<usize>) -> Result<(PathBuf, PathBuf, PathBuf)> {
+    let flat = dir.join("depth.png");
+    if flat.exists() {
+        if image.is_some() {
+            bail!(
+                "{} holds one frame (depth.png): --image is for GraspNet's layout",
+                dir.display()
+            );
+        }
+        return Ok((flat, dir.join("rgb.png"), dir.join("camK.npy")));
+    }
+    let camera = if dir.join("depth").is_dir() {
+        dir.to_path_buf()
+    } else if dir.join("realsense").join("depth").is_dir() {
+        dir.join("realsense")
+    } else {
+        bail!(
+            "{}: neither depth.png nor GraspNet's depth/NNNN.png (a scene_xxxx/realsense folder) is there",
+            dir.display()
+        );
+    };
+    let Some(i) = image else {
+        bail!(
+            "{} is a GraspNet camera folder: choose the frame with --image N (depth/NNNN.png)",
+            camera.display()
+        );
+    };
+    let frame = |kind: &str| camera.join(kind).join(format!("{i:04}.png"));
+    let depth = frame("depth");
+    if !depth.exists() {
+        bail!("{} does not exist", depth.display());
+    }
+    Ok((depth, frame("rgb"), camera.join("camK.npy")))
+}
+
 /// The scene of the arguments.
 fn scene(a: &PredictArgs) -> Result<Scene> {
     let mask = a.mask.as_deref().map(read_image).transpose()?;
@@ -137,8 +183,8 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         return Ok(Scene::Cloud(mmgrasp_sensor::cloud::read_cloud(c)?));
     }
     if let Some(dir) = &a.rgbd {
-        let depth = read_image(&dir.join("depth.png"))?;
-        let rgb_path = dir.join("rgb.png");
+        let (depth_path, rgb_path, k_path) = rgbd_files(dir, a.image)?;
+        let depth = read_image(&depth_path)?;
         if a.text.is_some() && !rgb_path.exists() {
             bail!(
                 "--text needs the RGB image: {} is missing",
@@ -151,7 +197,6 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
             .transpose()?;
         let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())
             .with_context(|| format!("in {}", dir.display()))?;
-        let k_path = dir.join("camK.npy");
         let k = mmgrasp_data::Intrinsics::from_matrix(&mmgrasp_data::npy::read_matrix3(&k_path)?)
             .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
         let camera = Camera {
@@ -209,16 +254,55 @@ pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
     Ok(req)
 }
 
-/// Runs `mmgrasp predict`.
+/// Runs `mmgrasp predict`: writes only the outputs asked for, files first (a closed pipe on
+/// standard output loses none of them), then the summary.
 pub fn run(a: &PredictArgs) -> Result<()> {
     let req = request(a)?;
-    let predictor = Predictor::load(a.model.clone(), a.policy.clone())?;
+    let predictor = Predictor::load(a.model.clone(), a.semantic.clone())?;
     let p = predictor.predict(&req)?;
-    let r = &p.report;
-    for w in &r.warnings {
-        println!("warning: {w}");
+    let mut wrote = Vec::new();
+    if let Some(out) = &a.out {
+        p.output_grasps().write_npy(out)?;
+        wrote.push(out.display().to_string());
     }
-    println!(
+    if let Some(picture) = &a.picture {
+        mmgrasp_data::image::write_rgb(picture, &p.picture())?;
+        wrote.push(picture.display().to_string());
+    }
+    let json_to_stdout = a.json.as_deref() == Some(Path::new("-"));
+    if let Some(j) = a.json.as_deref().filter(|_| !json_to_stdout) {
+        std::fs::write(j, serde_json::to_vec_pretty(&p.report)?)
+            .with_context(|| format!("writing {}", j.display()))?;
+        wrote.push(j.display().to_string());
+    }
+    let shown = if json_to_stdout {
+        let mut out = std::io::stdout().lock();
+        serde_json::to_writer_pretty(&mut out, &p.report)
+            .map_err(std::io::Error::from)
+            .and_then(|()| writeln!(out))
+            .and_then(|()| summary(&mut std::io::stderr().lock(), &p.report, &predictor, &wrote))
+    } else {
+        summary(&mut std::io::stdout().lock(), &p.report, &predictor, &wrote)
+    };
+    match shown {
+        // The reader went away (`| head`): what it did not read is not an error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
+}
+
+/// The human-readable summary: warnings, counts, the instruction's object, the best five grasps.
+fn summary(
+    out: &mut impl Write,
+    r: &crate::report::GraspReport,
+    predictor: &Predictor,
+    wrote: &[String],
+) -> std::io::Result<()> {
+    for w in &r.warnings {
+        writeln!(out, "warning: {w}")?;
+    }
+    writeln!(
+        out,
         "{} grasps ({} dropped by the gripper / collision check) from {} points ({} in the workspace) with {} in {:.0} ms; {:?} frame, m",
         r.grasps.len(),
         r.dropped_by_gripper,
@@ -227,47 +311,47 @@ pub fn run(a: &PredictArgs) -> Result<()> {
         predictor.source(),
         r.elapsed_ms,
         r.frame
-    );
+    )?;
     if let (Some(i), Some(best)) = (&r.instruction, r.grasps.first()) {
         let [x, y, z] = best.position_m;
-        println!(
+        writeln!(
+            out,
             "chosen grasp ({:?} frame, m): at ({x:.3}, {y:.3}, {z:.3}), width {:.3} m, probability {:.2}",
             r.frame,
             best.width_m,
             best.probability.unwrap_or_default()
-        );
+        )?;
         match i.object_centroid_m {
-            Some(c) => println!(
+            Some(c) => writeln!(
+                out,
                 "{:?} → object at ({:.3}, {:.3}, {:.3}) m, of {} found",
                 i.text, c[0], c[1], c[2], i.objects_found
-            ),
-            None => println!(
+            )?,
+            None => writeln!(
+                out,
                 "{:?} → a grasp outside the {} objects found",
                 i.text, i.objects_found
-            ),
+            )?,
         }
     }
-    println!("rank  score  p      width (m)  position (m)              quaternion (x, y, z, w)");
+    writeln!(
+        out,
+        "rank  score  p      width (m)  position (m)              quaternion (x, y, z, w)"
+    )?;
     for g in r.grasps.iter().take(5) {
         let [x, y, z] = g.position_m;
         let [qx, qy, qz, qw] = g.quaternion_xyzw;
-        println!(
+        writeln!(
+            out,
             "{:>4}  {:.3}  {}  {:.3}      ({x:>6.3}, {y:>6.3}, {z:>6.3})  ({qx:.3}, {qy:.3}, {qz:.3}, {qw:.3})",
             g.rank,
             g.score,
             g.probability.map_or("  -  ".into(), |p| format!("{p:.3}")),
             g.width_m
-        );
+        )?;
     }
-    let npy = p.output_grasps();
-    npy.write_npy(&a.out)?;
-    println!("wrote {}", a.out.display());
-    if let Some(j) = &a.json {
-        std::fs::write(j, serde_json::to_vec_pretty(r)?)
-            .with_context(|| format!("writing {}", j.display()))?;
-        println!("wrote {}", j.display());
+    for w in wrote {
+        writeln!(out, "wrote {w}")?;
     }
-    mmgrasp_data::image::write_rgb(&a.picture, &p.picture())?;
-    println!("wrote {}", a.picture.display());
     Ok(())
 }

@@ -44,7 +44,10 @@ pub struct InstructionOut {
     pub text: String,
     /// Words the text encoder splits into pieces or does not know.
     pub unknown_words: Vec<String>,
-    /// The chosen grasp's object: centroid (output frame, m).
+    /// The chosen grasp's object: its index among the objects found (what each grasp's `object`
+    /// refers to; none when the grasp lies on no found object).
+    pub object_index: Option<usize>,
+    /// Its centroid (output frame, m).
     pub object_centroid_m: Option<[f64; 3]>,
     /// Its image box `[u0, v0, u1, v1]`, px.
     pub object_box_px: Option<[f64; 4]>,

@@ -18,8 +18,11 @@ use mmgrasp_data::image::RgbImage;
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::pipeline::Grounder;
-use mmgrasp_sim::episode::{object_points, run_trial_recorded, Decision, Moment, Outcome, Policy};
-use mmgrasp_sim::execute::{gripper_overlaps, Attempt};
+use mmgrasp_sim::episode::{
+    object_points, run_trial_recorded, Decision, Moment, Outcome, Policy, Protocol,
+};
+use mmgrasp_sim::execute::gripper_overlaps;
+use mmgrasp_sim::metrics::{MetricsByAmbiguity, TrialMetrics};
 use mmgrasp_sim::observe::{observe, Observation, INTRINSICS};
 use mmgrasp_sim::policy::{antipodal_on_cloud, closes_on_others, on_points, Oracle, RandomGrasps};
 use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary, PALETTE};
@@ -304,12 +307,15 @@ pub struct SimRequest {
     pub demonstrations: Option<PathBuf>,
     pub model: Option<PathBuf>,
     pub semantic: Option<PathBuf>,
+    /// The seed paper's protocol (which also yields the strict one's figures) or the strict one.
+    pub protocol: Protocol,
 }
 
 /// The summary written to `summary.json` and printed.
 #[derive(Debug, Serialize)]
 pub struct SimSummary {
     pub policy: PolicyKind,
+    pub protocol: Protocol,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -322,19 +328,10 @@ pub struct SimSummary {
     pub attempts: BTreeMap<String, u64>,
     pub wall_s_per_trial: f64,
     pub real_time_factor: f64,
-}
-
-fn attempt_kind(a: &Attempt) -> String {
-    match a {
-        Attempt::Lifted { held: true, .. } => "lifted and held".into(),
-        Attempt::Lifted { held: false, .. } => "lifted, dropped in the hold".into(),
-        Attempt::Missed => "missed".into(),
-        Attempt::Aborted { reason } if reason.starts_with("contact force") => {
-            "aborted: contact force".into()
-        }
-        Attempt::Aborted { .. } => "aborted: near the table".into(),
-        Attempt::Unreachable { .. } => "unreachable".into(),
-    }
+    /// Success, success in one action (= the strict protocol), first choice on a correct object,
+    /// wrong lifts and actions per trial, with 95 % intervals; all trials, unambiguous and
+    /// ambiguous instructions apart.
+    pub metrics: MetricsByAmbiguity,
 }
 
 /// Draws the front camera's view of a moment (the tried grasp in yellow) to `path`.
@@ -374,6 +371,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
     let mut attempts = BTreeMap::new();
     let (mut successes, mut actions, mut actions_ok) = (0u64, 0usize, 0usize);
     let (mut wall, mut sim) = (0.0, 0.0);
+    let mut records = Vec::new();
     for seed in req.seed..req.seed + req.trials {
         let record_dir = req
             .record
@@ -393,7 +391,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
                 }
             }
         };
-        let r = run_trial_recorded(&library, policy.as_mut(), seed, &mut show)?;
+        let r = run_trial_recorded(&library, policy.as_mut(), seed, req.protocol, &mut show)?;
         if let Some(d) = &record_dir {
             let captions: Vec<String> = frames
                 .iter()
@@ -408,7 +406,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         }
         *outcomes.entry(format!("{:?}", r.outcome)).or_insert(0) += 1;
         for a in &r.actions {
-            *attempts.entry(attempt_kind(&a.attempt)).or_insert(0) += 1;
+            *attempts.entry(a.attempt.kind().to_string()).or_insert(0) += 1;
         }
         if r.outcome == Outcome::Success {
             successes += 1;
@@ -422,11 +420,13 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
             .with_context(|| format!("writing {}", path.display()))?;
         bar.set_message(format!("{successes} successes"));
         bar.inc(1);
+        records.push(r);
     }
     bar.finish();
     let n = req.trials.max(1) as f64;
     let summary = SimSummary {
         policy: req.policy,
+        protocol: req.protocol,
         trials: req.trials,
         first_seed: req.seed,
         successes,
@@ -437,6 +437,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         attempts,
         wall_s_per_trial: wall / n,
         real_time_factor: sim / wall.max(1e-9),
+        metrics: MetricsByAmbiguity::of(&records),
     };
     std::fs::write(
         req.out.join("summary.json"),
@@ -450,6 +451,27 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
     Ok(summary)
 }
 
+fn print_metrics(name: &str, m: &TrialMetrics) {
+    let rate = |r: &mmgrasp_sim::metrics::Rate| {
+        format!(
+            "{:>5.1} % ({:.0}-{:.0})",
+            100.0 * r.rate,
+            100.0 * r.lo,
+            100.0 * r.hi
+        )
+    };
+    let mean = |v: &mmgrasp_sim::metrics::Mean| format!("{:.2} ({:.2}-{:.2})", v.mean, v.lo, v.hi);
+    println!(
+        "{name:<13} {:>6}  {:<22} {:<22} {:<22} {:<18} {:<18}",
+        m.trials,
+        rate(&m.success),
+        rate(&m.success_in_one_action),
+        rate(&m.first_choice_on_a_correct_object),
+        mean(&m.wrong_lifts_per_trial),
+        mean(&m.actions_per_trial)
+    );
+}
+
 /// Prints a summary as a table.
 pub fn print_summary(s: &SimSummary) {
     println!(
@@ -460,6 +482,27 @@ pub fn print_summary(s: &SimSummary) {
         100.0 * s.success_rate,
         s.mean_actions,
         s.mean_actions_successful
+    );
+    println!(
+        "{:<13} {:>6}  {:<22} {:<22} {:<22} {:<18} {:<18}",
+        "instructions",
+        "trials",
+        "success",
+        "success in 1 action",
+        "first on a correct obj",
+        "wrong lifts/trial",
+        "actions/trial"
+    );
+    for (name, m) in [
+        ("all", &s.metrics.all),
+        ("unambiguous", &s.metrics.unambiguous),
+        ("ambiguous", &s.metrics.ambiguous),
+    ] {
+        print_metrics(name, m);
+    }
+    println!(
+        "(95 % intervals: Wilson for rates, normal approximation for means; protocol {:?})",
+        s.protocol
     );
     println!("outcome                      trials");
     for (k, v) in &s.outcomes {

@@ -38,6 +38,9 @@ pub struct Stage2Run {
     pub resume: bool,
     /// Train the semantic branch with its grounding head (off: the ablation).
     pub grounding_head: bool,
+    /// The geometric branch whose candidates the policy learns to choose from (a Stage-1 output
+    /// folder; `None`: the built-in one). A policy belongs to the geometric branch it was trained on.
+    pub geometric: Option<PathBuf>,
 }
 
 /// Where a learner starts: epoch 0, or with `resume` after the epochs `metrics` records for it,
@@ -158,7 +161,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
     // The geometric branch's device (its candidate features are part of the samples).
     let device = mmgrasp_net::train::compute_device();
-    let geometric = TrainedModel::load(None)?;
+    let geometric = TrainedModel::load(run.geometric.as_deref())?;
     let home = ModelHome::from_env();
     let text = TextEncoder::load(&home.text_model(), &device)?;
     let image = ImageEncoder::load(&home.image_model(), &device)?;

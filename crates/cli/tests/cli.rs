@@ -132,21 +132,33 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
         rgbd.join("camK.npy"),
     )
     .unwrap();
+    // The same view as an RGB-D folder, and in GraspNet's own layout (the camera folder, or the
+    // scene folder, with --image).
+    for (dir, image) in [
+        (rgbd.clone(), None),
+        (ds.camera_dir(100, cam), Some("0")),
+        (ds.scene_dir(100), Some("0")),
+    ] {
+        let mut a = vec!["predict", "--rgbd", dir.to_str().unwrap()];
+        a.extend(image.map(|i| ["--image", i]).into_iter().flatten());
+        a.extend(["--out", npy.to_str().unwrap()]);
+        let o = mmgrasp(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            mmgrasp::geometry::GraspGroup::read_npy(&npy)
+                .unwrap()
+                .grasps,
+            g.grasps,
+            "{}: a depth image and its cloud give the same grasps",
+            dir.display()
+        );
+    }
     let o = mmgrasp(&[
         "predict",
         "--rgbd",
-        rgbd.to_str().unwrap(),
-        "--out",
-        npy.to_str().unwrap(),
+        ds.camera_dir(100, cam).to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        mmgrasp::geometry::GraspGroup::read_npy(&npy)
-            .unwrap()
-            .grasps,
-        g.grasps,
-        "a depth image and its cloud give the same grasps"
-    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--image N"));
     instructed_predict(&ds, &rgbd, tmp);
     std::fs::remove_file(rgbd.join("camK.npy")).unwrap();
     let o = mmgrasp(&["predict", "--rgbd", rgbd.to_str().unwrap()]);
@@ -172,7 +184,11 @@ fn instructed_predict(
     tmp: &std::path::Path,
 ) {
     let cam = mmgrasp::data::Camera::Realsense;
-    let (npy, png) = (tmp.join("chosen.npy"), tmp.join("chosen.png"));
+    let (npy, png, json) = (
+        tmp.join("chosen.npy"),
+        tmp.join("chosen.png"),
+        tmp.join("chosen.json"),
+    );
     let args = |text: &str| -> Vec<String> {
         [
             "predict",
@@ -184,6 +200,8 @@ fn instructed_predict(
             npy.to_str().unwrap(),
             "--picture",
             png.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
         ]
         .map(String::from)
         .to_vec()
@@ -209,7 +227,13 @@ fn instructed_predict(
     );
     assert!(stdout.contains("chosen grasp"), "{stdout}");
     let g = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
-    assert!(!g.is_empty() && g.len() <= 15, "{} candidates", g.len());
+    // K = 15 candidates, or more when every found object's best two need more room.
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let found = r["instruction"]["objects_found"].as_u64().unwrap() as usize;
+    let k = 15.max(mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * found);
+    assert!(!g.is_empty() && g.len() <= k, "{} candidates", g.len());
+    // The chosen object is the chosen grasp's.
+    assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
     let p: Vec<f64> = g.grasps.iter().map(|g| g.score).collect();
     assert!(
         p.windows(2).all(|w| w[0] >= w[1]),
@@ -297,6 +321,14 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["trials"], 1);
+    // Rates with their intervals, all trials and by ambiguity; typed attempt endings.
+    let m = &summary["metrics"];
+    assert_eq!(m["all"]["success_in_one_action"]["n"], 1);
+    assert!(m["all"]["success"]["hi"].as_f64().unwrap() > 0.0);
+    assert_eq!(
+        m["unambiguous"]["trials"].as_u64().unwrap() + m["ambiguous"]["trials"].as_u64().unwrap(),
+        1
+    );
     let trial: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("trial_0003.json")).unwrap()).unwrap();
     assert_eq!(trial["seed"], 3);
@@ -309,7 +341,8 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let jsonl = std::fs::read_to_string(demos.join("demonstrations.jsonl")).unwrap();
     let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     let k = first["candidates"].as_array().unwrap().len();
-    assert!(k > 0 && k <= 15, "{k} candidates");
+    // K = 15, or two on each found object when that needs more (a sim scene has at most 10).
+    assert!(k > 0 && k <= 15.max(2 * 12), "{k} candidates");
     assert_eq!(first["candidates"][0].as_array().unwrap().len(), 17);
     if let Some(e) = first["expert"].as_u64() {
         assert!(first["on_target"][e as usize].as_bool().unwrap());
@@ -624,4 +657,122 @@ fn predict_keeps_approaches_within_the_cone_above_the_table() {
     assert!(narrow.len() <= default.len());
     let off = approaches(Some("180"));
     assert!(off.len() >= default.len());
+}
+
+/// A mask or a workspace only chooses where grasps may be: every grasp returned with either is
+/// collision-free against the whole observed frame (the table outside the mask included), and its
+/// fingers stay above the table plane found in the whole frame.
+#[test]
+fn masks_and_workspaces_keep_collisions_against_the_whole_frame() {
+    use mmgrasp::geometry::workspace::fit_table_plane;
+    use mmgrasp::service::{PredictRequest, Predictor, Scene};
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let read = |f: &str| std::fs::read(sample.join(f)).unwrap();
+    let camera = mmgrasp::sensor::camera::parse_camera(
+        "camera",
+        &std::fs::read_to_string(sample.join("camera.toml")).unwrap(),
+    )
+    .unwrap();
+    let images =
+        mmgrasp::sensor::rgbd::decode_images(&read("depth.png"), Some(&read("rgb.png")), None)
+            .unwrap();
+    let frame = images.cloud(&camera).unwrap();
+    let observed = frame.cloud.points.clone();
+    let table = fit_table_plane(&observed, 0).expect("the sample shows a table");
+    // The mask: the pixels of points more than 1 cm above the table (the objects, no table).
+    let mut mask = mmgrasp::data::image::Image {
+        width: images.depth.width,
+        height: images.depth.height,
+        data: vec![0u8; images.depth.data.len()],
+    };
+    for (p, &px) in observed.iter().zip(&frame.pixels) {
+        if table.height(p) > 0.01 {
+            mask.data[px] = 255;
+        }
+    }
+    let predictor = Predictor::load(None, None).unwrap();
+    let gripper = mmgrasp::geometry::gripper_spec::GripperSpec::default();
+    let check = |what: &str, req: PredictRequest| {
+        let p = predictor.predict(&req).unwrap();
+        let g = &p.camera_grasps;
+        assert!(!g.is_empty(), "{what}: no grasp");
+        let free = mmgrasp::net::collision::collision_mask_with(g, &observed, &gripper);
+        let hits = free.iter().filter(|f| !**f).count();
+        assert_eq!(
+            hits,
+            0,
+            "{what}: {hits} of {} grasps meet the frame",
+            g.len()
+        );
+    };
+    let mut masked = images.clone();
+    masked.mask = Some(mask);
+    check(
+        "mask",
+        PredictRequest::new(Scene::Rgbd {
+            images: masked,
+            camera: camera.clone(),
+        }),
+    );
+    // The workspace: the base-frame box above the table top (z = 0 in the base frame) from 1 cm.
+    let mut req = PredictRequest::new(Scene::Rgbd { images, camera });
+    req.workspace = Some(
+        mmgrasp::sensor::workspace::Workspace::parse("base:0.2,-0.4,0.01,0.9,0.4,0.4").unwrap(),
+    );
+    check("workspace", req);
+}
+
+/// `predict` writes only what was asked: nothing with no output flag, the report on standard
+/// output with `--json -` (the summary on standard error), and a reader that goes away (`| head`)
+/// neither panics it nor loses its files.
+#[test]
+fn predict_writes_only_what_was_asked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let s = |f: &str| sample.join(f).to_str().unwrap().to_string();
+    let scene = [
+        "predict".to_string(),
+        "--depth".into(),
+        s("depth.png"),
+        "--camera".into(),
+        s("camera.toml"),
+    ];
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
+            .args(&scene)
+            .args(extra)
+            .current_dir(tmp.path())
+            .output()
+            .expect("binary runs")
+    };
+    let o = run(&["--json", "-"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is the report");
+    assert!(!r["grasps"].as_array().unwrap().is_empty());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("rank  score"));
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        0,
+        "no file written without --out / --picture / --json FILE"
+    );
+    // The reader closes the pipe before anything is written.
+    let npy = tmp.path().join("g.npy");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
+        .args(&scene)
+        .args(["--out", npy.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(
+        o.status.success(),
+        "closed pipe: {:?} {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!mmgrasp::geometry::GraspGroup::read_npy(&npy)
+        .unwrap()
+        .is_empty());
 }

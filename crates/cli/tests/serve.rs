@@ -97,6 +97,10 @@ fn health_and_openapi_describe_the_routes() {
     let (status, h) = get(addr, "/health");
     assert_eq!(status, 200);
     assert_eq!(h["status"], "ok");
+    assert!(
+        ["loaded", "not loaded yet", "missing"].contains(&h["instructions"].as_str().unwrap()),
+        "{h}"
+    );
     let (status, spec) = get(addr, "/openapi.json");
     assert_eq!(status, 200);
     assert_eq!(spec["openapi"], "3.0.3");
@@ -110,7 +114,10 @@ fn health_and_openapi_describe_the_routes() {
             assert_eq!(get(addr, route).0, 200, "GET {route}");
         }
         if methods.get("post").is_some() {
-            assert_eq!(get(addr, route).0, 405, "GET {route}");
+            let (status, e) = get(addr, route);
+            assert_eq!(status, 405, "GET {route}");
+            assert_eq!(e["error"], "method_not_allowed", "GET {route}: {e}");
+            assert!(e["message"].as_str().unwrap().contains("POST"), "{e}");
         }
     }
     let (status, e) = get(addr, "/v2/nothing");

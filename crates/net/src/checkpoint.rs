@@ -1,5 +1,5 @@
 //! A training run's resumable state: `checkpoint/` in the output folder holds the parameters, Adam's
-//! moments and [`TrainState`] (where in which epoch, how long so far, how far the logs reach). It is
+//! moments, the parameter average (when the run keeps one) and [`TrainState`] (where in which epoch, how long so far, how far the logs reach). It is
 //! written into `checkpoint.tmp/` and swapped in by renames, so a run killed at any moment leaves
 //! either the previous checkpoint or the new one, never half of one.
 
@@ -29,11 +29,15 @@ pub struct TrainState {
     pub metrics_log_bytes: u64,
     /// Best validation AP so far, % (`best.safetensors` holds that model).
     pub best_validation_ap: Option<f64>,
+    /// Updates of the parameter average so far (0 without one; [`crate::ema`]).
+    #[serde(default)]
+    pub average_updates: usize,
 }
 
 const MODEL: &str = "model.safetensors";
 const OPTIMIZER: &str = "adam.safetensors";
 const STATE: &str = "state.json";
+const AVERAGE: &str = "average.safetensors";
 
 /// The checkpoint folder of a training output folder.
 pub struct Checkpoint {
@@ -77,11 +81,21 @@ impl Checkpoint {
         Ok(Some(state))
     }
 
+    /// The parameter average of the newest checkpoint, when it has one.
+    pub fn average(&self) -> Option<PathBuf> {
+        [&self.dir, &self.old]
+            .into_iter()
+            .find(|d| d.join(STATE).exists())
+            .map(|d| d.join(AVERAGE))
+            .filter(|p| p.exists())
+    }
+
     /// Writes the checkpoint of `state`, first recording how far `logs` reach.
     pub fn save(
         &self,
         map: &VarMap,
         opt: &Adam,
+        average: Option<&VarMap>,
         state: &mut TrainState,
         logs: &mut RunLogs,
     ) -> Result<()> {
@@ -94,6 +108,9 @@ impl Checkpoint {
         std::fs::create_dir_all(&self.tmp).map_err(io)?;
         map.save(self.tmp.join(MODEL))?;
         opt.save(&self.tmp.join(OPTIMIZER))?;
+        if let Some(a) = average {
+            a.save(self.tmp.join(AVERAGE))?;
+        }
         std::fs::write(
             self.tmp.join(STATE),
             serde_json::to_vec_pretty(state).map_err(candle_core::Error::wrap)?,

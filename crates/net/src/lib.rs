@@ -9,6 +9,7 @@ pub mod adam;
 pub mod attention;
 pub mod checkpoint;
 pub mod collision;
+pub mod ema;
 pub mod encoder;
 pub mod fused;
 pub mod generation;

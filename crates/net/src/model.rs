@@ -263,6 +263,59 @@ impl GeometricBranch {
         k: usize,
         collision_cloud: Option<&[Point3<f64>]>,
     ) -> Result<Candidates> {
+        let (rows, mut kept) = self.candidate_pool(points, fwd, collision_cloud)?;
+        kept.truncate(k);
+        self.candidate_rows(fwd, &rows, &kept)
+    }
+
+    /// Candidates on every group (object): the best `per_group` of each group `group_of` assigns
+    /// (after the collision check and NMS, as [`Self::candidates`]), then the best of the rest up to
+    /// `k` in all; more than `k` when the groups need them. Best first. The global top `k` alone can
+    /// leave an object without any candidate, and then no policy could choose it.
+    pub fn candidates_per_group(
+        &self,
+        points: &[Point3<f64>],
+        fwd: &Forward,
+        k: usize,
+        per_group: usize,
+        group_of: impl Fn(&Grasp) -> Option<usize>,
+        collision_cloud: Option<&[Point3<f64>]>,
+    ) -> Result<Candidates> {
+        let (rows, pool) = self.candidate_pool(points, fwd, collision_cloud)?;
+        let mut taken = vec![false; pool.len()];
+        let mut per: std::collections::HashMap<usize, usize> = Default::default();
+        for (j, &i) in pool.iter().enumerate() {
+            if let Some(g) = group_of(&rows.grasps[i]) {
+                let n = per.entry(g).or_default();
+                if *n < per_group {
+                    *n += 1;
+                    taken[j] = true;
+                }
+            }
+        }
+        let mut room = k.saturating_sub(taken.iter().filter(|t| **t).count());
+        for t in taken.iter_mut().filter(|t| !**t) {
+            if room == 0 {
+                break;
+            }
+            *t = true;
+            room -= 1;
+        }
+        let kept: Vec<usize> = pool
+            .iter()
+            .zip(&taken)
+            .filter_map(|(&i, &t)| t.then_some(i))
+            .collect();
+        self.candidate_rows(fwd, &rows, &kept)
+    }
+
+    /// Every decoded row and, best first, the rows that pass the collision check and NMS.
+    fn candidate_pool(
+        &self,
+        points: &[Point3<f64>],
+        fwd: &Forward,
+        collision_cloud: Option<&[Point3<f64>]>,
+    ) -> Result<(GraspGroup, Vec<usize>)> {
         let rows = self.decode_rows(points, fwd)?;
         let free: Vec<usize> = match collision_cloud {
             Some(cloud) => crate::collision::collision_mask(&rows, cloud)
@@ -273,12 +326,21 @@ impl GeometricBranch {
             None => (0..rows.len()).collect(),
         };
         let passing = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect());
-        let mut kept: Vec<usize> = passing
+        let kept: Vec<usize> = passing
             .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
             .into_iter()
             .map(|j| free[j])
             .collect();
-        kept.truncate(k);
+        Ok((rows, kept))
+    }
+
+    /// The candidates of rows `kept` of `rows`, with their features.
+    fn candidate_rows(
+        &self,
+        fwd: &Forward,
+        rows: &GraspGroup,
+        kept: &[usize],
+    ) -> Result<Candidates> {
         let mut parts = vec![fwd.seeds.features.clone()];
         parts.extend(fwd.grasps.scale_features.iter().cloned());
         let all = Tensor::cat(&parts, 1)?;
@@ -394,5 +456,22 @@ mod tests {
             &[c.grasps.len(), net.candidate_channels()]
         );
         assert_eq!(c.grasps.grasps[..], g.grasps[..c.grasps.len()]);
+        // Per group: the worst-scored candidates' group still gets its best, beside the top one.
+        let worst = g.grasps.last().unwrap().translation;
+        let group = |x: &Grasp| Some(usize::from(x.translation == worst));
+        let p = net
+            .candidates_per_group(&pts, &fwd, 1, 1, group, None)
+            .unwrap();
+        let groups = |gs: &[Grasp]| {
+            gs.iter()
+                .filter_map(group)
+                .collect::<std::collections::BTreeSet<_>>()
+        };
+        if groups(&g.grasps).len() == 2 {
+            assert_eq!(p.grasps.len(), 2, "one from each group although k = 1");
+            assert_eq!(p.grasps.grasps[0], g.grasps[0], "best first");
+            assert_eq!(groups(&p.grasps.grasps).len(), 2);
+            assert_eq!(p.features.dims()[0], 2);
+        }
     }
 }

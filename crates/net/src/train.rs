@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::Adam;
 use crate::checkpoint::{Checkpoint, TrainState};
+use crate::ema::{effective_decay, ParamAverage};
 use crate::generation::utility_seeds;
 use crate::loss::{stage1_loss, LossTerms, LossWeights, Supervision, OWN_VIEW_SHARE};
 use crate::model::{GeometricBranch, GeometricConfig, Teacher};
@@ -73,6 +74,11 @@ pub struct TrainConfig {
     /// Steps between checkpoints.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Decay of the parameter average that is validated and kept as `best.safetensors`
+    /// ([`crate::ema`]; none: the raw parameters). It may change when a run resumes: training
+    /// itself does not depend on it.
+    #[serde(default)]
+    pub average_decay: Option<f64>,
 }
 
 /// Training-split scenes of the default benchmark held out for validation.
@@ -113,6 +119,7 @@ impl TrainConfig {
                 every: 200,
             }),
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
+            average_decay: Some(crate::ema::DEFAULT_EMA_DECAY),
         }
     }
 
@@ -412,6 +419,7 @@ pub fn train(
         let same = written.is_some_and(|w| {
             TrainConfig {
                 data: cfg.data.clone(),
+                average_decay: cfg.average_decay,
                 ..w
             } == *cfg
         });
@@ -423,6 +431,18 @@ pub fn train(
             );
         }
     }
+    // The parameter average: from the checkpoint, or (fresh, or switched on now) the parameters.
+    let average = match cfg.average_decay {
+        Some(_) => {
+            let mut a = ParamAverage::new(&cfg.model, &map, &device)?;
+            match checkpoint.average().filter(|_| !fresh) {
+                Some(path) => a.load(&path)?,
+                None => state.average_updates = 0,
+            }
+            Some(a)
+        }
+        None => None,
+    };
     std::fs::write(out.join("config.json"), &config_json).map_err(candle_core::Error::wrap)?;
     let mut logs = RunLogs::open(out, &state)?;
     let reader = SampleReader::new(&cfg.data, Camera::Realsense);
@@ -459,11 +479,15 @@ pub fn train(
             let Some(set) = &validation else {
                 return Ok(());
             };
-            let scores = set.evaluate(&net, cfg.points, &device)?;
+            let (judged, judged_map) = match &average {
+                Some(a) => (a.net(), a.map()),
+                None => (&net, &map),
+            };
+            let scores = set.evaluate(judged, cfg.points, &device)?;
             let best = state.best_validation_ap.is_none_or(|b| scores.ap.ap > b);
             if best {
                 state.best_validation_ap = Some(scores.ap.ap);
-                crate::checkpoint::save_atomic(&map, &out.join("best.safetensors"))?;
+                crate::checkpoint::save_atomic(judged_map, &out.join("best.safetensors"))?;
             }
             let log = ValidationLog {
                 epoch: state.epoch,
@@ -473,6 +497,7 @@ pub fn train(
                 frames: set.len(),
                 scores,
                 best,
+                averaged: average.is_some(),
             };
             logs.metrics(&MetricsLine::Validation(log.clone()))?;
             report.validations.push(log);
@@ -482,6 +507,7 @@ pub fn train(
         validate(&mut state, &mut logs, &mut report)?;
     }
     let mut last_validation = state.best_validation_ap;
+    let average_map = average.as_ref().map(ParamAverage::map);
     while state.epoch < cfg.epochs {
         let epoch = state.epoch;
         opt.set_learning_rate(cfg.lr_at(epoch));
@@ -524,6 +550,10 @@ pub fn train(
                 )?;
                 state.step += 1;
                 state.optimizer_steps = opt.steps();
+                if let (Some(a), Some(decay)) = (&average, cfg.average_decay) {
+                    a.blend(&map, effective_decay(decay, state.average_updates))?;
+                    state.average_updates += 1;
+                }
                 logs.step(&StepLog {
                     epoch,
                     step: state.step - 1,
@@ -547,7 +577,7 @@ pub fn train(
                 let stop = (hooks.should_stop)();
                 if stop || (cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0) {
                     state.seconds = elapsed();
-                    checkpoint.save(&map, &opt, &mut state, &mut logs)?;
+                    checkpoint.save(&map, &opt, average_map, &mut state, &mut logs)?;
                 }
                 if stop && state.step < plan.len() {
                     stopped = true;
@@ -578,7 +608,7 @@ pub fn train(
         state.epoch += 1;
         state.step = 0;
         state.seconds = elapsed();
-        checkpoint.save(&map, &opt, &mut state, &mut logs)?;
+        checkpoint.save(&map, &opt, average_map, &mut state, &mut logs)?;
         if (hooks.should_stop)() && state.epoch < cfg.epochs {
             crate::checkpoint::save_atomic(&map, &out.join("model.safetensors"))?;
             return Ok(report);

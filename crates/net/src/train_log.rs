@@ -63,6 +63,9 @@ pub struct ValidationLog {
     pub scores: ValidationScores,
     /// Whether it is the best so far (and so `best.safetensors`).
     pub best: bool,
+    /// Whether the parameter average was scored (else the raw parameters).
+    #[serde(default)]
+    pub averaged: bool,
 }
 
 /// A line of `metrics.jsonl`.

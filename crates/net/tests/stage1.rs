@@ -149,6 +149,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
             every: 3,
         }),
         checkpoint_every: 1,
+        average_decay: Some(0.5),
     };
     let straight = tmp.path().join("straight");
     let report = train(&cfg, &straight, false, &TrainHooks::silent()).unwrap();
@@ -206,6 +207,16 @@ fn stage1_trains_on_a_tiny_benchmark() {
             .collect()
     };
     assert_eq!(val_ap(&straight), val_ap(&stopped));
+    // The validated parameter average resumes bit for bit too.
+    assert!(read_validation_log(&stopped)
+        .unwrap()
+        .iter()
+        .all(|v| v.averaged));
+    let best = |d: &std::path::Path| std::fs::read(d.join("best.safetensors")).unwrap();
+    assert!(
+        best(&straight) == best(&stopped),
+        "resumed average = never stopped"
+    );
     // Resuming with another configuration is refused.
     let mut other = cfg.clone();
     other.lr = 5e-4;

@@ -37,7 +37,17 @@ impl ModelHome {
     pub fn image_model(&self) -> PathBuf {
         self.0.join(IMAGE_MODEL_DIR)
     }
+
+    /// Whether `scripts/setup.sh` has placed both encoders (it marks a finished one `.complete`).
+    pub fn is_complete(&self) -> bool {
+        [self.text_model(), self.image_model()]
+            .iter()
+            .all(|d| d.join(SETUP_COMPLETE_MARK).is_file())
+    }
 }
+
+/// The file `scripts/setup.sh` leaves in a model folder it finished fetching.
+pub const SETUP_COMPLETE_MARK: &str = ".complete";
 
 /// `dir/name` if it is a file, else [`Error::MissingModel`].
 pub fn require(what: &'static str, dir: &Path, name: &str) -> Result<PathBuf> {

@@ -21,6 +21,10 @@ pub const PATCH_RADIUS_PX: i64 = 6;
 /// A candidate lies in an object box when a point of the box is this close to its grasp centre.
 pub const IN_BOX_M: f64 = 0.02;
 
+/// The geometric branch's best candidates on each found object that join the policy's choice
+/// (besides the scene's best up to K in all).
+pub const CANDIDATES_PER_OBJECT: usize = 2;
+
 /// How a frame is turned into the branch's inputs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameSettings {
@@ -102,9 +106,17 @@ pub fn scene_inputs(
     check_cloud(cloud)?;
     let (workspace, input) = workspace_and_input(cloud, settings.points, settings.seed);
     let fwd = geometric.forward(&input, None, device)?;
-    let cands = geometric.candidates(&input, &fwd, settings.candidates, Some(&workspace))?;
     let size = (rgb.width, rgb.height);
     let boxes = object_boxes(&workspace, k, Some(rgb), settings.seed);
+    // Every object gets candidates, so the target always has some to choose.
+    let cands = geometric.candidates_per_group(
+        &input,
+        &fwd,
+        settings.candidates,
+        CANDIDATES_PER_OBJECT,
+        |g| box_of(&g.translation, &boxes, &workspace),
+        Some(&workspace),
+    )?;
     let mut geometry = Vec::with_capacity(cands.grasps.len() * CANDIDATE_GEOMETRY);
     let mut candidate_boxes = Vec::with_capacity(cands.grasps.len());
     for g in &cands.grasps.grasps {

@@ -12,6 +12,10 @@
 //! # factor_depth = 1000  # depth units per metre (GraspNet's meta.mat)
 //! # base_from_camera = [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0.6], [0, 0, 0, 1]]
 //! ```
+//!
+//! Instead of `fx, fy, cx, cy`, a 3x3 intrinsic matrix `K` may be given, as rows
+//! (`K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`, numpy's `K.tolist()`) or flat in row-major order
+//! (ROS `CameraInfo.k`); `image_width` / `image_height` are read as `width` / `height`.
 
 use mmgrasp_data::Intrinsics;
 use serde::Deserialize;
@@ -28,20 +32,27 @@ pub const MAX_DISTORTION: f64 = 1e-6;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraFile {
-    /// Image columns the intrinsics are for, px.
+    /// Image columns the intrinsics are for, px (ROS: `image_width`).
+    #[serde(alias = "image_width")]
     pub width: u32,
-    /// Image rows, px.
+    /// Image rows, px (ROS: `image_height`).
+    #[serde(alias = "image_height")]
     pub height: u32,
     /// Focal length along u, px.
-    pub fx: f64,
+    #[serde(default)]
+    pub fx: Option<f64>,
     /// Focal length along v, px.
-    pub fy: f64,
+    #[serde(default)]
+    pub fy: Option<f64>,
     /// Principal point u, px (RealSense: `ppx`).
-    #[serde(alias = "ppx")]
-    pub cx: f64,
+    #[serde(default, alias = "ppx")]
+    pub cx: Option<f64>,
     /// Principal point v, px (RealSense: `ppy`).
-    #[serde(alias = "ppy")]
-    pub cy: f64,
+    #[serde(default, alias = "ppy")]
+    pub cy: Option<f64>,
+    /// The intrinsic matrix instead of `fx, fy, cx, cy`: rows or nine values row-major.
+    #[serde(default, rename = "K", alias = "k", alias = "camera_matrix")]
+    pub k: Option<IntrinsicMatrix>,
     /// Metres per depth unit (RealSense `get_depth_scale()`, 0.001 on D4xx, 0.00025 on L515).
     #[serde(default)]
     pub depth_scale: Option<f64>,
@@ -63,6 +74,25 @@ pub struct CameraFile {
     /// The camera's pose in the robot base frame, row-major 4x4, m.
     #[serde(default)]
     pub base_from_camera: Option<[[f64; 4]; 4]>,
+}
+
+/// A 3x3 intrinsic matrix as files write it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum IntrinsicMatrix {
+    /// `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
+    Rows([[f64; 3]; 3]),
+    /// `[fx, 0, cx, 0, fy, cy, 0, 0, 1]` (ROS `CameraInfo.k`).
+    Flat([f64; 9]),
+}
+
+impl IntrinsicMatrix {
+    fn matrix(&self) -> mmgrasp_geometry::Matrix3<f64> {
+        match self {
+            Self::Rows(r) => mmgrasp_geometry::Matrix3::from_fn(|i, j| r[i][j]),
+            Self::Flat(f) => mmgrasp_geometry::Matrix3::from_fn(|i, j| f[3 * i + j]),
+        }
+    }
 }
 
 /// A checked camera.
@@ -99,6 +129,37 @@ pub fn graspnet_realsense() -> Camera {
 }
 
 impl CameraFile {
+    /// The intrinsic matrix from `K` or from `fx, fy, cx, cy` (exactly one of the two), checked to
+    /// be a pinhole matrix (no skew, last row 0 0 1).
+    fn intrinsic_matrix(&self, input: &str) -> Result<mmgrasp_geometry::Matrix3<f64>, SensorError> {
+        let bad = |m: &str| SensorError::invalid(input, m);
+        let named = [self.fx, self.fy, self.cx, self.cy];
+        let m = match (&self.k, named) {
+            (Some(k), [None, None, None, None]) => k.matrix(),
+            (None, [Some(fx), Some(fy), Some(cx), Some(cy)]) => {
+                mmgrasp_geometry::Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0)
+            }
+            (Some(_), _) => return Err(bad("give K or fx, fy, cx, cy, not both")),
+            (None, _) => {
+                return Err(bad(
+                    "intrinsics: give all of fx, fy, cx (ppx), cy (ppy), or the 3x3 matrix K",
+                ))
+            }
+        };
+        let pinhole = m[(0, 1)].abs() < 1e-9
+            && m[(1, 0)].abs() < 1e-9
+            && m[(2, 0)].abs() < 1e-9
+            && m[(2, 1)].abs() < 1e-9
+            && (m[(2, 2)] - 1.0).abs() < 1e-9;
+        if !pinhole {
+            return Err(SensorError::invalid(
+                input,
+                format!("K = {:?} is not a pinhole matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (skew, or a transposed or projection matrix?)", m.transpose().as_slice()),
+            ));
+        }
+        Ok(m)
+    }
+
     /// Checks the file: positive focal lengths, the principal point inside the image, exactly one
     /// depth unit, zero distortion, a rigid hand-eye transform.
     pub fn check(&self, input: &str) -> Result<Camera, SensorError> {
@@ -109,10 +170,7 @@ impl CameraFile {
                 self.width, self.height
             )));
         }
-        let k = Intrinsics::from_matrix(&mmgrasp_geometry::Matrix3::new(
-            self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
-        ))
-        .map_err(bad)?;
+        let k = Intrinsics::from_matrix(&self.intrinsic_matrix(input)?).map_err(bad)?;
         if !(0.0..=f64::from(self.width)).contains(&k.cx)
             || !(0.0..=f64::from(self.height)).contains(&k.cy)
         {
@@ -200,5 +258,36 @@ mod tests {
         assert!(e.message.contains("rectify"), "{e}");
         let e = parse_camera("cam.toml", "width = 640\n").unwrap_err();
         assert!(e.message.contains("missing field"), "{e}");
+        let e = parse_camera("cam.toml", &D435.replace("fy = 615.0\n", "")).unwrap_err();
+        assert!(e.message.contains("give all of fx"), "{e}");
+    }
+
+    #[test]
+    fn an_intrinsic_matrix_reads_as_rows_or_flat() {
+        let base = "width = 640\nheight = 480\ndepth_scale = 0.001\n";
+        let named = parse_camera("cam.toml", D435).unwrap();
+        let rows = parse_camera(
+            "cam.toml",
+            &format!("{base}K = [[615.0, 0, 320.0], [0, 615.0, 240.0], [0, 0, 1]]\n"),
+        )
+        .unwrap();
+        assert_eq!(rows.intrinsics, named.intrinsics);
+        let ros = r#"{"image_width": 640, "image_height": 480, "k": [615.0, 0, 320.0, 0, 615.0, 240.0, 0, 0, 1], "depth_scale": 0.001}"#;
+        assert_eq!(
+            parse_camera("info.json", ros).unwrap().intrinsics,
+            named.intrinsics
+        );
+        let e = parse_camera(
+            "cam.toml",
+            &format!("{base}K = [[615.0, 0, 0], [0, 615.0, 0], [320.0, 240.0, 1]]\n"),
+        )
+        .unwrap_err();
+        assert!(e.message.contains("not a pinhole matrix"), "{e}");
+        let e = parse_camera(
+            "cam.toml",
+            &format!("{D435}K = [615.0, 0, 320.0, 0, 615.0, 240.0, 0, 0, 1]\n"),
+        )
+        .unwrap_err();
+        assert!(e.message.contains("not both"), "{e}");
     }
 }

@@ -76,6 +76,21 @@ impl PointCloud {
         }
     }
 
+    /// The points whose flag in `keep` (one per point) is set, with their colours.
+    pub fn select(&self, keep: &[bool]) -> Self {
+        let pick = |i: usize| keep.get(i).copied().unwrap_or(false);
+        Self {
+            points: (0..self.points.len())
+                .filter(|&i| pick(i))
+                .map(|i| self.points[i])
+                .collect(),
+            colors: self
+                .colors
+                .as_ref()
+                .map(|c| (0..c.len()).filter(|&i| pick(i)).map(|i| c[i]).collect()),
+        }
+    }
+
     /// Checks the cloud can give sound grasps: not empty, not over [`MAX_CLOUD_POINTS`], and
     /// non-finite points handled by `policy`.
     pub fn validated(

@@ -24,10 +24,12 @@
 pub mod camera;
 pub mod cloud;
 pub mod config;
+pub mod depth_npy;
 pub mod error;
 pub mod limits;
 mod lzf;
 pub mod pcd;
+pub mod plausible;
 pub mod rgbd;
 pub mod transform;
 pub mod workspace;

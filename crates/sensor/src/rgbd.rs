@@ -1,24 +1,15 @@
-//! An RGB-D frame from PNGs and a camera: depth (16-bit, in the camera's depth unit), an optional
-//! registered RGB image and an optional mask, back-projected to a cloud in the camera frame.
+//! An RGB-D frame and a camera: depth (a 16-bit PNG or a uint16 `.npy` in the camera's depth unit,
+//! or a float `.npy` in metres), an optional registered RGB image and an optional mask,
+//! back-projected to a cloud in the camera frame.
 
 use mmgrasp_data::camera::depth_to_cloud;
 use mmgrasp_data::image::{parse_depth, parse_label, parse_rgb, DepthImage, RgbImage};
 
 use crate::camera::Camera;
 use crate::cloud::PointCloud;
+use crate::depth_npy::{is_npy, parse_depth_npy};
 use crate::error::SensorError;
-
-/// The median reading of a sound depth image lies in this range, m: tabletop cameras see the table
-/// at 0.2-2 m; a median outside says the depth unit is wrong.
-pub const PLAUSIBLE_MEDIAN_DEPTH_M: (f64, f64) = (0.05, 10.0);
-
-/// Depth units that sensors use, metres per unit, tried when the stated one is implausible.
-const COMMON_DEPTH_SCALES: [(f64, &str); 4] = [
-    (0.001, "millimetres (RealSense D4xx, GraspNet, Kinect)"),
-    (0.000_25, "quarter millimetres (RealSense L515)"),
-    (0.000_1, "0.1 mm (Zivid, Photoneo)"),
-    (1.0, "metres"),
-];
+use crate::plausible::{units_that_fit, PLAUSIBLE_MEDIAN_RANGE_M};
 
 /// The decoded images of a frame.
 #[derive(Debug, Clone)]
@@ -29,16 +20,32 @@ pub struct RgbdImages {
     pub rgb: Option<RgbImage>,
     /// Pixels to keep (non-zero), same size as the depth image.
     pub mask: Option<mmgrasp_data::image::LabelImage>,
+    /// Metres per depth reading when the file fixed it (float metres in a `.npy`); `None`: the
+    /// camera file's depth unit.
+    pub depth_unit_m: Option<f64>,
 }
 
-/// A frame's cloud: its points (camera frame, m, coloured when RGB was given) and each point's
-/// pixel (row-major index into the depth image).
+/// A frame's cloud: its points (camera frame, m, coloured when RGB was given), each point's pixel
+/// (row-major index into the depth image) and, with a mask, which points it keeps.
 #[derive(Debug, Clone)]
 pub struct FrameCloud {
-    /// The cloud.
+    /// Every reading inside the depth range, the mask's or not: what the gripper can hit.
     pub cloud: PointCloud,
     /// Pixel index of each point.
     pub pixels: Vec<usize>,
+    /// Per point, whether the mask keeps it (`None`: no mask). The mask chooses where grasps may
+    /// be; collisions are checked against the whole `cloud`.
+    pub in_mask: Option<Vec<bool>>,
+}
+
+impl FrameCloud {
+    /// The points the mask keeps (all of them without a mask).
+    pub fn masked(&self) -> PointCloud {
+        match &self.in_mask {
+            None => self.cloud.clone(),
+            Some(keep) => self.cloud.select(keep),
+        }
+    }
 }
 
 /// Decodes the frame's PNGs; each error names the image.
@@ -55,7 +62,15 @@ pub fn decode_images(
             SensorError::format(name, m)
         }
     };
-    let depth = parse_depth(depth).map_err(|m| decode_error("depth", m))?;
+    let (depth, depth_unit_m) = if is_npy(depth) {
+        let d = parse_depth_npy(depth).map_err(|m| SensorError::format("depth", m))?;
+        (d.image, d.unit_m)
+    } else {
+        (
+            parse_depth(depth).map_err(|m| decode_error("depth", m))?,
+            None,
+        )
+    };
     let rgb = rgb
         .map(|b| parse_rgb(b).map_err(|m| decode_error("rgb", m)))
         .transpose()?;
@@ -78,12 +93,17 @@ pub fn decode_images(
             }
         }
     }
-    Ok(RgbdImages { depth, rgb, mask })
+    Ok(RgbdImages {
+        depth,
+        rgb,
+        mask,
+        depth_unit_m,
+    })
 }
 
 impl RgbdImages {
-    /// Back-projects the readings (inside the camera's depth range, and the mask) to the camera
-    /// frame. Refuses a depth image of another size than the camera's, one with no readings, and
+    /// Back-projects the readings inside the camera's depth range to the camera frame, marking
+    /// those the mask keeps. Refuses a depth image of another size than the camera's, one with no readings, and
     /// one whose median reading is implausible in the stated unit (naming the unit that fits).
     pub fn cloud(&self, camera: &Camera) -> Result<FrameCloud, SensorError> {
         let d = &self.depth;
@@ -96,6 +116,8 @@ impl RgbdImages {
                 ),
             ));
         }
+        // Readings per metre: the file's own unit (float metres), else the camera file's.
+        let factor_depth = self.depth_unit_m.map_or(camera.factor_depth, |u| 1.0 / u);
         let mut readings: Vec<u16> = d.data.iter().copied().filter(|&v| v > 0).collect();
         if readings.is_empty() {
             return Err(SensorError::invalid(
@@ -104,29 +126,24 @@ impl RgbdImages {
             ));
         }
         let mid = readings.len() / 2;
-        let median = f64::from(*readings.select_nth_unstable(mid).1) / camera.factor_depth;
-        let (lo, hi) = PLAUSIBLE_MEDIAN_DEPTH_M;
+        let median = f64::from(*readings.select_nth_unstable(mid).1) / factor_depth;
+        let (lo, hi) = PLAUSIBLE_MEDIAN_RANGE_M;
         if !(lo..=hi).contains(&median) {
-            let raw = median * camera.factor_depth;
-            let fits = COMMON_DEPTH_SCALES
-                .iter()
-                .find(|(s, _)| (0.2..=3.0).contains(&(raw * s)))
-                .map_or(String::new(), |(s, name)| {
-                    format!("; the readings fit {name}: depth_scale = {s}")
-                });
+            let raw = median * factor_depth;
             return Err(SensorError::invalid(
                 "depth",
                 format!(
-                    "median depth {median:.4} m at depth_scale {} m per unit is outside the plausible {lo}-{hi} m: wrong depth unit{fits}",
-                    1.0 / camera.factor_depth
+                    "median depth {median:.4} m at depth_scale {} m per unit is outside the plausible {lo}-{hi} m of a tabletop view: wrong depth unit{}",
+                    1.0 / factor_depth,
+                    units_that_fit(raw, "depth_scale")
                 ),
             ));
         }
         let (near, far) = camera.depth_range;
         let mut cloud = PointCloud::with_capacity(readings.len(), self.rgb.is_some());
         let mut pixels = Vec::with_capacity(readings.len());
-        for (i, p) in depth_to_cloud(d, &camera.intrinsics, camera.factor_depth) {
-            if p.z < near || p.z > far || self.mask.as_ref().is_some_and(|m| m.data[i] == 0) {
+        for (i, p) in depth_to_cloud(d, &camera.intrinsics, factor_depth) {
+            if p.z < near || p.z > far {
                 continue;
             }
             cloud.points.push(p);
@@ -138,10 +155,24 @@ impl RgbdImages {
         if cloud.points.is_empty() {
             return Err(SensorError::invalid(
                 "depth",
-                "no reading is left inside the depth range and the mask",
+                "no reading is left inside the depth range",
             ));
         }
-        Ok(FrameCloud { cloud, pixels })
+        let in_mask: Option<Vec<bool>> = self
+            .mask
+            .as_ref()
+            .map(|m| pixels.iter().map(|&i| m.data[i] != 0).collect());
+        if in_mask.as_ref().is_some_and(|k| !k.contains(&true)) {
+            return Err(SensorError::invalid(
+                "mask",
+                "keeps no pixel with a depth reading inside the depth range",
+            ));
+        }
+        Ok(FrameCloud {
+            cloud,
+            pixels,
+            in_mask,
+        })
     }
 }
 
@@ -175,6 +206,7 @@ mod tests {
             },
             rgb: None,
             mask: None,
+            depth_unit_m: None,
         }
     }
 
@@ -200,7 +232,17 @@ mod tests {
             data: vec![0, 1, 0, 0, 0, 0, 0, 1],
         });
         let c = im.cloud(&camera(0.001)).unwrap();
-        assert_eq!(c.pixels, vec![1, 7]);
+        // The whole frame stays (the gripper can hit it); the mask marks where grasps may be.
+        assert_eq!(c.pixels, (0..8).collect::<Vec<_>>());
+        assert_eq!(c.masked().points.len(), 2);
+        let keep = c.in_mask.as_ref().unwrap();
+        assert_eq!((0..8).filter(|&i| keep[i]).collect::<Vec<_>>(), vec![1, 7]);
+        im.mask.as_mut().unwrap().data = vec![0; 8];
+        assert!(im
+            .cloud(&camera(0.001))
+            .unwrap_err()
+            .message
+            .contains("keeps no pixel"));
         let mut cam = camera(0.001);
         cam.size = (8, 2);
         assert!(images(700)

@@ -28,10 +28,7 @@ fn main() {
         for a in &r.actions {
             let k = match &a.attempt {
                 Attempt::Lifted { held, .. } => format!("lifted (held {held})"),
-                Attempt::Aborted { reason } => format!(
-                    "aborted: {}",
-                    reason.split(' ').take(3).collect::<Vec<_>>().join(" ")
-                ),
+                Attempt::Aborted { .. } => a.attempt.kind().to_string(),
                 other => format!("{other:?}"),
             };
             *attempts.entry(k).or_default() += 1;

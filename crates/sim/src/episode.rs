@@ -2,7 +2,7 @@
 //! [`MAX_ACTIONS`] grasp attempts by a policy. Success: the target is lifted and still held after
 //! 2 s, and no other object moved more than [`DISTURBANCE_M`]. Grasping a wrong object removes it
 //! and counts as an action; so do misses and aborted approaches. Unreachable grasps are skipped
-//! (the next candidate is tried) and do not count.
+//! (the next candidate is tried) and do not count. [`Protocol::Strict`] allows one attempt.
 
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_synth::instructions::{instructions_for, Instruction, ObjectFacts, Phrasing};
@@ -23,6 +23,31 @@ pub const MAX_ACTIONS: usize = 8;
 pub const DISTURBANCE_M: f64 = 0.02;
 /// Candidates a policy offers per action (tried in order until one is reachable).
 pub const CANDIDATES_PER_ACTION: usize = 30;
+/// A tried grasp aims at the object with an observed point this close to its centre, m.
+pub const AIM_M: f64 = 0.02;
+
+/// How many attempts a trial allows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    /// The seed paper's: up to [`MAX_ACTIONS`] attempts, each wrong object lifted is removed.
+    #[default]
+    Seed,
+    /// One attempt, nothing removed: success only when the first choice is right. The same as
+    /// the seed protocol's first action (same scene, same observation), so a seed-protocol run
+    /// reports both.
+    Strict,
+}
+
+impl Protocol {
+    /// Attempts allowed.
+    pub fn max_actions(self) -> usize {
+        match self {
+            Self::Seed => MAX_ACTIONS,
+            Self::Strict => 1,
+        }
+    }
+}
 
 /// What a policy sees and names.
 pub struct Decision<'a> {
@@ -47,6 +72,10 @@ pub trait Policy {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ActionRecord {
     pub attempt: Attempt,
+    /// Library id of the object the tried grasp aims at (an observed point of it within
+    /// [`AIM_M`] of the grasp centre), if any.
+    #[serde(default)]
+    pub aimed_id: Option<u32>,
     /// Library id of the lifted object, if any.
     pub lifted_id: Option<u32>,
     /// Largest displacement of the other objects, m.
@@ -73,6 +102,11 @@ pub struct TrialRecord {
     pub seed: u64,
     pub instruction: String,
     pub target_id: u32,
+    /// Every object the instruction fits (more than one: ambiguous).
+    #[serde(default)]
+    pub satisfied_by: Vec<u32>,
+    #[serde(default)]
+    pub protocol: Protocol,
     pub object_ids: Vec<u32>,
     pub actions: Vec<ActionRecord>,
     pub outcome: Outcome,
@@ -107,20 +141,34 @@ pub struct Moment<'a> {
     pub caption: String,
 }
 
-/// Runs trial `seed` with `policy`.
+/// Runs trial `seed` with `policy` under the seed paper's protocol.
 pub fn run_trial(
     library: &ObjectLibrary,
     policy: &mut dyn Policy,
     seed: u64,
 ) -> Result<TrialRecord, mmgrasp_data::DataError> {
-    run_trial_recorded(library, policy, seed, &mut |_| {})
+    run_trial_recorded(library, policy, seed, Protocol::Seed, &mut |_| {})
 }
 
-/// [`run_trial`], showing each [`Moment`] to `record`.
+/// The library id of the object `g` aims at: the label of the observed point nearest its centre,
+/// within [`AIM_M`].
+fn aimed_at(obs: &Observation, g: &Grasp) -> Option<u32> {
+    obs.cloud
+        .iter()
+        .zip(&obs.labels)
+        .filter(|(_, &l)| l > 0)
+        .map(|(p, &l)| ((p - g.translation).norm(), u32::from(l) - 1))
+        .filter(|(d, _)| *d < AIM_M)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, id)| id)
+}
+
+/// [`run_trial`] under `protocol`, showing each [`Moment`] to `record`.
 pub fn run_trial_recorded(
     library: &ObjectLibrary,
     policy: &mut dyn Policy,
     seed: u64,
+    protocol: Protocol,
     record: &mut dyn FnMut(&Moment),
 ) -> Result<TrialRecord, mmgrasp_data::DataError> {
     let t0 = std::time::Instant::now();
@@ -143,7 +191,7 @@ pub fn run_trial_recorded(
     let mut arm = HOME;
     let mut actions = Vec::new();
     let mut outcome = Outcome::OutOfActions;
-    while actions.len() < MAX_ACTIONS {
+    while actions.len() < protocol.max_actions() {
         let obs = observe(&world, &objects, library, seed ^ actions.len() as u64)?;
         let poses: Vec<_> = objects.iter().map(|o| world.pose(o.body)).collect();
         let grasps = policy.grasps(&Decision {
@@ -155,12 +203,14 @@ pub fn run_trial_recorded(
         });
         let before = positions(&world, &objects);
         let mut tried = None;
+        let mut aimed_id = None;
         let mut rejected = Vec::new();
         for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
             let a = attempt(&mut world, &objects, g, &mut arm);
             if let Attempt::Unreachable { reason } = &a {
                 rejected.push(reason.clone());
             } else {
+                aimed_id = aimed_at(&obs, g);
                 record(&Moment {
                     world: &world,
                     objects: &objects,
@@ -204,6 +254,7 @@ pub fn run_trial_recorded(
         }
         actions.push(ActionRecord {
             attempt: a.clone(),
+            aimed_id,
             lifted_id: lifted.map(|i| objects[i].info.id),
             disturbance_m: disturbance,
         });
@@ -224,6 +275,8 @@ pub fn run_trial_recorded(
         seed,
         instruction: instruction.text.clone(),
         target_id: instruction.target,
+        satisfied_by: instruction.satisfied_by.clone(),
+        protocol,
         object_ids,
         actions,
         outcome,

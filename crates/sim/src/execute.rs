@@ -42,17 +42,74 @@ pub const TCP_OFFSET_M: f64 = 0.1;
 /// Where the arm waits between attempts (joint angles, rad): above the workspace, out of view.
 pub const HOME: Joints = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
 
+/// Why the arm cannot make a grasp (it is skipped; no action is spent).
+#[derive(Debug, Clone, PartialEq, thiserror::Error, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unreachable {
+    /// The straight path's ends put a fingertip within [`MIN_FINGERTIP_HEIGHT_M`] of the table.
+    #[error("the fingertips would end within {:.0} mm of the table", MIN_FINGERTIP_HEIGHT_M * 1e3)]
+    FingertipsAtTable,
+    /// No inverse kinematics solution for a pose of the primitive.
+    #[error("no arm solution: {0}")]
+    NoArmSolution(IkError),
+    /// The arm's links would touch the scene at a pose of the primitive.
+    #[error("the arm would touch the scene at the {pose} pose")]
+    ArmTouchesScene {
+        /// `pre-grasp`, `grasp` or `lift`.
+        pose: String,
+    },
+}
+
+/// Why an approach stopped before the gripper closed (an action is spent).
+#[derive(Debug, Clone, PartialEq, thiserror::Error, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Abort {
+    /// A fingertip came within [`MIN_FINGERTIP_HEIGHT_M`] of the table on the way.
+    #[error("the fingertips would come within {:.0} mm of the table", MIN_FINGERTIP_HEIGHT_M * 1e3)]
+    NearTable,
+    /// The arm's inverse kinematics lost the palm's straight line.
+    #[error("the arm cannot follow the approach: {0}")]
+    ArmCannotFollow(IkError),
+    /// The contact force on gripper and arm passed [`MAX_CONTACT_FORCE_N`].
+    #[error("contact force {newtons:.0} N on the approach")]
+    ContactForce {
+        /// The force, N.
+        newtons: f64,
+    },
+}
+
 /// How an attempt ended.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Attempt {
     /// The arm cannot reach a pose of the primitive.
-    Unreachable { reason: String },
+    Unreachable { reason: Unreachable },
     /// The approach stopped on a collision.
-    Aborted { reason: String },
+    Aborted { reason: Abort },
     /// Nothing came up with the gripper.
     Missed,
     /// An object (index into the trial's objects) came up; `held` when still held after the hold.
     Lifted { object: usize, held: bool },
+}
+
+impl Attempt {
+    /// The kind of ending, for tallies (`"aborted: contact force"`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Lifted { held: true, .. } => "lifted and held",
+            Self::Lifted { held: false, .. } => "lifted, dropped in the hold",
+            Self::Missed => "missed",
+            Self::Aborted { reason } => match reason {
+                Abort::NearTable => "aborted: near the table",
+                Abort::ArmCannotFollow(_) => "aborted: arm cannot follow",
+                Abort::ContactForce { .. } => "aborted: contact force",
+            },
+            Self::Unreachable { reason } => match reason {
+                Unreachable::FingertipsAtTable => "unreachable: fingertips at the table",
+                Unreachable::NoArmSolution(_) => "unreachable: no arm solution",
+                Unreachable::ArmTouchesScene { .. } => "unreachable: arm touches the scene",
+            },
+        }
+    }
 }
 
 /// The palm pose (gripper frame → base) that puts the fingertips `depth` ahead of the grasp point.
@@ -217,7 +274,7 @@ pub struct PlannedGrasp {
 /// Plans a grasp from the arm's joints `arm`: the fingertips stay above the table's margin, the
 /// inverse kinematics reaches all three poses and the arm's links touch nothing there. `Err` says
 /// why not.
-pub fn plan_grasp(world: &World, grasp: &Grasp, arm: &Joints) -> Result<PlannedGrasp, String> {
+pub fn plan_grasp(world: &World, grasp: &Grasp, arm: &Joints) -> Result<PlannedGrasp, Unreachable> {
     let palm = palm_pose(grasp);
     let approach = palm.rotation * Vector3::x();
     let pre = Isometry3::from_parts(
@@ -232,15 +289,12 @@ pub fn plan_grasp(world: &World, grasp: &Grasp, arm: &Joints) -> Result<PlannedG
     let lowest =
         fingertip_height(&palm, opening(grasp)).min(fingertip_height(&pre, opening(grasp)));
     if lowest < MIN_FINGERTIP_HEIGHT_M {
-        return Err(format!(
-            "the fingertips would end within {:.0} mm of the table",
-            MIN_FINGERTIP_HEIGHT_M * 1e3
-        ));
+        return Err(Unreachable::FingertipsAtTable);
     }
-    let joints = plan(&[pre, palm, lift], arm).map_err(|e| e.to_string())?;
+    let joints = plan(&[pre, palm, lift], arm).map_err(Unreachable::NoArmSolution)?;
     for (q, pose) in joints.iter().zip(["pre-grasp", "grasp", "lift"]) {
         if crate::arm::overlaps(world, q) {
-            return Err(format!("the arm would touch the scene at the {pose} pose"));
+            return Err(Unreachable::ArmTouchesScene { pose: pose.into() });
         }
     }
     Ok(PlannedGrasp {
@@ -282,10 +336,7 @@ pub fn attempt(
         if fingertip_height(&p, opening(grasp)) < MIN_FINGERTIP_HEIGHT_M {
             removes_gripper(world, gripper, links);
             return Attempt::Aborted {
-                reason: format!(
-                    "the fingertips would come within {:.0} mm of the table",
-                    MIN_FINGERTIP_HEIGHT_M * 1e3
-                ),
+                reason: Abort::NearTable,
             };
         }
         // The kinematic palm moves one approach step over several physics steps; the force is
@@ -301,7 +352,7 @@ pub fn attempt(
                 Err(e) => {
                     removes_gripper(world, gripper, links);
                     return Attempt::Aborted {
-                        reason: format!("the arm cannot follow the approach: {e}"),
+                        reason: Abort::ArmCannotFollow(e),
                     };
                 }
             }
@@ -311,7 +362,7 @@ pub fn attempt(
             if f > MAX_CONTACT_FORCE_N {
                 removes_gripper(world, gripper, links);
                 return Attempt::Aborted {
-                    reason: format!("contact force {f:.0} N on the approach"),
+                    reason: Abort::ContactForce { newtons: f },
                 };
             }
         }
@@ -427,5 +478,42 @@ mod tests {
         assert!((t - flange_for(&palm)).abs().max() < 1e-8);
         let far = Grasp::new(rot, nalgebra::Point3::new(1.5, 0.0, 0.05), 0.05, 0.02);
         assert!(plan(&[palm_pose(&far)], &HOME).is_err());
+    }
+
+    #[test]
+    fn endings_are_typed_and_tallied_apart() {
+        let out_of_reach = IkError::OutOfReach {
+            distance: 1.2,
+            min: 0.1,
+            max: 0.9,
+        };
+        let all = [
+            Attempt::Aborted {
+                reason: Abort::NearTable,
+            },
+            Attempt::Aborted {
+                reason: Abort::ArmCannotFollow(out_of_reach.clone()),
+            },
+            Attempt::Aborted {
+                reason: Abort::ContactForce { newtons: 312.0 },
+            },
+            Attempt::Unreachable {
+                reason: Unreachable::NoArmSolution(out_of_reach),
+            },
+            Attempt::Missed,
+        ];
+        let kinds: std::collections::BTreeSet<&str> = all.iter().map(Attempt::kind).collect();
+        assert_eq!(kinds.len(), all.len(), "{kinds:?}");
+        for a in &all {
+            let json = serde_json::to_string(a).unwrap();
+            assert_eq!(
+                &serde_json::from_str::<Attempt>(&json).unwrap(),
+                a,
+                "{json}"
+            );
+        }
+        assert!(Abort::ContactForce { newtons: 312.0 }
+            .to_string()
+            .contains("312 N"));
     }
 }

@@ -10,6 +10,7 @@ pub mod cameras;
 pub mod episode;
 pub mod execute;
 pub mod gripper;
+pub mod metrics;
 pub mod observe;
 pub mod policy;
 pub mod scene;

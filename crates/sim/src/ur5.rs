@@ -26,7 +26,8 @@ const WRIST_SINGULAR: f64 = 1e-9;
 pub type Joints = [f64; 6];
 
 /// Why a pose has no inverse kinematics solution.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum IkError {
     /// The wrist centre is inside the cylinder the shoulder offset d4 sweeps.
     #[error(

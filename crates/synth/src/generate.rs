@@ -16,6 +16,7 @@ use mmgrasp_geometry::table::table_points;
 use mmgrasp_geometry::{Isometry3, Matrix4, OutOfGrid, Point3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::instructions::scene_instructions;
@@ -58,6 +59,11 @@ pub struct GenerateConfig {
     pub extra_meshes: Vec<PathBuf>,
     /// Show progress on stderr.
     pub progress: bool,
+    /// A folder of object labels made before (`NNN_labels.npz` and the `NNN.key` of the object and
+    /// label settings they were made for): reused when the key matches, filled when not. Labelling
+    /// is most of a benchmark's generation time (~35 s an object on 2 cores); the labels are a
+    /// pure function of the key, so a cached file is the same bytes.
+    pub label_cache: Option<PathBuf>,
 }
 
 impl GenerateConfig {
@@ -73,6 +79,7 @@ impl GenerateConfig {
             shard: (0, 1),
             extra_meshes: Vec::new(),
             progress: true,
+            label_cache: None,
         }
     }
 
@@ -129,6 +136,8 @@ pub fn scene_split(scene: u32) -> ObjectSplit {
 pub struct GenerateReport {
     /// Objects labelled in this run.
     pub objects_labelled: usize,
+    /// Of those, labels copied from the label cache.
+    pub objects_from_cache: usize,
     /// Time spent on them, s.
     pub object_seconds: f64,
     /// Scenes written in this run.
@@ -190,15 +199,38 @@ fn write_marker(dir: &Path) -> Result<(), DataError> {
     std::fs::write(&p, b"").map_err(|e| DataError::io(&p, e))
 }
 
-/// Generates (or completes) an object's model files and labels; returns whether it did work.
+/// What [`ensure_object`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ObjectDone {
+    /// The object was complete.
+    Skipped,
+    /// Its labels were made.
+    Labelled,
+    /// Its labels came from the label cache.
+    FromCache,
+}
+
+/// Generates (or completes) an object's model files and labels.
 fn ensure_object(
     root: &GraspNetRoot,
     info: &ObjectInfo,
     config: &GenerateConfig,
-) -> Result<bool, DataError> {
+) -> Result<ObjectDone, DataError> {
     let dir = root.model_dir(info.id);
+    let written = root
+        .root()
+        .join("grasp_label")
+        .join(format!("{:03}_labels.npz", info.id));
+    let cache = config
+        .label_cache
+        .as_ref()
+        .map(|c| LabelCache::new(c, info, config));
     if dir.join(COMPLETE).exists() {
-        return Ok(false);
+        // A complete object fills a cache that lacks it.
+        if let Some(c) = cache.as_ref().filter(|c| !c.fits()) {
+            c.store(&written)?;
+        }
+        return Ok(ObjectDone::Skipped);
     }
     let object = info.object()?;
     let mesh = object.mesh();
@@ -210,10 +242,73 @@ fn ensure_object(
         )
         .map_err(|m| DataError::format(&dir, m))?;
     root.write_model(info.id, &mesh, Some(&points), &sdf)?;
-    let labels = label_object(&object, &sdf, &points, &config.labels);
-    write_object_labels(root.root(), info.id, &labels)?;
+    let done = if cache.as_ref().is_some_and(|c| c.restore(&written)) {
+        ObjectDone::FromCache
+    } else {
+        let labels = label_object(&object, &sdf, &points, &config.labels);
+        write_object_labels(root.root(), info.id, &labels)?;
+        if let Some(c) = &cache {
+            c.store(&written)?;
+        }
+        ObjectDone::Labelled
+    };
     write_marker(&dir)?;
-    Ok(true)
+    Ok(done)
+}
+
+/// Bump when labelling changes what it writes for the same object and settings: cached labels of
+/// another version are made anew.
+const LABELS_VERSION: u32 = 1;
+
+/// One object's entry in a label cache ([`GenerateConfig::label_cache`]).
+struct LabelCache {
+    npz: PathBuf,
+    key_file: PathBuf,
+    key: String,
+}
+
+impl LabelCache {
+    fn new(dir: &Path, info: &ObjectInfo, config: &GenerateConfig) -> Self {
+        let key = serde_json::json!({
+            "labels_version": LABELS_VERSION,
+            "object": info,
+            "max_points": config.labels.max_points,
+            "spacing_m": config.labels.spacing_m,
+            "seed": config.seed,
+        })
+        .to_string();
+        Self {
+            npz: dir.join(format!("{:03}_labels.npz", info.id)),
+            key_file: dir.join(format!("{:03}.key", info.id)),
+            key,
+        }
+    }
+
+    /// Whether the cache holds labels made for this key.
+    fn fits(&self) -> bool {
+        self.npz.exists() && std::fs::read_to_string(&self.key_file).is_ok_and(|k| k == self.key)
+    }
+
+    /// Copies the cached labels to `to` when they were made for this key.
+    fn restore(&self, to: &Path) -> bool {
+        self.fits() && {
+            let tmp = to.with_extension("npz.tmp");
+            std::fs::create_dir_all(to.parent().unwrap_or(Path::new(".")))
+                .and_then(|()| std::fs::copy(&self.npz, &tmp))
+                .and_then(|_| std::fs::rename(&tmp, to))
+                .is_ok()
+        }
+    }
+
+    /// Keeps the labels written at `from` for this key.
+    fn store(&self, from: &Path) -> Result<(), DataError> {
+        let dir = self.npz.parent().unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+        let tmp = self.npz.with_extension("npz.tmp");
+        std::fs::copy(from, &tmp).map_err(|e| DataError::io(&tmp, e))?;
+        std::fs::rename(&tmp, &self.npz).map_err(|e| DataError::io(&self.npz, e))?;
+        std::fs::write(&self.key_file, &self.key).map_err(|e| DataError::io(&self.key_file, e))
+    }
 }
 
 /// What the collision labeller needs of an object: its written labels and model points.
@@ -350,7 +445,8 @@ pub fn generate(config: &GenerateConfig) -> Result<GenerateReport, DataError> {
         .copied()
         .filter(|&s| !root.scene_dir(s).join(COMPLETE).exists())
         .collect();
-    let objects: BTreeSet<u32> = todo
+    // The objects of all this run's scenes (complete ones are skipped, and fill a label cache).
+    let objects: BTreeSet<u32> = mine
         .iter()
         .flat_map(|&s| scene_objects(&library, s, config.seed))
         .collect();
@@ -369,13 +465,20 @@ pub fn generate(config: &GenerateConfig) -> Result<GenerateReport, DataError> {
             .progress_chars("=> "),
     );
     let t = Instant::now();
-    for &id in &objects {
-        bar.set_message(format!("labelling object {id:03}"));
-        if ensure_object(&root, &library.objects[id as usize], config)? {
-            report.objects_labelled += 1;
-        }
-        bar.inc(1);
-    }
+    // Objects in parallel as well as within each: an object's SDF, tolerance pass and npz
+    // compression are serial, and each object's files are its own (same bytes in any order).
+    bar.set_message("labelling objects");
+    let objects: Vec<u32> = objects.into_iter().collect();
+    let done: Vec<ObjectDone> = objects
+        .par_iter()
+        .map(|&id| {
+            let done = ensure_object(&root, &library.objects[id as usize], config);
+            bar.inc(1);
+            done
+        })
+        .collect::<Result<_, _>>()?;
+    report.objects_labelled = done.iter().filter(|&&d| d != ObjectDone::Skipped).count();
+    report.objects_from_cache = done.iter().filter(|&&d| d == ObjectDone::FromCache).count();
     report.object_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
     for &s in &todo {

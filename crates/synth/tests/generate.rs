@@ -70,6 +70,26 @@ fn tiny_benchmark_is_readable_deterministic_and_resumable() {
         "no temporary file left"
     );
 
+    // A label cache: filled by one run, used by the next (same bytes), ignored where its key
+    // does not fit.
+    let cache = tmp.path().join("cache");
+    let cached = |out: &Path| GenerateConfig {
+        label_cache: Some(cache.clone()),
+        ..tiny(out)
+    };
+    let (c, d) = (tmp.path().join("c"), tmp.path().join("d"));
+    let r = generate(&cached(&c)).unwrap();
+    assert_eq!(r.objects_from_cache, 0);
+    let first_key = std::fs::read_dir(&cache)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "key"))
+        .expect("keys written");
+    std::fs::write(&first_key, "another object").unwrap();
+    let r = generate(&cached(&d)).unwrap();
+    assert_eq!(r.objects_from_cache, r.objects_labelled - 1);
+    assert!(tree(&d) == ta, "labels from the cache are the same bytes");
+
     // Resume: a finished scene is skipped; an unfinished one (no marker, stale temp file) is redone.
     assert_eq!(generate(&tiny(&a)).unwrap().scenes_skipped, 1);
     std::fs::remove_file(ds.scene_dir(100).join(".complete")).unwrap();

@@ -237,6 +237,7 @@ async fn health(State(s): State<Arc<AppState>>) -> Json<serde_json::Value> {
         "max_concurrent": s.config.max_concurrent,
         "free_slots": s.slots.available_permits(),
         "viewer": viewer::available(),
+        "instructions": s.predictor.instruction_models(),
     }))
 }
 
@@ -326,6 +327,18 @@ async fn not_found(req: Request) -> ApiError {
     )
 }
 
+async fn method_not_allowed(req: Request) -> ApiError {
+    ApiError(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        format!(
+            "{} {}: /v1/grasps takes POST, the other routes GET (see /openapi.json)",
+            req.method(),
+            req.uri().path()
+        ),
+    )
+}
+
 /// The routes over `state`.
 pub fn router(state: Arc<AppState>) -> Router {
     let limit = state.config.max_body_bytes;
@@ -336,6 +349,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/v1/sample", get(sample))
         .merge(viewer::routes())
         .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(limit))
         .with_state(state)
 }

@@ -50,9 +50,10 @@ pub struct Options {
 pub struct JsonBody {
     /// Points, camera frame, m.
     pub points: Vec<[f64; 3]>,
-    /// Per-point RGB, optional.
+    /// Per-point RGB, optional: integers 0-255, or floats (0-1 as Open3D keeps them when every
+    /// value is at most 1, else 0-255 as numpy's `tolist()` gives them); see [`json_colors`].
     #[serde(default)]
-    pub colors: Option<Vec<[u8; 3]>>,
+    pub colors: Option<Vec<[serde_json::Number; 3]>>,
     /// An instruction (needs an RGB-D request).
     #[serde(default)]
     pub instruction: Option<String>,
@@ -223,6 +224,47 @@ pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
     Ok((req, options))
 }
 
+/// Colours as JSON numbers to 8-bit RGB. Integers are 0-255. Floats are 0-1 (Open3D's
+/// `colors`) when no value exceeds 1, else 0-255 (numpy's `tolist()` of a float array); a 0-255
+/// float cloud whose every value is at most 1 (all but black) would be read as 0-1.
+pub fn json_colors(c: &[[serde_json::Number; 3]]) -> Result<Vec<[u8; 3]>, SensorError> {
+    let value = |i: usize, n: &serde_json::Number| {
+        n.as_f64()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| {
+                SensorError::invalid(
+                    "colors",
+                    format!("colour {i}: {n} is not a non-negative number"),
+                )
+            })
+    };
+    let floats = c.iter().flatten().any(serde_json::Number::is_f64);
+    let mut max = 0.0f64;
+    for (i, rgb) in c.iter().enumerate() {
+        for n in rgb {
+            max = max.max(value(i, n)?);
+        }
+    }
+    let scale = if floats && max <= 1.0 { 255.0 } else { 1.0 };
+    c.iter()
+        .enumerate()
+        .map(|(i, rgb)| {
+            let mut out = [0u8; 3];
+            for (o, n) in out.iter_mut().zip(rgb) {
+                let v = (value(i, n)? * scale).round();
+                if v > 255.0 {
+                    return Err(SensorError::invalid(
+                        "colors",
+                        format!("colour {i}: {n} is over 255 (give 0-255, or floats 0-1)"),
+                    ));
+                }
+                *o = v as u8;
+            }
+            Ok(out)
+        })
+        .collect()
+}
+
 /// The request of a JSON body.
 pub fn from_json(b: JsonBody) -> Result<(PredictRequest, Options), SensorError> {
     if let Some(c) = &b.colors {
@@ -239,7 +281,7 @@ pub fn from_json(b: JsonBody) -> Result<(PredictRequest, Options), SensorError> 
             .iter()
             .map(|p| Point3::new(p[0], p[1], p[2]))
             .collect(),
-        colors: b.colors,
+        colors: b.colors.as_deref().map(json_colors).transpose()?,
     };
     let mut req = apply(&b.options, PredictRequest::new(Scene::Cloud(cloud)))?;
     req.instruction = b
@@ -248,4 +290,28 @@ pub fn from_json(b: JsonBody) -> Result<(PredictRequest, Options), SensorError> 
         .map(check_instruction)
         .transpose()?;
     Ok((req, b.options))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::json_colors;
+
+    fn parse(json: &str) -> Result<Vec<[u8; 3]>, String> {
+        let c: Vec<[serde_json::Number; 3]> = serde_json::from_str(json).unwrap();
+        json_colors(&c).map_err(|e| e.message)
+    }
+
+    #[test]
+    fn colours_as_integers_unit_floats_or_byte_floats() {
+        assert_eq!(parse("[[255, 0, 1]]").unwrap(), vec![[255, 0, 1]]);
+        // Open3D: 0-1 floats.
+        assert_eq!(
+            parse("[[1.0, 0.5, 0.0], [0.2, 0.2, 0.2]]").unwrap(),
+            vec![[255, 128, 0], [51, 51, 51]]
+        );
+        // numpy's tolist() of a 0-255 float array.
+        assert_eq!(parse("[[255.0, 12.0, 0.0]]").unwrap(), vec![[255, 12, 0]]);
+        assert!(parse("[[256, 0, 0]]").unwrap_err().contains("over 255"));
+        assert!(parse("[[0, -1, 0]]").unwrap_err().contains("colour 0"));
+    }
 }

@@ -36,6 +36,7 @@ use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_geometry::workspace::fit_table_plane;
 use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::pipeline::Grounder;
+use mmgrasp_sensor::plausible::check_camera_cloud;
 use mmgrasp_sensor::rgbd::RgbdImages;
 use mmgrasp_sensor::{
     BaseFromCamera, Camera, Frame, NonFinite, PointCloud, SensorError, Workspace,
@@ -138,7 +139,8 @@ pub struct Prediction {
     pub report: GraspReport,
     /// The ranked grasps in the camera frame (what `.npy` files and pictures hold).
     pub camera_grasps: GraspGroup,
-    /// The cloud the grasps were found in (camera frame, m) and its colours.
+    /// Everything observed (camera frame, m) and its colours, outside the mask and workspace too:
+    /// what the collision check and the table fit saw.
     pub cloud: PointCloud,
     /// The RGB image and intrinsics, for an RGB-D scene.
     pub image: Option<(RgbImage, Intrinsics)>,
@@ -176,6 +178,18 @@ impl Predictor {
         &self.model.source
     }
 
+    /// Whether instructions can be followed: `"loaded"`, `"not loaded yet"` (they load at the
+    /// first instruction) or `"missing"` (the encoders of `scripts/setup.sh` are not on disk).
+    pub fn instruction_models(&self) -> &'static str {
+        if self.grounder.get().is_some() {
+            "loaded"
+        } else if mmgrasp_semantic::assets::ModelHome::from_env().is_complete() {
+            "not loaded yet"
+        } else {
+            "missing"
+        }
+    }
+
     /// The semantic pipeline, loaded at the first call. A failed load is not kept: the next
     /// instruction tries again (after `scripts/setup.sh` has fetched the encoders, say), while
     /// concurrent first calls load it once.
@@ -206,19 +220,27 @@ impl Predictor {
             return Err(SensorError::invalid("top_k", "must be at least 1").into());
         }
         let mut warnings = Vec::new();
-        let (cloud, image, base) = match &req.scene {
-            Scene::Cloud(c) => (c.clone(), None, req.base_from_camera),
+        // `observed` is everything the camera saw: the gripper's collisions and the table plane are
+        // always checked against it. The mask and the workspace only choose where grasps may be
+        // (`region`, what the network sees).
+        let (observed, in_mask, image, base) = match &req.scene {
+            Scene::Cloud(c) => (c.clone(), None, None, req.base_from_camera),
             Scene::Rgbd { images, camera } => {
                 let f = images.cloud(camera)?;
                 let image = images.rgb.clone().map(|rgb| (rgb, camera.intrinsics));
                 (
                     f.cloud,
+                    f.in_mask,
                     image,
                     camera.base_from_camera.or(req.base_from_camera),
                 )
             }
         };
-        let (cloud, read) = cloud.validated("cloud", req.non_finite)?;
+        let (observed, read) = observed.validated("cloud", req.non_finite)?;
+        if matches!(req.scene, Scene::Cloud(_)) {
+            // Depth images are checked as they are back-projected.
+            check_camera_cloud("cloud", &observed.points)?;
+        }
         if read.dropped_non_finite > 0 {
             warnings.push(format!(
                 "dropped {} NaN / infinite points of {}",
@@ -232,7 +254,12 @@ impl Predictor {
             )
             .into());
         }
-        let cloud = crop(cloud, req.workspace.as_ref(), base.as_ref())?;
+        // Back-projected depth has no NaN, so validation dropped nothing and the mask lines up.
+        let masked = match &in_mask {
+            Some(keep) if read.dropped_non_finite == 0 => observed.select(keep),
+            _ => observed.clone(),
+        };
+        let cloud = crop(masked, req.workspace.as_ref(), base.as_ref())?;
         if cloud.points.len() < FEW_POINTS {
             warnings.push(format!(
                 "only {} points in the workspace: the network was trained on full tabletop frames",
@@ -248,19 +275,19 @@ impl Predictor {
             grasps: ranked,
             probabilities,
             objects,
-            instruction,
-            object_box,
+            mut instruction,
+            found,
         } = self.rank(req, &cloud, image.as_ref(), base, &mut warnings)?;
         // The gripper: grasps it cannot make, or whose fingers / palm meet the cloud, go.
         let group = GraspGroup::new(ranked.clone());
         let keep = if req.collision_filter {
-            mmgrasp_net::collision::collision_mask_with(&group, &cloud.points, &req.gripper)
+            mmgrasp_net::collision::collision_mask_with(&group, &observed.points, &req.gripper)
         } else {
             ranked.iter().map(|g| req.gripper.can_make(g)).collect()
         };
         // No grasp from below the support: the approach within the cone about straight down into
         // the table found in the cloud (no table found: no cone).
-        let table = fit_table_plane(&cloud.points, req.seed);
+        let table = fit_table_plane(&observed.points, req.seed);
         let from_below = match &table {
             Some(t) => ranked
                 .iter()
@@ -287,6 +314,15 @@ impl Predictor {
             .take(req.top_k)
             .collect();
         let dropped = keep.iter().filter(|k| !**k).count();
+        // The chosen object is the returned grasp 0's (the policy's first choice may have been
+        // dropped by the checks above).
+        let chosen_object = kept.first().and_then(|&i| objects[i]);
+        let object_box = chosen_object.map(|o| found[o].1);
+        if let Some(i) = instruction.as_mut() {
+            i.object_index = chosen_object;
+            i.object_centroid_m = chosen_object.map(|o| found[o].0);
+            i.object_box_px = object_box;
+        }
         // With an instruction the policy's probabilities are renormalised over the candidates
         // the gripper can make (the policy chooses among feasible grasps), and they are the
         // score column of the `.npy`.
@@ -333,7 +369,7 @@ impl Predictor {
         Ok(Prediction {
             report,
             camera_grasps,
-            cloud,
+            cloud: observed,
             image,
             object_box,
             base_from_camera,

@@ -17,10 +17,11 @@ pub(super) struct Ranked {
     pub probabilities: Vec<Option<f64>>,
     /// The object box each lies in, with an instruction.
     pub objects: Vec<Option<usize>>,
-    /// What the instruction grounded to.
+    /// The instruction, its object fields left for the caller: the returned grasp 0 is the first
+    /// ranked one the gripper checks keep, and its object is the one to report.
     pub instruction: Option<InstructionOut>,
-    /// The grounded object's image box, px.
-    pub object_box: Option<[f64; 4]>,
+    /// The objects found (with an instruction): centroid in the output frame, m, and image box, px.
+    pub found: Vec<([f64; 3], [f64; 4])>,
 }
 
 impl Predictor {
@@ -44,7 +45,7 @@ impl Predictor {
                 probabilities: vec![None; n],
                 objects: vec![None; n],
                 instruction: None,
-                object_box: None,
+                found: Vec::new(),
             });
         };
         let text = text.trim();
@@ -68,7 +69,6 @@ impl Predictor {
                 g.unknown_words
             ));
         }
-        let object = g.grounded_object().cloned();
         let to_frame = |p: Point3<f64>| match (req.frame, base) {
             (Frame::Base, Some(t)) => t.0 * p,
             _ => p,
@@ -76,8 +76,9 @@ impl Predictor {
         let instruction = InstructionOut {
             text: text.to_string(),
             unknown_words: g.unknown_words.clone(),
-            object_centroid_m: object.as_ref().map(|b| to_frame(b.centroid).coords.into()),
-            object_box_px: object.as_ref().map(|b| b.image),
+            object_index: None,
+            object_centroid_m: None,
+            object_box_px: None,
             objects_found: g.boxes.len(),
         };
         Ok(Ranked {
@@ -85,7 +86,11 @@ impl Predictor {
             probabilities: g.ranked.iter().map(|r| Some(r.probability)).collect(),
             objects: g.ranked.iter().map(|r| r.object).collect(),
             instruction: Some(instruction),
-            object_box: object.map(|b| b.image),
+            found: g
+                .boxes
+                .iter()
+                .map(|b| (to_frame(b.centroid).coords.into(), b.image))
+                .collect(),
         })
     }
 }
