@@ -341,8 +341,10 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let jsonl = std::fs::read_to_string(demos.join("demonstrations.jsonl")).unwrap();
     let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     let k = first["candidates"].as_array().unwrap().len();
-    // K = 15, or two on each found object when that needs more (a sim scene has at most 10).
-    assert!(k > 0 && k <= 15.max(2 * 12), "{k} candidates");
+    // K = 15, or two on each found object when that needs more (a sim scene has at most 10
+    // objects; a few more boxes may be found).
+    let most = 2 * 12;
+    assert!(k > 0 && k <= most, "{k} candidates");
     assert_eq!(first["candidates"][0].as_array().unwrap().len(), 17);
     if let Some(e) = first["expert"].as_u64() {
         assert!(first["on_target"][e as usize].as_bool().unwrap());
@@ -711,7 +713,7 @@ fn masks_and_workspaces_keep_collisions_against_the_whole_frame() {
         "mask",
         PredictRequest::new(Scene::Rgbd {
             images: masked,
-            camera: camera.clone(),
+            camera,
         }),
     );
     // The workspace: the base-frame box above the table top (z = 0 in the base frame) from 1 cm.

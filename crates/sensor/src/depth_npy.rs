@@ -17,6 +17,7 @@ pub fn is_npy(bytes: &[u8]) -> bool {
 }
 
 /// A decoded `.npy` depth image and the unit its readings are in (`None`: the camera file's).
+#[derive(Debug)]
 pub struct NpyDepth {
     /// The readings.
     pub image: DepthImage,
