@@ -4,9 +4,9 @@
 #   bash scripts/continue-training.sh MINUTES [RUN...]     e.g. bash scripts/continue-training.sh 90
 #
 # RUN: folders under models/training (default: all). Needs the default benchmark at $BENCH (default
-# ../data/bench beside the checkout; generated first if missing: ~7 min on 2 cores with the label
-# cache in data/label-cache, ~45 min without; every scene is a pure function of the seed, so a
-# regenerated benchmark is the same bytes). Several runs train at
+# ../data/bench beside the checkout; generated first if missing: the scenes only (6-20 min on 2
+# cores) with the label cache in data/label-cache, about an hour more without; every scene is a
+# pure function of the seed, so a regenerated benchmark is the same bytes). Several runs train at
 # once, one core each. Each stops cleanly after MINUTES with a checkpoint in its folder; commit the
 # folders afterwards. The best validated parameters are in RUN/best.safetensors.
 set -euo pipefail
