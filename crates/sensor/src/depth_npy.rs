@@ -5,7 +5,7 @@ use mmgrasp_data::image::{DepthImage, Image};
 use ndarray::{ArrayD, Ix2};
 use ndarray_npy::{ReadNpyError, ReadNpyExt};
 
-use crate::plausible::{units_that_fit, PLAUSIBLE_MEDIAN_RANGE_M};
+use crate::plausible::{median, units_that_fit, PLAUSIBLE_MEDIAN_RANGE_M};
 
 /// Float depth in metres is kept as 16-bit readings of this unit, m (0.1 mm: finer than any
 /// depth camera's noise; readings up to 6.55 m).
@@ -57,14 +57,13 @@ pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, String> {
         format!("a depth .npy must be uint16 (the camera's unit) or float (metres): {e}")
     })?;
     let (width, height, values) = image_of(&metres)?;
-    let mut readings: Vec<f64> = values
+    let readings: Vec<f64> = values
         .iter()
         .copied()
         .filter(|v| v.is_finite() && *v > 0.0)
         .collect();
     if !readings.is_empty() {
-        let mid = readings.len() / 2;
-        let median = *readings.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let median = median(readings);
         let (lo, hi) = PLAUSIBLE_MEDIAN_RANGE_M;
         if !(lo..=hi).contains(&median) {
             return Err(format!(

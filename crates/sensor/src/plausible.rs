@@ -38,8 +38,8 @@ pub fn units_that_fit(raw: f64, name: &str) -> String {
     }
 }
 
-/// The median of `values` (not empty).
-fn median(mut values: Vec<f64>) -> f64 {
+/// The median of `values` (not empty; the upper one of an even count).
+pub fn median(mut values: Vec<f64>) -> f64 {
     let mid = values.len() / 2;
     *values.select_nth_unstable_by(mid, f64::total_cmp).1
 }
