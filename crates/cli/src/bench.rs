@@ -62,6 +62,7 @@ pub fn run_eval_bench(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
         options,
         cache_dir: None,
         progress: false,
+        grasp_log: None,
     };
     let reps = if quick { 1 } else { 3 };
     let mut scene_s = Vec::new();

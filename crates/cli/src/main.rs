@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use mmgrasp::data::Camera;
-use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, Split};
+use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, GraspLog, Judged, Split};
 use mmgrasp::scene_list::parse_scene_list;
 
 #[derive(Parser)]
@@ -133,6 +133,15 @@ enum Command {
         /// surface voxels; linear zero crossings on planar SDFs). Default: official behaviour.
         #[arg(long)]
         deterministic: bool,
+        /// Write every grasp the protocol judged (after NMS and top-K) to this JSON-lines file: scene,
+        /// frame, object id, the 17 columns as judged, score (smallest friction coefficient that
+        /// holds, -1 for none), collision, empty.
+        #[arg(long, value_name = "FILE")]
+        grasps: Option<PathBuf>,
+        /// With --grasps: judge every grasp of the dump on its own (no NMS, no top-K) and log them
+        /// all with their row in the file; no AP is computed.
+        #[arg(long, requires = "grasps")]
+        each_grasp: bool,
     },
     /// The synthetic benchmark: generate it, look at it.
     Data {
@@ -358,6 +367,8 @@ fn main() -> Result<()> {
             cache,
             no_cache,
             deterministic,
+            grasps,
+            each_grasp,
         } => {
             let scenes = match scenes {
                 Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
@@ -390,6 +401,14 @@ fn main() -> Result<()> {
                 options,
                 cache_dir,
                 progress: true,
+                grasp_log: grasps.map(|path| GraspLog {
+                    path,
+                    judged: if each_grasp {
+                        Judged::EachGrasp
+                    } else {
+                        Judged::Protocol
+                    },
+                }),
             };
             run_eval(&req, json.as_deref())
         }
@@ -637,6 +656,7 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
         options: EvalOptions::default(),
         cache_dir: None,
         progress: true,
+        grasp_log: None,
     };
     run_eval(&req, Some(&out.join("eval.json")))?;
     let first = mmgrasp::data::layout::dump_path(&dump, DEMO_SCENE, Camera::Realsense, 0);
@@ -1058,6 +1078,13 @@ fn run_eval(req: &EvalRequest, json: Option<&std::path::Path>) -> Result<()> {
         req.camera,
         start.elapsed().as_secs_f64()
     );
+    if let Some(log) = &req.grasp_log {
+        let n: usize = result.scenes.iter().map(|s| s.grasps.len()).sum();
+        println!("{n} judged grasps written to {}", log.path.display());
+        if log.judged == Judged::EachGrasp {
+            return Ok(());
+        }
+    }
     print!("{}", result.table());
     if let Some(path) = json {
         std::fs::write(path, serde_json::to_vec_pretty(&result)?)

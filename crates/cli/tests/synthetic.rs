@@ -30,6 +30,7 @@ fn oracle_clears_the_antipodal_baseline() {
             options: EvalOptions::default(),
             cache_dir: None,
             progress: false,
+            grasp_log: None,
         };
         ap.push(evaluate_dataset(&req).unwrap().splits["seen"].ap);
     }

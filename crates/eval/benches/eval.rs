@@ -30,6 +30,7 @@ fn whole_scene(c: &mut Criterion) {
         options: EvalOptions::default(),
         cache_dir: None,
         progress: false,
+        grasp_log: None,
     };
     let mut g = c.benchmark_group("scene");
     g.sample_size(10);

@@ -17,7 +17,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::aggregate::{ApSummary, Split};
-use crate::frame::{evaluate_frame, EvalObject, FrameScene};
+use crate::frame::{evaluate_frame, judge_each_grasp, EvalObject, FrameScene};
+use crate::judged::{write_grasp_log, GraspLog, Judged, JudgedGrasp};
 use crate::precision::PrecisionMatrix;
 use crate::protocol::EvalOptions;
 use mmgrasp_geometry::table::table_in_camera;
@@ -42,6 +43,8 @@ pub struct EvalRequest {
     pub cache_dir: Option<PathBuf>,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Write every judged grasp here (the scene cache is then not read: its files hold no grasps).
+    pub grasp_log: Option<GraspLog>,
 }
 
 /// Errors of a dataset evaluation.
@@ -86,6 +89,9 @@ pub struct SceneReport {
     /// Precision matrices, for aggregation.
     #[serde(skip)]
     pub precision: Vec<PrecisionMatrix>,
+    /// The judged grasps, when a grasp log was asked for.
+    #[serde(skip)]
+    pub grasps: Vec<JudgedGrasp>,
 }
 
 /// The result of a dataset evaluation.
@@ -243,6 +249,13 @@ fn scene_of_frame(
     })
 }
 
+/// What one frame gave: its precision, whether its predictions were missing, its logged grasps.
+struct FrameOutcome {
+    precision: PrecisionMatrix,
+    missing: bool,
+    grasps: Vec<JudgedGrasp>,
+}
+
 /// Evaluates one frame of a scene.
 fn eval_dataset_frame(
     req: &EvalRequest,
@@ -252,10 +265,14 @@ fn eval_dataset_frame(
     objects: &[Arc<EvalObject>],
     camera_pose: &mmgrasp_geometry::Matrix4<f64>,
     cam0_wrt_table: &mmgrasp_geometry::Matrix4<f64>,
-) -> Result<(PrecisionMatrix, bool), EvalError> {
+) -> Result<FrameOutcome, EvalError> {
     let Some(predictions) = read_predictions(&dump_path(&req.dump, scene, req.camera, frame))?
     else {
-        return Ok((PrecisionMatrix::default(), true));
+        return Ok(FrameOutcome {
+            precision: PrecisionMatrix::default(),
+            missing: true,
+            grasps: Vec::new(),
+        });
     };
     let fs = scene_of_frame(
         root,
@@ -266,10 +283,34 @@ fn eval_dataset_frame(
         camera_pose,
         cam0_wrt_table,
     )?;
-    Ok((
-        evaluate_frame(&predictions, &fs, &req.options).precision,
-        false,
-    ))
+    let ids: Vec<u32> = objects.iter().map(|o| o.id).collect();
+    let judged = req.grasp_log.as_ref().map(|l| l.judged);
+    if judged == Some(Judged::EachGrasp) {
+        let grasps = judge_each_grasp(&predictions, &fs, &req.options)
+            .iter()
+            .enumerate()
+            .map(|(row, e)| JudgedGrasp::new(scene, frame, Some(row), e, &ids))
+            .collect();
+        return Ok(FrameOutcome {
+            precision: PrecisionMatrix::default(),
+            missing: false,
+            grasps,
+        });
+    }
+    let eval = evaluate_frame(&predictions, &fs, &req.options);
+    let grasps = match judged {
+        Some(_) => eval
+            .grasps
+            .iter()
+            .map(|e| JudgedGrasp::new(scene, frame, None, e, &ids))
+            .collect(),
+        None => Vec::new(),
+    };
+    Ok(FrameOutcome {
+        precision: eval.precision,
+        missing: false,
+        grasps,
+    })
 }
 
 fn eval_scene(
@@ -286,20 +327,20 @@ fn eval_scene(
         .cache_dir
         .as_ref()
         .map(|d| cache_path(d, req.camera, scene));
-    if let Some(path) = &cached {
+    if let Some(path) = cached.as_ref().filter(|_| req.grasp_log.is_none()) {
         if let Some(c) = std::fs::read(path)
             .ok()
             .and_then(|b| serde_json::from_slice::<SceneCache>(&b).ok())
         {
             if c.version == CACHE_VERSION && c.fingerprint == key && c.frames.len() == frames {
                 bar.inc(frames as u64);
-                return Ok(report(scene, c.frames, c.missing_predictions));
+                return Ok(report(scene, c.frames, c.missing_predictions, Vec::new()));
             }
         }
     }
     let cam0_wrt_table = root.cam0_wrt_table(scene, req.camera)?;
     let objects = scene_objects(root, req.camera, scene, models, &req.options)?;
-    let results: Vec<(PrecisionMatrix, bool)> = (0..frames)
+    let results: Vec<FrameOutcome> = (0..frames)
         .into_par_iter()
         .map(|f| {
             let r = eval_dataset_frame(
@@ -315,9 +356,15 @@ fn eval_scene(
             r
         })
         .collect::<Result<_, _>>()?;
-    let missing = results.iter().filter(|r| r.1).count();
-    let precision: Vec<PrecisionMatrix> = results.into_iter().map(|r| r.0).collect();
-    if let Some(path) = &cached {
+    let missing = results.iter().filter(|r| r.missing).count();
+    let mut precision = Vec::with_capacity(frames);
+    let mut grasps = Vec::new();
+    for r in results {
+        precision.push(r.precision);
+        grasps.extend(r.grasps);
+    }
+    let each_grasp = req.grasp_log.as_ref().map(|l| l.judged) == Some(Judged::EachGrasp);
+    if let Some(path) = cached.as_ref().filter(|_| !each_grasp) {
         let c = SceneCache {
             version: CACHE_VERSION,
             fingerprint: key,
@@ -326,7 +373,7 @@ fn eval_scene(
         };
         write_cache(path, &c).map_err(|e| DataError::io(path, e))?;
     }
-    Ok(report(scene, precision, missing))
+    Ok(report(scene, precision, missing, grasps))
 }
 
 fn write_cache(path: &Path, c: &SceneCache) -> std::io::Result<()> {
@@ -338,7 +385,12 @@ fn write_cache(path: &Path, c: &SceneCache) -> std::io::Result<()> {
     std::fs::rename(tmp, path)
 }
 
-fn report(scene: u32, precision: Vec<PrecisionMatrix>, missing: usize) -> SceneReport {
+fn report(
+    scene: u32,
+    precision: Vec<PrecisionMatrix>,
+    missing: usize,
+    grasps: Vec<JudgedGrasp>,
+) -> SceneReport {
     let frames = precision
         .iter()
         .enumerate()
@@ -353,6 +405,7 @@ fn report(scene: u32, precision: Vec<PrecisionMatrix>, missing: usize) -> SceneR
         frames,
         missing_predictions: missing,
         precision,
+        grasps,
     }
 }
 
@@ -382,6 +435,10 @@ pub fn evaluate_dataset(req: &EvalRequest) -> Result<DatasetEval, EvalError> {
         scenes.push(eval_scene(req, &root, &models, s, &bar)?);
     }
     bar.finish_and_clear();
+    if let Some(log) = &req.grasp_log {
+        let grasps: Vec<JudgedGrasp> = scenes.iter().flat_map(|s| s.grasps.clone()).collect();
+        write_grasp_log(&log.path, &grasps).map_err(|e| DataError::io(&log.path, e))?;
+    }
     Ok(aggregate(scenes))
 }
 

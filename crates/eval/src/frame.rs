@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::force_closure::{grasp_friction_score, FAILED_SCORE};
+use mmgrasp_geometry::reference_sort::numpy_argsort;
 use mmgrasp_geometry::voxel::{voxel_downsample, EVAL_VOXEL_M};
 use mmgrasp_geometry::{Grasp, GraspGroup, Matrix4, Point3, Sdf, Vector3};
 use nalgebra::Unit;
@@ -63,7 +64,7 @@ pub struct EvaluatedGrasp {
 /// The result of one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameEval {
-    /// Evaluated grasps, sorted by predicted score (highest first; ties keep object order).
+    /// Evaluated grasps, sorted by predicted score (highest first; ties in the official order).
     pub grasps: Vec<EvaluatedGrasp>,
     /// Precision@k for k = 1..50 and the six friction coefficients.
     pub precision: PrecisionMatrix,
@@ -98,6 +99,84 @@ fn nearest_points(points: &[Point3<f64>], queries: &[Point3<f64>]) -> Vec<usize>
         .collect()
 }
 
+/// A frame's objects posed in the camera, with the lookups every judged grasp needs.
+struct PosedFrame<'a> {
+    scene: &'a FrameScene,
+    /// Sampled model points of each object, camera frame.
+    posed: Vec<Vec<Point3<f64>>>,
+    /// All posed model points, concatenated.
+    all: Vec<Point3<f64>>,
+    /// Index into `posed` of each point of `all`.
+    owner: Vec<usize>,
+}
+
+impl<'a> PosedFrame<'a> {
+    fn new(scene: &'a FrameScene) -> Self {
+        let posed: Vec<Vec<Point3<f64>>> = scene
+            .objects
+            .iter()
+            .zip(&scene.poses)
+            .map(|(o, t)| transform_points(&o.points, t))
+            .collect();
+        let all: Vec<Point3<f64>> = posed.iter().flatten().copied().collect();
+        let owner: Vec<usize> = posed
+            .iter()
+            .enumerate()
+            .flat_map(|(i, p)| std::iter::repeat_n(i, p.len()))
+            .collect();
+        Self {
+            scene,
+            posed,
+            all,
+            owner,
+        }
+    }
+
+    /// Rows of `grasps` per object: each goes to the object owning the nearest model point to its
+    /// grasp point (no distance cap); rows stay in order.
+    fn assign(&self, grasps: &[Grasp]) -> Vec<Vec<usize>> {
+        let mut per_object: Vec<Vec<usize>> = vec![Vec::new(); self.posed.len()];
+        if self.all.is_empty() {
+            return per_object;
+        }
+        let queries: Vec<Point3<f64>> = grasps.iter().map(|g| g.translation).collect();
+        for (row, i) in nearest_points(&self.all, &queries).into_iter().enumerate() {
+            per_object[self.owner[i]].push(row);
+        }
+        per_object
+    }
+
+    /// Collision / emptiness check against the scene around object `i`, then force closure.
+    fn judge(&self, i: usize, grasps: &[Grasp], options: &EvalOptions) -> Vec<EvaluatedGrasp> {
+        if grasps.is_empty() {
+            return Vec::new();
+        }
+        let scene_points = self.all.iter().chain(&self.scene.table);
+        let workspace = crop_to_box(scene_points, &self.posed[i], WORKSPACE_MARGIN_M);
+        let object = &self.scene.objects[i];
+        let pose = &self.scene.poses[i];
+        let inverse = pose.try_inverse().unwrap_or_else(Matrix4::identity);
+        grasps
+            .iter()
+            .map(|g| {
+                let check = options.gripper.check(g, &workspace);
+                let score = if check.failed() {
+                    FAILED_SCORE
+                } else {
+                    object_frame_score(g, object, pose, &inverse, options)
+                };
+                EvaluatedGrasp {
+                    grasp: *g,
+                    object: i,
+                    score,
+                    collision: check.failed(),
+                    empty: check.empty,
+                }
+            })
+            .collect()
+    }
+}
+
 /// Evaluates one frame's predictions.
 pub fn evaluate_frame(
     predictions: &GraspGroup,
@@ -110,34 +189,23 @@ pub fn evaluate_frame(
         mmgrasp_geometry::group::NMS_TRANSLATION_M,
         mmgrasp_geometry::group::NMS_ROTATION_DEG.to_radians(),
     );
-
-    // Posed sampled models, concatenated with their owner index.
-    let posed: Vec<Vec<Point3<f64>>> = scene
-        .objects
-        .iter()
-        .zip(&scene.poses)
-        .map(|(o, t)| transform_points(&o.points, t))
-        .collect();
-    let all: Vec<Point3<f64>> = posed.iter().flatten().copied().collect();
-    let owner: Vec<usize> = posed
-        .iter()
-        .enumerate()
-        .flat_map(|(i, p)| std::iter::repeat_n(i, p.len()))
-        .collect();
+    let frame = PosedFrame::new(scene);
 
     // Assign, keep each object's ten best, then pool: keep those scoring at least the 50th best.
-    let mut per_object: Vec<Vec<Grasp>> = vec![Vec::new(); scene.objects.len()];
-    if !all.is_empty() {
-        let queries: Vec<Point3<f64>> = group.grasps.iter().map(|g| g.translation).collect();
-        for (g, i) in group.grasps.iter().zip(nearest_points(&all, &queries)) {
-            per_object[owner[i]].push(*g);
-        }
-    }
+    let mut per_object: Vec<Vec<Grasp>> = frame
+        .assign(&group.grasps)
+        .into_iter()
+        .map(|rows| rows.into_iter().map(|r| group.grasps[r]).collect())
+        .collect();
     for list in &mut per_object {
-        // graspnetAPI sorts ascending and reverses, so equal scores come out in reverse file order.
-        list.reverse();
-        list.sort_by(|a, b| b.score.total_cmp(&a.score));
-        list.truncate(TOP_PER_OBJECT);
+        // graspnetAPI's `sort_by_score`: numpy's (unstable) argsort, reversed.
+        let scores: Vec<f64> = list.iter().map(|g| g.score).collect();
+        *list = numpy_argsort(&scores)
+            .into_iter()
+            .rev()
+            .take(TOP_PER_OBJECT)
+            .map(|i| list[i])
+            .collect();
     }
     let mut pooled: Vec<f64> = per_object.iter().flatten().map(|g| g.score).collect();
     if pooled.is_empty() {
@@ -152,33 +220,17 @@ pub fn evaluate_frame(
         list.retain(|g| g.score >= min_score);
     }
 
-    let scene_points: Vec<Point3<f64>> = all.iter().chain(&scene.table).copied().collect();
-    let mut evaluated = Vec::new();
-    for (i, grasps) in per_object.iter().enumerate() {
-        if grasps.is_empty() {
-            continue;
-        }
-        let workspace = crop_to_box(&scene_points, &posed[i], WORKSPACE_MARGIN_M);
-        let object = &scene.objects[i];
-        let pose = &scene.poses[i];
-        let inverse = pose.try_inverse().unwrap_or_else(Matrix4::identity);
-        for g in grasps {
-            let check = options.gripper.check(g, &workspace);
-            let score = if check.failed() {
-                FAILED_SCORE
-            } else {
-                object_frame_score(g, object, pose, &inverse, options)
-            };
-            evaluated.push(EvaluatedGrasp {
-                grasp: *g,
-                object: i,
-                score,
-                collision: check.failed(),
-                empty: check.empty,
-            });
-        }
-    }
-    evaluated.sort_by(|a, b| b.grasp.score.total_cmp(&a.grasp.score));
+    let evaluated: Vec<EvaluatedGrasp> = per_object
+        .iter()
+        .enumerate()
+        .flat_map(|(i, grasps)| frame.judge(i, grasps, options))
+        .collect();
+    // `eval_scene` ranks the frame's grasps with `np.argsort(-confidence)`.
+    let negated: Vec<f64> = evaluated.iter().map(|e| -e.grasp.score).collect();
+    let evaluated: Vec<EvaluatedGrasp> = numpy_argsort(&negated)
+        .into_iter()
+        .map(|i| evaluated[i])
+        .collect();
     let scores: Vec<f64> = evaluated.iter().map(|e| e.score).collect();
     FrameEval {
         grasps: evaluated,
@@ -186,20 +238,42 @@ pub fn evaluate_frame(
     }
 }
 
+/// Every grasp judged on its own, in input order: widths clipped, assigned to its nearest object,
+/// collision and emptiness check, force closure, with no NMS and no top-K, so that no grasp is left
+/// out. Each result is what [`grasp_quality`] gives for that grasp.
+pub fn judge_each_grasp(
+    predictions: &GraspGroup,
+    scene: &FrameScene,
+    options: &EvalOptions,
+) -> Vec<EvaluatedGrasp> {
+    let mut group = predictions.clone();
+    group.clip_widths(WIDTH_RANGE_M.0, WIDTH_RANGE_M.1);
+    let frame = PosedFrame::new(scene);
+    let mut out: Vec<Option<EvaluatedGrasp>> = vec![None; group.len()];
+    for (i, rows) in frame.assign(&group.grasps).into_iter().enumerate() {
+        let grasps: Vec<Grasp> = rows.iter().map(|&r| group.grasps[r]).collect();
+        for (row, e) in rows.into_iter().zip(frame.judge(i, &grasps, options)) {
+            out[row] = Some(e);
+        }
+    }
+    out.into_iter().flatten().collect()
+}
+
 /// One grasp judged alone by the protocol (assigned to its nearest object, collision and emptiness
 /// check, force closure): the smallest friction coefficient that holds it, or -1 when it collides,
 /// is empty or holds at no coefficient. A grasp "succeeds at μ" when `0 < quality ≤ μ`.
 pub fn grasp_quality(grasp: &Grasp, scene: &FrameScene, options: &EvalOptions) -> f64 {
-    let mut one = GraspGroup::default();
-    one.grasps.push(*grasp);
-    evaluate_frame(&one, scene, options)
-        .grasps
+    judge_each_grasp(&GraspGroup::new(vec![*grasp]), scene, options)
         .first()
         .map_or(FAILED_SCORE, |e| e.score)
 }
 
 /// Scene points strictly inside the box of `model` grown by `margin`.
-fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Vec<Point3<f64>> {
+fn crop_to_box<'p>(
+    points: impl Iterator<Item = &'p Point3<f64>>,
+    model: &[Point3<f64>],
+    margin: f64,
+) -> Vec<Point3<f64>> {
     let Some(first) = model.first() else {
         return Vec::new();
     };
@@ -211,7 +285,6 @@ fn crop_to_box(points: &[Point3<f64>], model: &[Point3<f64>], margin: f64) -> Ve
     let lo = lo - Vector3::repeat(margin);
     let hi = hi + Vector3::repeat(margin);
     points
-        .iter()
         .filter(|p| (0..3).all(|a| p[a] > lo[a] && p[a] < hi[a]))
         .copied()
         .collect()

@@ -12,6 +12,7 @@ pub mod aggregate;
 pub mod boxes;
 pub mod dataset;
 pub mod frame;
+pub mod judged;
 pub mod precision;
 pub mod protocol;
 pub use mmgrasp_geometry::table;
@@ -21,6 +22,10 @@ pub use dataset::{
     evaluate_dataset, frame_scene, scene_objects, DatasetEval, EvalError, EvalRequest, FrameReport,
     ModelCache, SceneReport,
 };
-pub use frame::{evaluate_frame, grasp_quality, EvalObject, EvaluatedGrasp, FrameEval, FrameScene};
+pub use frame::{
+    evaluate_frame, grasp_quality, judge_each_grasp, EvalObject, EvaluatedGrasp, FrameEval,
+    FrameScene,
+};
+pub use judged::{read_grasp_log, GraspLog, Judged, JudgedGrasp};
 pub use precision::PrecisionMatrix;
 pub use protocol::EvalOptions;

@@ -80,6 +80,7 @@ fn request(root: &Path, dump: &Path, cache: Option<PathBuf>) -> EvalRequest {
         options: EvalOptions::default(),
         cache_dir: cache,
         progress: false,
+        grasp_log: None,
     }
 }
 

@@ -8,6 +8,7 @@ use ndarray_npy::{ReadNpyError, ReadNpyExt, WriteNpyExt};
 
 use crate::error::GeometryError;
 use crate::grasp::{Grasp, GRASP_COLUMNS};
+use crate::reference_sort::grasp_nms_order;
 
 /// Translation threshold of the official NMS, m.
 pub const NMS_TRANSLATION_M: f64 = 0.03;
@@ -140,8 +141,8 @@ impl GraspGroup {
         }
     }
 
-    /// Greedy non-maximum suppression as graspnetAPI's `grasp_nms`: in score order (stable for ties), a
-    /// grasp is dropped when an already kept one is closer than `translation_thresh` (m) AND rotated by
+    /// Greedy non-maximum suppression as graspnetAPI's `grasp_nms`: in its score order (ties in the
+    /// order its `std::sort` leaves them, [`grasp_nms_order`]), a grasp is dropped when an already kept one is closer than `translation_thresh` (m) AND rotated by
     /// less than `rotation_thresh` (rad), both strict. The kept grasps come out sorted by score.
     ///
     /// A uniform hash grid with cells of `translation_thresh` keeps it near-linear in the number of grasps.
@@ -157,8 +158,8 @@ impl GraspGroup {
     /// The indices into `grasps` of what [`GraspGroup::nms`] keeps, in its order (for callers that
     /// carry data alongside each grasp).
     pub fn nms_indices(&self, translation_thresh: f64, rotation_thresh: f64) -> Vec<usize> {
-        let mut order: Vec<usize> = (0..self.grasps.len()).collect();
-        order.sort_by(|&a, &b| self.grasps[b].score.total_cmp(&self.grasps[a].score));
+        let scores: Vec<f64> = self.grasps.iter().map(|g| g.score).collect();
+        let order = grasp_nms_order(&scores);
         let cell = |g: &Grasp| -> [i64; 3] {
             let c = g.translation.coords / translation_thresh;
             [c.x.floor() as i64, c.y.floor() as i64, c.z.floor() as i64]
@@ -209,10 +210,12 @@ mod tests {
 
     /// The obvious O(N²) greedy NMS, as the reference for the grid version.
     fn nms_reference(group: &GraspGroup, tt: f64, rt: f64) -> GraspGroup {
-        let mut order = group.grasps.clone();
-        order.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let scores: Vec<f64> = group.grasps.iter().map(|g| g.score).collect();
         let mut kept: Vec<Grasp> = Vec::new();
-        for g in order {
+        for g in grasp_nms_order(&scores)
+            .into_iter()
+            .map(|i| group.grasps[i])
+        {
             if !kept.iter().any(|k| {
                 (k.translation - g.translation).norm() < tt && k.rotation_angle_to(&g) < rt
             }) {

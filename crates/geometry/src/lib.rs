@@ -30,6 +30,7 @@ pub mod group;
 pub mod local_geometry;
 pub mod manifold;
 pub mod npy_guard;
+pub mod reference_sort;
 pub mod sampling;
 pub mod sdf;
 pub mod table;
