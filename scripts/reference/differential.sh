@@ -8,8 +8,8 @@
 # analytic objects plus 60 frames of the synthetic benchmark at BENCH (default ../data/bench, skipped
 # when absent), ~110 boundary-aimed grasps each, scores every grasp with both tools and prints every
 # disagreement with its cause (OUT/report.json). Exit status 1 when any grasp or frame differs.
-# The official scoring is the slow part (~15 s a frame on one core); it resumes where it stopped and
-# runs on two processes (SHARDS=N to change).
+# The official scoring is the slow part (~40 min for 260 frames on 2 cores, plus ~20 min for the
+# reseed pass); it resumes where it stopped and runs on two processes (SHARDS=N to change).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 frames=${1:-200}
@@ -46,6 +46,14 @@ fi
 pids=()
 for k in $(seq 0 $((shards - 1))); do
   "$py" $harness official --out "$out" --shard "$k" "$shards" > "$out/official-$k.log" 2>&1 &
+  pids+=($!)
+done
+for p in "${pids[@]}"; do wait "$p"; done
+# The grasps whose official scoring read outside an SDF grid, again with dex-net's draw seeded
+# differently: those whose result does not change are compared too.
+pids=()
+for k in $(seq 0 $((shards - 1))); do
+  "$py" $harness official --out "$out" --reseed 1 --shard "$k" "$shards" > "$out/reseed-$k.log" 2>&1 &
   pids+=($!)
 done
 for p in "${pids[@]}"; do wait "$p"; done

@@ -32,7 +32,8 @@ pub struct EvalOptions {
 
 impl EvalOptions {
     /// The documented deterministic alternative: exact out-of-grid lookups over all surface voxels and
-    /// linear zero crossings on planar SDFs. Ties in NMS and ranking are always broken by file order.
+    /// linear zero crossings on planar SDFs. Ties in NMS and ranking follow the official sorts in
+    /// both modes (`mmgrasp_geometry::reference_sort`).
     pub fn deterministic() -> Self {
         Self {
             out_of_grid: OutOfGrid::AllSurface,
