@@ -155,7 +155,13 @@ impl<'a> PosedFrame<'a> {
         let workspace = crop_to_box(scene_points, &self.posed[i], WORKSPACE_MARGIN_M);
         let object = &self.scene.objects[i];
         let pose = &self.scene.poses[i];
-        let inverse = pose.try_inverse().unwrap_or_else(Matrix4::identity);
+        // graspnetAPI inverts the float32 pose with `np.linalg.inv`, which stays float32: the f64
+        // inverse rounded to f32 (identical on 2000 random poses), so the jaw centre moves into the
+        // object frame as it does there (a difference of ~2e-8 m flips edge contacts).
+        let inverse = pose
+            .try_inverse()
+            .unwrap_or_else(Matrix4::identity)
+            .map(|v| f64::from(v as f32));
         grasps
             .iter()
             .map(|g| {
