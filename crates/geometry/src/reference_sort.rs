@@ -102,49 +102,40 @@ pub fn numpy_argsort(keys: &[f64]) -> Vec<usize> {
     t
 }
 
-/// numpy's `aheapsort_` on one partition (1-based heap indexing as in its source).
+/// numpy's `aheapsort_` on one partition (1-based heap indexing as in its source: a[k] is t[k - 1]).
 fn numpy_aheapsort(v: &[f64], t: &mut [usize]) {
     let mut n = t.len();
-    // a[k] of the source is t[k - 1].
-    let less = |a: usize, b: usize| np_less(v[a], v[b]);
     let mut l = n >> 1;
     while l > 0 {
         let tmp = t[l - 1];
-        let (mut i, mut j) = (l, l << 1);
-        while j <= n {
-            if j < n && less(t[j - 1], t[j]) {
-                j += 1;
-            }
-            if less(tmp, t[j - 1]) {
-                t[i - 1] = t[j - 1];
-                i = j;
-                j += j;
-            } else {
-                break;
-            }
-        }
-        t[i - 1] = tmp;
+        numpy_sift_down(v, t, tmp, l, n);
         l -= 1;
     }
     while n > 1 {
         let tmp = t[n - 1];
         t[n - 1] = t[0];
         n -= 1;
-        let (mut i, mut j) = (1, 2);
-        while j <= n {
-            if j < n && less(t[j - 1], t[j]) {
-                j += 1;
-            }
-            if less(tmp, t[j - 1]) {
-                t[i - 1] = t[j - 1];
-                i = j;
-                j += j;
-            } else {
-                break;
-            }
-        }
-        t[i - 1] = tmp;
+        numpy_sift_down(v, t, tmp, 1, n);
     }
+}
+
+/// The inner loop of `aheapsort_`: `tmp` sinks from heap position `i` within the first `n`.
+fn numpy_sift_down(v: &[f64], t: &mut [usize], tmp: usize, mut i: usize, n: usize) {
+    let less = |a: usize, b: usize| np_less(v[a], v[b]);
+    let mut j = i << 1;
+    while j <= n {
+        if j < n && less(t[j - 1], t[j]) {
+            j += 1;
+        }
+        if less(tmp, t[j - 1]) {
+            t[i - 1] = t[j - 1];
+            i = j;
+            j += j;
+        } else {
+            break;
+        }
+    }
+    t[i - 1] = tmp;
 }
 
 /// libstdc++ `_S_threshold`.
