@@ -59,7 +59,7 @@ NMS_ROTATION_DEG = 30.0
 # Analytic objects
 
 
-def object_specs(rng):
+def object_specs():
     """The analytic object set: (kind, params, exact) with sizes in metres."""
     specs = []
     for r in (0.015, 0.02, 0.03):
@@ -170,7 +170,7 @@ def write_sdf(path, kind, p, exact, rng):
 
 
 def write_objects(models_dir, rng):
-    specs = object_specs(rng)
+    specs = object_specs()
     for oid, (kind, p, exact) in enumerate(specs):
         d = os.path.join(models_dir, "%03d" % oid)
         os.makedirs(d, exist_ok=True)
@@ -683,7 +683,7 @@ def cmd_official(args):
                 continue
             grasp_list = [arr[rows] if j == i else np.zeros((0, 17)) for j in range(len(models))]
             coll, empty, dex = eu.collision_detection(grasp_list, model_trans, dexmodels, poses, scene_with_table, outlier=0.05, return_dexgrasps=True)
-            hits = contacts_of(arr[rows], model_trans, i, table, models)
+            hits = contacts_of(arr[rows], model_trans, i, table)
             for n, r in enumerate(rows):
                 if only is not None and r not in only:
                     continue
@@ -692,7 +692,8 @@ def cmd_official(args):
                 if coll[i][n] or dex[i][n] is None:
                     score = -1.0
                 else:
-                    found, _ = dex[i][n].close_fingers(dexmodels[i])
+                    # As grasp_quality closes them (memoised: no extra work).
+                    found, _ = dex[i][n].close_fingers(dexmodels[i], check_approach=fc_config[1.2].check_approach)
                     contacts = bool(found)
                     score = float(eu.get_grasp_score(dex[i][n], dexmodels[i], fc_list, fc_config))
                 each[r] = {
@@ -745,7 +746,7 @@ def cmd_official(args):
         print("frame %d (%d/%d): %d grasps, AP %.3f" % (s, count + 1, len(todo), len(arr), result["protocol"]["ap"]), flush=True)
 
 
-def contacts_of(grasps, model_trans, target, table, models):
+def contacts_of(grasps, model_trans, target, table):
     """What each grasp's fingers or palm touch: 'table', object indices, as the official masks do."""
     sources = [("table", table)] + [("object %d" % j, m) for j, m in enumerate(model_trans)]
     model = model_trans[target]

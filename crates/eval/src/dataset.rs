@@ -436,8 +436,8 @@ pub fn evaluate_dataset(req: &EvalRequest) -> Result<DatasetEval, EvalError> {
     }
     bar.finish_and_clear();
     if let Some(log) = &req.grasp_log {
-        let grasps: Vec<JudgedGrasp> = scenes.iter().flat_map(|s| s.grasps.clone()).collect();
-        write_grasp_log(&log.path, &grasps).map_err(|e| DataError::io(&log.path, e))?;
+        let grasps = scenes.iter().flat_map(|s| &s.grasps);
+        write_grasp_log(&log.path, grasps).map_err(|e| DataError::io(&log.path, e))?;
     }
     Ok(aggregate(scenes))
 }

@@ -75,7 +75,10 @@ impl JudgedGrasp {
 }
 
 /// Writes `grasps` as JSON lines, atomically (a temporary file renamed into place).
-pub fn write_grasp_log(path: &Path, grasps: &[JudgedGrasp]) -> std::io::Result<()> {
+pub fn write_grasp_log<'a>(
+    path: &Path,
+    grasps: impl IntoIterator<Item = &'a JudgedGrasp>,
+) -> std::io::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
