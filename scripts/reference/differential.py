@@ -12,7 +12,7 @@ or step by step, with the reference venv's python (numpy, open3d, graspnetAPI; s
     mmgrasp eval --root D/root --dump D/dump --scenes 0-N --no-cache --grasps D/each.jsonl --each-grasp
     mmgrasp eval --root D/root --dump D/dump --scenes 0-N --no-cache --grasps D/protocol.jsonl --json D/protocol.json
     differential.py compare --out D             # every per-grasp disagreement, with its cause
-    differential.py fixtures --out D --to crates/eval/tests/fixtures/differential --cases 300
+    differential.py fixtures --out D --to crates/eval/tests/fixtures/differential
 
 `make` writes random frames in the GraspNet layout (D/root) and a dump of grasps aimed at the
 protocol's boundaries (D/dump, D/cases): fingers a few mm from the table or from a neighbour,
@@ -983,8 +983,8 @@ def main():
     f = sub.add_parser("fixtures")
     f.add_argument("--out", required=True)
     f.add_argument("--to", required=True)
-    f.add_argument("--cases", type=int, default=300)
-    f.add_argument("--max-objects", type=int, default=6)
+    f.add_argument("--cases", type=int, default=400)
+    f.add_argument("--max-objects", type=int, default=8)
     args = ap.parse_args()
     sys.exit({"make": cmd_make, "official": cmd_official, "compare": cmd_compare, "fixtures": cmd_fixtures}[args.cmd](args) or 0)
 
