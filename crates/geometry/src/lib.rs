@@ -25,6 +25,7 @@ pub mod error;
 pub mod force_closure;
 pub mod grasp;
 pub mod gripper;
+pub mod gripper_mesh;
 pub mod gripper_spec;
 pub mod group;
 pub mod local_geometry;

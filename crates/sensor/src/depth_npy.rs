@@ -57,6 +57,19 @@ pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, String> {
         format!("a depth .npy must be uint16 (the camera's unit) or float (metres): {e}")
     })?;
     let (width, height, values) = image_of(&metres)?;
+    depth_from_metres(width, height, &values)
+}
+
+/// A depth image of float metres (row-major, `width * height` values; NaN / 0 = no reading) as
+/// 16-bit readings of [`FLOAT_DEPTH_UNIT_M`], refusing one whose median reading is implausible in
+/// metres (naming the unit that fits).
+pub fn depth_from_metres(width: u32, height: u32, values: &[f64]) -> Result<NpyDepth, String> {
+    if values.len() as u64 != u64::from(width) * u64::from(height) {
+        return Err(format!(
+            "{} depth values for a {width}x{height} image",
+            values.len()
+        ));
+    }
     let readings: Vec<f64> = values
         .iter()
         .copied()

@@ -77,31 +77,42 @@ pub fn decode_images(
     let mask = mask
         .map(|b| parse_label(b).map_err(|m| decode_error("mask", format!("a mask {m}"))))
         .transpose()?;
-    for (name, size) in [
-        ("rgb", rgb.as_ref().map(|i| (i.width, i.height))),
-        ("mask", mask.as_ref().map(|i| (i.width, i.height))),
-    ] {
-        if let Some((w, h)) = size {
-            if (w, h) != (depth.width, depth.height) {
-                return Err(SensorError::invalid(
-                    name,
-                    format!(
-                        "{w}x{h} pixels, but the depth image is {}x{}: it must be registered (aligned) to the depth image",
-                        depth.width, depth.height
-                    ),
-                ));
-            }
-        }
-    }
-    Ok(RgbdImages {
-        depth,
-        rgb,
-        mask,
-        depth_unit_m,
-    })
+    RgbdImages::new(depth, rgb, mask, depth_unit_m)
 }
 
 impl RgbdImages {
+    /// The images of a frame, refusing an RGB image or a mask of another size than the depth
+    /// image (they must be registered to it).
+    pub fn new(
+        depth: DepthImage,
+        rgb: Option<RgbImage>,
+        mask: Option<mmgrasp_data::image::LabelImage>,
+        depth_unit_m: Option<f64>,
+    ) -> Result<Self, SensorError> {
+        for (name, size) in [
+            ("rgb", rgb.as_ref().map(|i| (i.width, i.height))),
+            ("mask", mask.as_ref().map(|i| (i.width, i.height))),
+        ] {
+            if let Some((w, h)) = size {
+                if (w, h) != (depth.width, depth.height) {
+                    return Err(SensorError::invalid(
+                        name,
+                        format!(
+                            "{w}x{h} pixels, but the depth image is {}x{}: it must be registered (aligned) to the depth image",
+                            depth.width, depth.height
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(Self {
+            depth,
+            rgb,
+            mask,
+            depth_unit_m,
+        })
+    }
+
     /// Back-projects the readings inside the camera's depth range to the camera frame, marking
     /// those the mask keeps. Refuses a depth image of another size than the camera's, one with no readings, and
     /// one whose median reading is implausible in the stated unit (naming the unit that fits).
