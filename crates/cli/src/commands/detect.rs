@@ -1,0 +1,79 @@
+//! `mmgrasp detect`: a detector over a dataset's frames, written as a graspnetAPI dump.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use mmgrasp::scene_list::parse_scene_list;
+
+use super::CameraArg;
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    Antipodal,
+    Oracle,
+    /// The geometric branch (--model DIR; default: the built-in one).
+    Net,
+}
+
+/// The arguments of `mmgrasp detect`.
+#[derive(Args)]
+pub struct DetectArgs {
+    /// Dataset root in the GraspNet layout.
+    #[arg(long)]
+    root: PathBuf,
+    /// Dump folder to write.
+    #[arg(long)]
+    dump: PathBuf,
+    /// net (the geometric branch), antipodal (the baseline on the observed cloud) or oracle
+    /// (the ground-truth labels).
+    #[arg(long, value_enum)]
+    method: MethodArg,
+    /// Camera.
+    #[arg(long, value_enum, default_value = "realsense")]
+    camera: CameraArg,
+    /// Scenes, e.g. 100-189.
+    #[arg(long, default_value = "100-189")]
+    scenes: String,
+    /// Seed of the sampler.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// With --method net: a training output folder (config.json, best.safetensors or
+    /// model.safetensors); default: the built-in model.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// With --method net: keep grasps that collide with the observed cloud.
+    #[arg(long)]
+    no_collision_filter: bool,
+}
+
+/// Runs `mmgrasp detect`.
+pub fn run(args: DetectArgs) -> Result<()> {
+    let DetectArgs {
+        root,
+        dump,
+        method,
+        camera,
+        scenes,
+        seed,
+        model,
+        no_collision_filter,
+    } = args;
+    let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
+    let detector = match method {
+        MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
+        MethodArg::Oracle => mmgrasp::detect::Detector::Oracle,
+        MethodArg::Net => mmgrasp::detect::Detector::Net {
+            model,
+            collision_filter: !no_collision_filter,
+        },
+    };
+    let start = std::time::Instant::now();
+    let n = mmgrasp::detect::run_detector(&root, &dump, camera.into(), &scenes, detector, seed)?;
+    println!(
+        "wrote {n} frames of predictions to {} in {:.1} s",
+        dump.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! `mmgrasp sim`: the instruction-driven grasping simulation.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ProtocolArg {
+    /// Up to 8 attempts, each wrong object lifted is removed (the seed paper's).
+    Seed,
+    /// One attempt, nothing removed.
+    Strict,
+}
+
+/// The arguments of `mmgrasp sim`.
+#[derive(Args)]
+pub struct SimArgs {
+    /// Trials (seeds SEED .. SEED + TRIALS).
+    #[arg(long, default_value_t = 100)]
+    trials: u64,
+    /// First trial's seed (scene, instruction, sensor noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// mmgrasp (the whole pipeline), classical (antipodal detector + keyword target pick),
+    /// random (antipodal, instruction-blind) or oracle (ground-truth target and labels).
+    #[arg(long, value_enum, default_value = "mmgrasp")]
+    policy: mmgrasp::simulate::PolicyKind,
+    /// Per-trial JSON and summary.json go here.
+    #[arg(long, default_value = "runs/sim")]
+    out: PathBuf,
+    /// Write PNG frames (front camera, the tried grasp drawn) of the first --record-trials
+    /// trials here.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    #[arg(long, default_value_t = 5)]
+    record_trials: u64,
+    /// With --policy oracle: write the network's K candidates and the expert's choice per
+    /// decision (demonstrations.jsonl and the frames) here.
+    #[arg(long)]
+    demonstrations: Option<PathBuf>,
+    /// Geometric branch (training output folder; default built in).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// A `mmgrasp train --stage 2` output folder (default: the built-in one).
+    #[arg(long)]
+    semantic: Option<PathBuf>,
+    /// seed: the paper's (up to 8 attempts, wrong objects removed; its first actions give the
+    /// strict figures too); strict: one attempt, nothing removed.
+    #[arg(long, value_enum, default_value = "seed")]
+    protocol: ProtocolArg,
+}
+
+/// Runs `mmgrasp sim`.
+pub fn run(args: SimArgs) -> Result<()> {
+    let SimArgs {
+        trials,
+        seed,
+        policy,
+        out,
+        record,
+        record_trials,
+        demonstrations,
+        model,
+        semantic,
+        protocol,
+    } = args;
+    if demonstrations.is_some() && policy != mmgrasp::simulate::PolicyKind::Oracle {
+        bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
+    }
+    let summary = mmgrasp::simulate::run(&mmgrasp::simulate::SimRequest {
+        trials,
+        seed,
+        policy,
+        out: out.clone(),
+        record,
+        record_trials,
+        demonstrations,
+        model,
+        semantic,
+        protocol: match protocol {
+            ProtocolArg::Seed => mmgrasp::sim::episode::Protocol::Seed,
+            ProtocolArg::Strict => mmgrasp::sim::episode::Protocol::Strict,
+        },
+    })?;
+    mmgrasp::simulate::print_summary(&summary);
+    println!("wrote {}", out.join("summary.json").display());
+    Ok(())
+}

@@ -1,0 +1,349 @@
+//! `mmgrasp train`: Stage 1 (the geometric branch) or Stage 2 (the semantic branch and policy).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use mmgrasp::scene_list::parse_scene_list;
+
+/// The arguments of `mmgrasp train`.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Training configuration (JSON, see `mmgrasp train --print-default`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print the default configuration (with --paper: the paper-sized one) and exit.
+    #[arg(long)]
+    print_default: bool,
+    /// Without --config: the seed paper's sizes (20,000 points; for a GPU, build with
+    /// `--features cuda`).
+    #[arg(long)]
+    paper: bool,
+    /// Remove or change one part (the paper's ablations): no-shared-attention, no-scene-aware,
+    /// no-manifold, lambda=HYP,SPH.
+    #[arg(long)]
+    ablation: Option<mmgrasp::net::train::Ablation>,
+    /// Override the dataset root.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Override the training scenes, e.g. 0-49.
+    #[arg(long)]
+    scenes: Option<String>,
+    /// Override the epochs.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Override the seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output folder (checkpoints, metrics, config).
+    #[arg(long, default_value = "runs/default")]
+    out: PathBuf,
+    /// Continue from the checkpoint in --out, exactly where it stopped.
+    #[arg(long)]
+    resume: bool,
+    /// Stage 1: write a checkpoint and stop after this many minutes (resume later with --resume).
+    #[arg(long)]
+    max_minutes: Option<f64>,
+    /// Stage 1: override the supervision (quality: the first design; graspness: GSNet's).
+    #[arg(long)]
+    supervision: Option<mmgrasp::net::loss::Supervision>,
+    /// Stage 1: validate every this many steps (0: only at epoch ends).
+    #[arg(long)]
+    validate_every: Option<usize>,
+    /// Stage 1: validation scenes (default 95-99; never trained on), e.g. 7 or 90-94.
+    #[arg(long, conflicts_with = "no_validation")]
+    validation_scenes: Option<String>,
+    /// Stage 1: no validation during training.
+    #[arg(long)]
+    no_validation: bool,
+    /// Stage 1: decay of the parameter average that is validated and kept as best.safetensors
+    /// (default 0.999; 0: validate the raw parameters). May change on --resume.
+    #[arg(long)]
+    average_decay: Option<f64>,
+    /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
+    /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
+    /// default 0-99; it tests on 100-189).
+    #[arg(long, default_value_t = 1)]
+    stage: u8,
+    /// Stage 2: the held-out scenes it reports grounding on.
+    #[arg(long, default_value = "100-189")]
+    test_scenes: String,
+    /// Stage 2: the image size the encoder sees, WIDTHxHEIGHT (multiples of 32).
+    #[arg(long, default_value = "384x224")]
+    image_size: String,
+    /// Stage 2: without the grounding head (the policy of eq. 8 alone), an ablation.
+    #[arg(long)]
+    no_grounding_head: bool,
+    /// Stage 2: the geometric branch (a Stage-1 output folder) whose candidates the policy
+    /// learns to choose from (default: the built-in one); use the pair together afterwards.
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+/// Runs `mmgrasp train`.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let TrainArgs {
+        config,
+        print_default,
+        paper,
+        ablation,
+        data,
+        scenes,
+        epochs,
+        seed,
+        out,
+        resume,
+        max_minutes,
+        supervision,
+        validate_every,
+        validation_scenes,
+        no_validation,
+        average_decay,
+        stage,
+        test_scenes,
+        image_size,
+        no_grounding_head,
+        model,
+    } = args;
+    if stage == 2 {
+        let scenes = match scenes {
+            Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
+            None => (0..100).collect(),
+        };
+        return mmgrasp::stage2::run_stage2(&mmgrasp::stage2::Stage2Run {
+            data: data.unwrap_or_else(|| PathBuf::from("bench")),
+            out,
+            train_scenes: scenes,
+            test_scenes: parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?,
+            train_stride: 4,
+            test_stride: 8,
+            epochs: epochs.unwrap_or(12),
+            seed: seed.unwrap_or(0),
+            image_size: parse_image_size(&image_size)?,
+            resume,
+            grounding_head: !no_grounding_head,
+            geometric: model,
+        });
+    }
+    if stage != 1 {
+        bail!("--stage is 1 or 2, not {stage}");
+    }
+    if model.is_some() {
+        bail!("--model is for --stage 2 (the geometric branch its policy chooses from); Stage 1 starts afresh or continues with --resume");
+    }
+    let overrides = TrainOverrides {
+        ablation,
+        data,
+        scenes: scenes
+            .map(|s| parse_scene_list(&s).map_err(anyhow::Error::msg))
+            .transpose()?,
+        epochs,
+        seed,
+        supervision,
+        validate_every,
+        validation_scenes: validation_scenes
+            .map(|s| parse_scene_list(&s).map_err(anyhow::Error::msg))
+            .transpose()?,
+        no_validation,
+        average_decay,
+    };
+    run_train(
+        config,
+        print_default,
+        paper,
+        &overrides,
+        &out,
+        resume,
+        max_minutes,
+    )
+}
+
+/// Command-line changes to a training configuration.
+struct TrainOverrides {
+    ablation: Option<mmgrasp::net::train::Ablation>,
+    data: Option<PathBuf>,
+    scenes: Option<Vec<u32>>,
+    epochs: Option<usize>,
+    seed: Option<u64>,
+    supervision: Option<mmgrasp::net::loss::Supervision>,
+    validate_every: Option<usize>,
+    validation_scenes: Option<Vec<u32>>,
+    no_validation: bool,
+    average_decay: Option<f64>,
+}
+
+impl TrainOverrides {
+    fn apply(&self, cfg: &mut mmgrasp::net::train::TrainConfig) {
+        if let Some(a) = self.ablation {
+            a.apply(cfg);
+        }
+        if let Some(d) = &self.data {
+            cfg.data = d.clone();
+        }
+        if let Some(s) = &self.scenes {
+            cfg.scenes = s.clone();
+        }
+        if let Some(e) = self.epochs {
+            cfg.epochs = e;
+        }
+        if let Some(s) = self.seed {
+            cfg.seed = s;
+        }
+        if let Some(s) = self.supervision {
+            cfg.supervision = s;
+        }
+        if self.no_validation {
+            cfg.validation = None;
+        }
+        if let Some(d) = self.average_decay {
+            cfg.average_decay = (d > 0.0).then_some(d);
+        }
+        if let (Some(s), Some(v)) = (&self.validation_scenes, cfg.validation.as_mut()) {
+            v.scenes = s.clone();
+        }
+        if let (Some(n), Some(v)) = (self.validate_every, cfg.validation.as_mut()) {
+            v.every = n;
+        }
+        // Validation scenes are never trained on.
+        if let Some(v) = cfg.validation.as_mut() {
+            let held_out = &v.scenes;
+            cfg.scenes.retain(|s| !held_out.contains(s));
+        }
+    }
+}
+
+/// `WIDTHxHEIGHT`, both positive multiples of 32.
+fn parse_image_size(s: &str) -> Result<(usize, usize)> {
+    let parsed = s.split_once('x').and_then(|(w, h)| {
+        Some((
+            w.trim().parse::<usize>().ok()?,
+            h.trim().parse::<usize>().ok()?,
+        ))
+    });
+    match parsed {
+        Some((w, h)) if w >= 32 && h >= 32 && w % 32 == 0 && h % 32 == 0 => Ok((w, h)),
+        _ => bail!("--image-size {s:?}: expected WIDTHxHEIGHT, multiples of 32 (e.g. 768x448)"),
+    }
+}
+
+fn run_train(
+    config: Option<PathBuf>,
+    print_default: bool,
+    paper: bool,
+    overrides: &TrainOverrides,
+    out: &std::path::Path,
+    resume: bool,
+    max_minutes: Option<f64>,
+) -> Result<()> {
+    use mmgrasp::net::train::{train, TrainConfig};
+    let default = if paper {
+        TrainConfig::paper(PathBuf::from("bench"))
+    } else {
+        TrainConfig::default_cpu(PathBuf::from("bench"))
+    };
+    if print_default {
+        let mut cfg = default;
+        overrides.apply(&mut cfg);
+        println!("{}", serde_json::to_string_pretty(&cfg)?);
+        return Ok(());
+    }
+    // Resuming without --config continues the run's own configuration (not today's default).
+    let config = config.or_else(|| {
+        let own = out.join("config.json");
+        (resume && own.exists()).then_some(own)
+    });
+    let mut cfg: TrainConfig = match config {
+        Some(p) => serde_json::from_slice(
+            &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("{}: not a training configuration", p.display()))?,
+        None => default,
+    };
+    overrides.apply(&mut cfg);
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "epoch {msg} [{bar:40}] {pos}/{len} frames (eta {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let started = std::time::Instant::now();
+    let deadline = max_minutes.map(|m| started + std::time::Duration::from_secs_f64(m * 60.0));
+    let last_drawn = std::cell::Cell::new(None::<f64>);
+    let on_step = |p: &mmgrasp::net::train::Progress| {
+        bar.set_length(p.steps as u64);
+        bar.set_message(format!(
+            "{}{}",
+            p.epoch,
+            p.validation_ap
+                .map_or(String::new(), |ap| format!(" (validation AP {ap:.2})"))
+        ));
+        bar.set_position(p.step as u64);
+        // Without a terminal the bar is hidden: a line every tenth of an epoch instead.
+        if bar.is_hidden() && (p.step * 10 / p.steps.max(1) != (p.step - 1) * 10 / p.steps.max(1)) {
+            eprintln!(
+                "epoch {}: {}/{} frames, {:.0} s in this run{}",
+                p.epoch,
+                p.step,
+                p.steps,
+                p.seconds,
+                p.validation_ap
+                    .map_or(String::new(), |ap| format!(", validation AP {ap:.2}"))
+            );
+        }
+        // Redraw the learning curves after each validation, so a long run can be watched.
+        if p.validation_ap != last_drawn.get() {
+            last_drawn.set(p.validation_ap);
+            if let Err(e) = mmgrasp::plot::draw_learning_curves(out) {
+                tracing::warn!("learning curves: {e:#}");
+            }
+        }
+    };
+    let should_stop = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
+    let report = train(
+        &cfg,
+        out,
+        resume,
+        &mmgrasp::net::train::TrainHooks {
+            on_step: &on_step,
+            should_stop: &should_stop,
+        },
+    )?;
+    bar.finish_and_clear();
+    for l in &report.validations {
+        println!(
+            "validation  epoch {:3} step {:4}  AP {:.2} / AP0.8 {:.2} / AP0.4 {:.2}  width error {:.1} mm ({} matched){}  ({:.0} s)",
+            l.epoch,
+            l.step,
+            l.scores.ap.ap,
+            l.scores.ap.ap_08,
+            l.scores.ap.ap_04,
+            l.scores.width.width_error_median_m * 1e3,
+            l.scores.width.width_matched,
+            if l.best { "  best" } else { "" },
+            l.seconds
+        );
+    }
+    for l in &report.epochs {
+        println!(
+            "epoch {:3}  lr {:.0e}  loss {:.4}  ({:.0} s)",
+            l.epoch, l.lr, l.loss.total, l.seconds
+        );
+    }
+    if report.finished {
+        println!(
+            "model written to {}",
+            out.join("model.safetensors").display()
+        );
+    } else {
+        println!(
+            "stopped after {:.1} min; checkpoint in {} (continue with --resume)",
+            started.elapsed().as_secs_f64() / 60.0,
+            out.join("checkpoint").display()
+        );
+    }
+    if let Some(png) = mmgrasp::plot::draw_learning_curves(out)? {
+        println!("learning curves drawn to {}", png.display());
+    }
+    Ok(())
+}
