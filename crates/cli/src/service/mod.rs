@@ -272,30 +272,33 @@ impl Predictor {
             points_in_workspace: cloud.points.len(),
         };
         let rank::Ranked {
-            grasps: ranked,
-            probabilities,
-            objects,
+            candidates,
             mut instruction,
             found,
         } = self.rank(req, &cloud, image.as_ref(), base, &mut warnings)?;
         // The gripper: grasps it cannot make, or whose fingers / palm meet the cloud, go.
-        let group = GraspGroup::new(ranked.clone());
+        let group = GraspGroup::new(candidates.iter().map(|c| c.grasp).collect());
         let keep = if req.collision_filter {
             mmgrasp_net::collision::collision_mask_with(&group, &observed.points, &req.gripper)
         } else {
-            ranked.iter().map(|g| req.gripper.can_make(g)).collect()
+            group
+                .grasps
+                .iter()
+                .map(|g| req.gripper.can_make(g))
+                .collect()
         };
         // No grasp from below the support: the approach within the cone about straight down into
         // the table found in the cloud (no table found: no cone).
         let table = fit_table_plane(&observed.points, req.seed);
-        let from_below = match &table {
-            Some(t) => ranked
-                .iter()
-                .map(|g| !within_approach_cone(g, t, req.max_approach_deg))
-                .collect(),
-            None => vec![false; ranked.len()],
-        };
-        let below = (0..ranked.len())
+        let from_below: Vec<bool> = candidates
+            .iter()
+            .map(|c| {
+                table
+                    .as_ref()
+                    .is_some_and(|t| !within_approach_cone(&c.grasp, t, req.max_approach_deg))
+            })
+            .collect();
+        let below = (0..candidates.len())
             .filter(|&i| keep[i] && from_below[i])
             .count();
         if below > 0 {
@@ -304,19 +307,17 @@ impl Predictor {
                 req.max_approach_deg
             ));
         }
-        let keep: Vec<bool> = keep
-            .iter()
-            .zip(&from_below)
-            .map(|(k, b)| *k && !b)
-            .collect();
-        let kept: Vec<usize> = (0..ranked.len())
-            .filter(|&i| keep[i])
+        let dropped = (0..candidates.len())
+            .filter(|&i| !keep[i] || from_below[i])
+            .count();
+        let mut kept: Vec<rank::Candidate> = (0..candidates.len())
+            .filter(|&i| keep[i] && !from_below[i])
+            .map(|i| candidates[i])
             .take(req.top_k)
             .collect();
-        let dropped = keep.iter().filter(|k| !**k).count();
         // The chosen object is the returned grasp 0's (the policy's first choice may have been
         // dropped by the checks above).
-        let chosen_object = kept.first().and_then(|&i| objects[i]);
+        let chosen_object = kept.first().and_then(|c| c.object);
         let object_box = chosen_object.map(|o| found[o].1);
         if let Some(i) = instruction.as_mut() {
             i.object_index = chosen_object;
@@ -326,27 +327,28 @@ impl Predictor {
         // With an instruction the policy's probabilities are renormalised over the candidates
         // the gripper can make (the policy chooses among feasible grasps), and they are the
         // score column of the `.npy`.
-        let mass: f64 = kept.iter().filter_map(|&i| probabilities[i]).sum();
-        let probabilities: Vec<Option<f64>> = probabilities
-            .iter()
-            .map(|p| p.map(|p| if mass > 0.0 { p / mass } else { p }))
-            .collect();
+        let mass: f64 = kept.iter().filter_map(|c| c.probability).sum();
+        if mass > 0.0 {
+            for c in &mut kept {
+                c.probability = c.probability.map(|p| p / mass);
+            }
+        }
         let camera_grasps = GraspGroup::new(
             kept.iter()
-                .map(|&i| probabilities[i].map_or(ranked[i], |p| ranked[i].with_score(p)))
+                .map(|c| c.probability.map_or(c.grasp, |p| c.grasp.with_score(p)))
                 .collect(),
         );
         let grasps = kept
             .iter()
             .enumerate()
-            .map(|(rank, &i)| {
+            .map(|(rank, c)| {
                 let g = match (req.frame, base) {
-                    (Frame::Base, Some(t)) => ranked[i].transformed(&t.0),
-                    _ => ranked[i],
+                    (Frame::Base, Some(t)) => c.grasp.transformed(&t.0),
+                    _ => c.grasp,
                 };
                 let mut o = grasp_out(rank, &g, &req.gripper);
-                o.probability = probabilities[i];
-                o.object = objects[i];
+                o.probability = c.probability;
+                o.object = c.object;
                 o
             })
             .collect();

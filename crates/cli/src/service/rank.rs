@@ -9,14 +9,21 @@ use mmgrasp_sensor::{BaseFromCamera, Frame, PointCloud, SensorError};
 use super::{PredictRequest, Predictor, ServiceError};
 use crate::report::InstructionOut;
 
+/// One ranked grasp and what the instruction said of it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Candidate {
+    /// The grasp, camera frame.
+    pub grasp: Grasp,
+    /// The policy's probability, with an instruction.
+    pub probability: Option<f64>,
+    /// The object box it lies in, with an instruction.
+    pub object: Option<usize>,
+}
+
 /// Ranked grasps (camera frame), best first, with what the instruction added.
 pub(super) struct Ranked {
-    /// The grasps.
-    pub grasps: Vec<Grasp>,
-    /// The policy's probability of each, with an instruction.
-    pub probabilities: Vec<Option<f64>>,
-    /// The object box each lies in, with an instruction.
-    pub objects: Vec<Option<usize>>,
+    /// The candidates, best first.
+    pub candidates: Vec<Candidate>,
     /// The instruction, its object fields left for the caller: the returned grasp 0 is the first
     /// ranked one the gripper checks keep, and its object is the one to report.
     pub instruction: Option<InstructionOut>,
@@ -39,11 +46,16 @@ impl Predictor {
                 .model
                 .predict(&cloud.points, req.points, req.seed, false, None)
                 .map_err(|e| ServiceError::Internal(format!("{e:#}")))?;
-            let n = g.len();
             return Ok(Ranked {
-                grasps: g.grasps,
-                probabilities: vec![None; n],
-                objects: vec![None; n],
+                candidates: g
+                    .grasps
+                    .into_iter()
+                    .map(|grasp| Candidate {
+                        grasp,
+                        probability: None,
+                        object: None,
+                    })
+                    .collect(),
                 instruction: None,
                 found: Vec::new(),
             });
@@ -82,9 +94,15 @@ impl Predictor {
             objects_found: g.boxes.len(),
         };
         Ok(Ranked {
-            grasps: g.ranked.iter().map(|r| r.grasp).collect(),
-            probabilities: g.ranked.iter().map(|r| Some(r.probability)).collect(),
-            objects: g.ranked.iter().map(|r| r.object).collect(),
+            candidates: g
+                .ranked
+                .iter()
+                .map(|r| Candidate {
+                    grasp: r.grasp,
+                    probability: Some(r.probability),
+                    object: r.object,
+                })
+                .collect(),
             instruction: Some(instruction),
             found: g
                 .boxes
