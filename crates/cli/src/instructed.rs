@@ -29,9 +29,14 @@ const DRAWN: usize = 4;
 /// folder `policy` (config.json, model.safetensors; default built in), the encoders from the model
 /// home.
 pub fn load_grounder(model: Option<&Path>, policy: Option<&Path>) -> Result<Grounder> {
+    grounder_for(&TrainedModel::load(model)?, policy)
+}
+
+/// The semantic pipeline on an already loaded geometric branch (shared, not loaded again: its
+/// tensors are reference-counted), with the Stage-2 policy of `policy` (`None`: built in).
+pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<Grounder> {
     // The device the geometric branch runs on: its candidate features feed the policy.
     let device = mmgrasp_net::train::compute_device();
-    let geometric = TrainedModel::load(model)?;
     let (cfg, weights): (Stage2Config, Vec<u8>) = match policy {
         None => (
             serde_json::from_slice(POLICY_CONFIG).context("the built-in Stage-2 configuration")?,
@@ -74,7 +79,7 @@ pub fn load_grounder(model: Option<&Path>, policy: Option<&Path>) -> Result<Grou
         },
         text: TextEncoder::load(&home.text_model(), &device)?,
         image: ImageEncoder::load(&home.image_model(), &device)?,
-        geometric: geometric.net,
+        geometric: geometric.net.clone(),
         policy,
         device,
     })

@@ -154,7 +154,6 @@ pub struct Prediction {
 /// instruction (it needs the encoders of `scripts/setup.sh`).
 pub struct Predictor {
     model: TrainedModel,
-    model_dir: Option<PathBuf>,
     policy_dir: Option<PathBuf>,
     grounder: OnceLock<Grounder>,
     loading: std::sync::Mutex<()>,
@@ -166,7 +165,6 @@ impl Predictor {
     pub fn load(model: Option<PathBuf>, policy: Option<PathBuf>) -> anyhow::Result<Self> {
         Ok(Self {
             model: TrainedModel::load(model.as_deref())?,
-            model_dir: model,
             policy_dir: policy,
             grounder: OnceLock::new(),
             loading: std::sync::Mutex::new(()),
@@ -201,7 +199,7 @@ impl Predictor {
         if let Some(g) = self.grounder.get() {
             return Ok(g);
         }
-        let g = crate::instructed::load_grounder(self.model_dir.as_deref(), self.policy_dir.as_deref())
+        let g = crate::instructed::grounder_for(&self.model, self.policy_dir.as_deref())
             .map_err(|e| {
                 ServiceError::Unavailable(format!(
                     "instructions need the semantic pipeline, which did not load ({e:#}); run `bash scripts/setup.sh`"
