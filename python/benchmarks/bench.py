@@ -46,7 +46,8 @@ def bench_eval(root, dump, scene, frames):
     import graspnetAPI.graspnet_eval as official_module
     from graspnetAPI import GraspNetEval as Official
 
-    official_module.range = lambda n, *a: builtins.range(min(n, frames), *a) if not a else builtins.range(n, *a)
+    # Only the one-argument `range(256)` of the frame loop is capped; range(0, TOP_K) etc. are untouched.
+    official_module.range = lambda *a: builtins.range(min(a[0], frames)) if len(a) == 1 else builtins.range(*a)
     t = time.perf_counter()
     theirs = Official(root, "realsense", split="test").eval_scene(scene, dump)
     t_official = time.perf_counter() - t

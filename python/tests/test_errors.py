@@ -8,7 +8,7 @@ from conftest import run_cli
 
 
 @pytest.fixture()
-def cloud(sample_result):
+def cloud():
     rng = np.random.default_rng(0)
     return rng.uniform([-0.2, -0.2, 0.5], [0.2, 0.2, 0.7], size=(2000, 3))
 

@@ -67,7 +67,8 @@ def test_same_grasps_as_the_cli(predictor, sample, tmp_path, instruction):
     if instruction:
         assert r.found in (True, False)
         assert r.probabilities is not None and r.objects is not None
-        assert r.probabilities.sum() == pytest.approx(1.0, abs=1e-9) or len(r) == mmgrasp.DEFAULT_TOP_K
+        # Renormalised over the grasps returned.
+        assert r.probabilities.sum() == pytest.approx(1.0, abs=1e-9)
 
 
 def test_a_cloud_gives_the_cli_grasps(predictor, sample, tmp_path):

@@ -3,8 +3,6 @@
 import threading
 import time
 
-from conftest import SAMPLE  # noqa: F401  (the fixtures)
-
 
 def test_gil_is_released_during_predict(predictor, sample):
     c = sample["camera"]
