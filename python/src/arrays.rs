@@ -5,11 +5,11 @@
 use mmgrasp::data::image::{DepthImage, Image, LabelImage, RgbImage};
 use mmgrasp::geometry::Point3;
 use mmgrasp::sensor::depth_npy::depth_from_metres;
-use mmgrasp::sensor::PointCloud;
+use mmgrasp::sensor::{PointCloud, SensorError};
 use numpy::PyReadonlyArrayDyn;
 use pyo3::prelude::*;
 
-use crate::errors::invalid;
+use crate::errors::{self, invalid};
 
 /// An array and what it is, for messages.
 struct Array<'py> {
@@ -166,7 +166,8 @@ pub fn depth(obj: &Bound<'_, PyAny>) -> PyResult<(DepthImage, Option<f64>)> {
         ));
     }
     let metres: Vec<f64> = a.values("float64")?;
-    let d = depth_from_metres(width, height, &metres).map_err(|m| invalid(name, m))?;
+    let d = depth_from_metres(width, height, &metres)
+        .map_err(|e| errors::sensor(SensorError::decode(name, e)))?;
     Ok((d.image, d.unit_m))
 }
 

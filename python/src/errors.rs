@@ -7,14 +7,11 @@ use mmgrasp::service::ServiceError;
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::PyErr;
 
-/// The message of a missing file (`std::io::ErrorKind::NotFound`), as `SensorError::io` keeps it.
-const NOT_FOUND: &str = "(os error 2)";
-
 /// A sensor input error.
 pub fn sensor(e: SensorError) -> PyErr {
     let message = e.to_string();
     match e.kind {
-        ErrorKind::Io if message.contains(NOT_FOUND) => PyFileNotFoundError::new_err(message),
+        ErrorKind::NotFound => PyFileNotFoundError::new_err(message),
         ErrorKind::Io => PyOSError::new_err(message),
         ErrorKind::Format | ErrorKind::TooLarge | ErrorKind::Invalid => {
             PyValueError::new_err(message)

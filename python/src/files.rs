@@ -2,11 +2,10 @@
 
 use std::path::PathBuf;
 
-use mmgrasp::sensor::config::read_config;
 use mmgrasp::sensor::error::read_bounded;
 use mmgrasp::sensor::limits::MAX_IMAGE_BYTES;
 use mmgrasp::sensor::rgbd::decode_images;
-use mmgrasp::sensor::CameraFile;
+use mmgrasp::sensor::SensorError;
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
@@ -65,7 +64,7 @@ pub fn read_depth(py: Python<'_>, path: PathBuf) -> PyResult<Py<PyAny>> {
 pub fn read_rgb(py: Python<'_>, path: PathBuf) -> PyResult<Py<PyAny>> {
     let bytes = read_bounded(&path, MAX_IMAGE_BYTES).map_err(errors::sensor)?;
     let img = mmgrasp::data::image::parse_rgb(&bytes)
-        .map_err(|m| invalid(&path.display().to_string(), m))?;
+        .map_err(|e| errors::sensor(SensorError::decode(path.display().to_string(), e)))?;
     Ok(
         Array3::from_shape_vec((img.height as usize, img.width as usize, 3), img.data)
             .expect("3 bytes a pixel")
@@ -75,13 +74,13 @@ pub fn read_rgb(py: Python<'_>, path: PathBuf) -> PyResult<Py<PyAny>> {
     )
 }
 
-/// Reads and checks a camera file (TOML / JSON, `mmgrasp predict --camera`) → a dict of
+/// Reads and checks a camera file (TOML / JSON / ROS camera_info YAML, `mmgrasp predict --camera`) → a dict of
 /// `predict_rgbd`'s keywords: `K` (3, 3), `depth_scale`, `min_depth`, `max_depth`,
 /// `base_from_camera` (4, 4) or None, and the image `width`, `height`.
 #[pyfunction]
 pub fn read_camera(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, PyDict>> {
     let input = path.display().to_string();
-    let file = read_config::<CameraFile>(&path).map_err(errors::sensor)?;
+    let file = mmgrasp::sensor::camera::read_camera_file(&path).map_err(errors::sensor)?;
     let c = file.check(&input).map_err(errors::sensor)?;
     let d = PyDict::new(py);
     let k = c.intrinsics.matrix();

@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use mmgrasp_geometry::gripper_spec::GripperSpec;
-use mmgrasp_sensor::camera::Camera;
 use mmgrasp_sensor::config::read_config;
 use mmgrasp_sensor::error::read_bounded;
 use mmgrasp_sensor::limits::MAX_IMAGE_BYTES;
 use mmgrasp_sensor::rgbd::decode_images;
+use mmgrasp_sensor::rgbd_folder::RgbdFiles;
 use mmgrasp_sensor::{BaseFromCamera, Frame, NonFinite, Workspace};
 use serde::Deserialize;
 
@@ -34,7 +34,8 @@ pub struct PredictArgs {
     /// `.npy` ((N, 3), (N, 6) with colour, or organised (H, W, 3)).
     #[arg(long, conflicts_with_all = ["rgbd", "depth"])]
     pub cloud: Option<PathBuf>,
-    /// An RGB-D folder: `depth.png` (uint16 mm), `camK.npy`, optional `rgb.png`; or GraspNet's
+    /// An RGB-D folder: `depth.png` (uint16 mm), `camK.npy` (or camera.toml / .json /
+    /// camera_info.yaml), optional `rgb.png`; or GraspNet's
     /// own layout, a camera folder `scene_xxxx/realsense` (`depth/NNNN.png`, `rgb/NNNN.png`,
     /// `camK.npy`) or its scene folder (RealSense), with --image.
     #[arg(long, conflicts_with = "depth")]
@@ -43,15 +44,16 @@ pub struct PredictArgs {
     /// `mmgrasp detect --method net` writes the dump `mmgrasp eval` reads.
     #[arg(long, requires = "rgbd")]
     pub image: Option<usize>,
-    /// Depth (with --camera): a 16-bit PNG or uint16 `.npy` in the camera file's unit, or a
-    /// float32 / float64 `.npy` in metres (ROS 32FC1; NaN = no reading).
+    /// Depth (with --camera): a 16-bit PNG, TIFF or uint16 `.npy` in the camera file's unit, or
+    /// a float32 / float64 `.npy`, TIFF or OpenEXR in metres (ROS 32FC1; NaN = no reading).
     #[arg(long, requires = "camera")]
     pub depth: Option<PathBuf>,
     /// The RGB PNG registered to --depth (needed by --text).
     #[arg(long, requires = "depth")]
     pub rgb: Option<PathBuf>,
-    /// The camera file of --depth (TOML / JSON: width, height, fx, fy, cx|ppx, cy|ppy,
-    /// depth_scale | factor_depth, optional base_from_camera); see docs/frames.md.
+    /// The camera file of --depth (TOML / JSON: width, height, fx, fy, cx|ppx, cy|ppy or K,
+    /// depth_scale | factor_depth, optional base_from_camera; or a ROS camera_info.yaml, depth in
+    /// mm by REP 118); see docs/frames.md.
     #[arg(long)]
     pub camera: Option<PathBuf>,
     /// A mask PNG (8-bit, non-zero = keep) of the depth image's size.
@@ -136,43 +138,6 @@ fn read_image(path: &Path) -> Result<Vec<u8>> {
     Ok(read_bounded(path, MAX_IMAGE_BYTES)?)
 }
 
-/// The depth, RGB and `camK.npy` paths of an `--rgbd` folder: flat (`depth.png`, `rgb.png`), or
-/// GraspNet's camera folder (`depth/NNNN.png`, `rgb/NNNN.png`) or scene folder (its `realsense`).
-fn rgbd_files(dir: &Path, image: Option<usize>) -> Result<(PathBuf, PathBuf, PathBuf)> {
-    let flat = dir.join("depth.png");
-    if flat.exists() {
-        if image.is_some() {
-            bail!(
-                "{} holds one frame (depth.png): --image is for GraspNet's layout",
-                dir.display()
-            );
-        }
-        return Ok((flat, dir.join("rgb.png"), dir.join("camK.npy")));
-    }
-    let camera = if dir.join("depth").is_dir() {
-        dir.to_path_buf()
-    } else if dir.join("realsense").join("depth").is_dir() {
-        dir.join("realsense")
-    } else {
-        bail!(
-            "{}: neither depth.png nor GraspNet's depth/NNNN.png (a scene_xxxx/realsense folder) is there",
-            dir.display()
-        );
-    };
-    let Some(i) = image else {
-        bail!(
-            "{} is a GraspNet camera folder: choose the frame with --image N (depth/NNNN.png)",
-            camera.display()
-        );
-    };
-    let frame = |kind: &str| camera.join(kind).join(format!("{i:04}.png"));
-    let depth = frame("depth");
-    if !depth.exists() {
-        bail!("{} does not exist", depth.display());
-    }
-    Ok((depth, frame("rgb"), camera.join("camK.npy")))
-}
-
 /// The scene of the arguments.
 fn scene(a: &PredictArgs) -> Result<Scene> {
     let mask = a.mask.as_deref().map(read_image).transpose()?;
@@ -183,29 +148,8 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         return Ok(Scene::Cloud(mmgrasp_sensor::cloud::read_cloud(c)?));
     }
     if let Some(dir) = &a.rgbd {
-        let (depth_path, rgb_path, k_path) = rgbd_files(dir, a.image)?;
-        let depth = read_image(&depth_path)?;
-        if a.text.is_some() && !rgb_path.exists() {
-            bail!(
-                "--text needs the RGB image: {} is missing",
-                rgb_path.display()
-            );
-        }
-        let rgb = rgb_path
-            .exists()
-            .then(|| read_image(&rgb_path))
-            .transpose()?;
-        let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())
-            .with_context(|| format!("in {}", dir.display()))?;
-        let k = mmgrasp_data::Intrinsics::from_matrix(&mmgrasp_data::npy::read_matrix3(&k_path)?)
-            .map_err(|m| anyhow::anyhow!("{}: {m}", k_path.display()))?;
-        let camera = Camera {
-            size: (images.depth.width, images.depth.height),
-            intrinsics: k,
-            factor_depth: mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
-            depth_range: (0.0, f64::INFINITY),
-            base_from_camera: None,
-        };
+        let files = RgbdFiles::locate(dir, a.image)?;
+        let (images, camera) = files.read(mask.as_deref(), a.text.is_some())?;
         return Ok(Scene::Rgbd { images, camera });
     }
     if let Some(d) = &a.depth {
@@ -213,8 +157,7 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
             .camera
             .as_deref()
             .expect("clap: --depth requires --camera");
-        let camera = read_config::<mmgrasp_sensor::CameraFile>(cam_path)?
-            .check(&cam_path.display().to_string())?;
+        let camera = mmgrasp_sensor::camera::read_camera(cam_path)?;
         let depth = read_image(d)?;
         let rgb = a.rgb.as_deref().map(read_image).transpose()?;
         let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())?;

@@ -52,7 +52,7 @@ fn images() {
         let r = mmgrasp::data::image::parse_rgb(b).map(|_| ());
         let l = mmgrasp::data::image::parse_label(b).map(|_| ());
         match (d, r, l) {
-            (Err(e), Err(_), Err(_)) => Err(e),
+            (Err(e), Err(_), Err(_)) => Err(e.to_string()),
             _ => Ok(()),
         }
     });

@@ -45,3 +45,27 @@ impl DataError {
         }
     }
 }
+
+/// Why bytes (a file's or a request part's) could not be decoded, typed so that a caller tells a
+/// size over a limit (HTTP 413) from a malformed input (400) without reading the message.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// Not the format the bytes claim (truncated, lying header, wrong pixel type).
+    #[error("{0}")]
+    Format(String),
+    /// Well formed, but larger than the limits allow (pixels, points).
+    #[error("{0}")]
+    TooLarge(String),
+}
+
+impl From<String> for DecodeError {
+    fn from(message: String) -> Self {
+        Self::Format(message)
+    }
+}
+
+impl From<&str> for DecodeError {
+    fn from(message: &str) -> Self {
+        Self::Format(message.to_string())
+    }
+}

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use png::{BitDepth, ColorType, Transformations};
 
-use crate::error::DataError;
+use crate::error::{DataError, DecodeError};
 
 /// A row-major image of `width x height` pixels of `T`.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,14 +39,16 @@ pub const MAX_PIXELS: u64 = 4096 * 4096;
 
 /// Decodes PNG bytes; the png crate's limit (64 MiB of pixels) bounds the memory a lying header can
 /// ask for.
-fn decode_bytes(bytes: &[u8]) -> Result<Decoded, String> {
+fn decode_bytes(bytes: &[u8]) -> Result<Decoded, DecodeError> {
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(Transformations::EXPAND);
     let bad = |e: png::DecodingError| format!("not a readable PNG: {e}");
     let mut reader = decoder.read_info().map_err(bad)?;
     let (w, h) = (reader.info().width, reader.info().height);
     if u64::from(w) * u64::from(h) > MAX_PIXELS {
-        return Err(format!("{w}x{h} pixels, over the {MAX_PIXELS}-pixel limit"));
+        return Err(DecodeError::TooLarge(format!(
+            "{w}x{h} pixels, over the {MAX_PIXELS}-pixel limit"
+        )));
     }
     let size = reader
         .output_buffer_size()
@@ -84,17 +86,18 @@ fn encode(
 /// Reads a 16-bit single-channel depth PNG.
 pub fn read_depth(path: &Path) -> Result<DepthImage, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    parse_depth(&bytes).map_err(|m| DataError::format(path, m))
+    parse_depth(&bytes).map_err(|m| DataError::format(path, m.to_string()))
 }
 
 /// Decodes a 16-bit single-channel depth PNG from its bytes.
-pub fn parse_depth(bytes: &[u8]) -> Result<DepthImage, String> {
+pub fn parse_depth(bytes: &[u8]) -> Result<DepthImage, DecodeError> {
     let d = decode_bytes(bytes)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Sixteen {
         return Err(format!(
             "depth must be 16-bit grayscale, found {:?} {:?}",
             d.color, d.depth
-        ));
+        )
+        .into());
     }
     let data = d
         .bytes
@@ -124,17 +127,14 @@ pub fn write_depth(path: &Path, img: &DepthImage) -> Result<(), DataError> {
 /// Reads an 8-bit single-channel label PNG.
 pub fn read_label(path: &Path) -> Result<LabelImage, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    parse_label(&bytes).map_err(|m| DataError::format(path, m))
+    parse_label(&bytes).map_err(|m| DataError::format(path, m.to_string()))
 }
 
 /// Decodes an 8-bit single-channel PNG (labels, masks) from its bytes.
-pub fn parse_label(bytes: &[u8]) -> Result<LabelImage, String> {
+pub fn parse_label(bytes: &[u8]) -> Result<LabelImage, DecodeError> {
     let d = decode_bytes(bytes)?;
     if d.color != ColorType::Grayscale || d.depth != BitDepth::Eight {
-        return Err(format!(
-            "must be 8-bit grayscale, found {:?} {:?}",
-            d.color, d.depth
-        ));
+        return Err(format!("must be 8-bit grayscale, found {:?} {:?}", d.color, d.depth).into());
     }
     Ok(Image {
         width: d.width,
@@ -158,11 +158,11 @@ pub fn write_label(path: &Path, img: &LabelImage) -> Result<(), DataError> {
 /// Reads an 8-bit RGB (or RGBA, alpha dropped) PNG.
 pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    parse_rgb(&bytes).map_err(|m| DataError::format(path, m))
+    parse_rgb(&bytes).map_err(|m| DataError::format(path, m.to_string()))
 }
 
 /// Decodes an 8-bit RGB (or RGBA, alpha dropped) PNG from its bytes.
-pub fn parse_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+pub fn parse_rgb(bytes: &[u8]) -> Result<RgbImage, DecodeError> {
     let d = decode_bytes(bytes)?;
     let data = match (d.color, d.depth) {
         (ColorType::Rgb, BitDepth::Eight) => d.bytes,
@@ -171,7 +171,7 @@ pub fn parse_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
             .chunks_exact(4)
             .flat_map(|p| [p[0], p[1], p[2]])
             .collect(),
-        (c, b) => return Err(format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}")),
+        (c, b) => return Err(format!("RGB image must be 8-bit RGB(A), found {c:?} {b:?}").into()),
     };
     Ok(Image {
         width: d.width,

@@ -19,6 +19,6 @@ pub mod writer;
 
 pub use annotation::ObjectPose;
 pub use camera::Intrinsics;
-pub use error::DataError;
+pub use error::{DataError, DecodeError};
 pub use layout::{Camera, GraspNetRoot};
 pub use mesh::TriMesh;

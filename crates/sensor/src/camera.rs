@@ -15,7 +15,8 @@
 //!
 //! Instead of `fx, fy, cx, cy`, a 3x3 intrinsic matrix `K` may be given, as rows
 //! (`K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`, numpy's `K.tolist()`) or flat in row-major order
-//! (ROS `CameraInfo.k`); `image_width` / `image_height` are read as `width` / `height`.
+//! (ROS `CameraInfo.k`); `image_width` / `image_height` are read as `width` / `height`. A ROS
+//! `camera_info.yaml` is read too ([`crate::camera_info`]).
 
 use mmgrasp_data::Intrinsics;
 use serde::Deserialize;
@@ -129,6 +130,26 @@ pub fn graspnet_realsense() -> Camera {
 }
 
 impl CameraFile {
+    /// A file with nothing set (a size of 0 x 0, which [`Self::check`] refuses).
+    pub(crate) fn empty() -> Self {
+        Self {
+            width: 0,
+            height: 0,
+            fx: None,
+            fy: None,
+            cx: None,
+            cy: None,
+            k: None,
+            depth_scale: None,
+            factor_depth: None,
+            distortion: Vec::new(),
+            model: None,
+            min_depth_m: None,
+            max_depth_m: None,
+            base_from_camera: None,
+        }
+    }
+
     /// The intrinsic matrix from `K` or from `fx, fy, cx, cy` (exactly one of the two), checked to
     /// be a pinhole matrix (no skew, last row 0 0 1).
     fn intrinsic_matrix(&self, input: &str) -> Result<mmgrasp_geometry::Matrix3<f64>, SensorError> {
@@ -224,9 +245,33 @@ impl CameraFile {
     }
 }
 
-/// Parses and checks a camera file's text (TOML or JSON).
+/// Reads a camera file (TOML, JSON or ROS camera_info YAML), not yet checked.
+pub fn read_camera_file(path: &std::path::Path) -> Result<CameraFile, SensorError> {
+    let bytes = crate::error::read_bounded(path, crate::limits::MAX_CONFIG_BYTES)?;
+    let input = path.display().to_string();
+    let text =
+        std::str::from_utf8(&bytes).map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
+    parse_camera_file(&input, text)
+}
+
+/// Reads and checks a camera file (TOML, JSON or ROS camera_info YAML).
+pub fn read_camera(path: &std::path::Path) -> Result<Camera, SensorError> {
+    read_camera_file(path)?.check(&path.display().to_string())
+}
+
+/// Parses a camera file's text: TOML or JSON, or a ROS `camera_info` YAML
+/// ([`crate::camera_info`], told apart by its `key: value` lines).
+pub fn parse_camera_file(input: &str, text: &str) -> Result<CameraFile, SensorError> {
+    if crate::camera_info::looks_like_yaml(text) {
+        crate::camera_info::parse_camera_info(input, text)
+    } else {
+        crate::config::parse_config::<CameraFile>(input, text)
+    }
+}
+
+/// Parses and checks a camera file's text (see [`parse_camera_file`]).
 pub fn parse_camera(input: &str, text: &str) -> Result<Camera, SensorError> {
-    crate::config::parse_config::<CameraFile>(input, text)?.check(input)
+    parse_camera_file(input, text)?.check(input)
 }
 
 #[cfg(test)]

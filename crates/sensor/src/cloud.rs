@@ -8,6 +8,7 @@ use ndarray::{Axis, IxDyn};
 
 use crate::error::{read_bounded, SensorError};
 use crate::limits::{MAX_CLOUD_BYTES, MAX_CLOUD_POINTS};
+use mmgrasp_data::DecodeError;
 
 /// A cloud as read: points (m) and, when the file has them, per-point colours.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -177,20 +178,8 @@ pub fn parse_cloud(input: &str, bytes: &[u8]) -> Result<PointCloud, SensorError>
                 colors,
             })
         }
-        CloudFormat::Pcd => crate::pcd::parse_pcd(bytes).map_err(|m| {
-            if m.contains("limit") {
-                SensorError::too_large(input, m)
-            } else {
-                SensorError::format(input, m)
-            }
-        }),
-        CloudFormat::Npy => parse_npy_cloud(bytes).map_err(|m| {
-            if m.contains("limit") {
-                SensorError::too_large(input, m)
-            } else {
-                SensorError::format(input, m)
-            }
-        }),
+        CloudFormat::Pcd => crate::pcd::parse_pcd(bytes).map_err(|e| SensorError::decode(input, e)),
+        CloudFormat::Npy => parse_npy_cloud(bytes).map_err(|e| SensorError::decode(input, e)),
     }
 }
 
@@ -210,7 +199,7 @@ fn ply_vertex_count(bytes: &[u8]) -> Option<usize> {
         .and_then(|n| n.trim().parse().ok())
 }
 
-fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
+fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, DecodeError> {
     // Refuse an over-large cloud by its header, before reading (and widening to f64) its data.
     if let Ok((h, _)) = mmgrasp_geometry::npy_guard::read_header(bytes) {
         let rows = match h.shape.as_slice() {
@@ -219,10 +208,10 @@ fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
             _ => None,
         };
         if rows.is_none_or(|n| n > MAX_CLOUD_POINTS) && h.shape.len() >= 2 {
-            return Err(format!(
+            return Err(DecodeError::TooLarge(format!(
                 "shape {:?}: over the {MAX_CLOUD_POINTS}-point limit",
                 h.shape
-            ));
+            )));
         }
     }
     let a = mmgrasp_data::npy::parse_f64_array(bytes)?;
@@ -243,7 +232,8 @@ fn parse_npy_cloud(bytes: &[u8]) -> Result<PointCloud, String> {
         other => {
             return Err(format!(
             "shape {other:?}: expected (N, 3) x y z, (N, 6) x y z r g b or an organised (H, W, 3)"
-        ))
+        )
+            .into())
         }
     };
     let (a, n) = rows;

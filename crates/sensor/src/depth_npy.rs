@@ -2,6 +2,7 @@
 //! `float64` `(H, W)` in metres (ROS `32FC1`, simulators), NaN / 0 = no reading.
 
 use mmgrasp_data::image::{DepthImage, Image};
+use mmgrasp_data::DecodeError;
 use ndarray::{ArrayD, Ix2};
 use ndarray_npy::{ReadNpyError, ReadNpyExt};
 
@@ -36,7 +37,7 @@ fn image_of<T: Copy>(a: &ArrayD<T>) -> Result<(u32, u32, Vec<T>), String> {
 }
 
 /// Decodes a depth `.npy` (the header checked against the bytes first).
-pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, String> {
+pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, DecodeError> {
     mmgrasp_geometry::npy_guard::check_npy_size(bytes)?;
     match ArrayD::<u16>::read_npy(bytes) {
         Ok(a) => {
@@ -51,7 +52,7 @@ pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, String> {
             });
         }
         Err(ReadNpyError::WrongDescriptor(_)) => {}
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(e.to_string().into()),
     }
     let metres = mmgrasp_data::npy::parse_f64_array(bytes).map_err(|e| {
         format!("a depth .npy must be uint16 (the camera's unit) or float (metres): {e}")
@@ -63,12 +64,9 @@ pub fn parse_depth_npy(bytes: &[u8]) -> Result<NpyDepth, String> {
 /// A depth image of float metres (row-major, `width * height` values; NaN / 0 = no reading) as
 /// 16-bit readings of [`FLOAT_DEPTH_UNIT_M`], refusing one whose median reading is implausible in
 /// metres (naming the unit that fits).
-pub fn depth_from_metres(width: u32, height: u32, values: &[f64]) -> Result<NpyDepth, String> {
+pub fn depth_from_metres(width: u32, height: u32, values: &[f64]) -> Result<NpyDepth, DecodeError> {
     if values.len() as u64 != u64::from(width) * u64::from(height) {
-        return Err(format!(
-            "{} depth values for a {width}x{height} image",
-            values.len()
-        ));
+        return Err(format!("{} depth values for a {width}x{height} image", values.len()).into());
     }
     let readings: Vec<f64> = values
         .iter()
@@ -82,7 +80,7 @@ pub fn depth_from_metres(width: u32, height: u32, values: &[f64]) -> Result<NpyD
             return Err(format!(
                 "float depth is read as metres, but its median reading {median:.4} is outside the plausible {lo}-{hi} m of a tabletop view{}: save metres (or uint16 with the camera file's depth_scale)",
                 units_that_fit(median, "metres per value")
-            ));
+            ).into());
         }
     }
     let max = f64::from(u16::MAX) * FLOAT_DEPTH_UNIT_M;
@@ -135,12 +133,17 @@ mod tests {
 
     #[test]
     fn float_millimetres_and_wrong_shapes_are_named() {
-        let e = parse_depth_npy(&npy(Array2::from_elem((2, 2), 600.0f64))).unwrap_err();
+        let e = parse_depth_npy(&npy(Array2::from_elem((2, 2), 600.0f64)))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("read as metres") && e.contains("= 0.001"), "{e}");
         let mut three = Vec::new();
         ndarray::Array3::<f32>::zeros((2, 2, 3))
             .write_npy(&mut three)
             .unwrap();
-        assert!(parse_depth_npy(&three).unwrap_err().contains("(H, W)"));
+        assert!(parse_depth_npy(&three)
+            .unwrap_err()
+            .to_string()
+            .contains("(H, W)"));
     }
 }

@@ -3,7 +3,9 @@
 /// What kind of problem an input has (the server maps it to an HTTP status).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ErrorKind {
-    /// The input could not be read (missing file, I/O error).
+    /// A file that is not there (`std::io::ErrorKind::NotFound`, or a folder lacking a file).
+    NotFound,
+    /// The input could not be read (permissions, I/O error).
     Io,
     /// The bytes are not the format they claim (truncated, lying header, bad syntax).
     Format,
@@ -51,9 +53,21 @@ impl SensorError {
         Self::new(input, ErrorKind::TooLarge, message)
     }
 
+    /// A decoder's error, its kind kept (a size over a limit is `TooLarge`, the rest `Format`).
+    pub fn decode(input: impl Into<String>, e: mmgrasp_data::DecodeError) -> Self {
+        match e {
+            mmgrasp_data::DecodeError::Format(m) => Self::format(input, m),
+            mmgrasp_data::DecodeError::TooLarge(m) => Self::too_large(input, m),
+        }
+    }
+
     /// A file that could not be read.
     pub fn io(path: &std::path::Path, e: &std::io::Error) -> Self {
-        Self::new(path.display().to_string(), ErrorKind::Io, e.to_string())
+        let kind = match e.kind() {
+            std::io::ErrorKind::NotFound => ErrorKind::NotFound,
+            _ => ErrorKind::Io,
+        };
+        Self::new(path.display().to_string(), kind, e.to_string())
     }
 }
 

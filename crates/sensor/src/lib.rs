@@ -2,7 +2,8 @@
 //!
 //! Layer 2 of mmgrasp. Reads what a robot's camera gives and checks it before the network sees it:
 //! point clouds ([`cloud`]: PLY, PCD, `.npy`), RGB-D frames ([`rgbd`]: 16-bit depth PNG, registered
-//! RGB, mask) with a camera file ([`camera`]: intrinsics, depth unit, hand-eye transform), the
+//! RGB, mask) with a camera file ([`camera`]: intrinsics, depth unit, hand-eye transform; or a ROS
+//! [`camera_info`] YAML), the
 //! workspace box ([`workspace`]). Every reader takes bytes (files and HTTP bodies alike), bounds
 //! what a header may make it allocate ([`limits`]) and answers bad input with a [`SensorError`]
 //! that names the input and the problem.
@@ -22,8 +23,10 @@
 //! ```
 
 pub mod camera;
+pub mod camera_info;
 pub mod cloud;
 pub mod config;
+pub mod depth_float;
 pub mod depth_npy;
 pub mod error;
 pub mod limits;
@@ -31,6 +34,7 @@ mod lzf;
 pub mod pcd;
 pub mod plausible;
 pub mod rgbd;
+pub mod rgbd_folder;
 pub mod transform;
 pub mod workspace;
 

@@ -8,6 +8,7 @@ use mmgrasp_geometry::Point3;
 
 use crate::cloud::PointCloud;
 use crate::limits::MAX_CLOUD_POINTS;
+use mmgrasp_data::DecodeError;
 
 /// One field of a PCD point: name, byte size, type letter (F, U, I), count.
 #[derive(Debug, Clone)]
@@ -147,7 +148,7 @@ fn parse_header(lines: &mut dyn Iterator<Item = &str>) -> Result<Header, String>
 }
 
 /// Parses PCD bytes into a cloud (fields `x y z`, and `rgb` / `rgba` when present).
-pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
+pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, DecodeError> {
     // The header is ASCII and ends with the DATA line.
     let data_at =
         find_data_start(bytes).ok_or("no DATA line: not a PCD file, or its header is truncated")?;
@@ -155,10 +156,10 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
         std::str::from_utf8(&bytes[..data_at]).map_err(|_| "the header is not ASCII")?;
     let header = parse_header(&mut header_text.lines())?;
     if header.points > MAX_CLOUD_POINTS {
-        return Err(format!(
+        return Err(DecodeError::TooLarge(format!(
             "POINTS {} is over the {MAX_CLOUD_POINTS}-point limit: crop or downsample the cloud first",
             header.points
-        ));
+        )));
     }
     let at = |name: &str| {
         let mut offset = 0;
@@ -174,7 +175,7 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
         (Some(x), Some(y), Some(z)) => (x, y, z),
         _ => {
             let names: Vec<_> = header.fields.iter().map(|f| f.name.as_str()).collect();
-            return Err(format!("fields {names:?} lack one of x, y, z"));
+            return Err(format!("fields {names:?} lack one of x, y, z").into());
         }
     };
     let rgb = at("rgb")
@@ -192,7 +193,7 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
                 return Err(format!(
                     "truncated: {n} points of {stride} bytes need {need} bytes, {} follow the header",
                     body.len()
-                ));
+                ).into());
             }
             Record::Rows(&body[..need], stride)
         }
@@ -209,7 +210,7 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
             if unpacked != need {
                 return Err(format!(
                     "the compressed block inflates to {unpacked} bytes, {n} points of {stride} bytes are {need}"
-                ));
+                ).into());
             }
             let data = body.get(8..8 + packed).ok_or_else(|| {
                 format!(
@@ -221,12 +222,12 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
         }
         "ascii" => {
             let text = std::str::from_utf8(body).map_err(|_| "ASCII data is not text")?;
-            return parse_ascii(text, &header, n, [&x, &y, &z], rgb.as_ref());
+            return Ok(parse_ascii(text, &header, n, [&x, &y, &z], rgb.as_ref())?);
         }
         other => {
-            return Err(format!(
-                "DATA {other:?}: expected ascii, binary or binary_compressed"
-            ))
+            return Err(
+                format!("DATA {other:?}: expected ascii, binary or binary_compressed").into(),
+            )
         }
     };
     let mut cloud = PointCloud::with_capacity(n, rgb.is_some());
@@ -406,17 +407,23 @@ mod tests {
     #[test]
     fn lying_headers_are_errors() {
         let bin = format!("{HEAD}DATA binary\n").into_bytes();
-        assert!(parse_pcd(&bin).unwrap_err().contains("truncated"));
+        assert!(parse_pcd(&bin)
+            .unwrap_err()
+            .to_string()
+            .contains("truncated"));
         let huge = HEAD
             .replace("POINTS 2", "POINTS 99999999999")
             .replace("WIDTH 2", "WIDTH 99999999999");
-        assert!(parse_pcd(format!("{huge}DATA binary\n").as_bytes())
-            .unwrap_err()
-            .contains("limit"));
+        let e = parse_pcd(format!("{huge}DATA binary\n").as_bytes()).unwrap_err();
+        assert!(
+            matches!(&e, DecodeError::TooLarge(m) if m.contains("limit")),
+            "{e}"
+        );
         assert!(parse_pcd(b"VERSION 0.7\nFIELDS a b\n").is_err());
         let no_xyz = HEAD.replace("FIELDS x y z rgb", "FIELDS a b c d");
         assert!(parse_pcd(format!("{no_xyz}DATA ascii\n").as_bytes())
             .unwrap_err()
+            .to_string()
             .contains("x, y, z"));
     }
 }

@@ -1,5 +1,5 @@
-//! An RGB-D frame and a camera: depth (a 16-bit PNG or a uint16 `.npy` in the camera's depth unit,
-//! or a float `.npy` in metres), an optional registered RGB image and an optional mask,
+//! An RGB-D frame and a camera: depth (a 16-bit PNG, TIFF or uint16 `.npy` in the camera's depth
+//! unit, or a float `.npy`, TIFF or OpenEXR in metres), an optional registered RGB image and an optional mask,
 //! back-projected to a cloud in the camera frame.
 
 use mmgrasp_data::camera::depth_to_cloud;
@@ -7,6 +7,7 @@ use mmgrasp_data::image::{parse_depth, parse_label, parse_rgb, DepthImage, RgbIm
 
 use crate::camera::Camera;
 use crate::cloud::PointCloud;
+use crate::depth_float::{is_exr, is_tiff, parse_depth_exr, parse_depth_tiff};
 use crate::depth_npy::{is_npy, parse_depth_npy};
 use crate::error::SensorError;
 use crate::plausible::{units_that_fit, PLAUSIBLE_MEDIAN_RANGE_M};
@@ -54,16 +55,19 @@ pub fn decode_images(
     rgb: Option<&[u8]>,
     mask: Option<&[u8]>,
 ) -> Result<RgbdImages, SensorError> {
-    // The decoder refuses images over MAX_IMAGE_PIXELS before allocating them.
-    let decode_error = |name: &str, m: String| {
-        if m.contains("-pixel limit") {
-            SensorError::too_large(name, m)
-        } else {
-            SensorError::format(name, m)
-        }
+    // The decoders refuse images over MAX_IMAGE_PIXELS before allocating them.
+    let decode_error = SensorError::decode;
+    let float_image = if is_npy(depth) {
+        Some(parse_depth_npy(depth))
+    } else if is_tiff(depth) {
+        Some(parse_depth_tiff(depth))
+    } else if is_exr(depth) {
+        Some(parse_depth_exr(depth))
+    } else {
+        None
     };
-    let (depth, depth_unit_m) = if is_npy(depth) {
-        let d = parse_depth_npy(depth).map_err(|m| SensorError::format("depth", m))?;
+    let (depth, depth_unit_m) = if let Some(d) = float_image {
+        let d = d.map_err(|m| decode_error("depth", m))?;
         (d.image, d.unit_m)
     } else {
         (
@@ -75,7 +79,13 @@ pub fn decode_images(
         .map(|b| parse_rgb(b).map_err(|m| decode_error("rgb", m)))
         .transpose()?;
     let mask = mask
-        .map(|b| parse_label(b).map_err(|m| decode_error("mask", format!("a mask {m}"))))
+        .map(|b| {
+            parse_label(b).map_err(|e| {
+                let mut e = decode_error("mask", e);
+                e.message = format!("a mask {}", e.message);
+                e
+            })
+        })
         .transpose()?;
     RgbdImages::new(depth, rgb, mask, depth_unit_m)
 }

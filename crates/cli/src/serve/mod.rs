@@ -101,7 +101,7 @@ impl From<ServiceError> for ApiError {
         let m = e.to_string();
         match &e {
             ServiceError::Input(s) => match s.kind {
-                ErrorKind::Format | ErrorKind::Io => {
+                ErrorKind::Format | ErrorKind::Io | ErrorKind::NotFound => {
                     ApiError(StatusCode::BAD_REQUEST, "bad_format", m)
                 }
                 ErrorKind::Invalid => {

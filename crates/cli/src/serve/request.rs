@@ -198,8 +198,15 @@ pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
                     "a depth image needs the camera part (intrinsics and depth unit)",
                 )
             })?;
-            let camera = mmgrasp_sensor::camera::parse_camera("camera", &text("camera", cam)?)?;
             let images = decode_images(d, p.rgb.as_deref(), p.mask.as_deref())?;
+            // A camera file (TOML, JSON, camera_info YAML), or GraspNet's camK.npy (depth in mm).
+            let camera = if mmgrasp_sensor::depth_npy::is_npy(cam) {
+                let k = mmgrasp_sensor::rgbd_folder::parse_k_npy("camera", cam)?;
+                let size = (images.depth.width, images.depth.height);
+                mmgrasp_sensor::rgbd_folder::camera_from_k("camera", k, size)?
+            } else {
+                mmgrasp_sensor::camera::parse_camera("camera", &text("camera", cam)?)?
+            };
             Scene::Rgbd { images, camera }
         }
         (Some(_), Some(_)) => {
