@@ -5,8 +5,10 @@
 
 use candle_core::{Device, Module, Result, Tensor, D};
 use candle_nn::{linear, Linear, VarBuilder};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::views::{angle_of, approach_to_rotation, DEPTHS_M, NUM_ANGLES};
 use mmgrasp_geometry::{Point3, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::manifold::{multi_manifold_regulariser, poincare_exp0, sphere_exp_north};
@@ -66,41 +68,68 @@ impl CylinderGroups {
     ) -> Result<Self> {
         let s = cfg.samples;
         let spins: Vec<(f64, f64)> = (0..NUM_ANGLES).map(|a| angle_of(a).sin_cos()).collect();
+        // Every cylinder lies inside the sphere about its seed through the widest one's farthest rim
+        // point: a k-d tree query finds the candidates, the cylinder test decides as before (a margin
+        // keeps the sphere a strict superset).
+        let r_max = cfg.radii.iter().copied().fold(0.0, f64::max);
+        let h = cfg.height.0.abs().max(cfg.height.1.abs());
+        let reach = (r_max * r_max + h * h).sqrt() * (1.0 + 1e-6) + 1e-9;
+        let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
+        // Per seed, per radius: the `s` chosen points (index, gripper-frame coordinates).
+        let chosen: Vec<Vec<Vec<(usize, Vector3<f64>)>>> = seeds
+            .par_iter()
+            .zip(approaches)
+            .map(|(&seed, a)| {
+                let rot_t = approach_to_rotation(a, 0.0).transpose();
+                let c = points[seed];
+                let mut near: Vec<usize> = tree
+                    .within_unsorted::<SquaredEuclidean>(&coords[seed], reach * reach)
+                    .iter()
+                    .map(|n| n.item as usize)
+                    .collect();
+                // Index order, then a stable sort by distance: the order of a scan of all points.
+                near.sort_unstable();
+                let mut inside: Vec<(f64, usize, Vector3<f64>, f64)> =
+                    near.into_iter()
+                        .filter_map(|i| {
+                            let p = points[i];
+                            let q = rot_t * (p - c);
+                            let radial = (q.y * q.y + q.z * q.z).sqrt();
+                            (q.x > cfg.height.0 && q.x < cfg.height.1 && radial < r_max)
+                                .then_some(((p - c).norm(), i, q, radial))
+                        })
+                        .collect();
+                inside.sort_by(|a, b| a.0.total_cmp(&b.0));
+                cfg.radii
+                    .iter()
+                    .map(|&r| {
+                        let mut within: Vec<(usize, Vector3<f64>)> = inside
+                            .iter()
+                            .filter(|e| e.3 < r)
+                            .map(|e| (e.1, e.2))
+                            .collect();
+                        if within.is_empty() {
+                            within.push((seed, Vector3::zeros()));
+                        }
+                        (0..s)
+                            .map(|k| within[sample_slot(within.len(), k, s)])
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
         let (mut indices, mut local) = (Vec::new(), Vec::new());
-        for &r in &cfg.radii {
+        for (ri, &r) in cfg.radii.iter().enumerate() {
             let (mut idx, mut loc) = (
                 Vec::with_capacity(seeds.len() * s),
-                Vec::with_capacity(seeds.len() * s * 3),
+                Vec::with_capacity(seeds.len() * NUM_ANGLES * s * 3),
             );
-            for (&seed, a) in seeds.iter().zip(approaches) {
-                let rot = approach_to_rotation(a, 0.0);
-                let c = points[seed];
-                let mut inside: Vec<(f64, usize, Vector3<f64>)> = points
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(i, p)| {
-                        let q = rot.transpose() * (p - c);
-                        let radial = (q.y * q.y + q.z * q.z).sqrt();
-                        (q.x > cfg.height.0 && q.x < cfg.height.1 && radial < r).then_some((
-                            (p - c).norm(),
-                            i,
-                            q,
-                        ))
-                    })
-                    .collect();
-                inside.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if inside.is_empty() {
-                    inside.push((0.0, seed, Vector3::zeros()));
-                }
-                let chosen: Vec<(usize, Vector3<f64>)> = (0..s)
-                    .map(|k| {
-                        let (_, i, q) = inside[sample_slot(inside.len(), k, s)];
-                        (i, q)
-                    })
-                    .collect();
+            for per_radius in &chosen {
+                let chosen = &per_radius[ri];
                 idx.extend(chosen.iter().map(|(i, _)| *i as u32));
                 for (sin, cos) in &spins {
-                    for (_, q) in &chosen {
+                    for (_, q) in chosen {
                         // Coordinates in the frame spun by the bin's angle about the approach (x).
                         loc.extend([
                             (q.x / r) as f32,
@@ -330,5 +359,105 @@ mod tests {
         let g = CylinderGroups::build(&pts, &[0], &[Vector3::z()], &cfg, &dev).unwrap();
         let idx: Vec<Vec<u32>> = g.indices[0].to_vec2().unwrap();
         assert!(idx[0].iter().all(|&i| i < 10), "{idx:?}");
+    }
+
+    /// The grouping as first written (every point tested against every seed's cylinder of every
+    /// radius): the k-d tree version must give the same tensors, bit for bit.
+    fn build_by_scanning(
+        points: &[Point3<f64>],
+        seeds: &[usize],
+        approaches: &[Vector3<f64>],
+        cfg: &GraspHeadConfig,
+    ) -> (Vec<Vec<u32>>, Vec<Vec<f32>>) {
+        let s = cfg.samples;
+        let spins: Vec<(f64, f64)> = (0..NUM_ANGLES).map(|a| angle_of(a).sin_cos()).collect();
+        let (mut indices, mut local) = (Vec::new(), Vec::new());
+        for &r in &cfg.radii {
+            let (mut idx, mut loc) = (Vec::new(), Vec::new());
+            for (&seed, a) in seeds.iter().zip(approaches) {
+                let rot = approach_to_rotation(a, 0.0);
+                let c = points[seed];
+                let mut inside: Vec<(f64, usize, Vector3<f64>)> = points
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, p)| {
+                        let q = rot.transpose() * (p - c);
+                        let radial = (q.y * q.y + q.z * q.z).sqrt();
+                        (q.x > cfg.height.0 && q.x < cfg.height.1 && radial < r).then_some((
+                            (p - c).norm(),
+                            i,
+                            q,
+                        ))
+                    })
+                    .collect();
+                inside.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if inside.is_empty() {
+                    inside.push((0.0, seed, Vector3::zeros()));
+                }
+                let chosen: Vec<(usize, Vector3<f64>)> = (0..s)
+                    .map(|k| {
+                        let (_, i, q) = inside[sample_slot(inside.len(), k, s)];
+                        (i, q)
+                    })
+                    .collect();
+                idx.extend(chosen.iter().map(|(i, _)| *i as u32));
+                for (sin, cos) in &spins {
+                    for (_, q) in &chosen {
+                        loc.extend([
+                            (q.x / r) as f32,
+                            ((cos * q.y + sin * q.z) / r) as f32,
+                            ((cos * q.z - sin * q.y) / r) as f32,
+                        ]);
+                    }
+                }
+            }
+            indices.push(idx);
+            local.push(loc);
+        }
+        (indices, local)
+    }
+
+    #[test]
+    fn the_tree_query_groups_exactly_as_a_scan_of_every_point() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // A table with objects: dense, with exact duplicates and points on cylinder boundaries.
+        let mut pts: Vec<Point3<f64>> = (0..3000)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.15),
+                    0.6 - rng.random_range(0.0..0.06) * f64::from(rng.random_bool(0.4) as u8),
+                )
+            })
+            .collect();
+        pts.extend_from_slice(&pts[..50].to_vec());
+        pts.push(pts[3] + Vector3::new(0.0, 0.0, -0.04));
+        let seeds: Vec<usize> = (0..120).map(|i| i * 25).collect();
+        let approaches: Vec<Vector3<f64>> = seeds
+            .iter()
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    1.0,
+                )
+                .normalize()
+            })
+            .collect();
+        let cfg = GraspHeadConfig::default();
+        let g = CylinderGroups::build(&pts, &seeds, &approaches, &cfg, &Device::Cpu).unwrap();
+        let (idx, loc) = build_by_scanning(&pts, &seeds, &approaches, &cfg);
+        for r in 0..cfg.radii.len() {
+            let got: Vec<u32> = g.indices[r].flatten_all().unwrap().to_vec1().unwrap();
+            assert_eq!(got, idx[r], "radius {r}");
+            let got: Vec<f32> = g.local[r].flatten_all().unwrap().to_vec1().unwrap();
+            assert!(
+                got.iter()
+                    .zip(&loc[r])
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "radius {r}"
+            );
+        }
     }
 }
