@@ -29,6 +29,7 @@ pub use mmgrasp_sensor as sensor;
 pub use mmgrasp_sim as sim;
 pub use mmgrasp_synth as synth;
 
+pub mod allocator;
 pub mod bench;
 pub mod detect;
 pub mod instructed;

@@ -7,6 +7,7 @@
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Point3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 
 /// A point this far from the plane counts as on it, m.
 pub const PLANE_INLIER_M: f64 = 0.005;
@@ -114,7 +115,9 @@ pub fn workspace_indices(points: &[Point3<f64>], seed: u64) -> Vec<usize> {
     }
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&above);
     let r2 = TABLE_MARGIN_M * TABLE_MARGIN_M;
+    // In parallel; rayon's collect keeps the index order.
     (0..points.len())
+        .into_par_iter()
         .filter(|&i| {
             let p = &points[i];
             plane.height(p) > OBJECT_HEIGHT_M
