@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bounded fuzzing of the file parsers (README "Fuzzing"): each target for $1 seconds (default 60),
+# Bounded fuzzing of the file parsers (docs/inputs.md): each target for $1 seconds (default 60),
 # seeded with tests/corpus; crashes land in fuzz/artifacts/<target>/ and become corpus cases.
 set -euo pipefail
 cd "$(dirname "$0")"

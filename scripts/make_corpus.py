@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes the hostile-input corpus under tests/corpus/<reader>/: every file must be refused with an
 error (never a panic, an abort, a hang or unbounded memory) by the reader its folder names
-(crates/cli/tests/hostile.rs). Fuzzer finds are added beside these by hand (cargo fuzz, README).
+(crates/cli/tests/hostile.rs). Fuzzer finds are added beside these by hand (cargo fuzz, docs/inputs.md).
 Run: python3 scripts/make_corpus.py (deterministic; the files are committed)."""
 import pathlib, struct, zlib
 

@@ -1,4 +1,4 @@
-"""Benchmarks of the Python package; prints a markdown table (the README's).
+"""Benchmarks of the Python package; prints a markdown table (docs/python.md).
 
     python python/benchmarks/bench.py predict [--runs 10]
         Python `Predictor.predict_rgbd` on docs/sample against the Rust call inside it

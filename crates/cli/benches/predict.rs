@@ -58,6 +58,8 @@ fn write_ply(path: &Path, points: &[Point3<f64>]) {
 }
 
 fn main() {
+    // As the binary does, so that in-process times are the binary's.
+    mmgrasp::allocator::keep_freed_memory();
     let tmp = tempfile::tempdir().expect("temporary folder");
     let root = tmp.path().join("bench");
     generate(&GenerateConfig::tiny(root.clone(), vec![100], 1, 8, 0)).expect("synthetic scene");

@@ -293,7 +293,7 @@ mod tests {
             successes += usize::from(r.outcome == Outcome::Success);
             first.get_or_insert(r);
         }
-        // Over 100 trials the oracle succeeds in most (README); three quick ones need one.
+        // Over 100 trials the oracle succeeds in most (docs/simulation.md); three quick ones need one.
         assert!(successes >= 1, "{successes} of 3");
         let alone = run_trial(&lib, &mut Oracle::new(0), 2).unwrap();
         let last = last.unwrap();
