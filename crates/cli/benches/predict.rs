@@ -87,7 +87,9 @@ fn main() {
     let mut rows: Vec<(&str, f64)> = Vec::new();
     rows.push((
         "read + parse the PLY",
-        median_ms(|| drop(read_cloud(&ply).unwrap())),
+        median_ms(|| {
+            std::hint::black_box(read_cloud(&ply).unwrap());
+        }),
     ));
     rows.push((
         "validate (finite, plausible camera frame)",
@@ -98,11 +100,15 @@ fn main() {
     ));
     rows.push((
         "table plane (RANSAC)",
-        median_ms(|| drop(mmgrasp::geometry::workspace::fit_table_plane(&points, 0))),
+        median_ms(|| {
+            std::hint::black_box(mmgrasp::geometry::workspace::fit_table_plane(&points, 0));
+        }),
     ));
     rows.push((
         "workspace crop (plane + objects' surroundings)",
-        median_ms(|| drop(mmgrasp::geometry::workspace::workspace_indices(&points, 0))),
+        median_ms(|| {
+            std::hint::black_box(mmgrasp::geometry::workspace::workspace_indices(&points, 0));
+        }),
     ));
     let mut grasps = GraspGroup::new(Vec::new());
     rows.push((
@@ -115,13 +121,15 @@ fn main() {
     rows.push((
         "gripper collision check of its grasps",
         median_ms(|| {
-            drop(mmgrasp::net::collision::collision_mask_with(
+            std::hint::black_box(mmgrasp::net::collision::collision_mask_with(
                 &grasps, &points, &gripper,
-            ))
+            ));
         }),
     ));
     let request = PredictRequest::new(Scene::Cloud(cloud.clone()));
-    let in_process = median_ms(|| drop(predictor.predict(&request).unwrap()));
+    let in_process = median_ms(|| {
+        std::hint::black_box(predictor.predict(&request).unwrap());
+    });
     rows.push(("Predictor::predict, all of it (in process)", in_process));
     let binary = env!("CARGO_BIN_EXE_mmgrasp");
     let process = median_ms(|| {

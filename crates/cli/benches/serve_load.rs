@@ -6,7 +6,11 @@
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-use mmgrasp::serve::loopback::{post_grasps, request};
+#[path = "../tests/support/loopback.rs"]
+#[allow(dead_code)]
+mod loopback;
+
+use loopback::{post_grasps, request};
 use mmgrasp::serve::{spawn, ServerConfig};
 use mmgrasp::service::Predictor;
 

@@ -7,12 +7,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
+use mmgrasp_data::image::{parse_label, LabelImage};
 use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_sensor::config::read_config;
 use mmgrasp_sensor::error::read_bounded;
 use mmgrasp_sensor::limits::MAX_IMAGE_BYTES;
 use mmgrasp_sensor::rgbd::decode_images;
 use mmgrasp_sensor::rgbd_folder::RgbdFiles;
+use mmgrasp_sensor::SensorError;
 use mmgrasp_sensor::{BaseFromCamera, Frame, NonFinite, Workspace};
 use serde::Deserialize;
 
@@ -59,6 +61,14 @@ pub struct PredictArgs {
     /// A mask PNG (8-bit, non-zero = keep) of the depth image's size.
     #[arg(long)]
     pub mask: Option<PathBuf>,
+    /// A segmentation map (8-bit PNG registered to the depth image, 0 = background, k = object k;
+    /// GraspNet's `label/NNNN.png`): every grasp reports the object it lies on (`segment`). With
+    /// --rgbd in GraspNet's layout and --per-object, the frame's own label image is used.
+    #[arg(long)]
+    pub segmentation: Option<PathBuf>,
+    /// At most this many grasps per object of the segmentation map (and none off the objects).
+    #[arg(long)]
+    pub per_object: Option<usize>,
     /// Only grasp inside this box, m: `x0,y0,z0,x1,y1,z1` in the camera frame, or
     /// `base:x0,...` in the base frame.
     #[arg(long, allow_hyphen_values = true)]
@@ -166,9 +176,28 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
     bail!("give a scene: --cloud FILE, --rgbd DIR, or --depth PNG --camera FILE [--rgb PNG]")
 }
 
+/// The segmentation map of the arguments: `--segmentation`, or with `--per-object` the label
+/// image of a GraspNet `--rgbd` frame.
+fn segmentation(a: &PredictArgs) -> Result<Option<LabelImage>> {
+    let path = match (&a.segmentation, &a.rgbd, a.per_object) {
+        (Some(p), _, _) => p.clone(),
+        (None, Some(dir), Some(_)) => match RgbdFiles::locate(dir, a.image)?.label {
+            Some(p) => p,
+            None => bail!("--per-object needs a segmentation map: give --segmentation PNG"),
+        },
+        _ => return Ok(None),
+    };
+    let bytes = read_image(&path)?;
+    let labels =
+        parse_label(&bytes).map_err(|e| SensorError::decode(path.display().to_string(), e))?;
+    Ok(Some(labels))
+}
+
 /// The request of the arguments.
 pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
     let mut req = PredictRequest::new(scene(a)?);
+    req.segmentation = segmentation(a)?;
+    req.per_object = a.per_object;
     req.instruction = a.text.clone();
     req.workspace = a.workspace.as_deref().map(Workspace::parse).transpose()?;
     req.base_from_camera = a

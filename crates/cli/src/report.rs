@@ -35,6 +35,9 @@ pub struct GraspOut {
     /// With an instruction: the object box the grasp lies in.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub object: Option<usize>,
+    /// With a segmentation map: the label of the object the grasp lies on (none: off every object).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub segment: Option<u8>,
 }
 
 /// What the instruction grounded to.
@@ -152,6 +155,7 @@ pub fn grasp_out(rank: usize, g: &Grasp, gripper: &GripperSpec) -> GraspOut {
         approach: approach.into(),
         closing: closing.into(),
         object: None,
+        segment: None,
     }
 }
 

@@ -3,6 +3,10 @@
 
 use std::process::Command;
 
+#[path = "support/loopback.rs"]
+#[allow(dead_code)]
+mod loopback;
+
 fn mmgrasp(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
         .args(args)
@@ -79,6 +83,57 @@ fn demo_then_eval_with_json_and_resume() {
     predict_on_a_demo_view_and_refuse_bad_clouds(&root, tmp.path());
 }
 
+/// `--per-object 2` on a GraspNet frame takes the frame's label image: at most two grasps per
+/// object, each within 2 cm of the points its label marks (back-projected here from the depth).
+fn per_object_grasps_from_the_label_image(
+    ds: &mmgrasp::data::GraspNetRoot,
+    k: &mmgrasp::data::Intrinsics,
+) {
+    use mmgrasp::data::Camera;
+    let dir = ds.scene_dir(100);
+    let o = mmgrasp(&[
+        "predict",
+        "--rgbd",
+        dir.to_str().unwrap(),
+        "--image",
+        "0",
+        "--per-object",
+        "2",
+        "--json",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let depth =
+        mmgrasp::data::image::read_depth(&ds.frame_file(100, Camera::Realsense, "depth", 0, "png"))
+            .unwrap();
+    let labels =
+        mmgrasp::data::image::read_label(&ds.frame_file(100, Camera::Realsense, "label", 0, "png"))
+            .unwrap();
+    let mut count = std::collections::BTreeMap::new();
+    for g in r["grasps"].as_array().unwrap() {
+        let s = g["segment"].as_u64().expect("every grasp has its object") as u8;
+        *count.entry(s).or_insert(0) += 1;
+        let p: [f64; 3] = serde_json::from_value(g["position_m"].clone()).unwrap();
+        let near = (0..depth.data.len()).any(|i| {
+            let (u, v) = (
+                (i % depth.width as usize) as f64,
+                (i / depth.width as usize) as f64,
+            );
+            let z = f64::from(depth.data[i]) / 1000.0;
+            labels.data[i] == s && z > 0.0 && {
+                let q = [(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z];
+                (0..3).map(|j| (q[j] - p[j]).powi(2)).sum::<f64>() < 0.02f64.powi(2)
+            }
+        });
+        assert!(near, "grasp at {p:?} is not within 2 cm of object {s}");
+    }
+    assert!(
+        count.len() >= 2 && count.values().all(|&n| n <= 2),
+        "{count:?}"
+    );
+}
+
 /// `mmgrasp predict` with the built-in model on view 0 of the demo scene as a PLY; NaN and empty
 /// clouds are errors that say so.
 fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &std::path::Path) {
@@ -153,6 +208,7 @@ fn predict_on_a_demo_view_and_refuse_bad_clouds(root: &std::path::Path, tmp: &st
             dir.display()
         );
     }
+    per_object_grasps_from_the_label_image(&ds, &k);
     let o = mmgrasp(&[
         "predict",
         "--rgbd",
@@ -595,8 +651,7 @@ fn serve_command_listens_and_answers_health() {
         .unwrap_or_else(|| panic!("no address in {line:?}"))
         .parse()
         .unwrap();
-    let (status, health) =
-        mmgrasp::serve::loopback::request(addr, "GET", "/health", "text/plain", b"").unwrap();
+    let (status, health) = loopback::request(addr, "GET", "/health", "text/plain", b"").unwrap();
     child.kill().unwrap();
     let _ = child.wait();
     assert_eq!(status, 200);

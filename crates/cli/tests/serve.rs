@@ -6,7 +6,11 @@ use std::net::{SocketAddr, TcpStream};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use mmgrasp::serve::loopback::{self, BOUNDARY};
+#[path = "support/loopback.rs"]
+#[allow(dead_code)]
+mod loopback;
+
+use loopback::BOUNDARY;
 use mmgrasp::serve::{spawn, Running, ServerConfig};
 use mmgrasp::service::Predictor;
 
@@ -77,6 +81,11 @@ fn sample_cloud_npy(nan_at: Option<usize>) -> (Vec<u8>, Vec<[f64; 3]>) {
 
 /// An all-ones 8-bit mask PNG.
 fn mask_png(w: u32, h: u32) -> Vec<u8> {
+    label_png(w, h, |_| 1)
+}
+
+/// An 8-bit label PNG with `label(pixel index)` at each pixel.
+fn label_png(w: u32, h: u32, label: impl Fn(usize) -> u8) -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("m.png");
     mmgrasp::data::image::write_label(
@@ -84,11 +93,51 @@ fn mask_png(w: u32, h: u32) -> Vec<u8> {
         &mmgrasp::data::image::Image {
             width: w,
             height: h,
-            data: vec![1; (w * h) as usize],
+            data: (0..(w * h) as usize).map(label).collect(),
         },
     )
     .unwrap();
     std::fs::read(p).unwrap()
+}
+
+#[test]
+fn a_segmentation_part_gives_per_object_grasps() {
+    let addr = server();
+    // Two "objects": the left and the right half of the image.
+    let halves = label_png(640, 480, |i| if i % 640 < 320 { 1 } else { 2 });
+    let mut parts = sample_parts(r#"{"per_object": 3}"#);
+    parts.push(("segmentation", &halves));
+    let (status, r) = post_parts(addr, &parts);
+    assert_eq!(status, 200, "{r}");
+    let camera = mmgrasp::sensor::camera::parse_camera("camera", SAMPLE_CAMERA).unwrap();
+    let k = camera.intrinsics;
+    let mut count = [0; 3];
+    for g in r["grasps"].as_array().unwrap() {
+        let s = g["segment"].as_u64().unwrap() as usize;
+        count[s] += 1;
+        let p: [f64; 3] = serde_json::from_value(g["position_m"].clone()).unwrap();
+        let u = k.fx * p[0] / p[2] + k.cx;
+        if (u - 320.0).abs() > 4.0 {
+            assert_eq!(s, if u < 320.0 { 1 } else { 2 }, "grasp at u = {u}");
+        }
+    }
+    assert!(
+        count[1] > 0 && count[2] > 0 && count[1] <= 3 && count[2] <= 3,
+        "{count:?}"
+    );
+    // Per object without a map, and a map of the wrong size, are named.
+    let (status, r) = post_parts(addr, &sample_parts(r#"{"per_object": 3}"#));
+    assert_eq!(status, 422, "{r}");
+    assert!(
+        r["message"].as_str().unwrap().contains("segmentation map"),
+        "{r}"
+    );
+    let small = label_png(64, 48, |_| 1);
+    let mut parts = sample_parts("{}");
+    parts.push(("segmentation", &small));
+    let (status, r) = post_parts(addr, &parts);
+    assert_eq!(status, 422, "{r}");
+    assert!(r["message"].as_str().unwrap().contains("registered"), "{r}");
 }
 
 #[test]

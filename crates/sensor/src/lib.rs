@@ -35,6 +35,7 @@ pub mod pcd;
 pub mod plausible;
 pub mod rgbd;
 pub mod rgbd_folder;
+pub mod segmentation;
 pub mod transform;
 pub mod workspace;
 

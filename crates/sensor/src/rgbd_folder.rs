@@ -27,6 +27,9 @@ pub struct RgbdFiles {
     pub rgb: Option<PathBuf>,
     /// The camera: a camera file (TOML, JSON, camera_info YAML) or a `(3, 3)` `camK.npy`.
     pub camera: PathBuf,
+    /// The frame's segmentation map when the folder has one (`label.png`, GraspNet's
+    /// `label/NNNN.png`).
+    pub label: Option<PathBuf>,
 }
 
 fn missing(path: &Path, what: &str) -> SensorError {
@@ -60,11 +63,12 @@ impl RgbdFiles {
                         &format!("a camera file (one of {})", CAMERA_FILES.join(", ")),
                     )
                 })?;
-            let rgb = dir.join("rgb.png");
+            let (rgb, label) = (dir.join("rgb.png"), dir.join("label.png"));
             return Ok(Self {
                 depth: flat,
                 rgb: rgb.is_file().then_some(rgb),
                 camera,
+                label: label.is_file().then_some(label),
             });
         }
         let camera_dir = if dir.join("depth").is_dir() {
@@ -92,11 +96,12 @@ impl RgbdFiles {
         if !camera.is_file() {
             return Err(missing(&camera, "the intrinsics"));
         }
-        let rgb = frame("rgb");
+        let (rgb, label) = (frame("rgb"), frame("label"));
         Ok(Self {
             depth,
             rgb: rgb.is_file().then_some(rgb),
             camera,
+            label: label.is_file().then_some(label),
         })
     }
 

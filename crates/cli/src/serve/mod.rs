@@ -12,7 +12,6 @@
 //! | `GET /v1/sample` | the built-in sample frame's grasps (what the viewer shows first) |
 //! | `GET /` | the viewer |
 
-pub mod loopback;
 pub mod request;
 mod viewer;
 

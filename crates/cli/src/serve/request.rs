@@ -1,6 +1,7 @@
 //! A `POST /v1/grasps` body as a [`PredictRequest`]: multipart form data (files as they come off
 //! the sensor) or JSON (points inline).
 
+use mmgrasp_data::image::parse_label;
 use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_geometry::Point3;
 use mmgrasp_sensor::cloud::parse_cloud;
@@ -42,6 +43,8 @@ pub struct Options {
     pub include_cloud: bool,
     /// Return the picture (PNG, base64).
     pub include_picture: bool,
+    /// With a `segmentation` part: at most this many grasps per object.
+    pub per_object: Option<usize>,
 }
 
 /// A JSON request body.
@@ -73,6 +76,8 @@ pub struct Parts {
     pub rgb: Option<Vec<u8>>,
     /// `mask`: an 8-bit PNG.
     pub mask: Option<Vec<u8>>,
+    /// `segmentation`: an 8-bit label PNG registered to the depth (0 = background).
+    pub segmentation: Option<Vec<u8>>,
     /// `camera`: the camera file (TOML / JSON text).
     pub camera: Option<Vec<u8>>,
     /// `instruction`: text.
@@ -82,11 +87,12 @@ pub struct Parts {
 }
 
 /// The multipart part names.
-pub const PART_NAMES: [&str; 7] = [
+pub const PART_NAMES: [&str; 8] = [
     "cloud",
     "depth",
     "rgb",
     "mask",
+    "segmentation",
     "camera",
     "instruction",
     "options",
@@ -100,6 +106,7 @@ impl Parts {
             "depth" => &mut self.depth,
             "rgb" => &mut self.rgb,
             "mask" => &mut self.mask,
+            "segmentation" => &mut self.segmentation,
             "camera" => &mut self.camera,
             "instruction" => &mut self.instruction,
             "options" => &mut self.options,
@@ -164,6 +171,7 @@ pub fn apply(options: &Options, mut req: PredictRequest) -> Result<PredictReques
         NonFinite::Reject
     };
     req.seed = options.seed;
+    req.per_object = options.per_object;
     req.collision_filter = options.collision_filter.unwrap_or(true);
     if let Some(a) = options.max_approach_deg {
         req.max_approach_deg = a;
@@ -183,10 +191,10 @@ pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
     };
     let scene = match (&p.cloud, &p.depth) {
         (Some(c), None) => {
-            if p.rgb.is_some() || p.mask.is_some() {
+            if p.rgb.is_some() || p.mask.is_some() || p.segmentation.is_some() {
                 return Err(SensorError::invalid(
                     "body",
-                    "rgb and mask go with depth, not with cloud",
+                    "rgb, mask and segmentation go with depth, not with cloud",
                 ));
             }
             Scene::Cloud(parse_cloud("cloud", c)?)
@@ -223,6 +231,11 @@ pub fn from_parts(p: &Parts) -> Result<(PredictRequest, Options), SensorError> {
         }
     };
     let mut req = apply(&options, PredictRequest::new(scene))?;
+    req.segmentation = p
+        .segmentation
+        .as_deref()
+        .map(|b| parse_label(b).map_err(|e| SensorError::decode("segmentation", e)))
+        .transpose()?;
     req.instruction = p
         .instruction
         .as_ref()

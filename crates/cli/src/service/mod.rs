@@ -29,7 +29,7 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 use std::time::Instant;
 
-use mmgrasp_data::image::RgbImage;
+use mmgrasp_data::image::{LabelImage, RgbImage};
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::approach_cone::{within_approach_cone, DEFAULT_MAX_APPROACH_DEG};
 use mmgrasp_geometry::gripper_spec::GripperSpec;
@@ -38,6 +38,7 @@ use mmgrasp_geometry::GraspGroup;
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_sensor::plausible::check_camera_cloud;
 use mmgrasp_sensor::rgbd::RgbdImages;
+use mmgrasp_sensor::segmentation::{check_segmentation, segment_at};
 use mmgrasp_sensor::{
     BaseFromCamera, Camera, Frame, NonFinite, PointCloud, SensorError, Workspace,
 };
@@ -95,6 +96,11 @@ pub struct PredictRequest {
     pub max_approach_deg: f64,
     /// Points fed to the network (default: the training budget).
     pub points: Option<usize>,
+    /// A segmentation map of an RGB-D scene (8-bit, registered to the depth image, 0 =
+    /// background): every grasp reports the object it lies on (`segment`).
+    pub segmentation: Option<LabelImage>,
+    /// With a segmentation: at most this many grasps per object, and none off the objects.
+    pub per_object: Option<usize>,
 }
 
 impl PredictRequest {
@@ -113,6 +119,8 @@ impl PredictRequest {
             collision_filter: true,
             max_approach_deg: DEFAULT_MAX_APPROACH_DEG,
             points: None,
+            segmentation: None,
+            per_object: None,
         }
     }
 }
@@ -217,6 +225,7 @@ impl Predictor {
         if req.top_k == 0 {
             return Err(SensorError::invalid("top_k", "must be at least 1").into());
         }
+        let segments = segments_of(req)?;
         let mut warnings = Vec::new();
         // `observed` is everything the camera saw: the gripper's collisions and the table plane are
         // always checked against it. The mask and the workspace only choose where grasps may be
@@ -308,14 +317,30 @@ impl Predictor {
         let dropped = (0..candidates.len())
             .filter(|&i| !keep[i] || from_below[i])
             .count();
-        let mut kept: Vec<rank::Candidate> = (0..candidates.len())
+        let feasible = (0..candidates.len())
             .filter(|&i| keep[i] && !from_below[i])
-            .map(|i| candidates[i])
-            .take(req.top_k)
-            .collect();
+            .map(|i| candidates[i]);
+        let mut kept: Vec<(rank::Candidate, Option<u8>)> = match &segments {
+            None => feasible.map(|c| (c, None)).take(req.top_k).collect(),
+            Some((labels, k)) => {
+                let mut per_segment = [0usize; 256];
+                feasible
+                    .map(|c| (c, segment_at(labels, k, &c.grasp.translation)))
+                    .filter(|(_, s)| match (req.per_object, s) {
+                        (None, _) => true,
+                        (Some(_), None) => false,
+                        (Some(n), Some(s)) => {
+                            per_segment[*s as usize] += 1;
+                            per_segment[*s as usize] <= n
+                        }
+                    })
+                    .take(req.top_k)
+                    .collect()
+            }
+        };
         // The chosen object is the returned grasp 0's (the policy's first choice may have been
         // dropped by the checks above).
-        let chosen_object = kept.first().and_then(|c| c.object);
+        let chosen_object = kept.first().and_then(|(c, _)| c.object);
         let object_box = chosen_object.map(|o| found[o].1);
         if let Some(i) = instruction.as_mut() {
             i.object_index = chosen_object;
@@ -325,21 +350,21 @@ impl Predictor {
         // With an instruction the policy's probabilities are renormalised over the candidates
         // the gripper can make (the policy chooses among feasible grasps), and they are the
         // score column of the `.npy`.
-        let mass: f64 = kept.iter().filter_map(|c| c.probability).sum();
+        let mass: f64 = kept.iter().filter_map(|(c, _)| c.probability).sum();
         if mass > 0.0 {
-            for c in &mut kept {
+            for (c, _) in &mut kept {
                 c.probability = c.probability.map(|p| p / mass);
             }
         }
         let camera_grasps = GraspGroup::new(
             kept.iter()
-                .map(|c| c.probability.map_or(c.grasp, |p| c.grasp.with_score(p)))
+                .map(|(c, _)| c.probability.map_or(c.grasp, |p| c.grasp.with_score(p)))
                 .collect(),
         );
         let grasps = kept
             .iter()
             .enumerate()
-            .map(|(rank, c)| {
+            .map(|(rank, (c, segment))| {
                 let g = match (req.frame, base) {
                     (Frame::Base, Some(t)) => c.grasp.transformed(&t.0),
                     _ => c.grasp,
@@ -347,6 +372,7 @@ impl Predictor {
                 let mut o = grasp_out(rank, &g, &req.gripper);
                 o.probability = c.probability;
                 o.object = c.object;
+                o.segment = *segment;
                 o
             })
             .collect();
@@ -374,6 +400,29 @@ impl Predictor {
             object_box,
             base_from_camera,
         })
+    }
+}
+
+/// The request's segmentation map with the camera it is seen by, checked against the depth image
+/// (`None` without one).
+fn segments_of(req: &PredictRequest) -> Result<Option<(&LabelImage, Intrinsics)>, SensorError> {
+    match (&req.segmentation, &req.scene, req.per_object) {
+        (None, _, None) => Ok(None),
+        (None, _, Some(_)) => Err(SensorError::invalid(
+            "per_object",
+            "grasps per object need a segmentation map (8-bit, registered to the depth image)",
+        )),
+        (Some(_), Scene::Cloud(_), _) => Err(SensorError::invalid(
+            "segmentation",
+            "a segmentation map goes with a depth image, not with a cloud",
+        )),
+        (Some(labels), Scene::Rgbd { images, camera }, per_object) => {
+            check_segmentation(labels, images.depth.width, images.depth.height)?;
+            if per_object == Some(0) {
+                return Err(SensorError::invalid("per_object", "must be at least 1"));
+            }
+            Ok(Some((labels, camera.intrinsics)))
+        }
     }
 }
 

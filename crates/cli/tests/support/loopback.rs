@@ -1,5 +1,5 @@
-//! A minimal blocking HTTP/1.1 client for `mmgrasp serve` on loopback: the tests and the load
-//! benchmark use it. Written by hand (a dozen lines over `TcpStream`) so that it can also send
+//! Test support, not API: a minimal blocking HTTP/1.1 client for `mmgrasp serve` on loopback, for
+//! the tests and the load benchmark (each includes this file as a module). Written by hand (a dozen lines over `TcpStream`) so that it can also send
 //! what client libraries refuse to: lying lengths, cut bodies.
 
 use std::io::{Read, Write};
