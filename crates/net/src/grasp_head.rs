@@ -77,7 +77,7 @@ impl CylinderGroups {
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
         // Per seed, per radius: the `s` chosen points (index, gripper-frame coordinates).
-        let chosen: Vec<Vec<Vec<(usize, Vector3<f64>)>>> = seeds
+        let chosen: Vec<Vec<Chosen>> = seeds
             .par_iter()
             .zip(approaches)
             .map(|(&seed, a)| {
@@ -149,6 +149,9 @@ impl CylinderGroups {
         Ok(Self { indices, local })
     }
 }
+
+/// The points chosen for one cylinder: (index into the cloud, gripper-frame coordinates).
+type Chosen = Vec<(usize, Vector3<f64>)>;
 
 /// Which of `n` distance-sorted cylinder points fills sample slot `k` of `s`: spread evenly over the
 /// whole cylinder (the nearest few alone span ~1.5 cm at 4096 points and hide the object's extent),
@@ -431,7 +434,7 @@ mod tests {
                 )
             })
             .collect();
-        pts.extend_from_slice(&pts[..50].to_vec());
+        pts.extend_from_within(..50);
         pts.push(pts[3] + Vector3::new(0.0, 0.0, -0.04));
         let seeds: Vec<usize> = (0..120).map(|i| i * 25).collect();
         let approaches: Vec<Vector3<f64>> = seeds

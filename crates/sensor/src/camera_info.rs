@@ -272,7 +272,7 @@ roi:
         assert_eq!(parse_camera("camera", ECHO).unwrap(), toml);
         // ROS 1 spells the matrices in capitals; mmgrasp's own keys may be added.
         let ros1 = ECHO.replace("\nk:", "\nK:").replace("\nd:", "\nD:");
-        let with_scale = format!("{ros1}").replace("---\n", "depth_scale: 0.00025\n");
+        let with_scale = ros1.replace("---\n", "depth_scale: 0.00025\n");
         let c = parse_camera("info.yaml", &with_scale).unwrap();
         assert_eq!(c.intrinsics, toml.intrinsics);
         assert_eq!(c.factor_depth, 4000.0);

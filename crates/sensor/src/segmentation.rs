@@ -31,7 +31,7 @@ pub fn check_segmentation(labels: &LabelImage, width: u32, height: u32) -> Resul
 /// [`VOTE_RADIUS_PX`] of `p`'s pixel (ties to the smaller label); `None` when `p` is behind the
 /// camera, projects outside the image, or only background is near.
 pub fn segment_at(labels: &LabelImage, k: &Intrinsics, p: &Point3<f64>) -> Option<u8> {
-    if !(p.z > 0.0) {
+    if p.z.is_nan() || p.z <= 0.0 {
         return None;
     }
     let u = (k.fx * p.x / p.z + k.cx).round();
