@@ -42,6 +42,9 @@ class GraspResult:
     def objects(self) -> Optional[npt.NDArray[np.int64]]:
         """(N,) object index of each grasp with an instruction (-1: none), else None."""
     @property
+    def segments(self) -> Optional[npt.NDArray[np.int64]]:
+        """(N,) segmentation label of each grasp's object with a ``segmentation`` (-1: none), else None."""
+    @property
     def frame(self) -> str:
         """"camera" or "base"."""
     @property
@@ -108,6 +111,8 @@ class Predictor:
         *,
         depth_scale: Optional[float] = None,
         mask: Optional[npt.ArrayLike] = None,
+        segmentation: Optional[npt.ArrayLike] = None,
+        per_object: Optional[int] = None,
         min_depth: Optional[float] = None,
         max_depth: Optional[float] = None,
         instruction: Optional[str] = None,

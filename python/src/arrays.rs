@@ -193,6 +193,31 @@ pub fn rgb(obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
 }
 
 /// An `(H, W)` mask: non-zero (or True) pixels are kept.
+pub fn segmentation(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
+    let name = "segmentation";
+    let a = Array::of(obj, name)?;
+    if a.shape.len() != 2 || !matches!(a.kind, 'u' | 'i') {
+        return Err(invalid(
+            name,
+            format!(
+                "must be an (H, W) integer label image (0 = background, 1-255 = objects), found {}",
+                a.describe()
+            ),
+        ));
+    }
+    let (width, height) = image_size(name, &a)?;
+    let labels: Vec<i64> = a.values("int64")?;
+    if let Some(bad) = labels.iter().find(|l| !(0..=255).contains(*l)) {
+        return Err(invalid(name, format!("label {bad} is outside 0-255")));
+    }
+    Ok(Image {
+        width,
+        height,
+        data: labels.into_iter().map(|l| l as u8).collect(),
+    })
+}
+
+/// `(H, W)` bool / integer mask, non-zero = keep.
 pub fn mask(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
     let name = "mask";
     let a = Array::of(obj, name)?;

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use mmgrasp::data::image::LabelImage;
 use mmgrasp::geometry::approach_cone::DEFAULT_MAX_APPROACH_DEG;
 use mmgrasp::geometry::gripper_spec::GripperSpec;
 use mmgrasp::sensor::camera::IntrinsicMatrix;
@@ -41,6 +42,8 @@ struct Options {
     max_approach_deg: f64,
     num_points: Option<usize>,
     seed: u64,
+    segmentation: Option<LabelImage>,
+    per_object: Option<usize>,
 }
 
 /// A workspace box: the CLI's text (`"x0,y0,z0,x1,y1,z1"`, `"base:..."` for the base frame) or six
@@ -128,6 +131,8 @@ impl Options {
             max_approach_deg,
             num_points,
             seed,
+            segmentation: None,
+            per_object: None,
         })
     }
 }
@@ -147,6 +152,8 @@ impl Predictor {
         req.max_approach_deg = o.max_approach_deg;
         req.points = o.num_points;
         req.seed = o.seed;
+        req.segmentation = o.segmentation;
+        req.per_object = o.per_object;
         let prediction = py
             .detach(|| self.inner.predict(&req))
             .map_err(errors::service)?;
@@ -235,8 +242,11 @@ impl Predictor {
 
     /// Grasps for an RGB-D frame: `depth` (H, W) uint16 in units of `depth_scale` metres
     /// (default 0.001) or float metres; `K` the 3x3 intrinsics; `rgb` (H, W, 3) uint8 registered
-    /// to the depth (needed for an instruction); `mask` (H, W), non-zero where grasps may be.
-    #[pyo3(signature = (depth, K, rgb=None, *, depth_scale=None, mask=None, min_depth=None,
+    /// to the depth (needed for an instruction); `mask` (H, W), non-zero where grasps may be;
+    /// `segmentation` (H, W) integer labels (0 = background): each grasp's object in
+    /// `GraspResult.segments`, and with `per_object` at most that many grasps per object.
+    #[pyo3(signature = (depth, K, rgb=None, *, depth_scale=None, mask=None, segmentation=None,
+        per_object=None, min_depth=None,
         max_depth=None, instruction=None, top=DEFAULT_TOP_K, workspace=None, base_from_camera=None,
         frame="camera", collision_filter=true, max_approach_deg=DEFAULT_MAX_APPROACH_DEG,
         num_points=None, seed=0))]
@@ -249,6 +259,8 @@ impl Predictor {
         rgb: Option<&Bound<'_, PyAny>>,
         depth_scale: Option<f64>,
         mask: Option<&Bound<'_, PyAny>>,
+        segmentation: Option<&Bound<'_, PyAny>>,
+        per_object: Option<usize>,
         min_depth: Option<f64>,
         max_depth: Option<f64>,
         instruction: Option<String>,
@@ -268,7 +280,7 @@ impl Predictor {
                 "float depth is read as metres: depth_scale is for integer depth images",
             ));
         }
-        let o = Options::new(
+        let mut o = Options::new(
             instruction,
             top,
             workspace,
@@ -280,6 +292,8 @@ impl Predictor {
             num_points,
             seed,
         )?;
+        o.segmentation = segmentation.map(arrays::segmentation).transpose()?;
+        o.per_object = per_object;
         let camera = CameraFile {
             width: depth.width,
             height: depth.height,

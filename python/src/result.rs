@@ -131,6 +131,16 @@ impl GraspResult {
         })
     }
 
+    /// (N,) int64 segmentation label of each grasp's object (with a `segmentation`; -1: off every
+    /// object), else None.
+    #[getter]
+    fn segments<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<i64>>> {
+        let r = &self.prediction.report.grasps;
+        r.iter().any(|g| g.segment.is_some()).then(|| {
+            Array1::from_iter(r.iter().map(|g| g.segment.map_or(-1, i64::from))).into_pyarray(py)
+        })
+    }
+
     /// "camera" or "base".
     #[getter]
     fn frame(&self) -> &'static str {

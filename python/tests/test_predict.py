@@ -100,3 +100,20 @@ def test_gripper_meshes(sample_result):
     assert va.shape == (96, 3) and ta.shape == (144, 3) and ta.max() == 95
     with pytest.raises(IndexError):
         r.gripper_mesh(len(r))
+
+
+def test_per_object_grasps_from_a_segmentation(predictor, sample, sample_result):
+    # Two "objects": the left and the right half of the image, as a label PNG for the CLI too.
+    h, w = sample["depth"].shape
+    labels = np.where(np.arange(w)[None, :] < w // 2, 1, 2).repeat(h, axis=0).astype(np.uint8)
+    c = sample["camera"]
+    r = predictor.predict_rgbd(sample["depth"], c["K"], depth_scale=c["depth_scale"],
+                               segmentation=labels, per_object=2)
+    assert r.segments is not None and set(r.segments.tolist()) == {1, 2}
+    assert all((r.segments == s).sum() <= 2 for s in (1, 2))
+    assert sample_result.segments is None
+    with pytest.raises(ValueError, match="segmentation map"):
+        predictor.predict_rgbd(sample["depth"], c["K"], depth_scale=c["depth_scale"], per_object=2)
+    with pytest.raises(ValueError, match="outside 0-255"):
+        predictor.predict_rgbd(sample["depth"], c["K"], segmentation=labels.astype(np.int32) * 200)
+
