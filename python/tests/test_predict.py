@@ -103,7 +103,7 @@ def test_gripper_meshes(sample_result):
 
 
 def test_per_object_grasps_from_a_segmentation(predictor, sample, sample_result):
-    # Two "objects": the left and the right half of the image, as a label PNG for the CLI too.
+    # Two "objects": the left and the right half of the image.
     h, w = sample["depth"].shape
     labels = np.where(np.arange(w)[None, :] < w // 2, 1, 2).repeat(h, axis=0).astype(np.uint8)
     c = sample["camera"]
