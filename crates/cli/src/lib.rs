@@ -17,7 +17,10 @@
 //!
 //! The application layer: [`service`] (one prediction from checked sensor input to a
 //! [`report::GraspReport`], models loaded once), [`predict`] (`mmgrasp predict`), [`serve`]
-//! (`mmgrasp serve`, HTTP), [`show`] (pictures). Frames and units: `docs/frames.md`.
+//! (`mmgrasp serve`, HTTP), [`show`] (pictures), [`model`] and [`instructed`] (loading the shipped
+//! or a trained model pair), [`detect`] (a detector over a dataset, for `mmgrasp eval`),
+//! [`allocator`]. What only the binary's commands need lives in the binary. Frames and units:
+//! `docs/frames.md`.
 
 pub use mmgrasp_baseline as baseline;
 pub use mmgrasp_data as data;
@@ -30,16 +33,11 @@ pub use mmgrasp_sim as sim;
 pub use mmgrasp_synth as synth;
 
 pub mod allocator;
-pub mod bench;
 pub mod detect;
 pub mod instructed;
 pub mod model;
-pub mod plot;
 pub mod predict;
 pub mod report;
-pub mod scene_list;
 pub mod serve;
 pub mod service;
 pub mod show;
-pub mod simulate;
-pub mod stage2;

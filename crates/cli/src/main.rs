@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+mod app;
 mod commands;
 
 use commands::{bench, data, demo, detect, eval, serve, sim, train};

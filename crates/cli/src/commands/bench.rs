@@ -17,7 +17,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     println!("benchmarking the evaluator (peer figures: graspnetAPI 1.2.11 on a 2-core machine)");
     print!(
         "{}",
-        mmgrasp::bench::table(&mmgrasp::bench::run_eval_bench(quick)?)
+        crate::app::eval_bench::table(&crate::app::eval_bench::run_eval_bench(quick)?)
     );
     Ok(())
 }

@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
+use crate::app::scene_list::parse_scene_list;
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
-use mmgrasp::scene_list::parse_scene_list;
 
 #[derive(Subcommand)]
 pub enum DataCommand {

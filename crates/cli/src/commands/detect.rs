@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
+use crate::app::scene_list::parse_scene_list;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
-use mmgrasp::scene_list::parse_scene_list;
 
 use super::CameraArg;
 

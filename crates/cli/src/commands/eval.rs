@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
+use crate::app::scene_list::parse_scene_list;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use mmgrasp::eval::{evaluate_dataset, EvalOptions, EvalRequest, GraspLog, Judged, Split};
-use mmgrasp::scene_list::parse_scene_list;
 
 use super::CameraArg;
 

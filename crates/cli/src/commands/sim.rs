@@ -25,7 +25,7 @@ pub struct SimArgs {
     /// mmgrasp (the whole pipeline), classical (antipodal detector + keyword target pick),
     /// random (antipodal, instruction-blind) or oracle (ground-truth target and labels).
     #[arg(long, value_enum, default_value = "mmgrasp")]
-    policy: mmgrasp::simulate::PolicyKind,
+    policy: crate::app::simulate::PolicyKind,
     /// Per-trial JSON and summary.json go here.
     #[arg(long, default_value = "runs/sim")]
     out: PathBuf,
@@ -65,10 +65,10 @@ pub fn run(args: SimArgs) -> Result<()> {
         semantic,
         protocol,
     } = args;
-    if demonstrations.is_some() && policy != mmgrasp::simulate::PolicyKind::Oracle {
+    if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
     }
-    let summary = mmgrasp::simulate::run(&mmgrasp::simulate::SimRequest {
+    let summary = crate::app::simulate::run(&crate::app::simulate::SimRequest {
         trials,
         seed,
         policy,
@@ -83,7 +83,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             ProtocolArg::Strict => mmgrasp::sim::episode::Protocol::Strict,
         },
     })?;
-    mmgrasp::simulate::print_summary(&summary);
+    crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());
     Ok(())
 }

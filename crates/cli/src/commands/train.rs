@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
+use crate::app::scene_list::parse_scene_list;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use mmgrasp::scene_list::parse_scene_list;
 
 /// The arguments of `mmgrasp train`.
 #[derive(Args)]
@@ -110,7 +110,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
             None => (0..100).collect(),
         };
-        return mmgrasp::stage2::run_stage2(&mmgrasp::stage2::Stage2Run {
+        return crate::app::stage2::run_stage2(&crate::app::stage2::Stage2Run {
             data: data.unwrap_or_else(|| PathBuf::from("bench")),
             out,
             train_scenes: scenes,
@@ -294,7 +294,7 @@ fn run_train(
         // Redraw the learning curves after each validation, so a long run can be watched.
         if p.validation_ap != last_drawn.get() {
             last_drawn.set(p.validation_ap);
-            if let Err(e) = mmgrasp::plot::draw_learning_curves(out) {
+            if let Err(e) = crate::app::plot::draw_learning_curves(out) {
                 tracing::warn!("learning curves: {e:#}");
             }
         }
@@ -342,7 +342,7 @@ fn run_train(
             out.join("checkpoint").display()
         );
     }
-    if let Some(png) = mmgrasp::plot::draw_learning_curves(out)? {
+    if let Some(png) = crate::app::plot::draw_learning_curves(out)? {
         println!("learning curves drawn to {}", png.display());
     }
     Ok(())

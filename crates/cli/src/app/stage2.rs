@@ -18,7 +18,7 @@ use mmgrasp_semantic::stage2::{
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::instructions::Phrasing;
 
-use crate::model::TrainedModel;
+use mmgrasp::model::TrainedModel;
 
 /// Settings of one Stage-2 run.
 #[derive(Debug, Clone)]

@@ -343,14 +343,14 @@ fn picture(moment: &Moment, library: &ObjectLibrary, path: &Path) -> Result<()> 
         .map(|g| (g.transformed(&cam.pose.inverse()), [255, 220, 0]))
         .into_iter()
         .collect();
-    crate::show::draw_on_image(&frame.rgb, &INTRINSICS, &[], &grasps, path)
+    mmgrasp::show::draw_on_image(&frame.rgb, &INTRINSICS, &[], &grasps, path)
 }
 
 /// Runs the trials.
 pub fn run(req: &SimRequest) -> Result<SimSummary> {
     let library = ObjectLibrary::generate(&LibraryConfig::default(), 0);
     std::fs::create_dir_all(&req.out).with_context(|| format!("creating {}", req.out.display()))?;
-    let load = || crate::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref());
+    let load = || mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref());
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
         (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy { grounder: load()? }),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
