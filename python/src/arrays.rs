@@ -192,20 +192,30 @@ pub fn rgb(obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
     })
 }
 
-/// An `(H, W)` mask: non-zero (or True) pixels are kept.
-pub fn segmentation(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
-    let name = "segmentation";
+/// An `(H, W)` array of one of the dtype `kinds` with its (width, height); `what` names the
+/// expected values in the error.
+fn plane<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    kinds: &[char],
+    what: &str,
+) -> PyResult<(Array<'py>, u32, u32)> {
     let a = Array::of(obj, name)?;
-    if a.shape.len() != 2 || !matches!(a.kind, 'u' | 'i') {
+    if a.shape.len() != 2 || !kinds.contains(&a.kind) {
         return Err(invalid(
             name,
-            format!(
-                "must be an (H, W) integer label image (0 = background, 1-255 = objects), found {}",
-                a.describe()
-            ),
+            format!("must be an (H, W) {what}, found {}", a.describe()),
         ));
     }
     let (width, height) = image_size(name, &a)?;
+    Ok((a, width, height))
+}
+
+/// An `(H, W)` integer label image: 0 = background, 1-255 = objects.
+pub fn segmentation(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
+    let name = "segmentation";
+    let what = "integer label image (0 = background, 1-255 = objects)";
+    let (a, width, height) = plane(obj, name, &['u', 'i'], what)?;
     let labels: Vec<i64> = a.values("int64")?;
     if let Some(bad) = labels.iter().find(|l| !(0..=255).contains(*l)) {
         return Err(invalid(name, format!("label {bad} is outside 0-255")));
@@ -217,20 +227,10 @@ pub fn segmentation(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
     })
 }
 
-/// `(H, W)` bool / integer mask, non-zero = keep.
+/// An `(H, W)` mask: non-zero (or True) pixels are kept.
 pub fn mask(obj: &Bound<'_, PyAny>) -> PyResult<LabelImage> {
-    let name = "mask";
-    let a = Array::of(obj, name)?;
-    if a.shape.len() != 2 || !matches!(a.kind, 'b' | 'u' | 'i') {
-        return Err(invalid(
-            name,
-            format!(
-                "must be an (H, W) bool or integer image (non-zero = keep), found {}",
-                a.describe()
-            ),
-        ));
-    }
-    let (width, height) = image_size(name, &a)?;
+    let what = "bool or integer image (non-zero = keep)";
+    let (a, width, height) = plane(obj, "mask", &['b', 'u', 'i'], what)?;
     let keep: Vec<bool> = a.values("bool")?;
     Ok(Image {
         width,
