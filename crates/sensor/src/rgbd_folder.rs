@@ -113,8 +113,10 @@ impl RgbdFiles {
         need_rgb: bool,
     ) -> Result<(RgbdImages, Camera), SensorError> {
         if need_rgb && self.rgb.is_none() {
-            let rgb = self.depth.with_file_name("rgb.png");
-            return Err(missing(&rgb, "the RGB image (an instruction needs it)"));
+            return Err(missing(
+                &self.depth,
+                "the RGB image beside this depth image (rgb.png; rgb/NNNN.png in GraspNet's layout), which an instruction needs,",
+            ));
         }
         let depth = read_bounded(&self.depth, MAX_IMAGE_BYTES)?;
         let rgb = self
