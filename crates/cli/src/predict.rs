@@ -149,18 +149,19 @@ fn read_image(path: &Path) -> Result<Vec<u8>> {
 }
 
 /// The scene of the arguments.
-fn scene(a: &PredictArgs) -> Result<Scene> {
+/// The scene of the arguments, and the label image an `--rgbd` folder holds beside the frame.
+fn scene(a: &PredictArgs) -> Result<(Scene, Option<PathBuf>)> {
     let mask = a.mask.as_deref().map(read_image).transpose()?;
     if let Some(c) = &a.cloud {
         if a.mask.is_some() {
             bail!("--mask is for depth images; crop a cloud with --workspace");
         }
-        return Ok(Scene::Cloud(mmgrasp_sensor::cloud::read_cloud(c)?));
+        return Ok((Scene::Cloud(mmgrasp_sensor::cloud::read_cloud(c)?), None));
     }
     if let Some(dir) = &a.rgbd {
         let files = RgbdFiles::locate(dir, a.image)?;
         let (images, camera) = files.read(mask.as_deref(), a.text.is_some())?;
-        return Ok(Scene::Rgbd { images, camera });
+        return Ok((Scene::Rgbd { images, camera }, files.label));
     }
     if let Some(d) = &a.depth {
         let cam_path = a
@@ -171,21 +172,21 @@ fn scene(a: &PredictArgs) -> Result<Scene> {
         let depth = read_image(d)?;
         let rgb = a.rgb.as_deref().map(read_image).transpose()?;
         let images = decode_images(&depth, rgb.as_deref(), mask.as_deref())?;
-        return Ok(Scene::Rgbd { images, camera });
+        return Ok((Scene::Rgbd { images, camera }, None));
     }
     bail!("give a scene: --cloud FILE, --rgbd DIR, or --depth PNG --camera FILE [--rgb PNG]")
 }
 
 /// The segmentation map of the arguments: `--segmentation`, or with `--per-object` the label
 /// image of a GraspNet `--rgbd` frame.
-fn segmentation(a: &PredictArgs) -> Result<Option<LabelImage>> {
-    let path = match (&a.segmentation, &a.rgbd, a.per_object) {
-        (Some(p), _, _) => p.clone(),
-        (None, Some(dir), Some(_)) => match RgbdFiles::locate(dir, a.image)?.label {
+fn segmentation(a: &PredictArgs, folder_label: Option<PathBuf>) -> Result<Option<LabelImage>> {
+    let path = match (&a.segmentation, a.per_object) {
+        (Some(p), _) => p.clone(),
+        (None, Some(_)) => match folder_label {
             Some(p) => p,
             None => bail!("--per-object needs a segmentation map: give --segmentation PNG"),
         },
-        _ => return Ok(None),
+        (None, None) => return Ok(None),
     };
     let bytes = read_image(&path)?;
     let labels =
@@ -195,8 +196,9 @@ fn segmentation(a: &PredictArgs) -> Result<Option<LabelImage>> {
 
 /// The request of the arguments.
 pub fn request(a: &PredictArgs) -> Result<PredictRequest> {
-    let mut req = PredictRequest::new(scene(a)?);
-    req.segmentation = segmentation(a)?;
+    let (scene, folder_label) = scene(a)?;
+    let mut req = PredictRequest::new(scene);
+    req.segmentation = segmentation(a, folder_label)?;
     req.per_object = a.per_object;
     req.instruction = a.text.clone();
     req.workspace = a.workspace.as_deref().map(Workspace::parse).transpose()?;

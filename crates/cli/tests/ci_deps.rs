@@ -24,7 +24,8 @@ fn executable(path: &Path, body: &str) {
     Command::new("chmod").arg("+x").arg(path).status().unwrap();
 }
 
-/// Runs ci-deps.sh on a PATH of only `bin` plus the shell's basics; returns what apt-get was asked.
+/// Runs ci-deps.sh with `bin` as the whole PATH (so node and npm are there only when the case puts
+/// them there); returns what apt-get was asked.
 fn apt_calls(chromium: bool, node: bool, npm: bool) -> String {
     let dir = scratch(&format!("{chromium}-{node}-{npm}"));
     let bin = dir.join("bin");
@@ -44,9 +45,9 @@ fn apt_calls(chromium: bool, node: bool, npm: bool) -> String {
     if chromium {
         executable(&browser, "true");
     }
-    let status = Command::new("bash")
+    let status = Command::new("/bin/bash")
         .arg(repo().join("scripts/ci-deps.sh"))
-        .env("PATH", format!("{}:/usr/bin:/bin", bin.display()))
+        .env("PATH", &bin)
         .env("MMGRASP_CHROMIUM", &browser)
         .env("MMGRASP_APT_GET", bin.join("apt-get"))
         .status()

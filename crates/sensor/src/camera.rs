@@ -249,9 +249,7 @@ impl CameraFile {
 pub fn read_camera_file(path: &std::path::Path) -> Result<CameraFile, SensorError> {
     let bytes = crate::error::read_bounded(path, crate::limits::MAX_CONFIG_BYTES)?;
     let input = path.display().to_string();
-    let text =
-        std::str::from_utf8(&bytes).map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
-    parse_camera_file(&input, text)
+    parse_camera_file(&input, crate::config::utf8(&input, &bytes)?)
 }
 
 /// Reads and checks a camera file (TOML, JSON or ROS camera_info YAML).

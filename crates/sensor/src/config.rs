@@ -18,11 +18,14 @@ pub fn parse_config<T: DeserializeOwned>(input: &str, text: &str) -> Result<T, S
     }
 }
 
+/// A text file's bytes as UTF-8, or a format error naming `input`.
+pub fn utf8<'a>(input: &str, bytes: &'a [u8]) -> Result<&'a str, SensorError> {
+    std::str::from_utf8(bytes).map_err(|_| SensorError::format(input, "not UTF-8 text"))
+}
+
 /// Reads a TOML or JSON file (by its first character).
 pub fn read_config<T: DeserializeOwned>(path: &Path) -> Result<T, SensorError> {
     let bytes = read_bounded(path, MAX_CONFIG_BYTES)?;
     let input = path.display().to_string();
-    let text =
-        std::str::from_utf8(&bytes).map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
-    parse_config(&input, text)
+    parse_config(&input, utf8(&input, &bytes)?)
 }

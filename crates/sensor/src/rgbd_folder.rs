@@ -169,9 +169,7 @@ pub fn read_camera_for(path: &Path, size: (u32, u32)) -> Result<Camera, SensorEr
     let camera = if crate::depth_npy::is_npy(&bytes) {
         camera_from_k(&input, parse_k_npy(&input, &bytes)?, size)?
     } else {
-        let text = std::str::from_utf8(&bytes)
-            .map_err(|_| SensorError::format(&input, "not UTF-8 text"))?;
-        crate::camera::parse_camera(&input, text)?
+        crate::camera::parse_camera(&input, crate::config::utf8(&input, &bytes)?)?
     };
     if camera.size != size {
         return Err(SensorError::invalid(
