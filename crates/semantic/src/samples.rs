@@ -347,7 +347,7 @@ fn frame_features(
 }
 
 /// The most frequent `Some` value, None when there is none (ties: the smallest id).
-fn majority(ids: impl Iterator<Item = Option<u32>>) -> Option<u32> {
+pub(crate) fn majority(ids: impl Iterator<Item = Option<u32>>) -> Option<u32> {
     let mut counts: std::collections::BTreeMap<u32, usize> = Default::default();
     for id in ids.flatten() {
         *counts.entry(id).or_default() += 1;

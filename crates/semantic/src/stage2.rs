@@ -40,6 +40,30 @@ impl Stage2Config {
     }
 }
 
+impl Stage2Config {
+    /// The optimiser's schedule.
+    pub fn schedule(&self) -> Schedule {
+        Schedule {
+            epochs: self.epochs,
+            lr: self.lr,
+            decay_every: self.decay_every,
+            batch: self.batch,
+            seed: self.seed,
+        }
+    }
+}
+
+/// Adam's schedule: `epochs` epochs, lr × 0.1 every `decay_every`, `batch` samples per step, the
+/// shuffling seed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    pub epochs: usize,
+    pub lr: f64,
+    pub decay_every: usize,
+    pub batch: usize,
+    pub seed: u64,
+}
+
 /// Mixes the epoch into the shuffling seed (the golden-ratio constant, as in Stage 1).
 const EPOCH_SEED_STRIDE: u64 = 0x9E37_79B9;
 
@@ -104,8 +128,8 @@ pub fn train(
 ) -> Result<Vec<EpochLog>> {
     fit(
         map,
-        data,
-        (cfg, start),
+        &data.samples,
+        (cfg.schedule(), start),
         on_epoch,
         |s| s.expert,
         |s, e| stage2_loss(&net.forward_all(&input(data, s))?, e, target_box(data, s)),
@@ -143,8 +167,8 @@ pub fn train_matcher(
 ) -> Result<Vec<EpochLog>> {
     fit(
         map,
-        data,
-        (cfg, start),
+        &data.samples,
+        (cfg.schedule(), start),
         on_epoch,
         |s| target_box(data, s),
         |s, b| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
@@ -155,13 +179,13 @@ pub fn train_matcher(
 /// (the others are skipped), minimising `loss(sample, target)`, epochs `start..`. Each epoch's order
 /// comes from its own seed, so a resumed run sees the orders an uninterrupted one would (Adam's
 /// moments restart, as in Stage 1).
-fn fit(
+pub(crate) fn fit<S, T>(
     map: &VarMap,
-    data: &Stage2Data,
-    (cfg, start): (&Stage2Config, usize),
+    samples: &[S],
+    (cfg, start): (Schedule, usize),
     mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
-    target: impl Fn(&Sample) -> Option<usize>,
-    loss: impl Fn(&Sample, usize) -> candle_core::Result<Tensor>,
+    target: impl Fn(&S) -> Option<T>,
+    loss: impl Fn(&S, T) -> candle_core::Result<Tensor>,
 ) -> Result<Vec<EpochLog>> {
     let mut opt = AdamW::new(
         map.all_vars(),
@@ -171,8 +195,8 @@ fn fit(
             ..ParamsAdamW::default()
         },
     )?;
-    let targeted: Vec<usize> = (0..data.samples.len())
-        .filter(|&i| target(&data.samples[i]).is_some())
+    let targeted: Vec<usize> = (0..samples.len())
+        .filter(|&i| target(&samples[i]).is_some())
         .collect();
     let mut logs = Vec::new();
     for epoch in start..cfg.epochs {
@@ -187,7 +211,7 @@ fn fit(
         for batch in order.chunks(cfg.batch.max(1)) {
             let mut sum: Option<Tensor> = None;
             for &i in batch {
-                let s = &data.samples[i];
+                let s = &samples[i];
                 let l = loss(s, target(s).expect("filtered to samples with a target"))?;
                 sum = Some(match sum {
                     Some(a) => (a + l)?,

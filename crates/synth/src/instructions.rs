@@ -9,7 +9,7 @@
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::objects::{Affordance, Category, ObjectLibrary, ShapeWord};
+use crate::objects::{Affordance, Category, ObjectLibrary, ShapeWord, PALETTE};
 use crate::scene::SettledScene;
 
 /// How an instruction names its target.
@@ -249,6 +249,75 @@ fn spatial<R: Rng>(
     Some((text, fits))
 }
 
+/// The `target` of an instruction that names nothing in the scene.
+pub const NO_TARGET: u32 = u32::MAX;
+
+/// Instructions that fit no object of the scene, for the "not found" answer: a category none of
+/// the objects has ("give me the banana"), a colour none has ("grasp a purple object"), a class
+/// none fits ("I need a tool"), each with the template's verbs of `phrasing`. Their `satisfied_by` is
+/// empty and `target` [`NO_TARGET`]; at most `per_kind` of each kind, deterministic in `seed`.
+pub fn absent_instructions(
+    objs: &[ObjectFacts],
+    phrasing: Phrasing,
+    per_kind: usize,
+    seed: u64,
+) -> Vec<Instruction> {
+    use InstructionKind as K;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut all: Vec<Category> = Category::TRAINING.to_vec();
+    all.extend(Category::UNKNOWN);
+    let absent_categories: Vec<Category> = all
+        .into_iter()
+        .filter(|c| objs.iter().all(|o| o.category != *c))
+        .collect();
+    let absent_colours: Vec<&str> = PALETTE
+        .iter()
+        .map(|(name, _)| *name)
+        .filter(|c| objs.iter().all(|o| o.colour != *c))
+        .collect();
+    let mut classes: Vec<&str> = Vec::new();
+    for c in Category::TRAINING.iter().chain(&Category::UNKNOWN) {
+        if let Some(w) = class_word(*c) {
+            if !classes.contains(&w) && objs.iter().all(|o| class_word(o.category) != Some(w)) {
+                classes.push(w);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let mut push = |text: String, kind| {
+        out.push(Instruction {
+            text,
+            target: NO_TARGET,
+            satisfied_by: Vec::new(),
+            kind,
+            phrasing,
+        })
+    };
+    for c in sample(&mut rng, &absent_categories, per_kind) {
+        let verb = pick(&mut rng, verbs(K::Name, phrasing));
+        push(format!("{verb} {}", label(c, phrasing)), K::Name);
+    }
+    for colour in sample(&mut rng, &absent_colours, per_kind) {
+        let verb = pick(&mut rng, verbs(K::Attribute, phrasing));
+        push(format!("{verb} {colour} object"), K::Attribute);
+    }
+    for w in sample(&mut rng, &classes, per_kind) {
+        let verb = pick(&mut rng, verbs(K::Class, phrasing));
+        push(format!("{verb} {w}"), K::Class);
+    }
+    out
+}
+
+/// Up to `n` distinct items of `items`, in a seeded order.
+fn sample<T: Copy, R: Rng>(rng: &mut R, items: &[T], n: usize) -> Vec<T> {
+    let mut idx: Vec<usize> = (0..items.len()).collect();
+    for i in 0..idx.len().min(n) {
+        let j = rng.random_range(i..idx.len());
+        idx.swap(i, j);
+    }
+    idx.into_iter().take(n).map(|i| items[i]).collect()
+}
+
 /// Whether an instruction has exactly one correct target.
 pub fn is_unambiguous(i: &Instruction) -> bool {
     i.satisfied_by.len() == 1
@@ -348,6 +417,28 @@ mod tests {
                 assert!(t.position[1] < anchor.position[1], "{i:?}");
             }
         }
+    }
+
+    #[test]
+    fn absent_instructions_fit_no_object() {
+        let objs = scene();
+        let absent = instructions_for_absent(&objs);
+        assert!(absent.len() >= 6, "{absent:?}");
+        for i in &absent {
+            assert!(i.satisfied_by.is_empty() && i.target == NO_TARGET);
+            for o in &objs {
+                assert!(!i.text.ends_with(o.category.label()), "{} names {o:?}", i.text);
+                assert!(!i.text.contains(&format!(" {} ", o.colour)), "{}", i.text);
+            }
+            // Cups, containers and fruit are in the scene: only the other classes are absent.
+            assert!(!i.text.ends_with(" cup") && !i.text.ends_with("fruit"), "{}", i.text);
+        }
+        assert!(absent.iter().any(|i| i.kind == InstructionKind::Class));
+        assert_eq!(absent, instructions_for_absent(&objs), "deterministic");
+    }
+
+    fn instructions_for_absent(objs: &[ObjectFacts]) -> Vec<Instruction> {
+        absent_instructions(objs, Phrasing::Seen, 2, 7)
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! plots, scene lists, the simulation runner and the Stage-2 training run.
 
 pub mod eval_bench;
+pub mod grounding;
 pub mod plot;
 pub mod scene_list;
 pub mod simulate;

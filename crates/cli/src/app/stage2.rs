@@ -66,7 +66,7 @@ fn resume_point(
     Ok(done)
 }
 
-fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
+pub(crate) fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(len as u64);
     b.set_style(
         indicatif::ProgressStyle::with_template(&format!(
@@ -115,6 +115,13 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Saves `map` to `path` through a temporary file, so a stop mid-write keeps the previous file.
+pub(crate) fn write_atomic_safetensors(map: &candle_nn::VarMap, path: &Path) -> Result<()> {
+    let tmp = path.with_extension("partial.safetensors");
+    map.save(&tmp)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Appends the epoch's log line (with its variant) to `metrics` and checkpoints the variant's weights
 /// atomically as `out/<variant>.safetensors`.
 fn record_epoch(
@@ -132,10 +139,7 @@ fn record_epoch(
         .open(metrics)
         .with_context(|| format!("opening {}", metrics.display()))?;
     writeln!(f, "{line}").with_context(|| format!("writing {}", metrics.display()))?;
-    let tmp = out.join(format!("{variant}.partial.safetensors"));
-    map.save(&tmp)?;
-    let dst = out.join(format!("{variant}.safetensors"));
-    std::fs::rename(&tmp, &dst).with_context(|| format!("writing {}", dst.display()))
+    write_atomic_safetensors(map, &out.join(format!("{variant}.safetensors")))
 }
 
 /// A learner thread's result, a panic turned into an error.

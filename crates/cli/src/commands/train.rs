@@ -78,6 +78,13 @@ pub struct TrainArgs {
     /// learns to choose from (default: the built-in one); use the pair together afterwards.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Stage 2: train and report only the object reasoner (which box an instruction means, or
+    /// "not found"), on every frame of the training scenes.
+    #[arg(long)]
+    reasoner_only: bool,
+    /// Stage 2: epochs of the object reasoner.
+    #[arg(long, default_value_t = 12)]
+    reasoner_epochs: usize,
 }
 
 /// Runs `mmgrasp train`.
@@ -104,12 +111,38 @@ pub fn run(args: TrainArgs) -> Result<()> {
         image_size,
         no_grounding_head,
         model,
+        reasoner_only,
+        reasoner_epochs,
     } = args;
     if stage == 2 {
         let scenes = match scenes {
             Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
             None => (0..100).collect(),
         };
+        if reasoner_only {
+            let validation: Vec<u32> = match &validation_scenes {
+                Some(v) => parse_scene_list(v).map_err(anyhow::Error::msg)?,
+                None => mmgrasp::net::train::VALIDATION_SCENES.collect(),
+            };
+            crate::app::grounding::run_grounding(&crate::app::grounding::GroundingRun {
+                data: data.unwrap_or_else(|| PathBuf::from("bench")),
+                out,
+                train_scenes: scenes.iter().copied().filter(|s| !validation.contains(s)).collect(),
+                validation_scenes: validation,
+                test_scenes: parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?,
+                test_stride: 2,
+                schedule: mmgrasp_semantic::stage2::Schedule {
+                    epochs: reasoner_epochs,
+                    lr: 1e-3,
+                    decay_every: reasoner_epochs.div_ceil(3) * 2,
+                    batch: 16,
+                    seed: seed.unwrap_or(0),
+                },
+                model: Default::default(),
+                resume,
+            })?;
+            return Ok(());
+        }
         return crate::app::stage2::run_stage2(&crate::app::stage2::Stage2Run {
             data: data.unwrap_or_else(|| PathBuf::from("bench")),
             out,

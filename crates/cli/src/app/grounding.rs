@@ -1,0 +1,232 @@
+//! `mmgrasp train --stage 2 --reasoner-only` and the first part of `--stage 2`: the object
+//! reasoner (which box an instruction means, or none) trained on every frame of the training
+//! scenes, its "not found" threshold chosen on validation scenes, measured on the test scenes by
+//! instruction kind and phrasing. Writes `OUT/grounding/`: the sets (reused), `reasoner.safetensors`,
+//! `reasoner.json` (its config and threshold), `metrics.jsonl` and `summary.json`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use mmgrasp_data::Camera;
+use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::grounding::{choose_threshold, score, summarise, train, Summary};
+use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
+use mmgrasp_semantic::image_encoder::ImageEncoder;
+use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
+use mmgrasp_semantic::stage2::Schedule;
+use mmgrasp_semantic::text::TextEncoder;
+use mmgrasp_synth::instructions::Phrasing;
+use serde::{Deserialize, Serialize};
+
+/// Instructions that fit no object, per kind (name, colour, class) and frame.
+pub const ABSENT_PER_KIND: usize = 1;
+/// At most this share of answerable validation instructions may be refused ("not found").
+pub const MAX_ANSWERABLE_REFUSED: f64 = 0.05;
+
+/// Settings of one reasoner run.
+#[derive(Debug, Clone)]
+pub struct GroundingRun {
+    pub data: PathBuf,
+    /// The run's folder; the reasoner's files go to `out/grounding/`.
+    pub out: PathBuf,
+    pub train_scenes: Vec<u32>,
+    pub validation_scenes: Vec<u32>,
+    pub test_scenes: Vec<u32>,
+    /// Every n-th test frame.
+    pub test_stride: usize,
+    pub schedule: Schedule,
+    pub model: ReasonerConfig,
+    pub resume: bool,
+}
+
+/// What `reasoner.json` holds: enough to load and use the reasoner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReasonerFile {
+    pub model: ReasonerConfig,
+    /// "Not found" when p(none) is at least this.
+    pub threshold: f64,
+    pub schedule: Schedule,
+    pub epochs_done: usize,
+}
+
+fn set(
+    run: &GroundingRun,
+    dir: &Path,
+    stem: &str,
+    scenes: &[u32],
+    stride: usize,
+    phrasings: &[Phrasing],
+    enc: (&TextEncoder, &ImageEncoder, &candle_core::Device),
+) -> Result<GroundingSet> {
+    let path = dir.join(stem);
+    if path.with_extension("json").is_file() {
+        if let Ok(s) = GroundingSet::load(&path, enc.2) {
+            return Ok(s);
+        }
+    }
+    let spec = GroundingSpec {
+        root: &run.data,
+        camera: Camera::Realsense,
+        scenes,
+        frame_stride: stride,
+        phrasings,
+        absent_per_kind: ABSENT_PER_KIND,
+        seed: run.schedule.seed,
+    };
+    let b = super::stage2::bar(0, &format!("{stem} frames"));
+    let s = build(&spec, enc.0, enc.1, enc.2, |done, total| {
+        b.set_length(total as u64);
+        b.set_position(done as u64);
+    })?;
+    b.finish_and_clear();
+    s.save(&path)?;
+    Ok(s)
+}
+
+/// Trains (or resumes) the reasoner and reports it; returns its folder's summary.
+pub fn run_grounding(run: &GroundingRun) -> Result<GroundingReport> {
+    let dir = run.out.join("grounding");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let device = candle_core::Device::Cpu;
+    let home = ModelHome::from_env();
+    let text = TextEncoder::load(&home.text_model(), &device)?;
+    let image = ImageEncoder::load(&home.image_model(), &device)?;
+    let enc = (&text, &image, &device);
+    let t0 = std::time::Instant::now();
+    let seen = [Phrasing::Seen];
+    let both = [Phrasing::Seen, Phrasing::Unseen];
+    let train_set = set(run, &dir, "train", &run.train_scenes, 1, &seen, enc)?;
+    let validation = set(run, &dir, "validation", &run.validation_scenes, 1, &seen, enc)?;
+    let test = set(run, &dir, "test", &run.test_scenes, run.test_stride, &both, enc)?;
+    println!(
+        "grounding sets: {} / {} / {} frames, {} / {} / {} instructions (train / validation / test) in {:.0} s",
+        train_set.frames.len(),
+        validation.frames.len(),
+        test.frames.len(),
+        train_set.samples.len(),
+        validation.samples.len(),
+        test.samples.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let (mut map, net) = init_reasoner(&run.model, run.schedule.seed, &device)?;
+    let weights = dir.join("reasoner.safetensors");
+    let metrics = dir.join("metrics.jsonl");
+    let info = dir.join("reasoner.json");
+    let mut start = 0;
+    if run.resume && weights.is_file() && info.is_file() {
+        let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
+        map.load(&weights)
+            .with_context(|| format!("resuming from {}", weights.display()))?;
+        start = f.epochs_done;
+    } else {
+        std::fs::write(&metrics, b"")?;
+    }
+    let bar = super::stage2::bar(run.schedule.epochs, "epochs (reasoner)");
+    bar.set_position(start as u64);
+    train(&net, &map, &train_set, run.schedule, start, |log, map| {
+        let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
+        let line = serde_json::json!({
+            "epoch": log.epoch, "lr": log.lr, "loss": log.loss, "seconds": log.seconds,
+            "validation_grounded": v.grounded_ignoring_none, "validation_by_kind": v.by_kind,
+        });
+        let write = || -> Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&metrics)?;
+            writeln!(f, "{line}")?;
+            super::stage2::write_atomic_safetensors(map, &weights)?;
+            let file = ReasonerFile {
+                model: run.model.clone(),
+                threshold: 1.0,
+                schedule: run.schedule,
+                epochs_done: log.epoch + 1,
+            };
+            std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
+            Ok(())
+        };
+        write().map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
+        bar.set_message(format!(
+            "loss {:.3}, validation {:.1} %",
+            log.loss,
+            100.0 * v.grounded_ignoring_none
+        ));
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let validated = score(&net, &validation, Phrasing::Seen)?;
+    let threshold = choose_threshold(&validated, MAX_ANSWERABLE_REFUSED);
+    let file = ReasonerFile {
+        model: run.model.clone(),
+        threshold,
+        schedule: run.schedule,
+        epochs_done: run.schedule.epochs,
+    };
+    std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
+    let report = GroundingReport {
+        validation: summarise(&validated, threshold),
+        test_seen: summarise(&score(&net, &test, Phrasing::Seen)?, threshold),
+        test_unseen: summarise(&score(&net, &test, Phrasing::Unseen)?, threshold),
+    };
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_vec_pretty(&report)?,
+    )?;
+    print_report(&report);
+    Ok(report)
+}
+
+/// The reasoner's figures on the validation and test scenes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GroundingReport {
+    pub validation: Summary,
+    pub test_seen: Summary,
+    pub test_unseen: Summary,
+}
+
+fn print_report(r: &GroundingReport) {
+    println!(
+        "object reasoner, \"not found\" when p(none) >= {:.3} (chosen on validation: at most {:.0} % of answerable ones refused)",
+        r.validation.threshold,
+        100.0 * MAX_ANSWERABLE_REFUSED
+    );
+    println!("| set | answerable | reachable | grounded | ignoring none | absent refused | answerable refused |");
+    println!("|---|---|---|---|---|---|---|");
+    for (name, s) in [
+        ("validation", &r.validation),
+        ("test, seen phrasings", &r.test_seen),
+        ("test, held-out phrasings", &r.test_unseen),
+    ] {
+        println!(
+            "| {name} | {} | {:.1} % | {:.1} % | {:.1} % | {:.1} % of {} | {:.1} % |",
+            s.answerable,
+            100.0 * s.reachable as f64 / s.answerable.max(1) as f64,
+            100.0 * s.grounded,
+            100.0 * s.grounded_ignoring_none,
+            100.0 * s.absent_refused,
+            s.absent,
+            100.0 * s.answerable_refused
+        );
+    }
+    for (name, s) in [("seen", &r.test_seen), ("held out", &r.test_unseen)] {
+        let kinds: Vec<String> = s
+            .by_kind
+            .iter()
+            .map(|(k, (n, g))| format!("{k} {:.1} % of {n}", 100.0 * g))
+            .collect();
+        println!("test by kind ({name}): {}", kinds.join(", "));
+    }
+}
+
+/// A fresh reasoner with seeded initial weights.
+pub fn init_reasoner(
+    cfg: &ReasonerConfig,
+    seed: u64,
+    device: &candle_core::Device,
+) -> Result<(candle_nn::VarMap, ObjectReasoner)> {
+    let map = candle_nn::VarMap::new();
+    let net = ObjectReasoner::load(
+        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
+        cfg,
+    )?;
+    Ok((map, net))
+}

@@ -1,0 +1,199 @@
+//! Training and measuring the object reasoner on a [`GroundingSet`]: which object an instruction
+//! means, by instruction kind, and the "not found" answer with its threshold.
+
+use std::collections::BTreeMap;
+
+use candle_core::{D, Tensor};
+use candle_nn::VarMap;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::grounding_set::{GroundingSample, GroundingSet};
+use crate::reasoner::{reasoner_loss, ObjectReasoner, ReasonerInput};
+use crate::stage2::{fit, EpochLog, Schedule};
+use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
+
+/// The reasoner's logits `[1 + N_b]` for a sample.
+pub fn logits(net: &ObjectReasoner, set: &GroundingSet, s: &GroundingSample) -> Result<Tensor> {
+    let f = &set.frames[s.frame];
+    Ok(net.forward(&ReasonerInput {
+        text: &s.text,
+        objects: &f.descriptors,
+        appearance: &f.appearance,
+    })?)
+}
+
+/// Trains the reasoner (parameters in `map`) by [`reasoner_loss`] on the samples with a correct
+/// box (or none), epochs `start..`.
+pub fn train(
+    net: &ObjectReasoner,
+    map: &VarMap,
+    set: &GroundingSet,
+    schedule: Schedule,
+    start: usize,
+    on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
+) -> Result<Vec<EpochLog>> {
+    fit(
+        map,
+        &set.samples,
+        (schedule, start),
+        on_epoch,
+        |s| Some(set.correct_rows(s)).filter(|r| !r.is_empty()),
+        |s, rows| reasoner_loss(&logits(net, set, s).map_err(to_candle)?, &rows),
+    )
+}
+
+fn to_candle(e: crate::Error) -> candle_core::Error {
+    candle_core::Error::Msg(e.to_string())
+}
+
+/// One sample as the reasoner answered it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Scored {
+    pub kind: InstructionKind,
+    /// The instruction fits no object.
+    pub absent: bool,
+    /// Some box shows a correct object (always false for absent ones).
+    pub reachable: bool,
+    /// The most probable box (ignoring "none") shows a correct object.
+    pub hit: bool,
+    /// The reasoner's probability of "none".
+    pub none: f64,
+}
+
+/// Every sample of `phrasing`, answered.
+pub fn score(net: &ObjectReasoner, set: &GroundingSet, phrasing: Phrasing) -> Result<Vec<Scored>> {
+    let mut out = Vec::new();
+    for s in set
+        .samples
+        .iter()
+        .filter(|s| s.instruction.phrasing == phrasing)
+    {
+        let p: Vec<f32> = candle_nn::ops::softmax(&logits(net, set, s)?, D::Minus1)?.to_vec1()?;
+        let rows = set.correct_rows(s);
+        let best = (1..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b]));
+        out.push(Scored {
+            kind: s.instruction.kind,
+            absent: s.absent(),
+            reachable: !s.absent() && !rows.is_empty(),
+            hit: !s.absent() && best.is_some_and(|b| rows.contains(&b)),
+            none: f64::from(p[0]),
+        });
+    }
+    Ok(out)
+}
+
+/// Rates over scored samples, with "not found" answered when p(none) ≥ the threshold.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub threshold: f64,
+    /// Instructions that fit an object, and of those with a box showing one.
+    pub answerable: usize,
+    pub reachable: usize,
+    /// Answerable ones grounded on a correct box and not refused, over all answerable.
+    pub grounded: f64,
+    /// The same ignoring refusals (the most probable box).
+    pub grounded_ignoring_none: f64,
+    /// Per kind: (answerable instructions, grounded rate with refusals).
+    pub by_kind: BTreeMap<String, (usize, f64)>,
+    /// Instructions that fit no object, and the share refused.
+    pub absent: usize,
+    pub absent_refused: f64,
+    /// Answerable instructions refused.
+    pub answerable_refused: f64,
+}
+
+fn kind_name(k: InstructionKind) -> String {
+    serde_json::to_value(k)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
+}
+
+/// The rates of `scored` at `threshold`.
+pub fn summarise(scored: &[Scored], threshold: f64) -> Summary {
+    let refused = |s: &Scored| s.none >= threshold;
+    let answerable: Vec<&Scored> = scored.iter().filter(|s| !s.absent).collect();
+    let absent: Vec<&Scored> = scored.iter().filter(|s| s.absent).collect();
+    let rate = |n: usize, d: usize| n as f64 / d.max(1) as f64;
+    let mut by_kind: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    for s in &answerable {
+        let e = by_kind.entry(kind_name(s.kind)).or_default();
+        e.0 += 1;
+        e.1 += usize::from(s.hit && !refused(s));
+    }
+    Summary {
+        threshold,
+        answerable: answerable.len(),
+        reachable: answerable.iter().filter(|s| s.reachable).count(),
+        grounded: rate(
+            answerable.iter().filter(|s| s.hit && !refused(s)).count(),
+            answerable.len(),
+        ),
+        grounded_ignoring_none: rate(answerable.iter().filter(|s| s.hit).count(), answerable.len()),
+        by_kind: by_kind
+            .into_iter()
+            .map(|(k, (n, h))| (k, (n, rate(h, n))))
+            .collect(),
+        absent: absent.len(),
+        absent_refused: rate(absent.iter().filter(|s| refused(s)).count(), absent.len()),
+        answerable_refused: rate(
+            answerable.iter().filter(|s| refused(s)).count(),
+            answerable.len(),
+        ),
+    }
+}
+
+/// The "not found" threshold on p(none): the smallest that refuses at most `max_refused` of the
+/// answerable instructions of `scored` (a validation set), so it refuses as many absent ones as
+/// that allows.
+pub fn choose_threshold(scored: &[Scored], max_refused: f64) -> f64 {
+    let mut none: Vec<f64> = scored.iter().filter(|s| !s.absent).map(|s| s.none).collect();
+    if none.is_empty() {
+        return 0.5;
+    }
+    none.sort_by(|a, b| b.total_cmp(a)); // descending
+    let allowed = (max_refused * none.len() as f64).floor() as usize;
+    // Refusing p ≥ t: t just above the (allowed + 1)-th largest answerable p(none).
+    let t = none[allowed.min(none.len() - 1)];
+    next_up(t).min(1.0)
+}
+
+/// The next f64 above `x` (x finite, ≥ 0).
+fn next_up(x: f64) -> f64 {
+    f64::from_bits(x.to_bits() + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(kind: InstructionKind, absent: bool, hit: bool, none: f64) -> Scored {
+        Scored {
+            kind,
+            absent,
+            reachable: !absent,
+            hit,
+            none,
+        }
+    }
+
+    #[test]
+    fn the_threshold_refuses_at_most_the_allowed_share_of_answerable_instructions() {
+        use InstructionKind as K;
+        let mut v: Vec<Scored> = (0..20)
+            .map(|i| s(K::Name, false, i % 2 == 0, f64::from(i) / 100.0))
+            .collect();
+        v.extend((0..10).map(|i| s(K::Attribute, true, false, 0.15 + f64::from(i) / 20.0)));
+        let t = choose_threshold(&v, 0.05);
+        let sum = summarise(&v, t);
+        assert!(sum.answerable_refused <= 0.05, "{sum:?}");
+        assert_eq!(sum.answerable_refused, 0.05, "one of twenty");
+        assert_eq!(sum.absent, 10);
+        assert!(sum.absent_refused >= 0.9, "{sum:?}");
+        assert!((sum.grounded_ignoring_none - 0.5).abs() < 1e-12);
+        assert_eq!(sum.by_kind["name"].0, 20);
+        // Refusing everything grounds nothing.
+        assert_eq!(summarise(&v, 0.0).grounded, 0.0);
+    }
+}

@@ -1,0 +1,306 @@
+//! The object reasoner's training and test data: per frame the object boxes' descriptors and
+//! appearance (no geometric branch, so every frame of a dataset is affordable), per instruction its
+//! token features and the correct boxes; with instructions that fit no object ("not found").
+//!
+//! The boxes' places are in the frame's table frame (the frame the instructions' spatial words
+//! use, as a robot's base frame would be given); their object is the one most of their points show
+//! in the frame's label image.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
+use mmgrasp_data::image::{read_depth, read_label, read_rgb};
+use mmgrasp_data::{Camera, GraspNetRoot};
+use mmgrasp_geometry::{Isometry3, Point3, Rotation3, UnitQuaternion};
+use mmgrasp_synth::instructions::{absent_instructions, instructions_for, Instruction, Phrasing};
+
+use crate::error::{Error, Result};
+use crate::image_encoder::ImageEncoder;
+use crate::objects::object_inputs;
+use crate::reference::ReferenceFrame;
+use crate::samples::{frame_facts, label_object_at, read_library};
+use crate::text::TextEncoder;
+
+/// One frame's objects.
+#[derive(Debug, Clone)]
+pub struct ObjectFrame {
+    pub scene: u32,
+    pub frame: usize,
+    /// Descriptors `[N_b, OBJECT_FEATURES]` and crop appearance `[N_b, 1280]`.
+    pub descriptors: Tensor,
+    pub appearance: Tensor,
+    /// The object (library id) most of each box's points show, None for the table or clutter.
+    pub box_objects: Vec<Option<u32>>,
+}
+
+/// One instruction on one frame.
+#[derive(Debug, Clone)]
+pub struct GroundingSample {
+    /// Index into the frames.
+    pub frame: usize,
+    /// The instruction (`satisfied_by` empty when it fits no object).
+    pub instruction: Instruction,
+    /// Its token features `[T, 384]`.
+    pub text: Tensor,
+}
+
+impl GroundingSample {
+    /// Whether the instruction fits no object of the scene.
+    pub fn absent(&self) -> bool {
+        self.instruction.satisfied_by.is_empty()
+    }
+}
+
+/// Frames and samples of a set of scenes.
+#[derive(Debug, Clone, Default)]
+pub struct GroundingSet {
+    pub frames: Vec<ObjectFrame>,
+    pub samples: Vec<GroundingSample>,
+}
+
+impl GroundingSet {
+    /// The reasoner's correct rows for a sample (row 0 = none, box `b` = row `b + 1`): the boxes of
+    /// a correct object, or none for an absent one; empty when no box shows a correct object.
+    pub fn correct_rows(&self, s: &GroundingSample) -> Vec<usize> {
+        if s.absent() {
+            return vec![0];
+        }
+        self.frames[s.frame]
+            .box_objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.is_some_and(|o| s.instruction.satisfied_by.contains(&o)))
+            .map(|(b, _)| b + 1)
+            .collect()
+    }
+}
+
+/// What to build.
+#[derive(Debug, Clone)]
+pub struct GroundingSpec<'a> {
+    pub root: &'a Path,
+    pub camera: Camera,
+    pub scenes: &'a [u32],
+    /// Every `frame_stride`-th frame of each scene.
+    pub frame_stride: usize,
+    /// Which phrasings (one set of instructions each).
+    pub phrasings: &'a [Phrasing],
+    /// Instructions that fit no object, per kind (name, colour, class) and frame.
+    pub absent_per_kind: usize,
+    pub seed: u64,
+}
+
+fn data_err(e: mmgrasp_data::DataError) -> Error {
+    Error::Dataset(e.to_string())
+}
+
+/// The frame's table frame as seen from its camera (table ← camera 0 ← this camera).
+pub fn table_from_camera(
+    ds: &GraspNetRoot,
+    cam: Camera,
+    scene: u32,
+    frame: usize,
+) -> Result<ReferenceFrame> {
+    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
+    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
+    let pose = poses.get(frame).ok_or_else(|| {
+        Error::Dataset(format!("scene {scene}: no camera pose for frame {frame}"))
+    })?;
+    let m = cam0 * pose;
+    let r = Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned());
+    Ok(ReferenceFrame::from_base(Isometry3::from_parts(
+        nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )))
+}
+
+/// Builds the set of `spec`; `progress` is called after each frame with (done, total).
+pub fn build(
+    spec: &GroundingSpec,
+    text: &TextEncoder,
+    image: &ImageEncoder,
+    device: &Device,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<GroundingSet> {
+    let ds = GraspNetRoot::new(spec.root);
+    let library = read_library(spec.root)?;
+    let mut jobs = Vec::new();
+    for &s in spec.scenes {
+        let n = ds.frame_count(s, spec.camera).map_err(data_err)?;
+        jobs.extend((0..n).step_by(spec.frame_stride.max(1)).map(|f| (s, f)));
+    }
+    let mut out = GroundingSet::default();
+    let mut text_cache: HashMap<String, Tensor> = HashMap::new();
+    for (done, &(scene, frame)) in jobs.iter().enumerate() {
+        let cam = spec.camera;
+        let k = ds.intrinsics(scene, cam).map_err(data_err)?;
+        let depth =
+            read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
+        let label =
+            read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
+        let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png")).map_err(data_err)?;
+        let cloud: Vec<Point3<f64>> = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect();
+        let seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
+        let workspace: Vec<Point3<f64>> = mmgrasp_geometry::workspace::workspace_indices(&cloud, seed)
+            .into_iter()
+            .map(|i| cloud[i])
+            .collect();
+        let reference = table_from_camera(&ds, cam, scene, frame)?;
+        let x = object_inputs(&workspace, &rgb, &k, Some(reference), image, seed, device)?;
+        let box_objects = x
+            .boxes
+            .iter()
+            .map(|b| {
+                crate::samples::majority(
+                    b.points
+                        .iter()
+                        .map(|&i| label_object_at(&label, &k, &workspace[i])),
+                )
+            })
+            .collect();
+        let facts = frame_facts(&ds, &library, cam, scene, frame)?;
+        let fi = out.frames.len();
+        for (pi, &ph) in spec.phrasings.iter().enumerate() {
+            let seed = spec.seed ^ (u64::from(scene) << 20) ^ ((frame as u64) << 4) ^ pi as u64;
+            let mut ins = instructions_for(&facts, ph, seed);
+            ins.extend(absent_instructions(&facts, ph, spec.absent_per_kind, seed));
+            for i in ins {
+                let t = match text_cache.get(&i.text) {
+                    Some(t) => t.clone(),
+                    None => {
+                        let t = text.encode(&[i.text.as_str()])?.tokens.squeeze(0)?;
+                        text_cache.insert(i.text.clone(), t.clone());
+                        t
+                    }
+                };
+                out.samples.push(GroundingSample {
+                    frame: fi,
+                    instruction: i,
+                    text: t,
+                });
+            }
+        }
+        out.frames.push(ObjectFrame {
+            scene,
+            frame,
+            descriptors: x.descriptors,
+            appearance: x.appearance,
+            box_objects,
+        });
+        progress(done + 1, jobs.len());
+    }
+    Ok(out)
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Index {
+    frames: Vec<FrameIndex>,
+    samples: Vec<SampleIndex>,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct FrameIndex {
+    scene: u32,
+    frame: usize,
+    box_objects: Vec<Option<u32>>,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct SampleIndex {
+    frame: usize,
+    instruction: Instruction,
+    /// Index of its text in the distinct texts.
+    text: usize,
+}
+
+impl GroundingSet {
+    /// Writes the set to `stem.safetensors` and `stem.json` (texts stored once each).
+    pub fn save(&self, stem: &Path) -> Result<()> {
+        let mut tensors: HashMap<String, Tensor> = HashMap::new();
+        for (i, f) in self.frames.iter().enumerate() {
+            tensors.insert(format!("f{i}.descriptors"), f.descriptors.clone());
+            tensors.insert(format!("f{i}.appearance"), f.appearance.clone());
+        }
+        let mut texts: HashMap<&str, usize> = HashMap::new();
+        let mut samples = Vec::with_capacity(self.samples.len());
+        for s in &self.samples {
+            let n = texts.len();
+            let t = *texts.entry(s.instruction.text.as_str()).or_insert_with(|| {
+                tensors.insert(format!("t{n}"), s.text.clone());
+                n
+            });
+            samples.push(SampleIndex {
+                frame: s.frame,
+                instruction: s.instruction.clone(),
+                text: t,
+            });
+        }
+        let index = Index {
+            frames: self
+                .frames
+                .iter()
+                .map(|f| FrameIndex {
+                    scene: f.scene,
+                    frame: f.frame,
+                    box_objects: f.box_objects.clone(),
+                })
+                .collect(),
+            samples,
+        };
+        candle_core::safetensors::save(&tensors, stem.with_extension("safetensors"))?;
+        let json = stem.with_extension("json");
+        std::fs::write(
+            &json,
+            serde_json::to_vec(&index).map_err(|e| Error::Dataset(e.to_string()))?,
+        )
+        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))
+    }
+
+    /// Reads what [`GroundingSet::save`] wrote.
+    pub fn load(stem: &Path, device: &Device) -> Result<Self> {
+        let json = stem.with_extension("json");
+        let index: Index = serde_json::from_slice(
+            &std::fs::read(&json)
+                .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?,
+        )
+        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?;
+        let mut t = candle_core::safetensors::load(stem.with_extension("safetensors"), device)?;
+        let mut take = |name: String| {
+            t.remove(&name)
+                .ok_or_else(|| Error::Dataset(format!("{}: no tensor {name}", stem.display())))
+        };
+        let mut frames = Vec::with_capacity(index.frames.len());
+        for (i, f) in index.frames.into_iter().enumerate() {
+            frames.push(ObjectFrame {
+                scene: f.scene,
+                frame: f.frame,
+                descriptors: take(format!("f{i}.descriptors"))?,
+                appearance: take(format!("f{i}.appearance"))?,
+                box_objects: f.box_objects,
+            });
+        }
+        let mut texts: HashMap<usize, Tensor> = HashMap::new();
+        let mut samples = Vec::with_capacity(index.samples.len());
+        for s in index.samples {
+            let text = match texts.get(&s.text) {
+                Some(t) => t.clone(),
+                None => {
+                    let t = take(format!("t{}", s.text))?;
+                    texts.insert(s.text, t.clone());
+                    t
+                }
+            };
+            samples.push(GroundingSample {
+                frame: s.frame,
+                instruction: s.instruction,
+                text,
+            });
+        }
+        Ok(Self { frames, samples })
+    }
+}

@@ -1,0 +1,211 @@
+//! The object reasoner: which object box an instruction means, or none of them.
+//!
+//! The instruction's token features and one token per object box (its [`crate::objects`]
+//! descriptor and crop appearance), with a learned "none" token among the objects, go through
+//! `layers` self-attention blocks (the [`CrossAttention`] of eq. 2-5 with queries, keys and values
+//! from the one joint sequence); each object token's output is scored. Self-attention between the
+//! object tokens is what relations need: for "the cup left of the red box" a cup's token can gather
+//! the anchor's place (its token matches "red box") and compare it with its own.
+//!
+//! Our addition to the seed (whose eq. 1-4 relate words, image tokens and boxes but no box to another
+//! box): the semantic branch's grounding head is this reasoner when configured (see
+//! [`crate::branch`]).
+
+use candle_core::{Module, Result, Tensor, D};
+use candle_nn::{linear, Linear, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use crate::cross_attention::CrossAttention;
+use crate::image_encoder::HEAD_CHANNELS;
+use crate::objects::OBJECT_FEATURES;
+use crate::text::TEXT_CHANNELS;
+
+/// Sizes of the reasoner.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ReasonerConfig {
+    /// Channels of every token.
+    pub dim: usize,
+    /// Attention heads.
+    pub heads: usize,
+    /// Self-attention blocks.
+    pub layers: usize,
+    /// Whether the objects' crop appearance is used (the ablation without it: descriptors only).
+    #[serde(default = "yes")]
+    pub appearance: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for ReasonerConfig {
+    fn default() -> Self {
+        Self {
+            dim: 96,
+            heads: 4,
+            layers: 3,
+            appearance: true,
+        }
+    }
+}
+
+/// One decision's inputs.
+#[derive(Debug, Clone)]
+pub struct ReasonerInput<'a> {
+    /// Instruction token features `[T, 384]`.
+    pub text: &'a Tensor,
+    /// Object descriptors `[N, OBJECT_FEATURES]` (N may be 0).
+    pub objects: &'a Tensor,
+    /// Crop appearance `[N, 1280]`.
+    pub appearance: &'a Tensor,
+}
+
+/// Checkpoint names: `text`, `object.{0,2}`, `appearance`, `kind`, `none`, `layers.{i}.*`, `score`.
+pub struct ObjectReasoner {
+    cfg: ReasonerConfig,
+    text: Linear,
+    object: (Linear, Linear),
+    appearance: Option<Linear>,
+    /// Learned type embeddings `[2, D]`: row 0 for words, row 1 for objects.
+    kind: Tensor,
+    none: Tensor,
+    layers: Vec<CrossAttention>,
+    score: Linear,
+}
+
+impl ObjectReasoner {
+    /// Creates the parameters under `vb`.
+    pub fn load(vb: VarBuilder, cfg: &ReasonerConfig) -> Result<Self> {
+        let d = cfg.dim;
+        let init = candle_nn::Init::Randn {
+            mean: 0.0,
+            stdev: 0.1,
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            text: linear(TEXT_CHANNELS, d, vb.pp("text"))?,
+            object: (
+                linear(OBJECT_FEATURES, d, vb.pp("object.0"))?,
+                linear(d, d, vb.pp("object.2"))?,
+            ),
+            appearance: if cfg.appearance {
+                Some(linear(HEAD_CHANNELS, d, vb.pp("appearance"))?)
+            } else {
+                None
+            },
+            kind: vb.get_with_hints((2, d), "kind", init)?,
+            none: vb.get_with_hints((1, d), "none", init)?,
+            layers: (0..cfg.layers)
+                .map(|i| CrossAttention::load(vb.pp(format!("layers.{i}")), d, cfg.heads))
+                .collect::<Result<_>>()?,
+            // No bias: a constant over the rows cancels in their softmax.
+            score: candle_nn::linear_no_bias(d, 1, vb.pp("score"))?,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ReasonerConfig {
+        &self.cfg
+    }
+
+    /// Logits over "none" (row 0) and the objects, `[1 + N]`.
+    pub fn forward(&self, x: &ReasonerInput) -> Result<Tensor> {
+        let n = x.objects.dim(0)?;
+        let t = x.text.dim(0)?;
+        let words = self
+            .text
+            .forward(x.text)?
+            .broadcast_add(&self.kind.narrow(0, 0, 1)?)?;
+        let mut tokens = vec![words, self.none.clone()];
+        if n > 0 {
+            let mut o = self
+                .object
+                .1
+                .forward(&self.object.0.forward(x.objects)?.relu()?)?;
+            if let Some(a) = &self.appearance {
+                o = (o + a.forward(x.appearance)?)?;
+            }
+            tokens.push(o.broadcast_add(&self.kind.narrow(0, 1, 1)?)?);
+        }
+        let mut h = Tensor::cat(&tokens, 0)?; // [T + 1 + N, D]
+        for layer in &self.layers {
+            h = layer.forward(&h, &h, &h)?;
+        }
+        self.score
+            .forward(&h.narrow(0, t, 1 + n)?)?
+            .squeeze(D::Minus1)
+    }
+}
+
+/// Cross-entropy of the reasoner's logits `[1 + N]` against a set of correct rows (row 0 = none):
+/// `−log Σ_{i ∈ correct} softmax(logits)_i`, so any correct object may take the probability.
+pub fn reasoner_loss(logits: &Tensor, correct: &[usize]) -> Result<Tensor> {
+    if correct.is_empty() {
+        candle_core::bail!("reasoner loss without a correct row");
+    }
+    let logp = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+    let idx = Tensor::from_vec(
+        correct.iter().map(|&c| c as u32).collect::<Vec<_>>(),
+        correct.len(),
+        logits.device(),
+    )?;
+    let picked = logp.index_select(&idx, 0)?;
+    // log Σ exp, stable: max + log Σ exp(x − max).
+    let m = picked.max_keepdim(0)?.detach();
+    (picked.broadcast_sub(&m)?.exp()?.sum_keepdim(0)?.log()? + m)?
+        .neg()?
+        .squeeze(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device};
+    use candle_nn::VarMap;
+
+    #[test]
+    fn every_parameter_learns_and_the_loss_counts_every_correct_row() {
+        let dev = Device::Cpu;
+        let map = VarMap::new();
+        let net =
+            ObjectReasoner::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &ReasonerConfig::default())
+                .unwrap();
+        let r = |s: (usize, usize)| Tensor::randn(0f32, 1.0, s, &dev).unwrap();
+        let (text, objects, appearance) = (
+            r((5, TEXT_CHANNELS)),
+            r((3, OBJECT_FEATURES)),
+            r((3, HEAD_CHANNELS)),
+        );
+        let x = ReasonerInput {
+            text: &text,
+            objects: &objects,
+            appearance: &appearance,
+        };
+        let logits = net.forward(&x).unwrap();
+        assert_eq!(logits.dims(), &[4], "none + 3 objects");
+        let loss = reasoner_loss(&logits, &[1, 3]).unwrap();
+        let grads = loss.backward().unwrap();
+        mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
+        // Two correct rows: the loss is −log(p1 + p3).
+        let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0).unwrap().to_vec1().unwrap();
+        let want = -(p[1] + p[3]).ln();
+        assert!((loss.to_scalar::<f32>().unwrap() - want).abs() < 1e-5);
+        // No objects: only "none".
+        let none = Tensor::zeros((0, OBJECT_FEATURES), DType::F32, &dev).unwrap();
+        let none_a = Tensor::zeros((0, HEAD_CHANNELS), DType::F32, &dev).unwrap();
+        let y = net
+            .forward(&ReasonerInput {
+                text: &text,
+                objects: &none,
+                appearance: &none_a,
+            })
+            .unwrap();
+        assert_eq!(y.dims(), &[1]);
+        // Another instruction changes the answer.
+        let other = r((4, TEXT_CHANNELS));
+        let z = net
+            .forward(&ReasonerInput { text: &other, ..x })
+            .unwrap();
+        assert!(mmgrasp_net::grad_check::max_abs_diff(&z, &logits) > 1e-4);
+    }
+}
