@@ -50,6 +50,12 @@ class GraspResult:
     @property
     def chosen_object(self) -> Optional[int]: ...
     @property
+    def none_probability(self) -> Optional[float]:
+        """With an instruction: the object reasoner's probability that no object fits it."""
+    @property
+    def not_found(self) -> Optional[bool]:
+        """With an instruction: True when no object in view fits it (then no grasp is returned)."""
+    @property
     def found(self) -> Optional[bool]:
         """With an instruction: whether its object was found and grasped; else None."""
     @property

@@ -171,6 +171,23 @@ impl GraspResult {
             .map(|i| i.object_index.is_some() && !r.grasps.is_empty())
     }
 
+    /// With an instruction: the object reasoner's probability that no object in view fits it
+    /// ("not found" at the model's threshold: then no grasp is returned). None without one.
+    #[getter]
+    fn none_probability(&self) -> Option<f64> {
+        self.prediction
+            .report
+            .instruction
+            .as_ref()
+            .and_then(|i| i.none_probability)
+    }
+
+    /// With an instruction: whether no object in view fits it ("not found"). None without one.
+    #[getter]
+    fn not_found(&self) -> Option<bool> {
+        self.prediction.report.instruction.as_ref().map(|i| i.not_found)
+    }
+
     /// With an instruction: its words the text encoder's vocabulary does not know.
     #[getter]
     fn unknown_words(&self) -> Vec<String> {

@@ -55,7 +55,7 @@ fn instructed(c: &mut Criterion) {
     g.bench_function("predict --text end to end", |b| {
         b.iter(|| {
             grounder
-                .predict(&cloud, &rgb, &k, INSTRUCTION)
+                .predict(&cloud, &rgb, &k, None, INSTRUCTION)
                 .expect("predict")
         })
     });

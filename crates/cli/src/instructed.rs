@@ -93,6 +93,13 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
             g.unknown_words
         );
     }
+    if g.not_found {
+        println!(
+            "{instruction:?} → not found: no object in view fits it (probability of none {:.2}); no grasp chosen",
+            g.none_probability.unwrap_or(1.0)
+        );
+        return;
+    }
     let Some(best) = g.chosen() else {
         println!("no grasp candidate in this scene");
         return;

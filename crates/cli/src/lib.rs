@@ -33,6 +33,7 @@ pub use mmgrasp_sim as sim;
 pub use mmgrasp_synth as synth;
 
 pub mod allocator;
+pub mod threads;
 pub mod detect;
 pub mod instructed;
 pub mod model;

@@ -57,6 +57,7 @@ enum Command {
 
 fn main() -> Result<()> {
     mmgrasp::allocator::keep_freed_memory();
+    mmgrasp::threads::pin_thread_counts();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),

@@ -56,6 +56,13 @@ pub struct InstructionOut {
     pub object_box_px: Option<[f64; 4]>,
     /// Object boxes found in the frame.
     pub objects_found: usize,
+    /// "Not found": no object in view fits the instruction (the object reasoner's probability
+    /// of none reached the model's threshold), so no grasp is returned.
+    #[serde(default)]
+    pub not_found: bool,
+    /// The object reasoner's probability that no object fits (absent with the first design's head).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub none_probability: Option<f64>,
 }
 
 /// What was read.

@@ -24,6 +24,7 @@ use crate::boxes::BOX_FEATURES;
 use crate::cascade::roi_pool;
 use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
+use crate::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
 use crate::text::TEXT_CHANNELS;
 
 /// Candidate descriptors beside its learned features: image position (u, v in [0, 1]), grasp centre
@@ -39,7 +40,7 @@ const IN_BOX_COLUMN: usize = BOX_COLUMN + BOX_FEATURES;
 pub const DEFAULT_CANDIDATES: usize = 15;
 
 /// Sizes of the semantic branch.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SemanticConfig {
     /// Channels D of every attention.
     pub dim: usize,
@@ -56,6 +57,15 @@ pub struct SemanticConfig {
     /// cross-entropy beside eq. 8 and added to the policy's logits (our addition, see the module).
     #[serde(default)]
     pub grounding_head: bool,
+    /// The grounding head as the object reasoner ([`crate::reasoner`], pretrained on every
+    /// training frame and frozen in Stage 2); None: the bilinear head over boxes of the first
+    /// design. Needs `grounding_head` and not `text_blind`.
+    #[serde(default)]
+    pub reasoner: Option<ReasonerConfig>,
+    /// With the reasoner: "not found" when its probability of "none" is at least this (chosen on
+    /// validation scenes).
+    #[serde(default)]
+    pub not_found_threshold: Option<f64>,
 }
 
 impl SemanticConfig {
@@ -68,6 +78,8 @@ impl SemanticConfig {
             candidate_channels,
             text_blind: false,
             grounding_head: true,
+            reasoner: None,
+            not_found_threshold: None,
         }
     }
 }
@@ -81,8 +93,12 @@ pub struct SemanticInput {
     pub image: Tensor,
     /// The image map's (rows, columns).
     pub grid: (usize, usize),
-    /// Box features `[N_b, 10]` (N_b may be 0).
+    /// Box features `[N_b, BOX_FEATURES]` (N_b may be 0).
     pub boxes: Tensor,
+    /// The boxes' descriptors `[N_b, OBJECT_FEATURES]` and crop appearance `[N_b, 1280]` (the
+    /// object reasoner's inputs).
+    pub objects: Tensor,
+    pub appearance: Tensor,
     /// Candidate features `[K, candidate_channels]`.
     pub candidates: Tensor,
     /// Candidate descriptors `[K, CANDIDATE_GEOMETRY]`.
@@ -100,11 +116,15 @@ pub struct SemanticOutput {
     pub boxes: Option<Tensor>,
 }
 
-/// The grounding head's parameters.
+/// The grounding head's parameters: the bilinear head of the first design, or the reasoner.
 struct GroundingHead {
-    boxes: Linear,
-    instruction: Linear,
+    scorer: BoxScorer,
     weight: Tensor,
+}
+
+enum BoxScorer {
+    Bilinear { boxes: Linear, instruction: Linear },
+    Reasoner(ObjectReasoner),
 }
 
 struct Mlp(Linear, Linear);
@@ -179,9 +199,22 @@ impl SemanticBranch {
             instruction: linear(d, d, vb.pp("policy.instruction"))?,
             grounding: if cfg.grounding_head {
                 Some(GroundingHead {
-                    // No bias: a constant over the boxes cancels in their softmax.
-                    boxes: candle_nn::linear_no_bias(d, d, vb.pp("grounding.boxes"))?,
-                    instruction: linear(d, d, vb.pp("grounding.instruction"))?,
+                    scorer: match &cfg.reasoner {
+                        Some(r) => {
+                            if cfg.text_blind {
+                                candle_core::bail!("the object reasoner reads the instruction: not with text_blind");
+                            }
+                            BoxScorer::Reasoner(ObjectReasoner::load(
+                                vb.pp(REASONER_PREFIX.trim_end_matches('.')),
+                                r,
+                            )?)
+                        }
+                        None => BoxScorer::Bilinear {
+                            // No bias: a constant over the boxes cancels in their softmax.
+                            boxes: candle_nn::linear_no_bias(d, d, vb.pp("grounding.boxes"))?,
+                            instruction: linear(d, d, vb.pp("grounding.instruction"))?,
+                        },
+                    },
                     weight: vb.get_with_hints(
                         1,
                         "grounding.weight",
@@ -274,20 +307,30 @@ impl SemanticBranch {
                 boxes: None,
             });
         };
-        // The grounding head: each box (its embedding and the image over it) against the grounded
-        // instruction; each candidate adds the log-probability of its box (row 0: no object).
-        let objects = if n_boxes == 0 {
-            f_b.clone()
-        } else {
-            let roi = self
-                .image
-                .forward(&roi_pool(&x.image, (rows, cols), &x.boxes)?)?;
-            Tensor::cat(&[&self.no_box, &(f_b.narrow(0, 1, n_boxes)? + roi)?], 0)?
+        // The grounding head: logits over "no object" and the boxes; each candidate adds the
+        // log-probability of its box (row 0 for a candidate on no box).
+        let box_logits = match &head.scorer {
+            BoxScorer::Reasoner(r) => r.forward(&ReasonerInput {
+                text: &x.text,
+                objects: &x.objects,
+                appearance: &x.appearance,
+            })?,
+            BoxScorer::Bilinear { boxes, instruction } => {
+                // Each box (its embedding and the image over it) against the grounded instruction.
+                let objects = if n_boxes == 0 {
+                    f_b.clone()
+                } else {
+                    let roi = self
+                        .image
+                        .forward(&roi_pool(&x.image, (rows, cols), &x.boxes)?)?;
+                    Tensor::cat(&[&self.no_box, &(f_b.narrow(0, 1, n_boxes)? + roi)?], 0)?
+                };
+                let instruction = instruction.forward(&f_vl.mean_keepdim(0)?)?; // [1, D]
+                (boxes.forward(&objects)?.matmul(&instruction.t()?)?
+                    / (self.cfg.dim as f64).sqrt())?
+                .squeeze(D::Minus1)? // [1 + N_b]
+            }
         };
-        let instruction = head.instruction.forward(&f_vl.mean_keepdim(0)?)?; // [1, D]
-        let box_logits = (head.boxes.forward(&objects)?.matmul(&instruction.t()?)?
-            / (self.cfg.dim as f64).sqrt())?
-        .squeeze(D::Minus1)?; // [1 + N_b]
         let logp = candle_nn::ops::log_softmax(&box_logits, D::Minus1)?;
         let rows_of: Vec<u32> = x
             .candidate_boxes
@@ -335,6 +378,9 @@ fn candidate_rects(geometry: &Tensor) -> Result<Tensor> {
     rect.broadcast_mul(&in_box)? + point.broadcast_mul(&(1.0 - in_box)?)?
 }
 
+/// Where the object reasoner's parameters live in the semantic branch's checkpoint.
+pub const REASONER_PREFIX: &str = "grounding.reasoner.";
+
 /// Weight of the grounding head's cross-entropy beside eq. 8's.
 pub const GROUNDING_LOSS_WEIGHT: f64 = 1.0;
 
@@ -371,6 +417,8 @@ mod tests {
             image: r((12, HEAD_CHANNELS)),
             grid: (3, 4),
             boxes: Tensor::rand(0f32, 1.0, (boxes, BOX_FEATURES), dev).unwrap(),
+            objects: r((boxes, crate::objects::OBJECT_FEATURES)),
+            appearance: r((boxes, HEAD_CHANNELS)),
             candidates: r((5, 20)),
             geometry: Tensor::rand(0f32, 1.0, (5, CANDIDATE_GEOMETRY), dev).unwrap(),
             candidate_boxes: (0..5)
@@ -408,6 +456,37 @@ mod tests {
             &[5],
             "no boxes"
         );
+    }
+
+    #[test]
+    fn with_the_reasoner_its_box_logits_join_the_policy() {
+        let dev = Device::Cpu;
+        let map = VarMap::new();
+        let mut cfg = SemanticConfig::new(20);
+        cfg.reasoner = Some(ReasonerConfig::default());
+        let net =
+            SemanticBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg).unwrap();
+        let x = input(&dev, 3);
+        let out = net.forward_all(&x).unwrap();
+        assert_eq!(out.boxes.as_ref().unwrap().dims(), &[4]);
+        let grads = stage2_loss(&out, 1, Some(2)).unwrap().backward().unwrap();
+        mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |n| {
+            // The bilinear head's parameters are not made; the rest all learn.
+            n.starts_with("grounding.boxes") || n.starts_with("grounding.instruction")
+        });
+        assert!(map
+            .data()
+            .lock()
+            .unwrap()
+            .keys()
+            .any(|k| k.starts_with(REASONER_PREFIX)));
+        let mut blind = cfg.clone();
+        blind.text_blind = true;
+        assert!(SemanticBranch::load(
+            VarBuilder::from_varmap(&VarMap::new(), DType::F32, &dev),
+            &blind
+        )
+        .is_err());
     }
 
     #[test]

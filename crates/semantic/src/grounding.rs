@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use candle_core::{D, Tensor};
+use candle_core::{Tensor, D};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
@@ -36,7 +36,7 @@ pub fn train(
     fit(
         map,
         &set.samples,
-        (schedule, start),
+        (schedule, start, None),
         on_epoch,
         |s| Some(set.correct_rows(s)).filter(|r| !r.is_empty()),
         |s, rows| reasoner_loss(&logits(net, set, s).map_err(to_candle)?, &rows),
@@ -130,7 +130,10 @@ pub fn summarise(scored: &[Scored], threshold: f64) -> Summary {
             answerable.iter().filter(|s| s.hit && !refused(s)).count(),
             answerable.len(),
         ),
-        grounded_ignoring_none: rate(answerable.iter().filter(|s| s.hit).count(), answerable.len()),
+        grounded_ignoring_none: rate(
+            answerable.iter().filter(|s| s.hit).count(),
+            answerable.len(),
+        ),
         by_kind: by_kind
             .into_iter()
             .map(|(k, (n, h))| (k, (n, rate(h, n))))
@@ -148,7 +151,11 @@ pub fn summarise(scored: &[Scored], threshold: f64) -> Summary {
 /// answerable instructions of `scored` (a validation set), so it refuses as many absent ones as
 /// that allows.
 pub fn choose_threshold(scored: &[Scored], max_refused: f64) -> f64 {
-    let mut none: Vec<f64> = scored.iter().filter(|s| !s.absent).map(|s| s.none).collect();
+    let mut none: Vec<f64> = scored
+        .iter()
+        .filter(|s| !s.absent)
+        .map(|s| s.none)
+        .collect();
     if none.is_empty() {
         return 0.5;
     }

@@ -146,10 +146,11 @@ pub fn build(
             .map(|(_, p)| p)
             .collect();
         let seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
-        let workspace: Vec<Point3<f64>> = mmgrasp_geometry::workspace::workspace_indices(&cloud, seed)
-            .into_iter()
-            .map(|i| cloud[i])
-            .collect();
+        let workspace: Vec<Point3<f64>> =
+            mmgrasp_geometry::workspace::workspace_indices(&cloud, seed)
+                .into_iter()
+                .map(|i| cloud[i])
+                .collect();
         let reference = table_from_camera(&ds, cam, scene, frame)?;
         let x = object_inputs(&workspace, &rgb, &k, Some(reference), image, seed, device)?;
         let box_objects = x

@@ -128,10 +128,8 @@ pub fn descriptors(
     device: &Device,
 ) -> Result<Tensor> {
     let centroids: Vec<Point3<f64>> = boxes.iter().map(|b| reference.point(&b.centroid)).collect();
-    let mean = centroids
-        .iter()
-        .fold(Vector3::zeros(), |a, c| a + c.coords)
-        / boxes.len().max(1) as f64;
+    let mean =
+        centroids.iter().fold(Vector3::zeros(), |a, c| a + c.coords) / boxes.len().max(1) as f64;
     let mut rows = Vec::with_capacity(boxes.len() * OBJECT_FEATURES);
     for (b, c) in boxes.iter().zip(&centroids) {
         rows.extend(b.features((rgb.width, rgb.height)));
@@ -140,7 +138,10 @@ pub fn descriptors(
             .iter()
             .map(|&i| reference.point(&cloud[i]).coords)
             .collect();
-        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        let (mut lo, mut hi) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
         for p in &pts {
             lo = lo.inf(p);
             hi = hi.sup(p);
@@ -178,13 +179,10 @@ fn principal_spread(pts: &[Vector3<f64>]) -> [f64; 3] {
     }
     let n = pts.len() as f64;
     let mean = pts.iter().fold(Vector3::zeros(), |a, p| a + p) / n;
-    let cov = pts
-        .iter()
-        .fold(mmgrasp_geometry::Matrix3::zeros(), |a, p| {
-            let d = p - mean;
-            a + d * d.transpose()
-        })
-        / n;
+    let cov = pts.iter().fold(mmgrasp_geometry::Matrix3::zeros(), |a, p| {
+        let d = p - mean;
+        a + d * d.transpose()
+    }) / n;
     let mut e: Vec<f64> = cov
         .symmetric_eigenvalues()
         .iter()
@@ -353,7 +351,9 @@ mod tests {
             }
         }
         let make = |points: Vec<usize>| {
-            let c = points.iter().fold(Vector3::zeros(), |a, &i| a + cloud[i].coords)
+            let c = points
+                .iter()
+                .fold(Vector3::zeros(), |a, &i| a + cloud[i].coords)
                 / points.len() as f64;
             ObjectBox {
                 points,
@@ -375,8 +375,14 @@ mod tests {
         .unwrap();
         let d: Vec<Vec<f32>> = d.to_vec2().unwrap();
         let s = BOX_FEATURES;
-        assert!(d[0][s + 1] > 0.0 && d[1][s + 1] < 0.0, "the left one has +y");
-        assert!((d[0][s + 1] + d[1][s + 1]).abs() < 1e-6, "relative to the mean");
+        assert!(
+            d[0][s + 1] > 0.0 && d[1][s + 1] < 0.0,
+            "the left one has +y"
+        );
+        assert!(
+            (d[0][s + 1] + d[1][s + 1]).abs() < 1e-6,
+            "relative to the mean"
+        );
         assert!(d[0][s + 6] > 3.0 * d[0][s + 7], "the long one is elongated");
         assert!(d[1][s + 6] < 2.0 * d[1][s + 7], "the cube is not");
         let c = s + SHAPE_FEATURES;

@@ -10,10 +10,12 @@ use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use mmgrasp_net::input::workspace_and_input;
 use mmgrasp_net::model::GeometricBranch;
 
-use crate::boxes::{object_boxes, patch_colour, ObjectBox, BOX_FEATURES};
+use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
 use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
+use crate::objects::object_inputs;
+use crate::reference::ReferenceFrame;
 use crate::text::TextEncoder;
 
 /// Half-size (pixels) of the square patch whose mean colour describes a candidate.
@@ -47,6 +49,12 @@ pub struct SceneInputs {
     pub boxes: Vec<ObjectBox>,
     /// Their features `[N_b, BOX_FEATURES]`.
     pub box_features: Tensor,
+    /// Their descriptors `[N_b, OBJECT_FEATURES]` and crop appearance `[N_b, 1280]` (the object
+    /// reasoner's inputs, [`crate::objects`]).
+    pub descriptors: Tensor,
+    pub appearance: Tensor,
+    /// The frame spatial words referred to.
+    pub reference: ReferenceFrame,
     /// The K candidates (camera frame), best-scored first, and their features `[K, C]`.
     pub grasps: GraspGroup,
     pub candidates: Tensor,
@@ -93,11 +101,14 @@ pub fn check_cloud(cloud: &[Point3<f64>]) -> Result<()> {
     Ok(())
 }
 
-/// The branch's inputs for a cloud (camera frame, m) and the RGB image the intrinsics project into.
+/// The branch's inputs for a cloud (camera frame, m) and the RGB image the intrinsics project into;
+/// `reference` is the robot's base frame for spatial words (None: the camera's view of the table).
+#[allow(clippy::too_many_arguments)]
 pub fn scene_inputs(
     cloud: &[Point3<f64>],
     rgb: &RgbImage,
     k: &Intrinsics,
+    reference: Option<ReferenceFrame>,
     geometric: &GeometricBranch,
     image: &ImageEncoder,
     settings: &FrameSettings,
@@ -107,7 +118,8 @@ pub fn scene_inputs(
     let (workspace, input) = workspace_and_input(cloud, settings.points, settings.seed);
     let fwd = geometric.forward(&input, None, device)?;
     let size = (rgb.width, rgb.height);
-    let boxes = object_boxes(&workspace, k, Some(rgb), settings.seed);
+    let objects = object_inputs(&workspace, rgb, k, reference, image, settings.seed, device)?;
+    let boxes = objects.boxes;
     // Every object gets candidates, so the target always has some to choose.
     let cands = geometric.candidates_per_group(
         &input,
@@ -150,6 +162,9 @@ pub fn scene_inputs(
     let (_, _, gh, gw) = f.map.dims4()?;
     Ok(SceneInputs {
         box_features: Tensor::from_vec(box_rows, (boxes.len(), BOX_FEATURES), device)?,
+        descriptors: objects.descriptors,
+        appearance: objects.appearance,
+        reference: objects.reference,
         boxes,
         workspace,
         grasps: cands.grasps,
@@ -183,6 +198,11 @@ pub struct GroundedGrasps {
     pub boxes: Vec<ObjectBox>,
     /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
     pub unknown_words: Vec<String>,
+    /// With the object reasoner: its probability that no object fits the instruction.
+    pub none_probability: Option<f64>,
+    /// "Not found": the probability of none reached the model's threshold; the ranking is kept
+    /// for inspection, but no grasp should be executed.
+    pub not_found: bool,
 }
 
 impl GroundedGrasps {
@@ -208,15 +228,17 @@ pub struct Grounder {
 }
 
 impl Grounder {
-    /// Grasps for `instruction` on a cloud (camera frame, m) and its RGB image.
+    /// Grasps for `instruction` on a cloud (camera frame, m) and its RGB image; `reference` is the
+    /// robot's base frame that "left of" refers to (None: the camera's view).
     pub fn predict(
         &self,
         cloud: &[Point3<f64>],
         rgb: &RgbImage,
         k: &Intrinsics,
+        reference: Option<ReferenceFrame>,
         instruction: &str,
     ) -> Result<GroundedGrasps> {
-        self.rank(&self.prepare(cloud, rgb, k)?, instruction)
+        self.rank(&self.prepare(cloud, rgb, k, reference)?, instruction)
     }
 
     /// The instruction-independent part: candidates, boxes and image tokens of a frame (to rank
@@ -226,11 +248,13 @@ impl Grounder {
         cloud: &[Point3<f64>],
         rgb: &RgbImage,
         k: &Intrinsics,
+        reference: Option<ReferenceFrame>,
     ) -> Result<SceneInputs> {
         scene_inputs(
             cloud,
             rgb,
             k,
+            reference,
             &self.geometric,
             &self.image,
             &self.settings,
@@ -247,18 +271,33 @@ impl Grounder {
                 ranked: Vec::new(),
                 boxes: x.boxes.clone(),
                 unknown_words,
+                none_probability: None,
+                not_found: false,
             });
         }
-        let logits = self.policy.forward(&SemanticInput {
+        let out = self.policy.forward_all(&SemanticInput {
             text,
             image: x.image.clone(),
             grid: x.grid,
             boxes: x.box_features.clone(),
+            objects: x.descriptors.clone(),
+            appearance: x.appearance.clone(),
             candidates: x.candidates.clone(),
             geometry: x.geometry.clone(),
             candidate_boxes: x.candidate_boxes.clone(),
         })?;
-        let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0)?.to_vec1()?;
+        let cfg = self.policy.config();
+        let none_probability = match (&out.boxes, &cfg.reasoner) {
+            (Some(b), Some(_)) => {
+                let p: Vec<f32> = candle_nn::ops::softmax(b, 0)?.to_vec1()?;
+                Some(f64::from(p[0]))
+            }
+            _ => None,
+        };
+        let not_found = none_probability
+            .zip(cfg.not_found_threshold)
+            .is_some_and(|(p, t)| p >= t);
+        let p: Vec<f32> = candle_nn::ops::softmax(&out.logits, 0)?.to_vec1()?;
         let mut ranked: Vec<RankedGrasp> = x
             .grasps
             .grasps
@@ -276,6 +315,8 @@ impl Grounder {
             ranked,
             boxes: x.boxes.clone(),
             unknown_words,
+            none_probability,
+            not_found,
         })
     }
 }

@@ -19,6 +19,7 @@ use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
 use crate::objects::OBJECT_FEATURES;
 use crate::text::TEXT_CHANNELS;
+use mmgrasp_net::norm::LayerNorm;
 
 /// Sizes of the reasoner.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -60,12 +61,12 @@ pub struct ReasonerInput<'a> {
     pub appearance: &'a Tensor,
 }
 
-/// Checkpoint names: `text`, `object.{0,2}`, `appearance`, `kind`, `none`, `layers.{i}.*`, `score`.
+/// Checkpoint names: `text`, `object.{0,2}`, `appearance`, `appearance_norm`, `kind`, `none`, `layers.{i}.*`, `score`.
 pub struct ObjectReasoner {
     cfg: ReasonerConfig,
     text: Linear,
     object: (Linear, Linear),
-    appearance: Option<Linear>,
+    appearance: Option<(Linear, LayerNorm)>,
     /// Learned type embeddings `[2, D]`: row 0 for words, row 1 for objects.
     kind: Tensor,
     none: Tensor,
@@ -89,7 +90,10 @@ impl ObjectReasoner {
                 linear(d, d, vb.pp("object.2"))?,
             ),
             appearance: if cfg.appearance {
-                Some(linear(HEAD_CHANNELS, d, vb.pp("appearance"))?)
+                Some((
+                    linear(HEAD_CHANNELS, d, vb.pp("appearance"))?,
+                    LayerNorm::load(vb.pp("appearance_norm"), d)?,
+                ))
             } else {
                 None
             },
@@ -122,8 +126,11 @@ impl ObjectReasoner {
                 .object
                 .1
                 .forward(&self.object.0.forward(x.objects)?.relu()?)?;
-            if let Some(a) = &self.appearance {
-                o = (o + a.forward(x.appearance)?)?;
+            if let Some((a, norm)) = &self.appearance {
+                // Normalised: the pooled crop features (ReLU6 outputs, 1280 of them) would
+                // otherwise outweigh the descriptor, and the reasoner did not learn (loss flat
+                // on a 2-frame set, falling without them).
+                o = (o + norm.forward(&a.forward(x.appearance)?)?)?;
             }
             tokens.push(o.broadcast_add(&self.kind.narrow(0, 1, 1)?)?);
         }
@@ -167,9 +174,11 @@ mod tests {
     fn every_parameter_learns_and_the_loss_counts_every_correct_row() {
         let dev = Device::Cpu;
         let map = VarMap::new();
-        let net =
-            ObjectReasoner::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &ReasonerConfig::default())
-                .unwrap();
+        let net = ObjectReasoner::load(
+            VarBuilder::from_varmap(&map, DType::F32, &dev),
+            &ReasonerConfig::default(),
+        )
+        .unwrap();
         let r = |s: (usize, usize)| Tensor::randn(0f32, 1.0, s, &dev).unwrap();
         let (text, objects, appearance) = (
             r((5, TEXT_CHANNELS)),
@@ -187,7 +196,10 @@ mod tests {
         let grads = loss.backward().unwrap();
         mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |_| false);
         // Two correct rows: the loss is −log(p1 + p3).
-        let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0).unwrap().to_vec1().unwrap();
+        let p: Vec<f32> = candle_nn::ops::softmax(&logits, 0)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         let want = -(p[1] + p[3]).ln();
         assert!((loss.to_scalar::<f32>().unwrap() - want).abs() < 1e-5);
         // No objects: only "none".
@@ -203,9 +215,7 @@ mod tests {
         assert_eq!(y.dims(), &[1]);
         // Another instruction changes the answer.
         let other = r((4, TEXT_CHANNELS));
-        let z = net
-            .forward(&ReasonerInput { text: &other, ..x })
-            .unwrap();
+        let z = net.forward(&ReasonerInput { text: &other, ..x }).unwrap();
         assert!(mmgrasp_net::grad_check::max_abs_diff(&z, &logits) > 1e-4);
     }
 }

@@ -38,8 +38,12 @@ pub struct FrameFeatures {
     /// Image tokens `[h·w, 1280]` and the map's (rows, columns).
     pub image: Tensor,
     pub grid: (usize, usize),
-    /// Box features `[N_b, 10]`.
+    /// Box features `[N_b, BOX_FEATURES]`.
     pub boxes: Tensor,
+    /// The boxes' descriptors `[N_b, OBJECT_FEATURES]` (places in the table frame) and crop
+    /// appearance `[N_b, 1280]`, the object reasoner's inputs.
+    pub descriptors: Tensor,
+    pub appearance: Tensor,
     /// Candidate features `[K, C]` and descriptors `[K, CANDIDATE_GEOMETRY]`.
     pub candidates: Tensor,
     pub geometry: Tensor,
@@ -284,10 +288,12 @@ fn frame_features(
         image_size: spec.image_size,
         seed: frame_seed,
     };
+    let reference = crate::grounding_set::table_from_camera(ds, cam, scene, frame)?;
     let x = scene_inputs(
         &cloud,
         &rgb,
         &k,
+        Some(reference),
         enc.geometric,
         enc.image,
         &settings,
@@ -333,6 +339,8 @@ fn frame_features(
             image: x.image,
             grid: x.grid,
             boxes: x.box_features,
+            descriptors: x.descriptors,
+            appearance: x.appearance,
             candidates: x.candidates,
             geometry: x.geometry,
             candidate_objects: objects,
@@ -449,6 +457,8 @@ impl Stage2Data {
         for (i, f) in self.frames.iter().enumerate() {
             tensors.insert(format!("f{i}.image"), f.image.clone());
             tensors.insert(format!("f{i}.boxes"), f.boxes.clone());
+            tensors.insert(format!("f{i}.descriptors"), f.descriptors.clone());
+            tensors.insert(format!("f{i}.appearance"), f.appearance.clone());
             tensors.insert(format!("f{i}.candidates"), f.candidates.clone());
             tensors.insert(format!("f{i}.geometry"), f.geometry.clone());
             let a = f.grasps.to_array();
@@ -533,6 +543,8 @@ impl Stage2Data {
                 image: take(format!("f{i}.image"))?,
                 grid: f.grid,
                 boxes,
+                descriptors: take(format!("f{i}.descriptors"))?,
+                appearance: take(format!("f{i}.appearance"))?,
                 candidates: take(format!("f{i}.candidates"))?,
                 geometry,
                 candidate_objects: f.candidate_objects,

@@ -84,6 +84,8 @@ fn input(data: &Stage2Data, s: &Sample) -> SemanticInput {
         image: f.image.clone(),
         grid: f.grid,
         boxes: f.boxes.clone(),
+        objects: f.descriptors.clone(),
+        appearance: f.appearance.clone(),
         candidates: f.candidates.clone(),
         geometry: f.geometry.clone(),
         candidate_boxes: f.candidate_boxes.clone(),
@@ -126,10 +128,16 @@ pub fn train(
     start: usize,
     on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
 ) -> Result<Vec<EpochLog>> {
+    // A pretrained reasoner stays as it is: the policy learns to use it.
+    let frozen = cfg
+        .model
+        .reasoner
+        .as_ref()
+        .map(|_| crate::branch::REASONER_PREFIX);
     fit(
         map,
         &data.samples,
-        (cfg.schedule(), start),
+        (cfg.schedule(), start, frozen),
         on_epoch,
         |s| s.expert,
         |s, e| stage2_loss(&net.forward_all(&input(data, s))?, e, target_box(data, s)),
@@ -168,7 +176,7 @@ pub fn train_matcher(
     fit(
         map,
         &data.samples,
-        (cfg.schedule(), start),
+        (cfg.schedule(), start, None),
         on_epoch,
         |s| target_box(data, s),
         |s, b| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
@@ -176,19 +184,30 @@ pub fn train_matcher(
 }
 
 /// Adam (the paper's lr and step decay) over shuffled mini-batches of the samples with a `target`
-/// (the others are skipped), minimising `loss(sample, target)`, epochs `start..`. Each epoch's order
+/// (the others are skipped), minimising `loss(sample, target)`, epochs `start..`; parameters whose
+/// names start with `frozen` are not changed. Each epoch's order
 /// comes from its own seed, so a resumed run sees the orders an uninterrupted one would (Adam's
 /// moments restart, as in Stage 1).
 pub(crate) fn fit<S, T>(
     map: &VarMap,
     samples: &[S],
-    (cfg, start): (Schedule, usize),
+    (cfg, start, frozen): (Schedule, usize, Option<&str>),
     mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
     target: impl Fn(&S) -> Option<T>,
     loss: impl Fn(&S, T) -> candle_core::Result<Tensor>,
 ) -> Result<Vec<EpochLog>> {
+    let vars = {
+        let data = map.data().lock().expect("var map lock");
+        let mut named: Vec<(&String, &candle_core::Var)> = data
+            .iter()
+            .filter(|(n, _)| frozen.is_none_or(|f| !n.starts_with(f)))
+            .collect();
+        // A fixed order, so the optimiser's state is the same from run to run.
+        named.sort_by(|a, b| a.0.cmp(b.0));
+        named.into_iter().map(|(_, v)| v.clone()).collect()
+    };
     let mut opt = AdamW::new(
-        map.all_vars(),
+        vars,
         ParamsAdamW {
             lr: cfg.lr,
             weight_decay: 0.0,
@@ -349,6 +368,25 @@ pub fn evaluate(chooser: &Chooser, data: &Stage2Data, phrasing: Phrasing) -> Res
     g.random = random / n;
     g.success = judged.then_some(success as f64 / n);
     Ok(g)
+}
+
+/// Sets the parameters of `map` named `prefix` + a name in the safetensors file `path` (a
+/// pretrained part, e.g. the object reasoner inside the semantic branch); every tensor of the file
+/// must have its parameter, of the same shape.
+pub fn load_prefixed(map: &VarMap, path: &std::path::Path, prefix: &str) -> Result<()> {
+    let tensors = candle_core::safetensors::load(path, &Device::Cpu)?;
+    let data = map.data().lock().expect("var map lock");
+    for (name, t) in tensors {
+        let full = format!("{prefix}{name}");
+        let var = data.get(&full).ok_or_else(|| {
+            crate::Error::Dataset(format!(
+                "{}: {name} has no parameter {full}",
+                path.display()
+            ))
+        })?;
+        var.set(&t.to_device(var.device())?)?;
+    }
+    Ok(())
 }
 
 /// Loads a semantic branch from a safetensors file.

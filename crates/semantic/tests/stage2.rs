@@ -97,6 +97,29 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
     let success = g.success.expect("qualities were computed");
     assert!(success <= g.accuracy, "{g:?}");
 
+    // With the pretrained object reasoner as the grounding head, the policy learns around it: its
+    // parameters stay exactly as loaded.
+    let mut rc = cfg.clone();
+    rc.model.reasoner = Some(mmgrasp_semantic::reasoner::ReasonerConfig {
+        dim: 32,
+        heads: 4,
+        layers: 1,
+        appearance: true,
+    });
+    let (vars, net) = init(&rc.model, 0, &dev).unwrap();
+    let before = reasoner_parameters(&vars);
+    assert!(!before.is_empty());
+    let logs = train(&net, &vars, &d, &rc, 0, |_, _| Ok(())).unwrap();
+    assert!(logs[5].loss < logs[0].loss, "{logs:?}");
+    for (name, t) in before {
+        let now = vars.data().lock().unwrap()[&name].as_tensor().clone();
+        assert_eq!(
+            mmgrasp_net::grad_check::max_abs_diff(&now, &t),
+            0.0,
+            "{name} moved"
+        );
+    }
+
     // The cascaded baseline: box targets exist, its matcher learns them, its choice is judged.
     for f in &d.frames {
         assert_eq!(f.box_grasps.len(), f.box_objects.len());
@@ -112,4 +135,14 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
     );
     let c = evaluate(&Chooser::Cascade(&m), &d, Phrasing::Seen).unwrap();
     assert!(c.success.expect("judged") <= c.accuracy, "{c:?}");
+}
+
+fn reasoner_parameters(map: &candle_nn::VarMap) -> Vec<(String, candle_core::Tensor)> {
+    map.data()
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k.starts_with(mmgrasp_semantic::branch::REASONER_PREFIX))
+        .map(|(k, v)| (k.clone(), v.as_tensor().copy().unwrap()))
+        .collect()
 }

@@ -427,11 +427,19 @@ mod tests {
         for i in &absent {
             assert!(i.satisfied_by.is_empty() && i.target == NO_TARGET);
             for o in &objs {
-                assert!(!i.text.ends_with(o.category.label()), "{} names {o:?}", i.text);
+                assert!(
+                    !i.text.ends_with(o.category.label()),
+                    "{} names {o:?}",
+                    i.text
+                );
                 assert!(!i.text.contains(&format!(" {} ", o.colour)), "{}", i.text);
             }
             // Cups, containers and fruit are in the scene: only the other classes are absent.
-            assert!(!i.text.ends_with(" cup") && !i.text.ends_with("fruit"), "{}", i.text);
+            assert!(
+                !i.text.ends_with(" cup") && !i.text.ends_with("fruit"),
+                "{}",
+                i.text
+            );
         }
         assert!(absent.iter().any(|i| i.kind == InstructionKind::Class));
         assert_eq!(absent, instructions_for_absent(&objs), "deterministic");

@@ -96,8 +96,24 @@ pub fn run_grounding(run: &GroundingRun) -> Result<GroundingReport> {
     let seen = [Phrasing::Seen];
     let both = [Phrasing::Seen, Phrasing::Unseen];
     let train_set = set(run, &dir, "train", &run.train_scenes, 1, &seen, enc)?;
-    let validation = set(run, &dir, "validation", &run.validation_scenes, 1, &seen, enc)?;
-    let test = set(run, &dir, "test", &run.test_scenes, run.test_stride, &both, enc)?;
+    let validation = set(
+        run,
+        &dir,
+        "validation",
+        &run.validation_scenes,
+        1,
+        &seen,
+        enc,
+    )?;
+    let test = set(
+        run,
+        &dir,
+        "test",
+        &run.test_scenes,
+        run.test_stride,
+        &both,
+        enc,
+    )?;
     println!(
         "grounding sets: {} / {} / {} frames, {} / {} / {} instructions (train / validation / test) in {:.0} s",
         train_set.frames.len(),
@@ -131,7 +147,10 @@ pub fn run_grounding(run: &GroundingRun) -> Result<GroundingReport> {
         });
         let write = || -> Result<()> {
             use std::io::Write;
-            let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&metrics)?;
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(&metrics)?;
             writeln!(f, "{line}")?;
             super::stage2::write_atomic_safetensors(map, &weights)?;
             let file = ReasonerFile {

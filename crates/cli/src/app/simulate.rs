@@ -18,6 +18,7 @@ use mmgrasp_data::image::RgbImage;
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::pipeline::Grounder;
+use mmgrasp_semantic::reference::ReferenceFrame;
 use mmgrasp_sim::episode::{
     object_points, run_trial_recorded, Decision, Moment, Outcome, Policy, Protocol,
 };
@@ -51,10 +52,14 @@ impl Policy for MmgraspPolicy {
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
         let (cam, _) = d.observation.front();
         let (cloud, rgb) = front_frame(d.observation);
+        // Spatial words are in the world frame the instructions were written in.
+        let reference = Some(ReferenceFrame::from_base(cam.pose));
         match self
             .grounder
-            .predict(&cloud, rgb, &INTRINSICS, &d.instruction.text)
+            .predict(&cloud, rgb, &INTRINSICS, reference, &d.instruction.text)
         {
+            // "Not found": no grasp to try.
+            Ok(g) if g.not_found => Vec::new(),
             Ok(g) => g
                 .ranked
                 .iter()
@@ -219,7 +224,12 @@ impl Demonstrator {
     fn demonstrate(&mut self, d: &Decision) -> Result<()> {
         let (cam, frame) = d.observation.front();
         let (cloud, rgb) = front_frame(d.observation);
-        let x = self.grounder.prepare(&cloud, rgb, &INTRINSICS)?;
+        let x = self.grounder.prepare(
+            &cloud,
+            rgb,
+            &INTRINSICS,
+            Some(ReferenceFrame::from_base(cam.pose)),
+        )?;
         let name = format!("trial_{:04}/action_{}", self.trial, self.action);
         let at = self.dir.join(&name);
         std::fs::create_dir_all(&at)?;

@@ -41,6 +41,9 @@ pub struct Stage2Run {
     /// The geometric branch whose candidates the policy learns to choose from (a Stage-1 output
     /// folder; `None`: the built-in one). A policy belongs to the geometric branch it was trained on.
     pub geometric: Option<PathBuf>,
+    /// The object reasoner as the grounding head, trained first on every training frame (its
+    /// files in `out/grounding/`) and frozen while the policy learns; None: the bilinear head.
+    pub reasoner: Option<super::grounding::GroundingRun>,
 }
 
 /// Where a learner starts: epoch 0, or with `resume` after the epochs `metrics` records for it,
@@ -228,6 +231,12 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     cfg.epochs = run.epochs;
     cfg.seed = run.seed;
     cfg.model.grounding_head = run.grounding_head;
+    let reasoner_weights = run.out.join("grounding").join("reasoner.safetensors");
+    if let Some(r) = &run.reasoner {
+        let report = super::grounding::run_grounding(r)?;
+        cfg.model.reasoner = Some(r.model.clone());
+        cfg.model.not_found_threshold = Some(report.validation.threshold);
+    }
     std::fs::write(
         run.out.join("config.json"),
         serde_json::to_vec_pretty(&cfg)?,
@@ -254,9 +263,21 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     let branch = |blind: bool| -> Result<mmgrasp_semantic::branch::SemanticBranch> {
         let mut c = cfg.clone();
         c.model.text_blind = blind;
+        if blind {
+            // The text-blind copy keeps the first design's head (the reasoner reads the words).
+            c.model.reasoner = None;
+            c.model.not_found_threshold = None;
+        }
         let name = if blind { "text_blind" } else { "model" };
         let (mut map, net) = init(&c.model, c.seed, &device)?;
         let start = resume_point(run, &metrics, name, &mut map)?;
+        if start == 0 && c.model.reasoner.is_some() {
+            mmgrasp_semantic::stage2::load_prefixed(
+                &map,
+                &reasoner_weights,
+                mmgrasp_semantic::branch::REASONER_PREFIX,
+            )?;
+        }
         let b = progress(name);
         b.set_position(start as u64);
         train(&net, &map, &train_data, &c, start, on_epoch(name, b))?;

@@ -152,7 +152,9 @@ fn run_instructed_demo(
     .collect();
     let grounder = mmgrasp::instructed::load_grounder(model.as_deref(), None)?;
     let start = std::time::Instant::now();
-    let prepared = grounder.prepare(&cloud, &rgb, &k)?;
+    // The scene's table frame is where "left of" points, as a robot's base frame would be given.
+    let table = mmgrasp_semantic::grounding_set::table_from_camera(&ds, cam, DEMO_SCENE, 0)?;
+    let prepared = grounder.prepare(&cloud, &rgb, &k, Some(table))?;
     // The built-in instruction names an object the geometric branch proposes grasps on, so that the
     // choice is the semantic branch's to make: by class when one fits, else by affordance, else any.
     let (instruction, targets) = match text {

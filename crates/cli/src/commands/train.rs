@@ -82,6 +82,10 @@ pub struct TrainArgs {
     /// "not found"), on every frame of the training scenes.
     #[arg(long)]
     reasoner_only: bool,
+    /// Stage 2: the first design's grounding head (bilinear over the boxes) instead of the object
+    /// reasoner, an ablation.
+    #[arg(long)]
+    no_reasoner: bool,
     /// Stage 2: epochs of the object reasoner.
     #[arg(long, default_value_t = 12)]
     reasoner_epochs: usize,
@@ -112,6 +116,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         no_grounding_head,
         model,
         reasoner_only,
+        no_reasoner,
         reasoner_epochs,
     } = args;
     if stage == 2 {
@@ -119,35 +124,42 @@ pub fn run(args: TrainArgs) -> Result<()> {
             Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
             None => (0..100).collect(),
         };
+        let validation: Vec<u32> = match &validation_scenes {
+            Some(v) => parse_scene_list(v).map_err(anyhow::Error::msg)?,
+            None => mmgrasp::net::train::VALIDATION_SCENES.collect(),
+        };
+        let data = data.unwrap_or_else(|| PathBuf::from("bench"));
+        let test = parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?;
+        let reasoner = crate::app::grounding::GroundingRun {
+            data: data.clone(),
+            out: out.clone(),
+            train_scenes: scenes
+                .iter()
+                .copied()
+                .filter(|s| !validation.contains(s))
+                .collect(),
+            validation_scenes: validation,
+            test_scenes: test.clone(),
+            test_stride: 2,
+            schedule: mmgrasp_semantic::stage2::Schedule {
+                epochs: reasoner_epochs,
+                lr: 1e-3,
+                decay_every: reasoner_epochs.div_ceil(3) * 2,
+                batch: 16,
+                seed: seed.unwrap_or(0),
+            },
+            model: Default::default(),
+            resume,
+        };
         if reasoner_only {
-            let validation: Vec<u32> = match &validation_scenes {
-                Some(v) => parse_scene_list(v).map_err(anyhow::Error::msg)?,
-                None => mmgrasp::net::train::VALIDATION_SCENES.collect(),
-            };
-            crate::app::grounding::run_grounding(&crate::app::grounding::GroundingRun {
-                data: data.unwrap_or_else(|| PathBuf::from("bench")),
-                out,
-                train_scenes: scenes.iter().copied().filter(|s| !validation.contains(s)).collect(),
-                validation_scenes: validation,
-                test_scenes: parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?,
-                test_stride: 2,
-                schedule: mmgrasp_semantic::stage2::Schedule {
-                    epochs: reasoner_epochs,
-                    lr: 1e-3,
-                    decay_every: reasoner_epochs.div_ceil(3) * 2,
-                    batch: 16,
-                    seed: seed.unwrap_or(0),
-                },
-                model: Default::default(),
-                resume,
-            })?;
+            crate::app::grounding::run_grounding(&reasoner)?;
             return Ok(());
         }
         return crate::app::stage2::run_stage2(&crate::app::stage2::Stage2Run {
-            data: data.unwrap_or_else(|| PathBuf::from("bench")),
+            data,
             out,
             train_scenes: scenes,
-            test_scenes: parse_scene_list(&test_scenes).map_err(anyhow::Error::msg)?,
+            test_scenes: test,
             train_stride: 4,
             test_stride: 8,
             epochs: epochs.unwrap_or(12),
@@ -156,6 +168,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             resume,
             grounding_head: !no_grounding_head,
             geometric: model,
+            reasoner: (!no_grounding_head && !no_reasoner).then_some(reasoner),
         });
     }
     if stage != 1 {

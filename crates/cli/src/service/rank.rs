@@ -73,7 +73,13 @@ impl Predictor {
         };
         let g = self
             .grounder()?
-            .predict(&cloud.points, rgb, k, text)
+            .predict(
+                &cloud.points,
+                rgb,
+                k,
+                base.map(|b| mmgrasp_semantic::reference::ReferenceFrame::from_base(b.0)),
+                text,
+            )
             .map_err(|e| ServiceError::Internal(e.to_string()))?;
         if !g.unknown_words.is_empty() {
             warnings.push(format!(
@@ -92,11 +98,21 @@ impl Predictor {
             object_centroid_m: None,
             object_box_px: None,
             objects_found: g.boxes.len(),
+            not_found: g.not_found,
+            none_probability: g.none_probability,
         };
+        if g.not_found {
+            warnings.push(format!(
+                "not found: no object in view fits {text:?} (probability of none {:.2}); no grasp returned",
+                g.none_probability.unwrap_or(1.0)
+            ));
+        }
         Ok(Ranked {
+            // "Not found" is an answer, not a grasp: nothing to execute.
             candidates: g
                 .ranked
                 .iter()
+                .filter(|_| !g.not_found)
                 .map(|r| Candidate {
                     grasp: r.grasp,
                     probability: Some(r.probability),

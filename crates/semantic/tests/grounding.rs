@@ -1,0 +1,142 @@
+//! The object reasoner end to end on a tiny generated benchmark: the grounding set's targets are
+//! consistent with the labels, it survives a save and load, training lowers the reasoner's loss,
+//! and inside the semantic branch the pretrained reasoner gives the same answer (that it stays
+//! frozen in Stage 2 is checked in `stage2.rs`). Uses the real encoders (`scripts/setup.sh`).
+
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
+use mmgrasp_data::Camera;
+use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::branch::{SemanticConfig, SemanticInput, REASONER_PREFIX};
+use mmgrasp_semantic::grounding::{logits, score, summarise, train};
+use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
+use mmgrasp_semantic::image_encoder::ImageEncoder;
+use mmgrasp_semantic::objects::OBJECT_FEATURES;
+use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
+use mmgrasp_semantic::stage2::{init, load_prefixed, Schedule};
+use mmgrasp_semantic::text::TextEncoder;
+use mmgrasp_synth::generate::{generate, GenerateConfig};
+use mmgrasp_synth::instructions::Phrasing;
+
+fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+    mmgrasp_net::grad_check::max_abs_diff(a, b)
+}
+
+#[test]
+fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("bench");
+    generate(&GenerateConfig::tiny(data.clone(), vec![0], 2, 24, 3)).unwrap();
+    let dev = Device::Cpu;
+    let home = ModelHome::from_env();
+    let text = TextEncoder::load(&home.text_model(), &dev).unwrap_or_else(|e| panic!("{e}"));
+    let image = ImageEncoder::load(&home.image_model(), &dev).unwrap_or_else(|e| panic!("{e}"));
+    let spec = GroundingSpec {
+        root: &data,
+        camera: Camera::Realsense,
+        scenes: &[0],
+        frame_stride: 1,
+        phrasings: &[Phrasing::Seen],
+        absent_per_kind: 1,
+        seed: 0,
+    };
+    let set = build(&spec, &text, &image, &dev, |_, _| {}).unwrap();
+    assert_eq!(set.frames.len(), 2);
+    for f in &set.frames {
+        let n = f.box_objects.len();
+        assert!(n > 0, "boxes found");
+        assert_eq!(f.descriptors.dims(), &[n, OBJECT_FEATURES]);
+        assert_eq!(f.appearance.dims(), &[n, 1280]);
+    }
+    assert!(
+        set.samples.iter().any(|s| s.absent()),
+        "absent instructions"
+    );
+    for s in &set.samples {
+        let rows = set.correct_rows(s);
+        if s.absent() {
+            assert_eq!(rows, vec![0]);
+        }
+        for &r in rows.iter().filter(|&&r| r > 0) {
+            let o = set.frames[s.frame].box_objects[r - 1].unwrap();
+            assert!(s.instruction.satisfied_by.contains(&o), "{s:?}");
+        }
+    }
+    // Save and load keep every tensor and target.
+    let stem = tmp.path().join("set");
+    set.save(&stem).unwrap();
+    let back = GroundingSet::load(&stem, &dev).unwrap();
+    assert_eq!(back.samples.len(), set.samples.len());
+    for (a, b) in set.samples.iter().zip(&back.samples) {
+        assert_eq!(a.instruction, b.instruction);
+        assert_eq!(max_diff(&a.text, &b.text), 0.0);
+    }
+    for (a, b) in set.frames.iter().zip(&back.frames) {
+        assert_eq!(a.box_objects, b.box_objects);
+        assert_eq!(max_diff(&a.descriptors, &b.descriptors), 0.0);
+        assert_eq!(max_diff(&a.appearance, &b.appearance), 0.0);
+    }
+
+    // Training lowers the loss on its own samples.
+    let cfg = ReasonerConfig {
+        dim: 32,
+        heads: 4,
+        layers: 2,
+        appearance: true,
+    };
+    let map = VarMap::new();
+    let net =
+        ObjectReasoner::load(mmgrasp_net::seeded::seeded_var_builder(&map, 0, &dev), &cfg).unwrap();
+    let schedule = Schedule {
+        epochs: 10,
+        lr: 3e-3,
+        decay_every: 10,
+        batch: 4,
+        seed: 0,
+    };
+    let logs = train(&net, &map, &set, schedule, 0, |_, _| Ok(())).unwrap();
+    assert!(
+        logs[9].loss < 0.7 * logs[0].loss,
+        "loss {:?}",
+        logs.iter().map(|l| l.loss).collect::<Vec<_>>()
+    );
+    let s = summarise(&score(&net, &set, Phrasing::Seen).unwrap(), 0.5);
+    assert!(s.answerable > 0 && s.absent > 0, "{s:?}");
+
+    // Inside the semantic branch: the same logits once loaded under the prefix, and unchanged by
+    // Stage 2's policy training.
+    let weights = tmp.path().join("reasoner.safetensors");
+    map.save(&weights).unwrap();
+    let mut sc = SemanticConfig::new(8);
+    sc.reasoner = Some(cfg);
+    let (bmap, branch) = init(&sc, 1, &dev).unwrap();
+    load_prefixed(&bmap, &weights, REASONER_PREFIX).unwrap();
+    let sample = set.samples.iter().find(|s| !s.absent()).unwrap();
+    let f = &set.frames[sample.frame];
+    let n = f.box_objects.len();
+    let r = |s: (usize, usize)| Tensor::randn(0f32, 1.0, s, &dev).unwrap();
+    let input = SemanticInput {
+        text: sample.text.clone(),
+        image: r((12, 1280)),
+        grid: (3, 4),
+        boxes: Tensor::zeros(
+            (n, mmgrasp_semantic::boxes::BOX_FEATURES),
+            candle_core::DType::F32,
+            &dev,
+        )
+        .unwrap(),
+        objects: f.descriptors.clone(),
+        appearance: f.appearance.clone(),
+        candidates: r((4, 8)),
+        geometry: Tensor::zeros(
+            (4, mmgrasp_semantic::branch::CANDIDATE_GEOMETRY),
+            candle_core::DType::F32,
+            &dev,
+        )
+        .unwrap(),
+        candidate_boxes: vec![Some(0), None, Some(n - 1), Some(0)],
+    };
+    let out = branch.forward_all(&input).unwrap();
+    let alone = logits(&net, &set, sample).unwrap();
+    assert!(max_diff(out.boxes.as_ref().unwrap(), &alone) < 1e-5);
+}
