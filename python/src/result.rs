@@ -185,7 +185,11 @@ impl GraspResult {
     /// With an instruction: whether no object in view fits it ("not found"). None without one.
     #[getter]
     fn not_found(&self) -> Option<bool> {
-        self.prediction.report.instruction.as_ref().map(|i| i.not_found)
+        self.prediction
+            .report
+            .instruction
+            .as_ref()
+            .map(|i| i.not_found)
     }
 
     /// With an instruction: its words the text encoder's vocabulary does not know.

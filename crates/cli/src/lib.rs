@@ -33,7 +33,6 @@ pub use mmgrasp_sim as sim;
 pub use mmgrasp_synth as synth;
 
 pub mod allocator;
-pub mod threads;
 pub mod detect;
 pub mod instructed;
 pub mod model;
@@ -42,3 +41,4 @@ pub mod report;
 pub mod serve;
 pub mod service;
 pub mod show;
+pub mod threads;

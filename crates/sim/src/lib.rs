@@ -15,4 +15,5 @@ pub mod observe;
 pub mod policy;
 pub mod scene;
 pub mod shapes;
+pub mod speed;
 pub mod ur5;
