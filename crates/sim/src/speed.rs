@@ -96,6 +96,9 @@ pub struct SpeedCamera {
     pub height: u32,
 }
 
+/// A convex hull: vertices (m) and triangles.
+type Hull = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+
 /// Why the scene could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum SpeedError {
@@ -181,7 +184,7 @@ pub fn speed_scene(library: &ObjectLibrary) -> Result<SpeedScene, SpeedError> {
         .zip(&bodies)
         .map(|((o, parts, masses), &b)| {
             let pose = world.pose(b);
-            let hulls: Vec<(Vec<[f64; 3]>, Vec<[u32; 3]>)> = parts
+            let hulls: Vec<Hull> = parts
                 .iter()
                 .map(|p| {
                     let pts: Vec<Vector> = p
