@@ -144,4 +144,43 @@ put("instruction", "nul_byte.txt", "pick up\0the mug")
 put("instruction", "bell.txt", "pick\x07up")
 put("instruction", "escape_sequence.txt", "\x1b[31mred mug")
 put("instruction", "not_utf8.txt", b"pick up the \xff\xfe mug")
+# --- float depth (TIFF, OpenEXR): mmgrasp_sensor::depth_float::parse_depth_{tiff,exr}
+def tiff(width, height, bits, sample_format, strip, strip_count=None, samples=1, offset_shift=0):
+    """A little-endian one-strip TIFF whose header says what the arguments say."""
+    entries = [
+        (256, 4, 1, width), (257, 4, 1, height), (258, 3, 1, bits), (259, 3, 1, 1), (262, 3, 1, 1),
+        (273, 4, 1, 0), (277, 3, 1, samples), (278, 4, 1, height),
+        (279, 4, 1, len(strip) if strip_count is None else strip_count), (339, 3, 1, sample_format),
+    ]
+    ifd_size = 2 + 12 * len(entries) + 4
+    data_at = 8 + ifd_size
+    out = b"II*\0" + struct.pack("<I", 8) + struct.pack("<H", len(entries))
+    for tag, kind, count, value in entries:
+        if tag == 273:
+            value = data_at + offset_shift
+        packed = struct.pack("<HI", value, 0)[:4] if kind == 3 else struct.pack("<I", value)
+        out += struct.pack("<HHI", tag, kind, count) + packed
+    return out + struct.pack("<I", 0) + strip
+
+good_tiff = tiff(2, 2, 32, 3, struct.pack("<4f", 0.5, 0.5, 0.5, 0.5))
+put("depth_float", "tiff_magic_only.tiff", b"II*\0")
+put("depth_float", "tiff_truncated.tiff", good_tiff[: len(good_tiff) - 6])
+put("depth_float", "tiff_100000x100000.tiff", tiff(100000, 100000, 32, 3, b"\0" * 16))
+put("depth_float", "tiff_zero_width.tiff", tiff(0, 2, 32, 3, b""))
+put("depth_float", "tiff_strip_past_end.tiff", tiff(2, 2, 32, 3, b"\0" * 16, offset_shift=1 << 20))
+put("depth_float", "tiff_strip_count_lies.tiff", tiff(2, 2, 32, 3, b"\0" * 16, strip_count=1 << 30))
+put("depth_float", "tiff_three_channels.tiff", tiff(2, 2, 32, 3, b"\0" * 48, samples=3))
+put("depth_float", "tiff_8_bit.tiff", tiff(2, 2, 8, 1, b"\0" * 4))
+put("depth_float", "tiff_millimetres_as_float.tiff", tiff(2, 2, 32, 3, struct.pack("<4f", 600, 600, 600, 600)))
+put("depth_float", "tiff_ifd_loop.tiff", b"II*\0" + struct.pack("<I", 8) + struct.pack("<H", 0) + struct.pack("<I", 8))
+exr_magic = b"\x76\x2f\x31\x01"
+put("depth_float", "exr_magic_only.exr", exr_magic)
+put("depth_float", "exr_version_only.exr", exr_magic + struct.pack("<I", 2))
+def exr_attr(name, kind, value):
+    return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<I", len(value)) + value
+huge_window = exr_attr("dataWindow", "box2i", struct.pack("<4i", 0, 0, 99999, 99999))
+put("depth_float", "exr_huge_window_truncated.exr", exr_magic + struct.pack("<I", 2) + huge_window)
+put("depth_float", "exr_attribute_size_lies.exr", exr_magic + struct.pack("<I", 2) + b"channels\0chlist\0" + struct.pack("<I", 0x7FFFFFFF))
+put("depth_float", "exr_bad_version.exr", exr_magic + struct.pack("<I", 99) + b"\0" * 32)
+
 print(f"wrote {sum(1 for _ in root.rglob('*') if _.is_file())} files under {root}")

@@ -83,6 +83,21 @@ fn annotation_xml() {
 }
 
 #[test]
+fn float_depth_images() {
+    use mmgrasp::sensor::depth_float::{is_exr, is_tiff, parse_depth_exr, parse_depth_tiff};
+    every_file_is_refused("depth_float", |b| {
+        let e = if is_tiff(b) {
+            parse_depth_tiff(b).map(|_| ())
+        } else if is_exr(b) {
+            parse_depth_exr(b).map(|_| ())
+        } else {
+            return Err("neither TIFF nor OpenEXR".into());
+        };
+        e.map_err(|e| e.to_string())
+    });
+}
+
+#[test]
 fn camera_files() {
     every_file_is_refused("camera", |b| {
         let text = std::str::from_utf8(b).map_err(|e| e.to_string())?;
