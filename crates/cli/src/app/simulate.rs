@@ -236,6 +236,22 @@ impl Demonstrator {
         mmgrasp_data::image::write_rgb(&at.join("rgb.png"), &frame.rgb)?;
         mmgrasp_data::image::write_depth(&at.join("depth.png"), &frame.depth)?;
         mmgrasp_data::npy::write_matrix3(&at.join("camK.npy"), &INTRINSICS.matrix())?;
+        // Ground truth beside the frame: the label image (object id + 1) and what each id is.
+        mmgrasp_data::image::write_label(&at.join("label.png"), &frame.label)?;
+        let objects: Vec<serde_json::Value> = d
+            .objects
+            .iter()
+            .map(|o| {
+                serde_json::json!({
+                    "id": o.info.id, "label": o.info.id + 1,
+                    "category": o.info.category, "colour": o.info.colour,
+                })
+            })
+            .collect();
+        std::fs::write(
+            at.join("objects.json"),
+            serde_json::to_vec_pretty(&objects)?,
+        )?;
         let target_points: Vec<Point3<f64>> = d
             .instruction
             .satisfied_by
