@@ -57,7 +57,6 @@ enum Command {
 
 fn main() -> Result<()> {
     mmgrasp::allocator::keep_freed_memory();
-    mmgrasp::threads::pin_thread_counts();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
@@ -65,12 +64,11 @@ fn main() -> Result<()> {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .context("setting up worker threads")?;
-    }
+    let ops = match &cli.command {
+        Command::Train(a) if a.is_stage2() => mmgrasp::threads::TensorThreads::OnePerOp,
+        _ => mmgrasp::threads::TensorThreads::PerOp,
+    };
+    mmgrasp::threads::pin_thread_counts(cli.threads, ops).context("setting up worker threads")?;
     match cli.command {
         Command::Eval(a) => eval::run(a),
         Command::Data { command } => data::run(command),

@@ -833,3 +833,64 @@ fn predict_writes_only_what_was_asked() {
         .unwrap()
         .is_empty());
 }
+
+/// docs/sample (the simulation's front camera; its objects in docs/sample/objects.json, its
+/// segmentation in label.png): an instruction for an object in view grounds on it (grasp 0's
+/// segment label), one naming nothing in view answers "not found" with no grasp. The
+/// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
+/// other objects.
+#[test]
+fn sample_instructions_go_to_their_object_or_are_not_found() {
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let objects: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(sample.join("objects.json")).unwrap()).unwrap();
+    let label = |category: &str, colour: &str| -> u64 {
+        objects
+            .iter()
+            .find(|o| o["category"] == category && o["colour"] == colour)
+            .unwrap_or_else(|| panic!("no {colour} {category} in {objects:?}"))["label"]
+            .as_u64()
+            .unwrap()
+    };
+    let cases: Vec<(&str, Option<u64>)> = vec![
+        ("pick up the pink cylinder", Some(label("can", "pink"))),
+        ("give me the blue plate", Some(label("plate", "blue"))),
+        ("grasp the orange mug", Some(label("mug", "orange"))),
+        ("pick up the white can", Some(label("can", "white"))),
+        ("hand me the drill", Some(label("drill", "green"))),
+        ("give me the banana", None),
+        ("grasp a yellow object", None),
+        ("xyzzy frobnicate", None),
+    ];
+    let mut wrong = Vec::new();
+    for (text, want) in &cases {
+        let o = mmgrasp(&[
+            "predict",
+            "--rgbd",
+            sample.to_str().unwrap(),
+            "--segmentation",
+            sample.join("label.png").to_str().unwrap(),
+            "--text",
+            text,
+            "--json",
+            "-",
+        ]);
+        assert!(
+            o.status.success(),
+            "{text}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let not_found = r["instruction"]["not_found"].as_bool().unwrap();
+        let got = r["grasps"][0]["segment"].as_u64();
+        match want {
+            Some(l) if not_found || got != Some(*l) => wrong.push(format!(
+                "{text:?}: grasp on {got:?} (not found: {not_found}), want {l}"
+            )),
+            None if !not_found => wrong.push(format!("{text:?}: grasp on {got:?}, want not found")),
+            None => assert!(r["grasps"].as_array().unwrap().is_empty(), "{text}"),
+            _ => {}
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}

@@ -310,11 +310,14 @@ impl SemanticBranch {
         // The grounding head: logits over "no object" and the boxes; each candidate adds the
         // log-probability of its box (row 0 for a candidate on no box).
         let box_logits = match &head.scorer {
-            BoxScorer::Reasoner(r) => r.forward(&ReasonerInput {
-                text: &x.text,
-                objects: &x.objects,
-                appearance: &x.appearance,
-            })?,
+            // Pretrained on its own and frozen here: detached, so Stage 2's backward pass skips it.
+            BoxScorer::Reasoner(r) => r
+                .forward(&ReasonerInput {
+                    text: &x.text,
+                    objects: &x.objects,
+                    appearance: &x.appearance,
+                })?
+                .detach(),
             BoxScorer::Bilinear { boxes, instruction } => {
                 // Each box (its embedding and the image over it) against the grounded instruction.
                 let objects = if n_boxes == 0 {
@@ -471,9 +474,17 @@ mod tests {
         assert_eq!(out.boxes.as_ref().unwrap().dims(), &[4]);
         let grads = stage2_loss(&out, 1, Some(2)).unwrap().backward().unwrap();
         mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |n| {
-            // The bilinear head's parameters are not made; the rest all learn.
-            n.starts_with("grounding.boxes") || n.starts_with("grounding.instruction")
+            // The frozen reasoner gets no gradient (it learns in `grounding`); the rest all learn.
+            n.starts_with(REASONER_PREFIX)
         });
+        let reasoner_grads = map
+            .data()
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(k, v)| k.starts_with(REASONER_PREFIX) && grads.get(v.as_tensor()).is_some())
+            .count();
+        assert_eq!(reasoner_grads, 0, "the reasoner is frozen in Stage 2");
         assert!(map
             .data()
             .lock()

@@ -101,6 +101,10 @@ pub struct Summary {
     pub absent_refused: f64,
     /// Answerable instructions refused.
     pub answerable_refused: f64,
+    /// Of those, the ones some box shows a correct object for (refusing the others is right as far
+    /// as the boxes go: their object was not found as an object).
+    #[serde(default)]
+    pub reachable_refused: f64,
 }
 
 fn kind_name(k: InstructionKind) -> String {
@@ -144,16 +148,25 @@ pub fn summarise(scored: &[Scored], threshold: f64) -> Summary {
             answerable.iter().filter(|s| refused(s)).count(),
             answerable.len(),
         ),
+        reachable_refused: rate(
+            answerable
+                .iter()
+                .filter(|s| s.reachable && refused(s))
+                .count(),
+            answerable.iter().filter(|s| s.reachable).count(),
+        ),
     }
 }
 
 /// The "not found" threshold on p(none): the smallest that refuses at most `max_refused` of the
-/// answerable instructions of `scored` (a validation set), so it refuses as many absent ones as
-/// that allows.
+/// reachable answerable instructions of `scored` (a validation set: some box shows a correct
+/// object), so it refuses as many absent ones as that allows. Unreachable ones are left out: their
+/// object is in no box, and the reasoner rightly calls them "none" (with them the threshold was
+/// 0.999995 and refused half the absent instructions).
 pub fn choose_threshold(scored: &[Scored], max_refused: f64) -> f64 {
     let mut none: Vec<f64> = scored
         .iter()
-        .filter(|s| !s.absent)
+        .filter(|s| !s.absent && s.reachable)
         .map(|s| s.none)
         .collect();
     if none.is_empty() {
@@ -195,6 +208,10 @@ mod tests {
         let t = choose_threshold(&v, 0.05);
         let sum = summarise(&v, t);
         assert!(sum.answerable_refused <= 0.05, "{sum:?}");
+        assert_eq!(
+            sum.reachable_refused, sum.answerable_refused,
+            "all reachable here"
+        );
         assert_eq!(sum.answerable_refused, 0.05, "one of twenty");
         assert_eq!(sum.absent, 10);
         assert!(sum.absent_refused >= 0.9, "{sum:?}");
@@ -202,5 +219,12 @@ mod tests {
         assert_eq!(sum.by_kind["name"].0, 20);
         // Refusing everything grounds nothing.
         assert_eq!(summarise(&v, 0.0).grounded, 0.0);
+        // Unreachable instructions do not raise the threshold.
+        let mut u = v.clone();
+        u.extend((0..5).map(|_| Scored {
+            reachable: false,
+            ..s(K::Name, false, false, 0.99)
+        }));
+        assert_eq!(choose_threshold(&u, 0.05), t);
     }
 }

@@ -91,6 +91,13 @@ pub struct TrainArgs {
     reasoner_epochs: usize,
 }
 
+impl TrainArgs {
+    /// Whether this trains Stage 2 (its learners train side by side, one thread each).
+    pub fn is_stage2(&self) -> bool {
+        self.stage == 2
+    }
+}
+
 /// Runs `mmgrasp train`.
 pub fn run(args: TrainArgs) -> Result<()> {
     let TrainArgs {
