@@ -22,6 +22,9 @@ const STEPS: usize = 400;
 /// Its learning rate.
 const LR: f64 = 0.05;
 
+/// Picks a box's features from its descriptor and appearance rows.
+type Features = dyn Fn(&[f32], &[f32]) -> Vec<f32>;
+
 struct Rows {
     x: Vec<Vec<f32>>,
     category: Vec<u32>,
@@ -31,7 +34,7 @@ struct Rows {
 fn rows(
     set: &GroundingSet,
     lib: &mmgrasp_synth::objects::ObjectLibrary,
-    pick: &dyn Fn(&[f32], &[f32]) -> Vec<f32>,
+    pick: &Features,
     names: &mut (Vec<String>, Vec<String>),
 ) -> anyhow::Result<Rows> {
     let mut out = Rows {
@@ -133,7 +136,7 @@ fn main() -> anyhow::Result<()> {
     let train = GroundingSet::load(&dir.join("train"), &dev)?;
     // Scored on the validation scenes: the test scenes hold categories never trained on.
     let test = GroundingSet::load(&dir.join("validation"), &dev)?;
-    type Pick = Box<dyn Fn(&[f32], &[f32]) -> Vec<f32>>;
+    type Pick = Box<Features>;
     let sets: [(&str, Pick); 4] = [
         (
             "box features of eq. 1",
