@@ -117,3 +117,22 @@ def test_per_object_grasps_from_a_segmentation(predictor, sample, sample_result)
     with pytest.raises(ValueError, match="outside 0-255"):
         predictor.predict_rgbd(sample["depth"], c["K"], segmentation=labels.astype(np.int32) * 200)
 
+
+
+def test_not_found_is_an_answer_without_grasps(predictor, sample):
+    if predictor.instruction_models == "missing":
+        pytest.fail("the encoders are missing: run bash scripts/setup.sh")
+    c = sample["camera"]
+    ask = lambda text: predictor.predict_rgbd(sample["depth"], c["K"], sample["rgb"], depth_scale=c["depth_scale"],
+                                              base_from_camera=c["base_from_camera"], instruction=text)
+    # docs/sample holds no banana (docs/sample/objects.json) and an orange mug.
+    absent = ask("give me the banana")
+    assert absent.not_found is True and len(absent) == 0 and absent.found is False
+    assert absent.none_probability > 0.5
+    assert any("not found" in w for w in absent.warnings)
+    present = ask("grasp the orange mug")
+    assert present.not_found is False and len(present) > 0
+    assert present.none_probability < absent.none_probability
+    # Without an instruction there is nothing to find.
+    plain = ask(None)
+    assert plain.not_found is None and plain.none_probability is None
