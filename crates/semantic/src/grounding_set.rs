@@ -10,8 +10,6 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{Device, Tensor};
-use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
-use mmgrasp_data::image::{read_depth, read_label, read_rgb};
 use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_geometry::{Isometry3, Point3, Rotation3, UnitQuaternion};
 use mmgrasp_synth::instructions::{absent_instructions, instructions_for, Instruction, Phrasing};
@@ -20,7 +18,9 @@ use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
 use crate::objects::object_inputs;
 use crate::reference::ReferenceFrame;
-use crate::samples::{frame_facts, label_object_at, read_library};
+use crate::samples::{
+    frame_facts, frame_jobs, label_object_at, read_frame, read_library, FrameFiles, TextCache,
+};
 use crate::text::TextEncoder;
 
 /// One frame's objects.
@@ -126,25 +126,17 @@ pub fn build(
 ) -> Result<GroundingSet> {
     let ds = GraspNetRoot::new(spec.root);
     let library = read_library(spec.root)?;
-    let mut jobs = Vec::new();
-    for &s in spec.scenes {
-        let n = ds.frame_count(s, spec.camera).map_err(data_err)?;
-        jobs.extend((0..n).step_by(spec.frame_stride.max(1)).map(|f| (s, f)));
-    }
+    let jobs = frame_jobs(&ds, spec.camera, spec.scenes, spec.frame_stride)?;
     let mut out = GroundingSet::default();
-    let mut text_cache: HashMap<String, Tensor> = HashMap::new();
+    let mut texts = TextCache::default();
     for (done, &(scene, frame)) in jobs.iter().enumerate() {
         let cam = spec.camera;
-        let k = ds.intrinsics(scene, cam).map_err(data_err)?;
-        let depth =
-            read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
-        let label =
-            read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
-        let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png")).map_err(data_err)?;
-        let cloud: Vec<Point3<f64>> = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
-            .into_iter()
-            .map(|(_, p)| p)
-            .collect();
+        let FrameFiles {
+            k,
+            label,
+            rgb,
+            cloud,
+        } = read_frame(&ds, cam, scene, frame)?;
         let seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
         let workspace: Vec<Point3<f64>> =
             mmgrasp_geometry::workspace::workspace_indices(&cloud, seed)
@@ -171,14 +163,7 @@ pub fn build(
             let mut ins = instructions_for(&facts, ph, seed);
             ins.extend(absent_instructions(&facts, ph, spec.absent_per_kind, seed));
             for i in ins {
-                let t = match text_cache.get(&i.text) {
-                    Some(t) => t.clone(),
-                    None => {
-                        let t = text.encode(&[i.text.as_str()])?.tokens.squeeze(0)?;
-                        text_cache.insert(i.text.clone(), t.clone());
-                        t
-                    }
-                };
+                let t = texts.get(text, &i.text)?;
                 out.samples.push(GroundingSample {
                     frame: fi,
                     instruction: i,
@@ -253,28 +238,13 @@ impl GroundingSet {
                 .collect(),
             samples,
         };
-        candle_core::safetensors::save(&tensors, stem.with_extension("safetensors"))?;
-        let json = stem.with_extension("json");
-        std::fs::write(
-            &json,
-            serde_json::to_vec(&index).map_err(|e| Error::Dataset(e.to_string()))?,
-        )
-        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))
+        crate::feature_file::save(stem, &tensors, &index)
     }
 
     /// Reads what [`GroundingSet::save`] wrote.
     pub fn load(stem: &Path, device: &Device) -> Result<Self> {
-        let json = stem.with_extension("json");
-        let index: Index = serde_json::from_slice(
-            &std::fs::read(&json)
-                .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?,
-        )
-        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?;
-        let mut t = candle_core::safetensors::load(stem.with_extension("safetensors"), device)?;
-        let mut take = |name: String| {
-            t.remove(&name)
-                .ok_or_else(|| Error::Dataset(format!("{}: no tensor {name}", stem.display())))
-        };
+        let (index, mut t): (Index, _) = crate::feature_file::load(stem, device)?;
+        let mut take = |name: String| t.take(name);
         let mut frames = Vec::with_capacity(index.frames.len());
         for (i, f) in index.frames.into_iter().enumerate() {
             frames.push(ObjectFrame {

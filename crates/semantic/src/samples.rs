@@ -157,6 +157,74 @@ fn data_err(e: mmgrasp_data::DataError) -> Error {
     Error::Dataset(e.to_string())
 }
 
+/// The (scene, frame) pairs of `scenes`: every `stride`-th frame of each.
+pub(crate) fn frame_jobs(
+    ds: &GraspNetRoot,
+    camera: Camera,
+    scenes: &[u32],
+    stride: usize,
+) -> Result<Vec<(u32, usize)>> {
+    let mut jobs = Vec::new();
+    for &s in scenes {
+        let n = ds.frame_count(s, camera).map_err(data_err)?;
+        jobs.extend((0..n).step_by(stride.max(1)).map(|f| (s, f)));
+    }
+    Ok(jobs)
+}
+
+/// Instruction token features, each text encoded once.
+#[derive(Default)]
+pub(crate) struct TextCache(HashMap<String, Tensor>);
+
+impl TextCache {
+    /// The token features `[T, 384]` of `text`.
+    pub(crate) fn get(&mut self, encoder: &TextEncoder, text: &str) -> Result<Tensor> {
+        if let Some(t) = self.0.get(text) {
+            return Ok(t.clone());
+        }
+        let t = encoder.encode(&[text])?.tokens.squeeze(0)?;
+        self.0.insert(text.to_owned(), t.clone());
+        Ok(t)
+    }
+}
+
+/// One frame's files: intrinsics, label and RGB images, and the depth image's cloud (camera
+/// frame, m).
+pub(crate) struct FrameFiles {
+    pub k: Intrinsics,
+    pub label: LabelImage,
+    pub rgb: mmgrasp_data::image::RgbImage,
+    pub cloud: Vec<Point3<f64>>,
+}
+
+/// Reads a frame's files; an empty depth image is an error.
+pub(crate) fn read_frame(
+    ds: &GraspNetRoot,
+    cam: Camera,
+    scene: u32,
+    frame: usize,
+) -> Result<FrameFiles> {
+    let k = ds.intrinsics(scene, cam).map_err(data_err)?;
+    let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
+    let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
+    let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png")).map_err(data_err)?;
+    let cloud: Vec<Point3<f64>> = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect();
+    if cloud.is_empty() {
+        return Err(Error::Dataset(format!(
+            "scene {scene} frame {frame}: empty depth image"
+        )));
+    }
+    Ok(FrameFiles {
+        k,
+        label,
+        rgb,
+        cloud,
+    })
+}
+
 /// Builds the samples of `spec`; `progress` is called after each frame with (done, total).
 pub fn build(
     spec: &SampleSpec,
@@ -165,27 +233,16 @@ pub fn build(
 ) -> Result<Stage2Data> {
     let ds = GraspNetRoot::new(spec.root);
     let library = read_library(spec.root)?;
-    let mut jobs = Vec::new();
-    for &s in spec.scenes {
-        let n = ds.frame_count(s, spec.camera).map_err(data_err)?;
-        jobs.extend((0..n).step_by(spec.frame_stride.max(1)).map(|f| (s, f)));
-    }
+    let jobs = frame_jobs(&ds, spec.camera, spec.scenes, spec.frame_stride)?;
     let mut out = Stage2Data::default();
-    let mut text_cache: HashMap<String, Tensor> = HashMap::new();
+    let mut texts = TextCache::default();
     for (done, &(scene, frame)) in jobs.iter().enumerate() {
         let (features, facts) = frame_features(&ds, &library, spec, enc, scene, frame)?;
         let fi = out.frames.len();
         for (pi, &ph) in spec.phrasings.iter().enumerate() {
             let seed = spec.seed ^ (u64::from(scene) << 20) ^ ((frame as u64) << 4) ^ pi as u64;
             for ins in instructions_for(&facts, ph, seed) {
-                let text = match text_cache.get(&ins.text) {
-                    Some(t) => t.clone(),
-                    None => {
-                        let t = enc.text.encode(&[ins.text.as_str()])?.tokens.squeeze(0)?;
-                        text_cache.insert(ins.text.clone(), t.clone());
-                        t
-                    }
-                };
+                let text = texts.get(enc.text, &ins.text)?;
                 let expert = expert_choice(
                     &features.candidate_objects,
                     &features.candidate_quality,
@@ -268,19 +325,12 @@ fn frame_features(
     frame: usize,
 ) -> Result<(FrameFeatures, Vec<ObjectFacts>)> {
     let cam = spec.camera;
-    let k = ds.intrinsics(scene, cam).map_err(data_err)?;
-    let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
-    let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
-    let rgb = read_rgb(&ds.frame_file(scene, cam, "rgb", frame, "png")).map_err(data_err)?;
-    let cloud: Vec<Point3<f64>> = depth_to_cloud(&depth, &k, GRASPNET_FACTOR_DEPTH)
-        .into_iter()
-        .map(|(_, p)| p)
-        .collect();
-    if cloud.is_empty() {
-        return Err(Error::Dataset(format!(
-            "scene {scene} frame {frame}: empty depth image"
-        )));
-    }
+    let FrameFiles {
+        k,
+        label,
+        rgb,
+        cloud,
+    } = read_frame(ds, cam, scene, frame)?;
     let frame_seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
     let settings = FrameSettings {
         candidates: spec.candidates,
@@ -500,28 +550,13 @@ impl Stage2Data {
                 })
                 .collect(),
         };
-        let json = stem.with_extension("json");
-        candle_core::safetensors::save(&tensors, stem.with_extension("safetensors"))?;
-        std::fs::write(
-            &json,
-            serde_json::to_vec(&index).map_err(|e| Error::Dataset(e.to_string()))?,
-        )
-        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))
+        crate::feature_file::save(stem, &tensors, &index)
     }
 
     /// Reads what [`Stage2Data::save`] wrote.
     pub fn load(stem: &Path, device: &Device) -> Result<Self> {
-        let json = stem.with_extension("json");
-        let index: Index = serde_json::from_slice(
-            &std::fs::read(&json)
-                .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?,
-        )
-        .map_err(|e| Error::Dataset(format!("{}: {e}", json.display())))?;
-        let mut t = candle_core::safetensors::load(stem.with_extension("safetensors"), device)?;
-        let mut take = |name: String| {
-            t.remove(&name)
-                .ok_or_else(|| Error::Dataset(format!("{}: no tensor {name}", stem.display())))
-        };
+        let (index, mut t): (Index, _) = crate::feature_file::load(stem, device)?;
+        let mut take = |name: String| t.take(name);
         let mut frames = Vec::with_capacity(index.frames.len());
         for (i, f) in index.frames.into_iter().enumerate() {
             let g = take(format!("f{i}.grasps"))?.to_dtype(candle_core::DType::F64)?;

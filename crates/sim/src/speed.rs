@@ -119,6 +119,20 @@ pub struct SpeedResult {
     pub held: bool,
 }
 
+/// Points as rapier's single-precision vectors.
+fn rapier_points(points: impl IntoIterator<Item = [f64; 3]>) -> Vec<Vector> {
+    points
+        .into_iter()
+        .map(|q| Vector::new(q[0] as f32, q[1] as f32, q[2] as f32))
+        .collect()
+}
+
+/// The mass of a convex hull of `points` at `density` (kg/m³; 0 for a degenerate hull).
+fn hull_mass(points: impl IntoIterator<Item = [f64; 3]>, density: f32) -> f64 {
+    ColliderBuilder::convex_hull(&rapier_points(points))
+        .map_or(0.0, |c| f64::from(c.density(density).build().mass()))
+}
+
 fn xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.i, q.j, q.k, q.w]
 }
@@ -165,14 +179,7 @@ pub fn speed_scene(library: &ObjectLibrary) -> Result<SpeedScene, SpeedError> {
         bodies.push(world.add_object(&parts, &pose, density, OBJECT_FRICTION));
         let masses: Vec<f64> = parts
             .iter()
-            .map(|p| {
-                let pts: Vec<Vector> = p
-                    .iter()
-                    .map(|q| Vector::new(q.x as f32, q.y as f32, q.z as f32))
-                    .collect();
-                ColliderBuilder::convex_hull(&pts)
-                    .map_or(0.0, |c| f64::from(c.density(density).build().mass()))
-            })
+            .map(|p| hull_mass(p.iter().map(|q| [q.x, q.y, q.z]), density))
             .collect();
         parts_of.push((o, parts, masses));
     }
@@ -187,10 +194,7 @@ pub fn speed_scene(library: &ObjectLibrary) -> Result<SpeedScene, SpeedError> {
             let hulls: Vec<Hull> = parts
                 .iter()
                 .map(|p| {
-                    let pts: Vec<Vector> = p
-                        .iter()
-                        .map(|q| Vector::new(q.x as f32, q.y as f32, q.z as f32))
-                        .collect();
+                    let pts = rapier_points(p.iter().map(|q| [q.x, q.y, q.z]));
                     let (v, t) = rapier3d::parry::transformation::convex_hull(&pts);
                     let v = v
                         .iter()
@@ -330,14 +334,7 @@ pub fn run_rapier(scene: &SpeedScene) -> SpeedResult {
             let volume: f64 = o
                 .parts
                 .iter()
-                .map(|p| {
-                    let pts: Vec<Vector> = p
-                        .iter()
-                        .map(|q| Vector::new(q[0] as f32, q[1] as f32, q[2] as f32))
-                        .collect();
-                    ColliderBuilder::convex_hull(&pts)
-                        .map_or(0.0, |c| f64::from(c.density(1.0).build().mass()))
-                })
+                .map(|p| hull_mass(p.iter().copied(), 1.0))
                 .sum();
             world.add_object(
                 &parts,
