@@ -119,20 +119,34 @@ def test_per_object_grasps_from_a_segmentation(predictor, sample, sample_result)
 
 
 
-def test_not_found_is_an_answer_without_grasps(predictor, sample):
+def test_not_found_is_an_answer_without_grasps(predictor, sample, tmp_path):
     if predictor.instruction_models == "missing":
         pytest.fail("the encoders are missing: run bash scripts/setup.sh")
+    import shutil
+    # The shipped model reports p(none) but refuses nothing (its threshold is null: on the
+    # simulation's frames the calibrated 0.446 refused half the trials); with the threshold set,
+    # "not found" is the answer.
+    models = SAMPLE.parent.parent / "models" / "semantic"
+    config = json.loads((models / "config.json").read_text())
+    assert config["model"]["not_found_threshold"] is None
+    config["model"]["not_found_threshold"] = 0.446
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    shutil.copy(models / "model.safetensors", tmp_path / "model.safetensors")
+    refusing = mmgrasp.Predictor(policy=str(tmp_path))
     c = sample["camera"]
-    ask = lambda text: predictor.predict_rgbd(sample["depth"], c["K"], sample["rgb"], depth_scale=c["depth_scale"],
-                                              base_from_camera=c["base_from_camera"], instruction=text)
+    ask = lambda p, text: p.predict_rgbd(sample["depth"], c["K"], sample["rgb"], depth_scale=c["depth_scale"],
+                                         base_from_camera=c["base_from_camera"], instruction=text)
     # docs/sample holds no banana (docs/sample/objects.json) and an orange mug.
-    absent = ask("give me the banana")
+    absent = ask(refusing, "give me the banana")
     assert absent.not_found is True and len(absent) == 0 and absent.found is False
-    assert absent.none_probability > 0.5
+    assert absent.none_probability > 0.446
     assert any("not found" in w for w in absent.warnings)
-    present = ask("grasp the orange mug")
+    present = ask(refusing, "grasp the orange mug")
     assert present.not_found is False and len(present) > 0
     assert present.none_probability < absent.none_probability
+    shipped = ask(predictor, "give me the banana")
+    assert shipped.not_found is False and len(shipped) > 0
+    assert shipped.none_probability == pytest.approx(absent.none_probability)
     # Without an instruction there is nothing to find.
-    plain = ask(None)
+    plain = ask(predictor, None)
     assert plain.not_found is None and plain.none_probability is None
