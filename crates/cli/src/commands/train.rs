@@ -50,7 +50,8 @@ pub struct TrainArgs {
     /// Stage 1: validate every this many steps (0: only at epoch ends).
     #[arg(long)]
     validate_every: Option<usize>,
-    /// Stage 1: validation scenes (default 95-99; never trained on), e.g. 7 or 90-94.
+    /// Validation scenes (default 95-99; never trained on), e.g. 7 or 90-94: Stage 1's, and Stage 2's
+    /// object reasoner's (its "not found" threshold is chosen on them).
     #[arg(long, conflicts_with = "no_validation")]
     validation_scenes: Option<String>,
     /// Stage 1: no validation during training.
@@ -62,7 +63,8 @@ pub struct TrainArgs {
     average_decay: Option<f64>,
     /// 1: the geometric branch; 2: the semantic branch and policy on top of the built-in
     /// geometric branch (needs `bash scripts/setup.sh`; --scenes are its training scenes,
-    /// default 0-99; it tests on 100-189).
+    /// default 0-99; it tests on 100-189): first the object reasoner on every frame of the
+    /// training scenes (OUT/grounding), then the policy with it frozen.
     #[arg(long, default_value_t = 1)]
     stage: u8,
     /// Stage 2: the held-out scenes it reports grounding on.
