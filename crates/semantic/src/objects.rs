@@ -118,7 +118,7 @@ pub fn colour_bin(rgb: [f64; 3]) -> usize {
 }
 
 /// The descriptors of a frame's boxes `[N_b, OBJECT_FEATURES]` (rows as in `boxes`): `cloud` is
-/// what the boxes' point indices refer to (camera frame, m), `size` the image's (width, height).
+/// what the boxes' point indices refer to (camera frame, m), `rgb` the image `k` projects into.
 pub fn descriptors(
     boxes: &[ObjectBox],
     cloud: &[Point3<f64>],
