@@ -6,7 +6,7 @@
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::clusters::{euclidean_clusters, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS};
-use mmgrasp_geometry::workspace::{fit_table_plane, OBJECT_HEIGHT_M};
+use mmgrasp_geometry::workspace::{fit_table_plane, Plane, OBJECT_HEIGHT_M};
 use mmgrasp_geometry::{Point3, Vector3};
 
 /// Features per box: image box (u0, v0, u1, v1) normalised to [0, 1], 3D centroid (m), extent (m),
@@ -64,7 +64,22 @@ pub fn object_boxes(
     rgb: Option<&RgbImage>,
     seed: u64,
 ) -> Vec<ObjectBox> {
-    let above: Vec<usize> = match fit_table_plane(cloud, seed) {
+    object_boxes_above(
+        cloud,
+        fit_table_plane(cloud, seed).as_ref(),
+        intrinsics,
+        rgb,
+    )
+}
+
+/// [`object_boxes`] with the table plane already found (None: the cloud is clustered whole).
+pub fn object_boxes_above(
+    cloud: &[Point3<f64>],
+    table: Option<&Plane>,
+    intrinsics: &Intrinsics,
+    rgb: Option<&RgbImage>,
+) -> Vec<ObjectBox> {
+    let above: Vec<usize> = match table {
         Some(plane) => (0..cloud.len())
             .filter(|&i| plane.height(&cloud[i]) > OBJECT_HEIGHT_M)
             .collect(),

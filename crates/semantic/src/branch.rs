@@ -127,10 +127,11 @@ enum BoxScorer {
     Reasoner(ObjectReasoner),
 }
 
-struct Mlp(Linear, Linear);
+/// Two linear layers with a ReLU between (checkpoint names `0`, `2`, as PyTorch's `Sequential`).
+pub(crate) struct Mlp(Linear, Linear);
 
 impl Mlp {
-    fn load(vb: VarBuilder, i: usize, h: usize, o: usize) -> Result<Self> {
+    pub(crate) fn load(vb: VarBuilder, i: usize, h: usize, o: usize) -> Result<Self> {
         Ok(Self(linear(i, h, vb.pp("0"))?, linear(h, o, vb.pp("2"))?))
     }
 }

@@ -13,6 +13,15 @@ use crate::reasoner::{reasoner_loss, ObjectReasoner, ReasonerInput};
 use crate::stage2::{fit, EpochLog, Schedule};
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
 
+/// A fresh reasoner with seeded initial weights.
+pub fn init_reasoner(
+    cfg: &crate::reasoner::ReasonerConfig,
+    seed: u64,
+    device: &candle_core::Device,
+) -> Result<(VarMap, ObjectReasoner)> {
+    crate::stage2::seeded(seed, device, |vb| ObjectReasoner::load(vb, cfg))
+}
+
 /// The reasoner's logits `[1 + N_b]` for a sample.
 pub fn logits(net: &ObjectReasoner, set: &GroundingSet, s: &GroundingSample) -> Result<Tensor> {
     let f = &set.frames[s.frame];

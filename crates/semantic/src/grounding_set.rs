@@ -96,19 +96,29 @@ fn data_err(e: mmgrasp_data::DataError) -> Error {
     Error::Dataset(e.to_string())
 }
 
-/// The frame's table frame as seen from its camera (table ← camera 0 ← this camera).
+/// The 4x4 map from a frame's camera into its scene's table frame (table ← camera 0 ← this camera).
+pub fn table_from_camera_matrix(
+    ds: &GraspNetRoot,
+    cam: Camera,
+    scene: u32,
+    frame: usize,
+) -> Result<mmgrasp_geometry::Matrix4<f64>> {
+    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
+    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
+    let pose = poses.get(frame).ok_or_else(|| {
+        Error::Dataset(format!("scene {scene}: no camera pose for frame {frame}"))
+    })?;
+    Ok(cam0 * pose)
+}
+
+/// The frame's table frame as seen from its camera, as the reference of spatial words.
 pub fn table_from_camera(
     ds: &GraspNetRoot,
     cam: Camera,
     scene: u32,
     frame: usize,
 ) -> Result<ReferenceFrame> {
-    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
-    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
-    let pose = poses.get(frame).ok_or_else(|| {
-        Error::Dataset(format!("scene {scene}: no camera pose for frame {frame}"))
-    })?;
-    let m = cam0 * pose;
+    let m = table_from_camera_matrix(ds, cam, scene, frame)?;
     let r = Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned());
     Ok(ReferenceFrame::from_base(Isometry3::from_parts(
         nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),

@@ -56,8 +56,6 @@ pub struct ObjectInputs {
     pub descriptors: Tensor,
     /// Their crops' appearance `[N_b, 1280]`.
     pub appearance: Tensor,
-    /// The frame spatial words referred to.
-    pub reference: ReferenceFrame,
 }
 
 /// Boxes, descriptors and appearance of a workspace cloud (camera frame, m) and its RGB image;
@@ -72,17 +70,14 @@ pub fn object_inputs(
     seed: u64,
     device: &Device,
 ) -> Result<ObjectInputs> {
-    let boxes = crate::boxes::object_boxes(workspace, k, Some(rgb), seed);
-    let reference = reference.unwrap_or_else(|| {
-        ReferenceFrame::from_view(
-            mmgrasp_geometry::workspace::fit_table_plane(workspace, seed).as_ref(),
-        )
-    });
+    // One plane fit serves the boxes and, without a base frame, the view's "up".
+    let table = mmgrasp_geometry::workspace::fit_table_plane(workspace, seed);
+    let boxes = crate::boxes::object_boxes_above(workspace, table.as_ref(), k, Some(rgb));
+    let reference = reference.unwrap_or_else(|| ReferenceFrame::from_view(table.as_ref()));
     Ok(ObjectInputs {
         descriptors: descriptors(&boxes, workspace, rgb, k, &reference, device)?,
         appearance: appearance(encoder, rgb, &boxes, device)?,
         boxes,
-        reference,
     })
 }
 
@@ -304,9 +299,9 @@ mod tests {
         let mut rgb = RgbImage {
             width: 100,
             height: 80,
-            data: vec![0; 100 * 80 * 3],
+            data: vec![100; 100 * 80 * 3],
         };
-        // A white 10 x 10 square at (40..50, 30..40).
+        // A grey image with a white 10 x 10 square at (40..50, 30..40).
         for y in 30..40 {
             for x in 40..50 {
                 let i = 3 * (y * 100 + x);
@@ -317,10 +312,13 @@ mod tests {
         assert_eq!((c.width, c.height), (32, 32));
         let at = |x: usize, y: usize| c.data[3 * (y * 32 + x)];
         assert_eq!(at(16, 16), 255, "the box in the middle");
-        assert_eq!(at(1, 1), 0);
-        // A box at the image's corner: the crop reaches outside, which is black.
+        assert_eq!(at(1, 1), 100, "grey around it");
+        // A box at the image's corner: the 24 px crop starts 10 px outside the image, which is black.
         let c = crop_square(&rgb, [0.0, 0.0, 4.0, 4.0], 24).unwrap();
         assert_eq!(c.width, 24);
+        let at = |x: usize, y: usize| c.data[3 * (y * 24 + x)];
+        assert_eq!(at(2, 2), 0, "outside the image");
+        assert_eq!(at(20, 20), 100, "inside it");
     }
 
     #[test]

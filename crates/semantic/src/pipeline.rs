@@ -53,8 +53,6 @@ pub struct SceneInputs {
     /// reasoner's inputs, [`crate::objects`]).
     pub descriptors: Tensor,
     pub appearance: Tensor,
-    /// The frame spatial words referred to.
-    pub reference: ReferenceFrame,
     /// The K candidates (camera frame), best-scored first, and their features `[K, C]`.
     pub grasps: GraspGroup,
     pub candidates: Tensor,
@@ -164,7 +162,6 @@ pub fn scene_inputs(
         box_features: Tensor::from_vec(box_rows, (boxes.len(), BOX_FEATURES), device)?,
         descriptors: objects.descriptors,
         appearance: objects.appearance,
-        reference: objects.reference,
         boxes,
         workspace,
         grasps: cands.grasps,

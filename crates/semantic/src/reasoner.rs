@@ -15,6 +15,7 @@ use candle_core::{Module, Result, Tensor, D};
 use candle_nn::{linear, Linear, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use crate::branch::Mlp;
 use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
 use crate::objects::OBJECT_FEATURES;
@@ -65,7 +66,7 @@ pub struct ReasonerInput<'a> {
 pub struct ObjectReasoner {
     cfg: ReasonerConfig,
     text: Linear,
-    object: (Linear, Linear),
+    object: Mlp,
     appearance: Option<(Linear, LayerNorm)>,
     /// Learned type embeddings `[2, D]`: row 0 for words, row 1 for objects.
     kind: Tensor,
@@ -85,10 +86,7 @@ impl ObjectReasoner {
         Ok(Self {
             cfg: cfg.clone(),
             text: linear(TEXT_CHANNELS, d, vb.pp("text"))?,
-            object: (
-                linear(OBJECT_FEATURES, d, vb.pp("object.0"))?,
-                linear(d, d, vb.pp("object.2"))?,
-            ),
+            object: Mlp::load(vb.pp("object"), OBJECT_FEATURES, d, d)?,
             appearance: if cfg.appearance {
                 Some((
                     linear(HEAD_CHANNELS, d, vb.pp("appearance"))?,
@@ -122,10 +120,7 @@ impl ObjectReasoner {
             .broadcast_add(&self.kind.narrow(0, 0, 1)?)?;
         let mut tokens = vec![words, self.none.clone()];
         if n > 0 {
-            let mut o = self
-                .object
-                .1
-                .forward(&self.object.0.forward(x.objects)?.relu()?)?;
+            let mut o = self.object.forward(x.objects)?;
             if let Some((a, norm)) = &self.appearance {
                 // Normalised: the pooled crop features (ReLU6 outputs, 1280 of them) would
                 // otherwise outweigh the descriptor, and the reasoner did not learn (loss flat

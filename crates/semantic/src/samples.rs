@@ -271,12 +271,7 @@ pub fn frame_facts(
     scene: u32,
     frame: usize,
 ) -> Result<Vec<ObjectFacts>> {
-    let cam0 = ds.cam0_wrt_table(scene, cam).map_err(data_err)?;
-    let poses = ds.camera_poses(scene, cam).map_err(data_err)?;
-    let pose = poses.get(frame).ok_or_else(|| {
-        Error::Dataset(format!("scene {scene}: no camera pose for frame {frame}"))
-    })?;
-    let to_table = cam0 * pose;
+    let to_table = crate::grounding_set::table_from_camera_matrix(ds, cam, scene, frame)?;
     Ok(ds
         .annotation(scene, cam, frame)
         .map_err(data_err)?

@@ -93,7 +93,7 @@ fn input(data: &Stage2Data, s: &Sample) -> SemanticInput {
 }
 
 /// Parameters made by `load` under a seeded var builder.
-fn seeded<T>(
+pub(crate) fn seeded<T>(
     seed: u64,
     device: &Device,
     load: impl FnOnce(VarBuilder) -> candle_core::Result<T>,
@@ -140,7 +140,11 @@ pub fn train(
         (cfg.schedule(), start, frozen),
         on_epoch,
         |s| s.expert,
-        |s, e| stage2_loss(&net.forward_all(&input(data, s))?, e, target_box(data, s)),
+        // A frozen reasoner's box logits are detached: its cross-entropy would only add a constant.
+        |s, e| {
+            let target = frozen.is_none().then(|| target_box(data, s)).flatten();
+            stage2_loss(&net.forward_all(&input(data, s))?, e, target)
+        },
     )
 }
 
@@ -198,13 +202,10 @@ pub(crate) fn fit<S, T>(
 ) -> Result<Vec<EpochLog>> {
     let vars = {
         let data = map.data().lock().expect("var map lock");
-        let mut named: Vec<(&String, &candle_core::Var)> = data
-            .iter()
+        data.iter()
             .filter(|(n, _)| frozen.is_none_or(|f| !n.starts_with(f)))
-            .collect();
-        // A fixed order, so the optimiser's state is the same from run to run.
-        named.sort_by(|a, b| a.0.cmp(b.0));
-        named.into_iter().map(|(_, v)| v.clone()).collect()
+            .map(|(_, v)| v.clone())
+            .collect()
     };
     let mut opt = AdamW::new(
         vars,

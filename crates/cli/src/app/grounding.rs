@@ -9,10 +9,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use mmgrasp_data::Camera;
 use mmgrasp_semantic::assets::ModelHome;
-use mmgrasp_semantic::grounding::{choose_threshold, score, summarise, train, Summary};
+use mmgrasp_semantic::grounding::{
+    choose_threshold, init_reasoner, score, summarise, train, Summary,
+};
 use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
 use mmgrasp_semantic::image_encoder::ImageEncoder;
-use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
+use mmgrasp_semantic::reasoner::ReasonerConfig;
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::instructions::Phrasing;
@@ -87,15 +89,23 @@ fn set(
     Ok(s)
 }
 
-/// Trains (or resumes) the reasoner and reports it; returns its folder's summary.
+/// Trains (or resumes) the reasoner and reports it, loading the encoders from the model home.
 pub fn run_grounding(run: &GroundingRun) -> Result<GroundingReport> {
-    let dir = run.out.join("grounding");
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let device = candle_core::Device::Cpu;
     let home = ModelHome::from_env();
     let text = TextEncoder::load(&home.text_model(), &device)?;
     let image = ImageEncoder::load(&home.image_model(), &device)?;
-    let enc = (&text, &image, &device);
+    run_grounding_with(run, (&text, &image, &device))
+}
+
+/// [`run_grounding`] with encoders already loaded (Stage 2 shares its own).
+pub fn run_grounding_with(
+    run: &GroundingRun,
+    enc: (&TextEncoder, &ImageEncoder, &candle_core::Device),
+) -> Result<GroundingReport> {
+    let dir = run.out.join("grounding");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let device = enc.2;
     let t0 = std::time::Instant::now();
     let seen = [Phrasing::Seen];
     let both = [Phrasing::Seen, Phrasing::Unseen];
@@ -128,7 +138,7 @@ pub fn run_grounding(run: &GroundingRun) -> Result<GroundingReport> {
         test.samples.len(),
         t0.elapsed().as_secs_f64()
     );
-    let (mut map, net) = init_reasoner(&run.model, run.schedule.seed, &device)?;
+    let (mut map, net) = init_reasoner(&run.model, run.schedule.seed, device)?;
     let weights = dir.join("reasoner.safetensors");
     let metrics = dir.join("metrics.jsonl");
     let info = dir.join("reasoner.json");
@@ -239,18 +249,4 @@ fn print_report(r: &GroundingReport) {
             .collect();
         println!("test by kind ({name}): {}", kinds.join(", "));
     }
-}
-
-/// A fresh reasoner with seeded initial weights.
-pub fn init_reasoner(
-    cfg: &ReasonerConfig,
-    seed: u64,
-    device: &candle_core::Device,
-) -> Result<(candle_nn::VarMap, ObjectReasoner)> {
-    let map = candle_nn::VarMap::new();
-    let net = ObjectReasoner::load(
-        mmgrasp_net::seeded::seeded_var_builder(&map, seed, device),
-        cfg,
-    )?;
-    Ok((map, net))
 }

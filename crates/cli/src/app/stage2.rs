@@ -233,7 +233,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     cfg.model.grounding_head = run.grounding_head;
     let reasoner_weights = run.out.join("grounding").join("reasoner.safetensors");
     if let Some(r) = &run.reasoner {
-        let report = super::grounding::run_grounding(r)?;
+        let report = super::grounding::run_grounding_with(r, (&text, &image, &device))?;
         cfg.model.reasoner = Some(r.model.clone());
         cfg.model.not_found_threshold = Some(report.validation.threshold);
     }
