@@ -11,7 +11,7 @@
 //! Several learners training side by side (Stage 2's three) are better off with single-threaded
 //! tensor ops: candle's parallel element-wise ops meet at a spinning barrier, and with three
 //! learners on two cores 26 % of the time went to spinning in `BarrierGuard::drop`; an epoch of the
-//! semantic branch took 367 s, and 56-67 s with `CANDLE_NUM_THREADS=1 RAYON_NUM_THREADS=1`
+//! learner took 367 s, and 56-67 s with `CANDLE_NUM_THREADS=1 RAYON_NUM_THREADS=1`
 //! (2026-12-17, the same samples).
 
 /// How the process's tensor work is threaded.
