@@ -74,6 +74,7 @@ fn main() {
             objects: &objects,
             poses: &poses,
             world: &world,
+            arm: HOME,
         });
         let mut line = Vec::new();
         let mut done = 0;

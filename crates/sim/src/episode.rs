@@ -58,6 +58,8 @@ pub struct Decision<'a> {
     pub poses: &'a [mmgrasp_geometry::Isometry3<f64>],
     /// The world itself (ground truth, for the oracle only).
     pub world: &'a World,
+    /// The arm's joints now (where the next attempt starts planning from).
+    pub arm: crate::ur5::Joints,
 }
 
 /// A grasping policy: ranked grasps (base frame) for the instruction.
@@ -66,6 +68,9 @@ pub trait Policy {
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp>;
     /// Called when trial `seed` starts.
     fn begin_trial(&mut self, _seed: u64) {}
+    /// Called after each action with the grasp that was tried (one of the last
+    /// [`Policy::grasps`]) and how it ended.
+    fn attempted(&mut self, _grasp: &Grasp, _attempt: &Attempt) {}
 }
 
 /// One action's record.
@@ -200,6 +205,7 @@ pub fn run_trial_recorded(
             objects: &objects,
             poses: &poses,
             world: &world,
+            arm,
         });
         let before = positions(&world, &objects);
         let mut tried = None;
@@ -211,6 +217,7 @@ pub fn run_trial_recorded(
                 rejected.push(reason.clone());
             } else {
                 aimed_id = aimed_at(&obs, g);
+                policy.attempted(g, &a);
                 record(&Moment {
                     world: &world,
                     objects: &objects,

@@ -178,26 +178,47 @@ fn contact_force(world: &World, gripper: &Gripper) -> f64 {
 /// against the physics' convex parts (which fill what the true shapes leave open: a finger inside a
 /// mug's rim is inside its convex hull). Ground truth, for the oracle.
 pub fn gripper_overlaps(world: &World, grasp: &Grasp) -> bool {
+    sweep_hits(world, grasp, 0.0, QueryFilter::default())
+}
+
+/// Whether the gripper's approach for `grasp`, its fingers and palm grown by `margin_m` on every
+/// side, comes that close to an object other than `target` (the table is not counted): such an
+/// approach brushes a neighbour and may push it. Ground truth, for the oracle.
+pub fn gripper_crowds(
+    world: &World,
+    grasp: &Grasp,
+    target: RigidBodyHandle,
+    margin_m: f64,
+) -> bool {
+    let filter = QueryFilter::default()
+        .exclude_rigid_body(target)
+        .exclude_collider(world.table);
+    sweep_hits(world, grasp, margin_m, filter)
+}
+
+/// The approach sweep of [`gripper_overlaps`] with shapes grown by `margin_m` and a query filter.
+fn sweep_hits(world: &World, grasp: &Grasp, margin_m: f64, filter: QueryFilter) -> bool {
     use crate::gripper::{to_pose, FINGER_HEIGHT_M, FINGER_THICKNESS_M, MAX_WIDTH_M};
     let palm = palm_pose(grasp);
     let approach = palm.rotation * Vector3::x();
     let half_y = (opening(grasp) + FINGER_THICKNESS_M) / 2.0;
+    let grown = |h: f64| (h + margin_m) as f32;
     let finger = Cuboid::new(Vector::new(
-        (FINGER_LENGTH_M / 2.0) as f32,
-        (FINGER_THICKNESS_M / 2.0) as f32,
-        (FINGER_HEIGHT_M / 2.0) as f32,
+        grown(FINGER_LENGTH_M / 2.0),
+        grown(FINGER_THICKNESS_M / 2.0),
+        grown(FINGER_HEIGHT_M / 2.0),
     ));
     let (palm_half, palm_offset) = crate::gripper::palm_box();
     let palm_shape = Cuboid::new(Vector::new(
-        palm_half.x as f32,
-        palm_half.y as f32,
-        palm_half.z as f32,
+        grown(palm_half.x),
+        grown(palm_half.y),
+        grown(palm_half.z),
     ));
     debug_assert!(palm_half.y >= MAX_WIDTH_M / 2.0);
     let hits = |at: &Isometry3<f64>, shape: &Cuboid| {
         world
             .physics
-            .intersect_shape(to_pose(at), shape, QueryFilter::default())
+            .intersect_shape(to_pose(at), shape, filter)
             .next()
             .is_some()
     };

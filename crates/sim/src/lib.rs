@@ -2,7 +2,8 @@
 //! rapier3d: the UR5's kinematics ([`ur5`]), the parallel-jaw gripper in a world set up to hold a
 //! grip ([`gripper`]), the objects' physics pieces ([`shapes`]), the settled clutter ([`scene`]),
 //! the three fixed cameras ([`cameras`], [`observe`]), one grasp attempt ([`execute`]), a trial
-//! ([`episode`]) and the policies that need no network ([`policy`]). The `mmgrasp sim` command
+//! ([`episode`]), the policies that need no network ([`policy`]) and the ground-truth ceiling
+//! ([`oracle`]). The `mmgrasp sim` command
 //! (crate `mmgrasp`) adds the network's policies, recording and demonstrations.
 
 pub mod arm;
@@ -12,6 +13,7 @@ pub mod execute;
 pub mod gripper;
 pub mod metrics;
 pub mod observe;
+pub mod oracle;
 pub mod policy;
 pub mod scene;
 pub mod shapes;

@@ -19,6 +19,10 @@ pub const DROP_STEP_M: f64 = 0.05;
 pub const DROP_MARGIN_M: f64 = 0.06;
 /// Settled when every object moves slower than this, m/s.
 pub const SETTLED_SPEED_M_S: f32 = 0.005;
+/// ... for this long without a break, s: a drill balanced on its handle is slow at the top of
+/// its fall, and a single slow instant left it to topple during the first attempt (a disturbance
+/// no policy caused).
+pub const SETTLED_FOR_S: f64 = 0.5;
 /// Give up settling after this long, s.
 pub const MAX_SETTLE_S: f64 = 10.0;
 /// How far past the workspace's edge a settled object may rest and stay in the trial, m.
@@ -78,13 +82,18 @@ pub fn drop_clutter(
             body,
         });
     }
-    let (mut t, mut settled) = (0.0, false);
+    let (mut t, mut resting_since, mut settled) = (0.0, None, false);
     while t < MAX_SETTLE_S {
         world.step();
         t += crate::gripper::DT_S;
         if t > 0.5 && at_rest(world, &objects) {
-            settled = true;
-            break;
+            let since = *resting_since.get_or_insert(t);
+            if t - since >= SETTLED_FOR_S {
+                settled = true;
+                break;
+            }
+        } else {
+            resting_since = None;
         }
     }
     // Objects that rolled out of the workspace are taken away (they are not part of the trial).

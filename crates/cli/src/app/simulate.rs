@@ -308,6 +308,10 @@ impl Policy for Demonstrator {
         self.action += 1;
         self.oracle.grasps(d)
     }
+
+    fn attempted(&mut self, grasp: &Grasp, attempt: &mmgrasp_sim::execute::Attempt) {
+        self.oracle.attempted(grasp, attempt);
+    }
 }
 
 /// Which policy `mmgrasp sim` runs.

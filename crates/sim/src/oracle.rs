@@ -1,0 +1,413 @@
+//! The simulator's ceiling: a policy that knows the target and the scene's ground truth. It plans
+//! like a careful person would with perfect knowledge — a target that nothing leans on first, else
+//! the objects that lean on one cleared away; the target's dense force-closure labels (posed by the
+//! true pose) ranked by how little the grasp lets gravity twist the object, approaches that keep
+//! clear of the neighbours first; a grasp that failed is not tried again. If it fails, the
+//! simulator (or the physics of the scene) is the problem.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use mmgrasp_geometry::gripper::GripperModel;
+use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
+use mmgrasp_geometry::voxel::voxel_downsample;
+use mmgrasp_geometry::{Grasp, Isometry3, Point3, Vector3};
+use mmgrasp_synth::labels::{label_grasp, label_index, label_object, LabelConfig, ObjectLabels};
+use mmgrasp_synth::objects::object::MODEL_POINTS;
+use mmgrasp_synth::objects::ObjectInfo;
+
+use crate::episode::{object_points, Decision, Policy};
+use crate::execute::{gripper_crowds, gripper_overlaps, plan_grasp, Attempt};
+use crate::gripper::World;
+use crate::policy::{antipodal_on_cloud, closes_on_others, on_points, trial_seed, POLICY_VOXEL_M};
+use crate::scene::SimObject;
+
+/// Label points per object for the oracle.
+pub const ORACLE_LABEL_POINTS: usize = 24;
+/// The oracle takes label grasps holding at this friction coefficient or less (the objects'
+/// friction is 0.8).
+pub const ORACLE_MU: f32 = 0.8;
+/// Label grasps the oracle offers per object and action.
+pub const ORACLE_CANDIDATES: usize = 60;
+/// Lever arms (distance of the centre of mass from the closing line) closer than this rank alike,
+/// m: within a bin the lower μ goes first.
+pub const LEVER_BIN_M: f64 = 0.01;
+/// Approaches that pass this close to a neighbour rank after the ones that keep clear, m (the
+/// nearer first: a ball brushed rolls away).
+pub const CLEARANCES_M: [f64; 2] = [0.005, 0.02];
+/// Attempts on one object that did not hold before the oracle stops clearing it.
+pub const MAX_CLEARING_TRIES: usize = 2;
+/// A grasp this close (centre, m) and this aligned (approach and closing axes, cosine) to one that
+/// failed on the same object is not offered again.
+pub const REPEAT_M: f64 = 0.015;
+pub const REPEAT_COS: f64 = 0.9;
+
+/// Ground truth: the target(s), the physics' contacts and true poses, the dense labels of the
+/// library objects (computed once per object and kept), the record of this trial's failures.
+pub struct Oracle {
+    pub seed: u64,
+    labels: HashMap<u32, Arc<ObjectLabels>>,
+    /// The grasps of the last decision: the object each aims at and its pose then.
+    offered: Vec<(Grasp, u32, Isometry3<f64>)>,
+    /// This trial's failed grasps, in the frame of the object they aimed at.
+    failed: Vec<(u32, Grasp)>,
+}
+
+impl Oracle {
+    pub fn new(seed: u64) -> Self {
+        Self {
+            seed,
+            labels: Default::default(),
+            offered: Vec::new(),
+            failed: Vec::new(),
+        }
+    }
+
+    fn labels_of(&mut self, info: &ObjectInfo) -> Option<Arc<ObjectLabels>> {
+        if let Some(l) = self.labels.get(&info.id) {
+            return Some(l.clone());
+        }
+        let object = info.object().ok()?;
+        let points = object.surface_points(MODEL_POINTS, u64::from(info.id));
+        let sdf = object
+            .grid_sdf(u64::from(info.id), Default::default())
+            .ok()?;
+        let l = Arc::new(label_object(
+            &object,
+            &sdf,
+            &points,
+            &LabelConfig {
+                max_points: ORACLE_LABEL_POINTS,
+                spacing_m: 0.005,
+            },
+        ));
+        self.labels.insert(info.id, l.clone());
+        Some(l)
+    }
+
+    /// Failed attempts on object `id` this trial.
+    fn failures(&self, id: u32) -> usize {
+        self.failed.iter().filter(|(o, _)| *o == id).count()
+    }
+
+    /// Whether `g` (base frame, on object `id` at `pose`) repeats a grasp that failed.
+    fn repeats_a_failure(&self, id: u32, pose: &Isometry3<f64>, g: &Grasp) -> bool {
+        let local = g.transformed(&pose.inverse());
+        self.failed.iter().any(|(o, f)| {
+            *o == id
+                && (f.translation - local.translation).norm() < REPEAT_M
+                && f.rotation.column(0).dot(&local.rotation.column(0)) > REPEAT_COS
+                && f.rotation.column(1).dot(&local.rotation.column(1)).abs() > REPEAT_COS
+        })
+    }
+
+    /// Label grasps of one object (base frame), collision-free against the physics and the
+    /// observed cloud, closing on nothing else, that the arm can plan from where it is: the least
+    /// lever first (then the least μ).
+    fn label_grasps(
+        &mut self,
+        d: &Decision,
+        object: &SimObject,
+        pose: &Isometry3<f64>,
+    ) -> Vec<Grasp> {
+        let Some(labels) = self.labels_of(&object.info) else {
+            return Vec::new();
+        };
+        let grid = ViewGrid::default();
+        let com = d.world.physics.bodies[object.body].center_of_mass();
+        let com = Point3::new(f64::from(com.x), f64::from(com.y), f64::from(com.z));
+        let mut ranked: Vec<((i64, f32), Grasp)> = Vec::new();
+        for p in 0..labels.points.len() {
+            for v in 0..NUM_VIEWS {
+                for a in 0..NUM_ANGLES {
+                    for k in 0..DEPTHS_M.len() {
+                        let mu = labels.mu[label_index(p, v, a, k)];
+                        if mu > 0.0 && mu <= ORACLE_MU {
+                            let g = label_grasp(&labels, &grid, p, v, a, k)
+                                .transformed(pose)
+                                .with_score(f64::from(1.0 - mu));
+                            let bin = (lever_m(&g, &com) / LEVER_BIN_M).floor() as i64;
+                            ranked.push(((bin, mu), g));
+                        }
+                    }
+                }
+            }
+        }
+        ranked.sort_by(|a, b| a.0 .0.cmp(&b.0 .0).then(a.0 .1.total_cmp(&b.0 .1)));
+        let scene = voxel_downsample(&d.observation.cloud, POLICY_VOXEL_M);
+        let gripper = GripperModel::default();
+        let others: Vec<Point3<f64>> = d
+            .observation
+            .cloud
+            .iter()
+            .zip(&d.observation.labels)
+            .filter(|(_, &l)| l != 0 && u32::from(l) != object.info.id + 1)
+            .map(|(p, _)| *p)
+            .collect();
+        let kept: Vec<Grasp> = ranked
+            .into_iter()
+            .map(|(_, g)| g)
+            .filter(|g| !self.repeats_a_failure(object.info.id, pose, g))
+            .filter(|g| !closes_on_others(g, &others))
+            .filter(|g| !gripper_overlaps(d.world, g))
+            .filter(|g| plan_grasp(d.world, g, &d.arm).is_ok())
+            .filter(|g| {
+                let near: Vec<Point3<f64>> = scene
+                    .iter()
+                    .filter(|q| (*q - g.translation).norm() < 0.15)
+                    .copied()
+                    .collect();
+                !gripper.check(g, &near).collision
+            })
+            .take(ORACLE_CANDIDATES)
+            .collect();
+        kept
+    }
+
+    /// The objects to grasp now: the targets that nothing leans on; else what leans on the target
+    /// with the fewest such neighbours (an object that failed [`MAX_CLEARING_TRIES`] times is no
+    /// longer cleared).
+    fn wanted(&self, d: &Decision) -> Vec<usize> {
+        let targets: Vec<usize> = (0..d.objects.len())
+            .filter(|&i| d.instruction.satisfied_by.contains(&d.objects[i].info.id))
+            .collect();
+        let leaning: Vec<Vec<usize>> = targets
+            .iter()
+            .map(|&t| {
+                leaning_on(d.world, d.objects, t)
+                    .into_iter()
+                    .filter(|&o| self.failures(d.objects[o].info.id) < MAX_CLEARING_TRIES)
+                    .collect()
+            })
+            .collect();
+        let free: Vec<usize> = targets
+            .iter()
+            .zip(&leaning)
+            .filter(|(_, l)| l.is_empty())
+            .map(|(&t, _)| t)
+            .collect();
+        if !free.is_empty() {
+            return free;
+        }
+        leaning.into_iter().min_by_key(Vec::len).unwrap_or_default()
+    }
+}
+
+/// Distance of `com` from the closing line of `g` (through its centre along its closing axis), m:
+/// the lever gravity has to twist the object about the fingers' contacts.
+pub fn lever_m(g: &Grasp, com: &Point3<f64>) -> f64 {
+    let axis: Vector3<f64> = g.rotation.column(1).normalize();
+    let r = com - g.translation;
+    (r - axis * r.dot(&axis)).norm()
+}
+
+/// The objects (indices) that touch object `t` (active contacts in the physics) and do not carry
+/// it (a carrier's top is below the target's centre of mass: a plate under it), highest first:
+/// they move when it comes up (a cup the target leans on falls back, a ball beside it rolls).
+/// Other targets count too: a target that touches another one is not free either.
+pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
+    let w = &world.physics;
+    let body = |i: usize| &w.bodies[objects[i].body];
+    let top = |i: usize| {
+        body(i)
+            .colliders()
+            .iter()
+            .map(|&c| f64::from(w.colliders[c].compute_aabb().maxs.z))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let com_z = |i: usize| f64::from(body(i).center_of_mass().z);
+    let mut out: Vec<usize> = (0..objects.len())
+        .filter(|&o| {
+            o != t
+                && top(o) > com_z(t)
+                && body(t).colliders().iter().any(|&a| {
+                    body(o).colliders().iter().any(|&b| {
+                        w.narrow_phase
+                            .contact_pair(a, b)
+                            .is_some_and(|p| p.has_any_active_contact())
+                    })
+                })
+        })
+        .collect();
+    out.sort_by(|&a, &b| com_z(b).total_cmp(&com_z(a)));
+    out
+}
+
+impl Policy for Oracle {
+    fn name(&self) -> &str {
+        "oracle"
+    }
+
+    fn begin_trial(&mut self, seed: u64) {
+        self.seed = trial_seed(seed);
+        self.failed.clear();
+        self.offered.clear();
+    }
+
+    fn attempted(&mut self, grasp: &Grasp, attempt: &Attempt) {
+        let held = matches!(attempt, Attempt::Lifted { held: true, .. });
+        if held {
+            return;
+        }
+        if let Some((_, id, pose)) = self.offered.iter().find(|(g, _, _)| g == grasp) {
+            self.failed.push((*id, grasp.transformed(&pose.inverse())));
+        }
+    }
+
+    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
+        self.seed = self.seed.wrapping_add(1);
+        let wanted = self.wanted(d);
+        let mut labelled = Vec::new();
+        let mut fallback = Vec::new();
+        // Antipodal grasps on the wanted objects' points after the labels: for an object whose
+        // labels the arm cannot reach (a flat object's low grasps, too near the table).
+        let all = antipodal_on_cloud(d, self.seed);
+        for &i in &wanted {
+            let (object, pose) = (&d.objects[i], d.poses[i]);
+            let id = object.info.id;
+            labelled.extend(
+                self.label_grasps(d, object, &pose)
+                    .into_iter()
+                    .map(|g| (g, id, pose)),
+            );
+            fallback.extend(
+                on_points(all.clone(), &object_points(d.observation, id))
+                    .into_iter()
+                    .filter(|g| !self.repeats_a_failure(id, &pose, g))
+                    .map(|g| (g, id, pose)),
+            );
+        }
+        fallback.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
+        // Approaches that keep clear of the neighbours first (a stable sort: the label order
+        // stays within each group).
+        let crowding = |g: &Grasp, id: u32| {
+            let body = d.objects.iter().find(|o| o.info.id == id).map(|o| o.body);
+            CLEARANCES_M
+                .iter()
+                .filter(|&&m| body.is_some_and(|b| gripper_crowds(d.world, g, b, m)))
+                .count()
+        };
+        labelled.sort_by_cached_key(|(g, id, _)| crowding(g, *id));
+        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+            let ids: Vec<u32> = wanted.iter().map(|&i| d.objects[i].info.id).collect();
+            eprintln!(
+                "oracle: wanted {ids:?}, {} label grasps, {} fallback, {} failed before",
+                labelled.len(),
+                fallback.len(),
+                self.failed.len()
+            );
+        }
+        labelled.extend(fallback);
+        self.offered = labelled;
+        self.offered.iter().map(|(g, _, _)| *g).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mmgrasp_geometry::Matrix3;
+    use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary};
+
+    fn cube(half: f64) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        for x in [-half, half] {
+            for y in [-half, half] {
+                for z in [-half, half] {
+                    v.push(Point3::new(x, y, z));
+                }
+            }
+        }
+        v
+    }
+
+    fn top_down(at: Point3<f64>) -> Grasp {
+        // Approach straight down, closing along base y.
+        let rot = Matrix3::from_columns(&[-Vector3::z(), Vector3::y(), Vector3::x()]);
+        Grasp::new(rot, at, 0.05, 0.02)
+    }
+
+    #[test]
+    fn the_lever_is_the_distance_from_the_closing_line() {
+        let g = top_down(Point3::new(0.5, 0.0, 0.05));
+        // Along the closing axis: no lever; 3 cm beside it (x) and 4 cm below (z): 5 cm.
+        assert!(lever_m(&g, &Point3::new(0.5, 0.2, 0.05)) < 1e-12);
+        assert!((lever_m(&g, &Point3::new(0.53, 0.1, 0.01)) - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn what_rests_on_or_beside_a_target_leans_on_it_and_its_carrier_does_not() {
+        let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 0);
+        let mut world = World::new();
+        let place = |x: f64, z: f64| Isometry3::translation(x, 0.0, z);
+        // A flat slab on the table, a cube on the slab (the target), a cube on the target, and
+        // a cube standing apart.
+        let slab: Vec<Point3<f64>> = cube(0.04)
+            .into_iter()
+            .map(|p| Point3::new(p.x * 2.0, p.y * 2.0, p.z * 0.125))
+            .collect();
+        let bodies = [
+            world.add_object(&[slab], &place(0.5, 0.005), 500.0, 0.8),
+            world.add_object(&[cube(0.02)], &place(0.5, 0.031), 500.0, 0.8),
+            world.add_object(&[cube(0.02)], &place(0.5, 0.072), 500.0, 0.8),
+            world.add_object(&[cube(0.02)], &place(0.7, 0.021), 500.0, 0.8),
+        ];
+        for _ in 0..240 {
+            world.step();
+        }
+        let objects: Vec<SimObject> = bodies
+            .iter()
+            .zip(&lib.objects)
+            .map(|(&body, info)| SimObject {
+                info: info.clone(),
+                body,
+            })
+            .collect();
+        assert_eq!(
+            leaning_on(&world, &objects, 1),
+            vec![2],
+            "the cube on top only"
+        );
+        assert!(
+            leaning_on(&world, &objects, 3).is_empty(),
+            "nothing touches it"
+        );
+        // The slab carries the target, and the target rests on it: from the slab's side the
+        // target leans on it.
+        assert_eq!(leaning_on(&world, &objects, 0), vec![1]);
+    }
+
+    #[test]
+    fn a_grasp_that_failed_is_not_offered_again_where_the_object_went() {
+        let mut oracle = Oracle::new(0);
+        let pose = Isometry3::translation(0.5, 0.0, 0.0);
+        let g = top_down(Point3::new(0.5, 0.0, 0.05));
+        oracle.offered = vec![(g, 7, pose)];
+        oracle.attempted(&g, &Attempt::Missed);
+        // The object slid 10 cm: the same grasp on it, moved along, repeats the failure.
+        let moved = Isometry3::translation(0.6, 0.0, 0.0);
+        let same = g.transformed(&(moved * pose.inverse()));
+        assert!(oracle.repeats_a_failure(7, &moved, &same));
+        // Not on another object, not closing the other way round about the approach.
+        assert!(!oracle.repeats_a_failure(8, &moved, &same));
+        let turned = same.transformed(&Isometry3::rotation_wrt_point(
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                std::f64::consts::FRAC_PI_2,
+            ),
+            same.translation,
+        ));
+        assert!(!oracle.repeats_a_failure(7, &moved, &turned));
+        // A grasp that held is not a failure; a new trial forgets.
+        oracle.attempted(
+            &g,
+            &Attempt::Lifted {
+                object: 0,
+                held: true,
+            },
+        );
+        assert_eq!(oracle.failures(7), 1);
+        oracle.begin_trial(1);
+        assert_eq!(oracle.failures(7), 0);
+    }
+}
