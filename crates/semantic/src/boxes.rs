@@ -5,7 +5,9 @@
 
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
-use mmgrasp_geometry::clusters::{euclidean_clusters, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS};
+use mmgrasp_geometry::clusters::{
+    clusters_joined_by, euclidean_clusters, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS,
+};
 use mmgrasp_geometry::workspace::{fit_table_plane, Plane, OBJECT_HEIGHT_M};
 use mmgrasp_geometry::{Point3, Vector3};
 
@@ -79,6 +81,20 @@ pub fn object_boxes_above(
     intrinsics: &Intrinsics,
     rgb: Option<&RgbImage>,
 ) -> Vec<ObjectBox> {
+    object_boxes_split(cloud, table, intrinsics, rgb, None)
+}
+
+/// [`object_boxes_above`], with neighbouring points of pixel colours (RGB in [0, 1]) further
+/// apart than `colour_split` kept in different boxes when given (and `rgb` is): touching objects
+/// of different colours get a box each (`clusters_joined_by`). Not the shipped default yet: the
+/// reasoner was trained on the boxes of distance alone.
+pub fn object_boxes_split(
+    cloud: &[Point3<f64>],
+    table: Option<&Plane>,
+    intrinsics: &Intrinsics,
+    rgb: Option<&RgbImage>,
+    colour_split: Option<f64>,
+) -> Vec<ObjectBox> {
     let above: Vec<usize> = match table {
         Some(plane) => (0..cloud.len())
             .filter(|&i| plane.height(&cloud[i]) > OBJECT_HEIGHT_M)
@@ -86,8 +102,29 @@ pub fn object_boxes_above(
         None => (0..cloud.len()).collect(),
     };
     let pts: Vec<Point3<f64>> = above.iter().map(|&i| cloud[i]).collect();
+    let clusters = match (colour_split, rgb) {
+        (Some(limit), Some(im)) => {
+            let colours: Vec<Option<[f64; 3]>> = pts
+                .iter()
+                .map(|p| {
+                    intrinsics
+                        .project(p)
+                        .and_then(|(u, v)| pixel_colour(im, u, v))
+                })
+                .collect();
+            clusters_joined_by(&pts, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS, |a, b| {
+                match (colours[a], colours[b]) {
+                    (Some(x), Some(y)) => {
+                        (0..3).map(|j| (x[j] - y[j]).powi(2)).sum::<f64>() <= limit * limit
+                    }
+                    _ => true,
+                }
+            })
+        }
+        _ => euclidean_clusters(&pts, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS),
+    };
     let mut out = Vec::new();
-    for c in euclidean_clusters(&pts, CLUSTER_RADIUS_M, MIN_CLUSTER_POINTS) {
+    for c in clusters {
         let points: Vec<usize> = c.iter().map(|&i| above[i]).collect();
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);

@@ -158,7 +158,7 @@ fn data_err(e: mmgrasp_data::DataError) -> Error {
 }
 
 /// The (scene, frame) pairs of `scenes`: every `stride`-th frame of each.
-pub(crate) fn frame_jobs(
+pub fn frame_jobs(
     ds: &GraspNetRoot,
     camera: Camera,
     scenes: &[u32],
@@ -190,7 +190,7 @@ impl TextCache {
 
 /// One frame's files: intrinsics, label and RGB images, and the depth image's cloud (camera
 /// frame, m).
-pub(crate) struct FrameFiles {
+pub struct FrameFiles {
     pub k: Intrinsics,
     pub label: LabelImage,
     pub rgb: mmgrasp_data::image::RgbImage,
@@ -198,12 +198,7 @@ pub(crate) struct FrameFiles {
 }
 
 /// Reads a frame's files; an empty depth image is an error.
-pub(crate) fn read_frame(
-    ds: &GraspNetRoot,
-    cam: Camera,
-    scene: u32,
-    frame: usize,
-) -> Result<FrameFiles> {
+pub fn read_frame(ds: &GraspNetRoot, cam: Camera, scene: u32, frame: usize) -> Result<FrameFiles> {
     let k = ds.intrinsics(scene, cam).map_err(data_err)?;
     let depth = read_depth(&ds.frame_file(scene, cam, "depth", frame, "png")).map_err(data_err)?;
     let label = read_label(&ds.frame_file(scene, cam, "label", frame, "png")).map_err(data_err)?;
@@ -400,7 +395,7 @@ fn frame_features(
 }
 
 /// The most frequent `Some` value, None when there is none (ties: the smallest id).
-pub(crate) fn majority(ids: impl Iterator<Item = Option<u32>>) -> Option<u32> {
+pub fn majority(ids: impl Iterator<Item = Option<u32>>) -> Option<u32> {
     let mut counts: std::collections::BTreeMap<u32, usize> = Default::default();
     for id in ids.flatten() {
         *counts.entry(id).or_default() += 1;

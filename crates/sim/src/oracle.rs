@@ -1,8 +1,9 @@
 //! The simulator's ceiling: a policy that knows the target and the scene's ground truth. It plans
 //! like a careful person would with perfect knowledge — a target that nothing leans on first, else
 //! the objects that lean on one cleared away; the target's dense force-closure labels (posed by the
-//! true pose) ranked by how little the grasp lets gravity twist the object, approaches that keep
-//! clear of the neighbours first; a grasp that failed is not tried again. If it fails, the
+//! true pose) ranked by the friction they need, then by how little they let gravity twist the
+//! object, approaches that keep clear of the neighbours first; a grasp that failed is not tried
+//! again, and an object that failed twice waits behind the others. If it fails, the
 //! simulator (or the physics of the scene) is the problem.
 
 use std::collections::HashMap;
@@ -30,13 +31,15 @@ pub const ORACLE_MU: f32 = 0.8;
 /// Label grasps the oracle offers per object and action.
 pub const ORACLE_CANDIDATES: usize = 60;
 /// Lever arms (distance of the centre of mass from the closing line) closer than this rank alike,
-/// m: within a bin the lower μ goes first.
+/// m: among the label grasps of one μ the lower bin goes first.
 pub const LEVER_BIN_M: f64 = 0.01;
 /// Approaches that pass this close to a neighbour rank after the ones that keep clear, m (the
 /// nearer first: a ball brushed rolls away).
 pub const CLEARANCES_M: [f64; 2] = [0.005, 0.02];
-/// Attempts on one object that did not hold before the oracle stops clearing it.
-pub const MAX_CLEARING_TRIES: usize = 2;
+/// Attempts on one object that did not hold before the oracle turns to the others (it stops
+/// clearing a neighbour; a target that keeps failing, an upside-down bowl, goes after the other
+/// targets).
+pub const MAX_TRIES: usize = 2;
 /// A grasp this close (centre, m) and this aligned (approach and closing axes, cosine) to one that
 /// failed on the same object is not offered again.
 pub const REPEAT_M: f64 = 0.015;
@@ -103,7 +106,8 @@ impl Oracle {
 
     /// Label grasps of one object (base frame), collision-free against the physics and the
     /// observed cloud, closing on nothing else, that the arm can plan from where it is: the least
-    /// lever first (then the least μ).
+    /// μ first, then the least lever (lever first ranked a bowl's rim pinches first, which slip:
+    /// 86 % of 100 trials against 88 %).
     fn label_grasps(
         &mut self,
         d: &Decision,
@@ -116,7 +120,7 @@ impl Oracle {
         let grid = ViewGrid::default();
         let com = d.world.physics.bodies[object.body].center_of_mass();
         let com = Point3::new(f64::from(com.x), f64::from(com.y), f64::from(com.z));
-        let mut ranked: Vec<((i64, f32), Grasp)> = Vec::new();
+        let mut ranked: Vec<((i64, f32), Grasp)> = Vec::new(); // ((lever bin, μ), grasp)
         for p in 0..labels.points.len() {
             for v in 0..NUM_VIEWS {
                 for a in 0..NUM_ANGLES {
@@ -133,7 +137,7 @@ impl Oracle {
                 }
             }
         }
-        ranked.sort_by(|a, b| a.0 .0.cmp(&b.0 .0).then(a.0 .1.total_cmp(&b.0 .1)));
+        ranked.sort_by(|a, b| a.0 .1.total_cmp(&b.0 .1).then(a.0 .0.cmp(&b.0 .0)));
         let scene = voxel_downsample(&d.observation.cloud, POLICY_VOXEL_M);
         let gripper = GripperModel::default();
         let others: Vec<Point3<f64>> = d
@@ -164,19 +168,25 @@ impl Oracle {
         kept
     }
 
-    /// The objects to grasp now: the targets that nothing leans on; else what leans on the target
-    /// with the fewest such neighbours (an object that failed [`MAX_CLEARING_TRIES`] times is no
-    /// longer cleared).
+    /// The objects to grasp now: the targets that touch nothing, else those that nothing leans
+    /// on; else what leans on the target with the fewest such neighbours. An object that failed
+    /// [`MAX_TRIES`] times is no longer cleared, nor tried while other targets have failed less.
     fn wanted(&self, d: &Decision) -> Vec<usize> {
-        let targets: Vec<usize> = (0..d.objects.len())
+        let all: Vec<usize> = (0..d.objects.len())
             .filter(|&i| d.instruction.satisfied_by.contains(&d.objects[i].info.id))
             .collect();
+        let fresh: Vec<usize> = all
+            .iter()
+            .copied()
+            .filter(|&t| self.failures(d.objects[t].info.id) < MAX_TRIES)
+            .collect();
+        let targets = if fresh.is_empty() { all } else { fresh };
         let leaning: Vec<Vec<usize>> = targets
             .iter()
             .map(|&t| {
                 leaning_on(d.world, d.objects, t)
                     .into_iter()
-                    .filter(|&o| self.failures(d.objects[o].info.id) < MAX_CLEARING_TRIES)
+                    .filter(|&o| self.failures(d.objects[o].info.id) < MAX_TRIES)
                     .collect()
             })
             .collect();
@@ -186,6 +196,16 @@ impl Oracle {
             .filter(|(_, l)| l.is_empty())
             .map(|(&t, _)| t)
             .collect();
+        // Of the free ones, those that touch nothing at all (not even a carrier, which a target
+        // resting on its edge drags along) first.
+        let alone: Vec<usize> = free
+            .iter()
+            .copied()
+            .filter(|&t| touching(d.world, d.objects, t).is_empty())
+            .collect();
+        if !alone.is_empty() {
+            return alone;
+        }
         if !free.is_empty() {
             return free;
         }
@@ -201,10 +221,28 @@ pub fn lever_m(g: &Grasp, com: &Point3<f64>) -> f64 {
     (r - axis * r.dot(&axis)).norm()
 }
 
-/// The objects (indices) that touch object `t` (active contacts in the physics) and do not carry
-/// it (a carrier's top is below the target's centre of mass: a plate under it), highest first:
-/// they move when it comes up (a cup the target leans on falls back, a ball beside it rolls).
-/// Other targets count too: a target that touches another one is not free either.
+/// The objects (indices) that touch object `t` (active contacts in the physics).
+pub fn touching(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
+    let w = &world.physics;
+    let colliders = |i: usize| w.bodies[objects[i].body].colliders();
+    (0..objects.len())
+        .filter(|&o| {
+            o != t
+                && colliders(t).iter().any(|&a| {
+                    colliders(o).iter().any(|&b| {
+                        w.narrow_phase
+                            .contact_pair(a, b)
+                            .is_some_and(|p| p.has_any_active_contact())
+                    })
+                })
+        })
+        .collect()
+}
+
+/// The objects (indices) that touch object `t` and do not carry it (a carrier's top is below the
+/// target's centre of mass: a plate under it), highest first: they move when it comes up (a cup
+/// the target leans on falls back, a ball beside it rolls). Other targets count too: a target
+/// that touches another one is not free either.
 pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
     let w = &world.physics;
     let body = |i: usize| &w.bodies[objects[i].body];
@@ -216,18 +254,9 @@ pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> 
             .fold(f64::NEG_INFINITY, f64::max)
     };
     let com_z = |i: usize| f64::from(body(i).center_of_mass().z);
-    let mut out: Vec<usize> = (0..objects.len())
-        .filter(|&o| {
-            o != t
-                && top(o) > com_z(t)
-                && body(t).colliders().iter().any(|&a| {
-                    body(o).colliders().iter().any(|&b| {
-                        w.narrow_phase
-                            .contact_pair(a, b)
-                            .is_some_and(|p| p.has_any_active_contact())
-                    })
-                })
-        })
+    let mut out: Vec<usize> = touching(world, objects, t)
+        .into_iter()
+        .filter(|&o| top(o) > com_z(t))
         .collect();
     out.sort_by(|&a, &b| com_z(b).total_cmp(&com_z(a)));
     out
