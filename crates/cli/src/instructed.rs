@@ -76,6 +76,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
             points: geometric.points,
             image_size: mmgrasp_semantic::samples::IMAGE_INPUT,
             seed: 0,
+            colour_split: cfg.model.reasoner.as_ref().and_then(|r| r.colour_split),
         },
         text: TextEncoder::load(&home.text_model(), &device)?,
         image: ImageEncoder::load(&home.image_model(), &device)?,

@@ -90,6 +90,8 @@ pub struct GroundingSpec<'a> {
     /// Instructions that fit no object, per kind (name, colour, class) and frame.
     pub absent_per_kind: usize,
     pub seed: u64,
+    /// Touching objects split by colour (the reasoner's `colour_split`).
+    pub colour_split: Option<f64>,
 }
 
 fn data_err(e: mmgrasp_data::DataError) -> Error {
@@ -154,7 +156,16 @@ pub fn build(
                 .map(|i| cloud[i])
                 .collect();
         let reference = table_from_camera(&ds, cam, scene, frame)?;
-        let x = object_inputs(&workspace, &rgb, &k, Some(reference), image, seed, device)?;
+        let x = object_inputs(
+            &workspace,
+            &rgb,
+            &k,
+            Some(reference),
+            image,
+            seed,
+            spec.colour_split,
+            device,
+        )?;
         let box_objects = x
             .boxes
             .iter()

@@ -60,7 +60,9 @@ pub struct ObjectInputs {
 
 /// Boxes, descriptors and appearance of a workspace cloud (camera frame, m) and its RGB image;
 /// `reference` None takes the camera's view of the table ([`ReferenceFrame::from_view`]). `seed`
-/// drives the table-plane fits.
+/// drives the table-plane fits; `colour_split` splits touching objects by colour
+/// ([`crate::boxes::object_boxes_split`]).
+#[allow(clippy::too_many_arguments)]
 pub fn object_inputs(
     workspace: &[Point3<f64>],
     rgb: &RgbImage,
@@ -68,11 +70,13 @@ pub fn object_inputs(
     reference: Option<ReferenceFrame>,
     encoder: &ImageEncoder,
     seed: u64,
+    colour_split: Option<f64>,
     device: &Device,
 ) -> Result<ObjectInputs> {
     // One plane fit serves the boxes and, without a base frame, the view's "up".
     let table = mmgrasp_geometry::workspace::fit_table_plane(workspace, seed);
-    let boxes = crate::boxes::object_boxes_above(workspace, table.as_ref(), k, Some(rgb));
+    let boxes =
+        crate::boxes::object_boxes_split(workspace, table.as_ref(), k, Some(rgb), colour_split);
     let reference = reference.unwrap_or_else(|| ReferenceFrame::from_view(table.as_ref()));
     Ok(ObjectInputs {
         descriptors: descriptors(&boxes, workspace, rgb, k, &reference, device)?,

@@ -38,6 +38,8 @@ pub struct FrameSettings {
     pub image_size: (usize, usize),
     /// Seed of the point sampling and the table-plane fit.
     pub seed: u64,
+    /// Touching objects split by colour (the reasoner's [`crate::reasoner::ReasonerConfig`]).
+    pub colour_split: Option<f64>,
 }
 
 /// The frozen inputs of one frame.
@@ -116,7 +118,16 @@ pub fn scene_inputs(
     let (workspace, input) = workspace_and_input(cloud, settings.points, settings.seed);
     let fwd = geometric.forward(&input, None, device)?;
     let size = (rgb.width, rgb.height);
-    let objects = object_inputs(&workspace, rgb, k, reference, image, settings.seed, device)?;
+    let objects = object_inputs(
+        &workspace,
+        rgb,
+        k,
+        reference,
+        image,
+        settings.seed,
+        settings.colour_split,
+        device,
+    )?;
     let boxes = objects.boxes;
     // Every object gets candidates, so the target always has some to choose.
     let cands = geometric.candidates_per_group(

@@ -23,7 +23,7 @@ use crate::text::TEXT_CHANNELS;
 use mmgrasp_net::norm::LayerNorm;
 
 /// Sizes of the reasoner.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReasonerConfig {
     /// Channels of every token.
     pub dim: usize,
@@ -34,6 +34,11 @@ pub struct ReasonerConfig {
     /// Whether the objects' crop appearance is used (the ablation without it: descriptors only).
     #[serde(default = "yes")]
     pub appearance: bool,
+    /// The boxes it sees: touching objects split where neighbouring pixel colours differ by more
+    /// than this RGB distance ([`crate::boxes::object_boxes_split`]); None: distance alone. The
+    /// pipeline builds its boxes the same way, so a policy sees the boxes it was trained on.
+    #[serde(default)]
+    pub colour_split: Option<f64>,
 }
 
 fn yes() -> bool {
@@ -47,6 +52,7 @@ impl Default for ReasonerConfig {
             heads: 4,
             layers: 3,
             appearance: true,
+            colour_split: None,
         }
     }
 }

@@ -117,6 +117,8 @@ pub struct SampleSpec<'a> {
     /// Build the cascaded baseline's per-box grasps (for test sets; needs `label_quality`).
     pub cascade: bool,
     pub seed: u64,
+    /// Touching objects split by colour (the reasoner's `colour_split`).
+    pub colour_split: Option<f64>,
 }
 
 /// The expert's choice (eq. 8's y): among the candidates on a correct target, the one that holds at
@@ -327,6 +329,7 @@ fn frame_features(
         points: spec.points,
         image_size: spec.image_size,
         seed: frame_seed,
+        colour_split: spec.colour_split,
     };
     let reference = crate::grounding_set::table_from_camera(ds, cam, scene, frame)?;
     let x = scene_inputs(

@@ -39,6 +39,7 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         phrasings: &[Phrasing::Seen],
         absent_per_kind: 1,
         seed: 0,
+        colour_split: None,
     };
     let set = build(&spec, &text, &image, &dev, |_, _| {}).unwrap();
     assert_eq!(set.frames.len(), 2);
@@ -83,6 +84,7 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         heads: 4,
         layers: 2,
         appearance: true,
+        colour_split: None,
     };
     let map = VarMap::new();
     let net =

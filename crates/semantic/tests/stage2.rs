@@ -46,6 +46,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         points: 2048,
         phrasings: &[Phrasing::Seen, Phrasing::Unseen],
         seed: 0,
+        colour_split: None,
         image_size: (384, 224),
         label_quality: true,
         cascade: true,
@@ -105,6 +106,7 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         heads: 4,
         layers: 1,
         appearance: true,
+        colour_split: None,
     });
     let (vars, net) = init(&rc.model, 0, &dev).unwrap();
     let before = reasoner_parameters(&vars);

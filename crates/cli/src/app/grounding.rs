@@ -78,6 +78,7 @@ fn set(
         phrasings,
         absent_per_kind: ABSENT_PER_KIND,
         seed: run.schedule.seed,
+        colour_split: run.model.colour_split,
     };
     let b = super::stage2::bar(0, &format!("{stem} frames"));
     let s = build(&spec, enc.0, enc.1, enc.2, |done, total| {

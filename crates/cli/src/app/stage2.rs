@@ -102,6 +102,7 @@ fn samples(
         image_size: run.image_size,
         label_quality: true,
         cascade,
+        colour_split: run.reasoner.as_ref().and_then(|r| r.model.colour_split),
     };
     let b = bar(0, what);
     let d = build(&spec, enc, |done, total| {

@@ -91,6 +91,11 @@ pub struct TrainArgs {
     /// Stage 2: epochs of the object reasoner.
     #[arg(long, default_value_t = 12)]
     reasoner_epochs: usize,
+    /// Stage 2: split touching objects into boxes where neighbouring pixel colours differ by more
+    /// than this RGB distance (0-1.73; 0.2 measured best, docs/semantic-branch.md); the trained
+    /// pair keeps the setting. Default: boxes by distance alone.
+    #[arg(long)]
+    colour_split: Option<f64>,
 }
 
 impl TrainArgs {
@@ -127,6 +132,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         reasoner_only,
         no_reasoner,
         reasoner_epochs,
+        colour_split,
     } = args;
     if stage == 2 {
         let scenes = match scenes {
@@ -157,7 +163,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 batch: 16,
                 seed: seed.unwrap_or(0),
             },
-            model: Default::default(),
+            model: mmgrasp_semantic::reasoner::ReasonerConfig {
+                colour_split,
+                ..Default::default()
+            },
             resume,
         };
         if reasoner_only {
