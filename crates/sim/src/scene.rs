@@ -19,9 +19,8 @@ pub const DROP_STEP_M: f64 = 0.05;
 pub const DROP_MARGIN_M: f64 = 0.06;
 /// Settled when every object moves slower than this, m/s.
 pub const SETTLED_SPEED_M_S: f32 = 0.005;
-/// ... for this long without a break, s: a drill balanced on its handle is slow at the top of
-/// its fall, and a single slow instant left it to topple during the first attempt (a disturbance
-/// no policy caused).
+/// ... for this long without a break, s (one slow instant is not rest: an object can be slow at
+/// the top of a fall).
 pub const SETTLED_FOR_S: f64 = 0.5;
 /// Give up settling after this long, s.
 pub const MAX_SETTLE_S: f64 = 10.0;
@@ -153,5 +152,36 @@ mod tests {
             assert!(in_workspace(&c), "in the workspace: {c:?}");
         }
         assert_eq!(run().2, poses, "same seed, same clutter");
+    }
+
+    #[test]
+    fn a_settled_scene_stays_put_with_nothing_touching_it() {
+        // Trial 80 of `mmgrasp sim` (the default library), where a drill fell over during the first
+        // attempt: left alone, the settled scene stays put (so the attempt knocked it).
+        let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(80);
+        let count = rand::Rng::random_range(
+            &mut rng,
+            crate::episode::OBJECTS.0..=crate::episode::OBJECTS.1,
+        );
+        let mut w = World::new();
+        let c = drop_clutter(&mut w, &lib, count, 80).unwrap();
+        // (It spends the whole settling time here: something keeps a slow motion.)
+        let before: Vec<_> = c
+            .objects
+            .iter()
+            .map(|o| w.pose(o.body).translation.vector)
+            .collect();
+        for _ in 0..(3.0 / crate::gripper::DT_S) as usize {
+            w.step();
+        }
+        for (o, b) in c.objects.iter().zip(&before) {
+            let moved = (w.pose(o.body).translation.vector - b).norm();
+            assert!(
+                moved < crate::episode::DISTURBANCE_M,
+                "{:?} moved {moved:.3} m in 3 s on its own",
+                o.info.category
+            );
+        }
     }
 }
