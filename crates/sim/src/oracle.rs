@@ -33,8 +33,8 @@ pub const ORACLE_CANDIDATES: usize = 60;
 /// Lever arms (distance of the centre of mass from the closing line) closer than this rank alike,
 /// m: among the label grasps of one μ the lower bin goes first.
 pub const LEVER_BIN_M: f64 = 0.01;
-/// Approaches that pass this close to a neighbour rank after the ones that keep clear, m (the
-/// nearer first: a ball brushed rolls away).
+/// Approaches that come within these distances of a neighbour rank behind those that keep clear,
+/// m (within 5 mm last): a ball brushed by a finger rolls away.
 pub const CLEARANCES_M: [f64; 2] = [0.005, 0.02];
 /// Attempts on one object that did not hold before the oracle turns to the others (it stops
 /// clearing a neighbour; a target that keeps failing, an upside-down bowl, goes after the other
