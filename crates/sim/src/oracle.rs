@@ -148,7 +148,7 @@ impl Oracle {
             .filter(|(_, &l)| l != 0 && u32::from(l) != object.info.id + 1)
             .map(|(p, _)| *p)
             .collect();
-        let kept: Vec<Grasp> = ranked
+        ranked
             .into_iter()
             .map(|(_, g)| g)
             .filter(|g| !self.repeats_a_failure(object.info.id, pose, g))
@@ -164,8 +164,7 @@ impl Oracle {
                 !gripper.check(g, &near).collision
             })
             .take(ORACLE_CANDIDATES)
-            .collect();
-        kept
+            .collect()
     }
 
     /// The objects to grasp now: the targets that touch nothing, else those that nothing leans
@@ -181,28 +180,31 @@ impl Oracle {
             .filter(|&t| self.failures(d.objects[t].info.id) < MAX_TRIES)
             .collect();
         let targets = if fresh.is_empty() { all } else { fresh };
+        let touches: Vec<Vec<usize>> = targets
+            .iter()
+            .map(|&t| touching(d.world, d.objects, t))
+            .collect();
         let leaning: Vec<Vec<usize>> = targets
             .iter()
-            .map(|&t| {
-                leaning_on(d.world, d.objects, t)
+            .zip(&touches)
+            .map(|(&t, touch)| {
+                leaning_among(d.world, d.objects, t, touch)
                     .into_iter()
                     .filter(|&o| self.failures(d.objects[o].info.id) < MAX_TRIES)
                     .collect()
             })
             .collect();
-        let free: Vec<usize> = targets
-            .iter()
-            .zip(&leaning)
-            .filter(|(_, l)| l.is_empty())
-            .map(|(&t, _)| t)
+        let free: Vec<usize> = (0..targets.len())
+            .filter(|&k| leaning[k].is_empty())
             .collect();
         // Of the free ones, those that touch nothing at all (not even a carrier, which a target
         // resting on its edge drags along) first.
         let alone: Vec<usize> = free
             .iter()
-            .copied()
-            .filter(|&t| touching(d.world, d.objects, t).is_empty())
+            .filter(|&&k| touches[k].is_empty())
+            .map(|&k| targets[k])
             .collect();
+        let free: Vec<usize> = free.into_iter().map(|k| targets[k]).collect();
         if !alone.is_empty() {
             return alone;
         }
@@ -244,6 +246,11 @@ pub fn touching(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
 /// the target leans on falls back, a ball beside it rolls). Other targets count too: a target
 /// that touches another one is not free either.
 pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
+    leaning_among(world, objects, t, &touching(world, objects, t))
+}
+
+/// [`leaning_on`] among `touch`, the objects touching `t` ([`touching`]).
+fn leaning_among(world: &World, objects: &[SimObject], t: usize, touch: &[usize]) -> Vec<usize> {
     let w = &world.physics;
     let body = |i: usize| &w.bodies[objects[i].body];
     let top = |i: usize| {
@@ -254,8 +261,9 @@ pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> 
             .fold(f64::NEG_INFINITY, f64::max)
     };
     let com_z = |i: usize| f64::from(body(i).center_of_mass().z);
-    let mut out: Vec<usize> = touching(world, objects, t)
-        .into_iter()
+    let mut out: Vec<usize> = touch
+        .iter()
+        .copied()
         .filter(|&o| top(o) > com_z(t))
         .collect();
     out.sort_by(|&a, &b| com_z(b).total_cmp(&com_z(a)));
@@ -291,13 +299,21 @@ impl Policy for Oracle {
         // Antipodal grasps on the wanted objects' points after the labels: for an object whose
         // labels the arm cannot reach (a flat object's low grasps, too near the table).
         let all = antipodal_on_cloud(d, self.seed);
+        // Approaches that keep clear of the neighbours first: how many of the clearances one
+        // crowds (a stable sort below: the label order stays within each group).
+        let crowding = |g: &Grasp, body| {
+            CLEARANCES_M
+                .iter()
+                .filter(|&&m| gripper_crowds(d.world, g, body, m))
+                .count()
+        };
         for &i in &wanted {
             let (object, pose) = (&d.objects[i], d.poses[i]);
             let id = object.info.id;
             labelled.extend(
                 self.label_grasps(d, object, &pose)
                     .into_iter()
-                    .map(|g| (g, id, pose)),
+                    .map(|g| (crowding(&g, object.body), (g, id, pose))),
             );
             fallback.extend(
                 on_points(all.clone(), &object_points(d.observation, id))
@@ -307,16 +323,8 @@ impl Policy for Oracle {
             );
         }
         fallback.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
-        // Approaches that keep clear of the neighbours first (a stable sort: the label order
-        // stays within each group).
-        let crowding = |g: &Grasp, id: u32| {
-            let body = d.objects.iter().find(|o| o.info.id == id).map(|o| o.body);
-            CLEARANCES_M
-                .iter()
-                .filter(|&&m| body.is_some_and(|b| gripper_crowds(d.world, g, b, m)))
-                .count()
-        };
-        labelled.sort_by_cached_key(|(g, id, _)| crowding(g, *id));
+        labelled.sort_by_key(|(tier, _)| *tier);
+        let mut labelled: Vec<_> = labelled.into_iter().map(|(_, x)| x).collect();
         if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
             let ids: Vec<u32> = wanted.iter().map(|&i| d.objects[i].info.id).collect();
             eprintln!(
