@@ -102,7 +102,7 @@ fn main() {
                 eprintln!("object at {:?}: {between} mesh vertices between the fingers, nearest x {lo:.3} (fingers 0..{})", pose.translation.vector.as_slice(), mmgrasp_sim::gripper::FINGER_LENGTH_M);
             }
             let mut arm = HOME;
-            let a = attempt(&mut w, &objs, g, &mut arm);
+            let a = attempt(&mut w, &objs, g, &mut arm).attempt;
             let s = match a {
                 Attempt::Unreachable { .. } => continue,
                 Attempt::Lifted { held: true, .. } => {

@@ -65,6 +65,11 @@ impl Arm {
         Self { bodies }
     }
 
+    /// The links' bodies, base first.
+    pub fn bodies(&self) -> &[RigidBodyHandle] {
+        &self.bodies
+    }
+
     /// Moves the links to joints `q` over the next step.
     pub fn move_to(&self, world: &mut World, q: &Joints) {
         for (b, (pose, _, _)) in self.bodies.iter().zip(links(q)) {

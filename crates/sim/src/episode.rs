@@ -1,6 +1,7 @@
 //! One trial of Table III: 5-10 objects dropped and settled, an instruction for a target, then up to
 //! [`MAX_ACTIONS`] grasp attempts by a policy. Success: the target is lifted and still held after
-//! 2 s, and no other object moved more than [`DISTURBANCE_M`]. Grasping a wrong object removes it
+//! 2 s, and no other object its contacts reached ([`crate::reach`]) moved more than
+//! [`DISTURBANCE_M`]. Grasping a wrong object removes it
 //! and counts as an action; so do misses and aborted approaches. Unreachable grasps are skipped
 //! (the next candidate is tried) and do not count. [`Protocol::Strict`] allows one attempt.
 
@@ -10,7 +11,9 @@ use mmgrasp_synth::objects::ObjectLibrary;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::execute::{attempt, largest_displacement, positions, remove_object, Attempt, HOME};
+use crate::execute::{
+    attempt, largest_displacement, positions, remove_object, Attempt, Executed, HOME,
+};
 use crate::gripper::World;
 use crate::observe::{observe, Observation};
 use crate::scene::{drop_clutter, SimObject};
@@ -83,8 +86,13 @@ pub struct ActionRecord {
     pub aimed_id: Option<u32>,
     /// Library id of the lifted object, if any.
     pub lifted_id: Option<u32>,
-    /// Largest displacement of the other objects, m.
+    /// Largest displacement of the other objects the attempt's contacts reached
+    /// ([`crate::reach`]), m.
     pub disturbance_m: f64,
+    /// Largest displacement of the objects it did not reach, m: motion of their own (a
+    /// simulation artefact), not counted as a disturbance.
+    #[serde(default)]
+    pub drift_m: f64,
 }
 
 /// How a trial ended.
@@ -212,7 +220,7 @@ pub fn run_trial_recorded(
         let mut aimed_id = None;
         let mut rejected = Vec::new();
         for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
-            let a = attempt(&mut world, &objects, g, &mut arm);
+            let Executed { attempt: a, reach } = attempt(&mut world, &objects, g, &mut arm);
             if let Attempt::Unreachable { reason } = &a {
                 rejected.push(reason.clone());
             } else {
@@ -225,7 +233,7 @@ pub fn run_trial_recorded(
                     index: actions.len() + 1,
                     caption: format!("{a:?}"),
                 });
-                tried = Some(a);
+                tried = Some((a, reach));
                 break;
             }
         }
@@ -236,7 +244,7 @@ pub fn run_trial_recorded(
                 grasps.len()
             );
         }
-        let Some(a) = tried else {
+        let Some((a, reach)) = tried else {
             outcome = Outcome::NoGrasp;
             break;
         };
@@ -245,16 +253,19 @@ pub fn run_trial_recorded(
             Attempt::Lifted { object, .. } => Some(*object),
             _ => None,
         };
-        let disturbance = largest_displacement(&before, &after, lifted.unwrap_or(usize::MAX));
+        let other = |i: usize| Some(i) != lifted;
+        let disturbance = largest_displacement(&before, &after, |i| other(i) && reach.reached[i]);
+        let drift = largest_displacement(&before, &after, |i| other(i) && !reach.reached[i]);
         if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
             for (i, (b, a)) in before.iter().zip(&after).enumerate() {
-                if Some(i) != lifted && (a - b).norm() > DISTURBANCE_M {
+                if other(i) && (a - b).norm() > DISTURBANCE_M {
                     eprintln!(
-                        "  {:?} {} moved {:?} (lifted {:?})",
+                        "  {:?} {} moved {:?} (lifted {:?}), reached by the attempt: {}",
                         objects[i].info.category,
                         objects[i].info.id,
                         (a - b).as_slice(),
-                        lifted.map(|l| objects[l].info.category)
+                        lifted.map(|l| objects[l].info.category),
+                        reach.reached[i]
                     );
                 }
             }
@@ -264,6 +275,7 @@ pub fn run_trial_recorded(
             aimed_id,
             lifted_id: lifted.map(|i| objects[i].info.id),
             disturbance_m: disturbance,
+            drift_m: drift,
         });
         if let Attempt::Lifted { object, held } = a {
             if instruction.satisfied_by.contains(&objects[object].info.id) {

@@ -12,6 +12,7 @@ use rapier3d::prelude::*;
 
 use crate::arm::Arm;
 use crate::gripper::{Gripper, World, DT_S, FINGER_LENGTH_M};
+use crate::reach::Reach;
 use crate::scene::SimObject;
 use crate::ur5::{self, IkError, Joints};
 
@@ -269,9 +270,11 @@ fn along(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<f64> {
     )
 }
 
-fn steps(world: &mut World, n: usize) {
+/// `n` physics steps, the reach updated after each.
+fn steps(world: &mut World, n: usize, objects: &[SimObject], reach: &mut Reach) {
     for _ in 0..n {
         world.step();
+        reach.update(world, objects);
     }
 }
 
@@ -326,6 +329,13 @@ pub fn plan_grasp(world: &World, grasp: &Grasp, arm: &Joints) -> Result<PlannedG
     })
 }
 
+/// One attempt's ending and the objects its contacts reached.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Executed {
+    pub attempt: Attempt,
+    pub reach: Reach,
+}
+
 /// Runs one grasp attempt on `objects` from the arm's configuration `arm` (updated to the lift
 /// pose's joints when reached).
 pub fn attempt(
@@ -333,6 +343,18 @@ pub fn attempt(
     objects: &[SimObject],
     grasp: &Grasp,
     arm: &mut Joints,
+) -> Executed {
+    let mut reach = Reach::new(objects.len());
+    let attempt = run_attempt(world, objects, grasp, arm, &mut reach);
+    Executed { attempt, reach }
+}
+
+fn run_attempt(
+    world: &mut World,
+    objects: &[SimObject],
+    grasp: &Grasp,
+    arm: &mut Joints,
+    reach: &mut Reach,
 ) -> Attempt {
     let PlannedGrasp {
         pre,
@@ -350,6 +372,12 @@ pub fn attempt(
         .collect();
     let gripper = Gripper::add(world, &pre, opening(grasp));
     let links = Arm::add(world, &joints[0]);
+    reach.set_robot(
+        [gripper.palm]
+            .into_iter()
+            .chain(gripper.fingers)
+            .chain(links.bodies().iter().copied()),
+    );
     let mut q = joints[0];
     let n = (PRE_GRASP_M / APPROACH_STEP_M).round() as usize;
     for i in 1..=n {
@@ -379,6 +407,7 @@ pub fn attempt(
             }
             links.move_to(world, &q);
             world.step();
+            reach.update(world, objects);
             let f = contact_force(world, &gripper) + links.contact_force(world);
             if f > MAX_CONTACT_FORCE_N {
                 removes_gripper(world, gripper, links);
@@ -388,8 +417,10 @@ pub fn attempt(
             }
         }
     }
+    debug_moved(world, objects, &start, "approach");
     gripper.command(world, true);
-    steps(world, (CLOSE_S / DT_S).round() as usize);
+    steps(world, (CLOSE_S / DT_S).round() as usize, objects, reach);
+    debug_moved(world, objects, &start, "closing");
     if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
         let touching: Vec<usize> = gripper
             .fingers
@@ -421,7 +452,9 @@ pub fn attempt(
             links.move_to(world, &q);
         }
         world.step();
+        reach.update(world, objects);
     }
+    debug_moved(world, objects, &start, "lift");
     *arm = joints[2];
     let rise = |world: &World| -> Vec<f64> {
         objects
@@ -449,19 +482,76 @@ pub fn attempt(
         removes_gripper(world, gripper, links);
         return Attempt::Missed;
     };
-    steps(world, (HOLD_S / DT_S).round() as usize);
+    steps(world, (HOLD_S / DT_S).round() as usize, objects, reach);
+    debug_moved(world, objects, &start, "hold");
     let held = rise(world)[object] > LIFTED_M;
     removes_gripper(world, gripper, links);
     Attempt::Lifted { object, held }
 }
 
-/// Largest displacement (m) of the objects other than `except` between two snapshots.
-pub fn largest_displacement(before: &[Vector3<f64>], after: &[Vector3<f64>], except: usize) -> f64 {
+/// Debug output names the objects that moved more than this, m.
+const DEBUG_MOVED_M: f64 = 0.002;
+
+/// With `MMGRASP_SIM_DEBUG` set: which objects have moved more than [`DEBUG_MOVED_M`] since `start`
+/// by the end of `phase`, and what they touch (tells the approach's knocks from the lift's, and
+/// an object rocking on its own from one pushed).
+fn debug_moved(world: &World, objects: &[SimObject], start: &[Vector3<f64>], phase: &str) {
+    if std::env::var("MMGRASP_SIM_DEBUG").is_err() {
+        return;
+    }
+    for (o, s) in objects.iter().zip(start) {
+        let d = world.pose(o.body).translation.vector - s;
+        if d.norm() > DEBUG_MOVED_M {
+            let name = |c: ColliderHandle| {
+                let body = world.physics.colliders.get(c).and_then(|c| c.parent());
+                if c == world.table {
+                    "table".to_owned()
+                } else if let Some(x) = objects.iter().find(|x| Some(x.body) == body) {
+                    format!("{:?} {}", x.info.category, x.info.id)
+                } else {
+                    "gripper or arm".to_owned()
+                }
+            };
+            let touching: Vec<String> = world.physics.bodies[o.body]
+                .colliders()
+                .iter()
+                .flat_map(|c| world.physics.narrow_phase.contact_pairs_with(*c))
+                .filter(|p| p.has_any_active_contact())
+                .map(|p| {
+                    let parent = world
+                        .physics
+                        .colliders
+                        .get(p.collider1)
+                        .and_then(|c| c.parent());
+                    let other = if parent == Some(o.body) {
+                        p.collider2
+                    } else {
+                        p.collider1
+                    };
+                    name(other)
+                })
+                .collect();
+            eprintln!(
+                "  after {phase}: {:?} {} moved {:.3} m, touching {touching:?}",
+                o.info.category,
+                o.info.id,
+                d.norm()
+            );
+        }
+    }
+}
+
+/// Largest displacement (m) of the `counted` objects (by index) between two snapshots.
+pub fn largest_displacement(
+    before: &[Vector3<f64>],
+    after: &[Vector3<f64>],
+    counted: impl Fn(usize) -> bool,
+) -> f64 {
     before
         .iter()
         .zip(after)
         .enumerate()
-        .filter(|(i, _)| *i != except)
+        .filter(|(i, _)| counted(*i))
         .map(|(_, (a, b))| (a - b).norm())
         .fold(0.0, f64::max)
 }

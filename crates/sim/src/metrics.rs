@@ -194,6 +194,7 @@ mod tests {
             aimed_id: aimed,
             lifted_id: lifted,
             disturbance_m: 0.0,
+            drift_m: 0.0,
         }
     }
 

@@ -343,20 +343,9 @@ impl Policy for Oracle {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::shapes::cube;
     use mmgrasp_geometry::Matrix3;
     use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary};
-
-    fn cube(half: f64) -> Vec<Point3<f64>> {
-        let mut v = Vec::new();
-        for x in [-half, half] {
-            for y in [-half, half] {
-                for z in [-half, half] {
-                    v.push(Point3::new(x, y, z));
-                }
-            }
-        }
-        v
-    }
 
     fn top_down(at: Point3<f64>) -> Grasp {
         // Approach straight down, closing along base y.

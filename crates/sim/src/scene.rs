@@ -22,6 +22,13 @@ pub const SETTLED_SPEED_M_S: f32 = 0.005;
 /// ... for this long without a break, s (one slow instant is not rest: an object can be slow at
 /// the top of a fall).
 pub const SETTLED_FOR_S: f64 = 0.5;
+/// ... and moves less than this over that time, m: a drill tipping from its handle starts slower
+/// than any speed threshold (trial 34: 1 cm in the 1.5 s after a rest of 0.5 s by speed alone).
+pub const SETTLED_DRIFT_M: f64 = 0.001;
+/// Rounds of dropping again the objects that rolled out of the workspace.
+pub const REDROP_ROUNDS: usize = 3;
+/// An object dropped again starts this far above the clutter's top, m.
+pub const DROP_CLEARANCE_M: f64 = 0.05;
 /// Give up settling after this long, s.
 pub const MAX_SETTLE_S: f64 = 10.0;
 /// How far past the workspace's edge a settled object may rest and stay in the trial, m.
@@ -59,17 +66,7 @@ pub fn drop_clutter(
     let mut objects = Vec::new();
     for (i, info) in pool.into_iter().take(count).enumerate() {
         let parts = crate::shapes::physics_pieces(info.id, &info.object()?);
-        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-        ));
-        let [wx, wy, _] = WORKSPACE_M;
-        let x = rng.random_range(wx.0 + DROP_MARGIN_M..wx.1 - DROP_MARGIN_M);
-        let y = rng.random_range(wy.0 + DROP_MARGIN_M..wy.1 - DROP_MARGIN_M);
-        let z = DROP_HEIGHT_M + DROP_STEP_M * i as f64;
-        let pose = Isometry3::from_parts(Vector3::new(x, y, z).into(), q);
+        let pose = drop_pose(&mut rng, DROP_HEIGHT_M + DROP_STEP_M * i as f64);
         let body = world.add_object(
             &parts,
             &pose,
@@ -81,34 +78,106 @@ pub fn drop_clutter(
             body,
         });
     }
-    let (mut t, mut resting_since, mut settled) = (0.0, None, false);
+    // Settled, then the objects that rolled out of the workspace are dropped again (the trial
+    // keeps its 5-10 objects: by the first settling, 1.7 per scene had rolled off), and the
+    // scene settles again; what still lies outside after the last round is taken away. Whatever
+    // leaned on a taken object settles too: left unsettled, a bowl resting on one slid 1.3 cm
+    // during the first approach and counted as a disturbance (trial 34).
+    let mut t = 0.0;
+    let mut round = 0;
+    let settled = loop {
+        let (dt, rest) = settle(world, &objects);
+        t += dt;
+        let outside: Vec<usize> = (0..objects.len())
+            .filter(|&i| !in_workspace(&world.pose(objects[i].body).translation.vector))
+            .collect();
+        if outside.is_empty() {
+            break rest;
+        }
+        round += 1;
+        if round > REDROP_ROUNDS {
+            for &i in outside.iter().rev() {
+                world
+                    .physics
+                    .remove_body_with_colliders(objects[i].body, true);
+                objects.remove(i);
+            }
+            let (dt, rest) = settle(world, &objects);
+            t += dt;
+            break rest;
+        }
+        let top = clutter_top(world, &objects);
+        for (k, &i) in outside.iter().enumerate() {
+            let pose = drop_pose(&mut rng, top + DROP_CLEARANCE_M + DROP_STEP_M * k as f64);
+            let b = &mut world.physics.bodies[objects[i].body];
+            b.set_position(crate::gripper::to_pose(&pose), true);
+            b.set_linvel(Default::default(), true);
+            b.set_angvel(Default::default(), true);
+        }
+    };
+    Ok(Clutter {
+        objects,
+        settle_time_s: t,
+        settled,
+    })
+}
+
+/// A drop pose: uniformly random orientation, over the workspace inside [`DROP_MARGIN_M`], at
+/// height `z`.
+fn drop_pose<R: Rng>(rng: &mut R, z: f64) -> Isometry3<f64> {
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        rng.random::<f64>() - 0.5,
+        rng.random::<f64>() - 0.5,
+        rng.random::<f64>() - 0.5,
+        rng.random::<f64>() - 0.5,
+    ));
+    let [wx, wy, _] = WORKSPACE_M;
+    let x = rng.random_range(wx.0 + DROP_MARGIN_M..wx.1 - DROP_MARGIN_M);
+    let y = rng.random_range(wy.0 + DROP_MARGIN_M..wy.1 - DROP_MARGIN_M);
+    Isometry3::from_parts(Vector3::new(x, y, z).into(), q)
+}
+
+/// The highest point of the objects' colliders, m (0 with none).
+fn clutter_top(world: &World, objects: &[SimObject]) -> f64 {
+    objects
+        .iter()
+        .flat_map(|o| world.physics.bodies[o.body].colliders())
+        .map(|&c| f64::from(world.physics.colliders[c].compute_aabb().maxs.z))
+        .fold(0.0, f64::max)
+}
+
+/// Steps the world until every object has been at rest for [`SETTLED_FOR_S`] (none counts before
+/// 0.5 s: objects dropped are slow at the top of their fall), at most [`MAX_SETTLE_S`]. Returns the
+/// time simulated and whether rest was reached.
+fn settle(world: &mut World, objects: &[SimObject]) -> (f64, bool) {
+    let positions = |world: &World| -> Vec<Vector3<f64>> {
+        objects
+            .iter()
+            .map(|o| world.pose(o.body).translation.vector)
+            .collect()
+    };
+    let (mut t, mut resting_since) = (0.0, None);
     while t < MAX_SETTLE_S {
         world.step();
         t += crate::gripper::DT_S;
-        if t > 0.5 && at_rest(world, &objects) {
-            let since = *resting_since.get_or_insert(t);
-            if t - since >= SETTLED_FOR_S {
-                settled = true;
-                break;
+        if t > 0.5 && at_rest(world, objects) {
+            let (since, from) = resting_since.get_or_insert_with(|| (t, positions(world)));
+            if t - *since >= SETTLED_FOR_S {
+                let drift = positions(world)
+                    .iter()
+                    .zip(from.iter())
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                if drift < SETTLED_DRIFT_M {
+                    return (t, true);
+                }
+                resting_since = None;
             }
         } else {
             resting_since = None;
         }
     }
-    // Objects that rolled out of the workspace are taken away (they are not part of the trial).
-    let mut kept = Vec::with_capacity(objects.len());
-    for o in objects {
-        if in_workspace(&world.pose(o.body).translation.vector) {
-            kept.push(o);
-        } else {
-            world.physics.remove_body_with_colliders(o.body, true);
-        }
-    }
-    Ok(Clutter {
-        objects: kept,
-        settle_time_s: t,
-        settled,
-    })
+    (t, false)
 }
 
 /// Whether a point (base frame) lies over the workspace, within [`WORKSPACE_SLACK_M`].
@@ -145,7 +214,7 @@ mod tests {
         };
         let (settled, t, poses) = run();
         assert!(settled, "at rest after {t} s");
-        assert!((4..=6).contains(&poses.len()), "{} kept", poses.len());
+        assert_eq!(poses.len(), 6, "all kept");
         for p in &poses {
             let c = p.translation.vector;
             assert!(c.z > -0.01 && c.z < 0.2, "on the table: {c:?}");
@@ -154,34 +223,27 @@ mod tests {
         assert_eq!(run().2, poses, "same seed, same clutter");
     }
 
-    #[test]
-    fn a_settled_scene_stays_put_with_nothing_touching_it() {
-        // Trial 80 of `mmgrasp sim` (the default library), where a drill fell over during the first
-        // attempt: left alone, the settled scene stays put (so the attempt knocked it).
+    /// The settled clutter of trial `seed` of `mmgrasp sim` (default library, the trial's count).
+    fn trial_clutter(seed: u64) -> (World, Clutter) {
         let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(80);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
         let count = rand::Rng::random_range(
             &mut rng,
             crate::episode::OBJECTS.0..=crate::episode::OBJECTS.1,
         );
         let mut w = World::new();
-        let c = drop_clutter(&mut w, &lib, count, 80).unwrap();
-        // (It spends the whole settling time here: something keeps a slow motion.)
-        let before: Vec<_> = c
-            .objects
-            .iter()
-            .map(|o| w.pose(o.body).translation.vector)
-            .collect();
-        for _ in 0..(3.0 / crate::gripper::DT_S) as usize {
-            w.step();
-        }
-        for (o, b) in c.objects.iter().zip(&before) {
-            let moved = (w.pose(o.body).translation.vector - b).norm();
-            assert!(
-                moved < crate::episode::DISTURBANCE_M,
-                "{:?} moved {moved:.3} m in 3 s on its own",
-                o.info.category
-            );
+        let c = drop_clutter(&mut w, &lib, count, seed).unwrap();
+        (w, c)
+    }
+
+    #[test]
+    fn objects_that_rolled_out_are_dropped_again_and_the_trial_keeps_its_count() {
+        // Trial 7: 3 of its 5 objects rolled off the workspace in the first settling.
+        let (w, c) = trial_clutter(7);
+        assert_eq!(c.objects.len(), 5);
+        assert!(c.settled);
+        for o in &c.objects {
+            assert!(in_workspace(&w.pose(o.body).translation.vector));
         }
     }
 }

@@ -103,6 +103,20 @@ pub fn physics_pieces(id: u32, object: &Object) -> Pieces {
     pieces
 }
 
+/// The corners of a cube of half side `half`, m, centred at the origin (a physics piece for tests).
+#[cfg(test)]
+pub(crate) fn cube(half: f64) -> Vec<Point3<f64>> {
+    let mut v = Vec::new();
+    for x in [-half, half] {
+        for y in [-half, half] {
+            for z in [-half, half] {
+                v.push(Point3::new(x, y, z));
+            }
+        }
+    }
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,115 @@
+//! Trains object-reasoner variants on cached grounding sets (a run's `grounding/` folder) and
+//! reports each on the test scenes by split and phrasing: which change helps the held-out
+//! phrasings and the Unknown split, not only the validation scenes.
+//!
+//! `cargo run --release -p mmgrasp-semantic --example reasoner_variants -- SETS OUT VARIANT [EPOCHS]`
+//!
+//! VARIANT: `base` (the sets as built) or `known-absent` (training drops the absent-object
+//! instructions that name an Unknown-split category: "give me the banana" on a training scene
+//! taught the word itself to mean "none", so it could never ground a banana later).
+
+use std::path::PathBuf;
+
+use candle_core::Device;
+use mmgrasp_semantic::grounding::{init_reasoner, score, summarise, train};
+use mmgrasp_semantic::grounding_set::GroundingSet;
+use mmgrasp_semantic::reasoner::ReasonerConfig;
+use mmgrasp_semantic::stage2::Schedule;
+use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
+use mmgrasp_synth::objects::category::Category;
+
+/// The test splits and their scenes (GraspNet-1Billion's numbering).
+const SPLITS: [(&str, std::ops::Range<u32>); 3] = [
+    ("seen", 100..130),
+    ("similar", 130..160),
+    ("novel", 160..190),
+];
+
+fn names_unknown_category(text: &str) -> bool {
+    Category::UNKNOWN.iter().any(|c| text.contains(c.label()))
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let sets = PathBuf::from(args.next().expect("SETS"));
+    let out = PathBuf::from(args.next().expect("OUT"));
+    let variant = args.next().expect("VARIANT");
+    let epochs: usize = args.next().map_or(Ok(6), |e| e.parse())?;
+    std::fs::create_dir_all(&out)?;
+    let dev = Device::Cpu;
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sets.join("reasoner.json"))?)?;
+    let cfg: ReasonerConfig = serde_json::from_value(info["model"].clone())?;
+    let mut train_set = GroundingSet::load(&sets.join("train"), &dev)?;
+    let validation = GroundingSet::load(&sets.join("validation"), &dev)?;
+    let test = GroundingSet::load(&sets.join("test"), &dev)?;
+    let before = train_set.samples.len();
+    match variant.as_str() {
+        "base" => {}
+        "known-absent" => train_set.samples.retain(|s| {
+            !(s.absent()
+                && s.instruction.kind == InstructionKind::Name
+                && names_unknown_category(&s.instruction.text))
+        }),
+        v => anyhow::bail!("unknown variant {v}"),
+    }
+    println!(
+        "{variant}: {} of {before} training samples",
+        train_set.samples.len()
+    );
+    let schedule = Schedule {
+        epochs,
+        lr: 1e-3,
+        decay_every: epochs.div_ceil(3) * 2,
+        batch: 16,
+        seed: 0,
+    };
+    let (map, net) = init_reasoner(&cfg, schedule.seed, &dev)?;
+    train(&net, &map, &train_set, schedule, 0, |log, _| {
+        let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
+        println!(
+            "epoch {} loss {:.3} validation {:.1} % ({:.0} s)",
+            log.epoch,
+            log.loss,
+            100.0 * v.grounded_ignoring_none,
+            log.seconds
+        );
+        Ok(())
+    })?;
+    map.save(out.join("reasoner.safetensors"))?;
+    println!("| split | phrasing | answerable | ignoring none | by kind |");
+    println!("|---|---|---|---|---|");
+    for (name, scenes) in SPLITS {
+        let subset = GroundingSet {
+            frames: test.frames.clone(),
+            samples: test
+                .samples
+                .iter()
+                .filter(|s| scenes.contains(&test.frames[s.frame].scene))
+                .cloned()
+                .collect(),
+        };
+        for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
+            let s = summarise(&score(&net, &subset, phrasing)?, 1.0);
+            let kinds: Vec<String> = s
+                .by_kind
+                .iter()
+                .map(|(k, (_, r))| format!("{k} {:.0}", 100.0 * r))
+                .collect();
+            println!(
+                "| {name} | {phrasing:?} | {} | {:.1} % | {} |",
+                s.answerable,
+                100.0 * s.grounded_ignoring_none,
+                kinds.join(", ")
+            );
+        }
+    }
+    for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
+        let s = summarise(&score(&net, &test, phrasing)?, 1.0);
+        println!(
+            "all test, {phrasing:?}: {:.1} % ignoring none",
+            100.0 * s.grounded_ignoring_none
+        );
+    }
+    Ok(())
+}
