@@ -46,6 +46,7 @@ fn main() -> anyhow::Result<()> {
                 .filter(|s| scenes.contains(&test.frames[s.frame].scene))
                 .cloned()
                 .collect(),
+            recipe: test.recipe.clone(),
         };
         for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
             let s = summarise(&score(&net, &subset, phrasing)?, 1.0);

@@ -13,6 +13,7 @@ use candle_core::{Device, Tensor};
 use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_geometry::{Isometry3, Point3, Rotation3, UnitQuaternion};
 use mmgrasp_synth::instructions::{absent_instructions, instructions_for, Instruction, Phrasing};
+use mmgrasp_synth::objects::category::Category;
 
 use crate::error::{Error, Result};
 use crate::image_encoder::ImageEncoder;
@@ -58,6 +59,8 @@ impl GroundingSample {
 pub struct GroundingSet {
     pub frames: Vec<ObjectFrame>,
     pub samples: Vec<GroundingSample>,
+    /// How it was built (`None` for a set saved before this was kept, or assembled by hand).
+    pub recipe: Option<SetRecipe>,
 }
 
 impl GroundingSet {
@@ -92,6 +95,27 @@ pub struct GroundingSpec<'a> {
     pub seed: u64,
     /// Touching objects split by colour (the reasoner's `colour_split`).
     pub colour_split: Option<f64>,
+    /// The categories and classes absent-object instructions may name
+    /// (see [`absent_instructions`]).
+    pub absent_vocabulary: &'a [Category],
+}
+
+impl GroundingSpec<'_> {
+    /// What of the spec shapes the set's content beyond its scenes (kept in the saved set, so a
+    /// cached set built another way is not reused).
+    pub fn recipe(&self) -> SetRecipe {
+        SetRecipe {
+            colour_split: self.colour_split,
+            absent_vocabulary: self.absent_vocabulary.to_vec(),
+        }
+    }
+}
+
+/// How a set's boxes and absent-object instructions were made.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SetRecipe {
+    pub colour_split: Option<f64>,
+    pub absent_vocabulary: Vec<Category>,
 }
 
 fn data_err(e: mmgrasp_data::DataError) -> Error {
@@ -139,7 +163,10 @@ pub fn build(
     let ds = GraspNetRoot::new(spec.root);
     let library = read_library(spec.root)?;
     let jobs = frame_jobs(&ds, spec.camera, spec.scenes, spec.frame_stride)?;
-    let mut out = GroundingSet::default();
+    let mut out = GroundingSet {
+        recipe: Some(spec.recipe()),
+        ..GroundingSet::default()
+    };
     let mut texts = TextCache::default();
     for (done, &(scene, frame)) in jobs.iter().enumerate() {
         let cam = spec.camera;
@@ -182,7 +209,13 @@ pub fn build(
         for (pi, &ph) in spec.phrasings.iter().enumerate() {
             let seed = spec.seed ^ (u64::from(scene) << 20) ^ ((frame as u64) << 4) ^ pi as u64;
             let mut ins = instructions_for(&facts, ph, seed);
-            ins.extend(absent_instructions(&facts, ph, spec.absent_per_kind, seed));
+            ins.extend(absent_instructions(
+                &facts,
+                ph,
+                spec.absent_per_kind,
+                seed,
+                spec.absent_vocabulary,
+            ));
             for i in ins {
                 let t = texts.get(text, &i.text)?;
                 out.samples.push(GroundingSample {
@@ -208,6 +241,9 @@ pub fn build(
 struct Index {
     frames: Vec<FrameIndex>,
     samples: Vec<SampleIndex>,
+    /// Absent in sets saved before it was kept (`None`: unknown).
+    #[serde(default)]
+    recipe: Option<SetRecipe>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -258,6 +294,7 @@ impl GroundingSet {
                 })
                 .collect(),
             samples,
+            recipe: self.recipe.clone(),
         };
         crate::feature_file::save(stem, &tensors, &index)
     }
@@ -293,6 +330,10 @@ impl GroundingSet {
                 text,
             });
         }
-        Ok(Self { frames, samples })
+        Ok(Self {
+            frames,
+            samples,
+            recipe: index.recipe,
+        })
     }
 }

@@ -17,6 +17,7 @@ use mmgrasp_semantic::stage2::{init, load_prefixed, Schedule};
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::generate::{generate, GenerateConfig};
 use mmgrasp_synth::instructions::Phrasing;
+use mmgrasp_synth::objects::category::Category;
 
 fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
     mmgrasp_net::grad_check::max_abs_diff(a, b)
@@ -40,6 +41,7 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         absent_per_kind: 1,
         seed: 0,
         colour_split: None,
+        absent_vocabulary: &Category::TRAINING,
     };
     let set = build(&spec, &text, &image, &dev, |_, _| {}).unwrap();
     assert_eq!(set.frames.len(), 2);
@@ -67,6 +69,7 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
     let stem = tmp.path().join("set");
     set.save(&stem).unwrap();
     let back = GroundingSet::load(&stem, &dev).unwrap();
+    assert_eq!(back.recipe, Some(spec.recipe()), "the recipe is kept");
     assert_eq!(back.samples.len(), set.samples.len());
     for (a, b) in set.samples.iter().zip(&back.samples) {
         assert_eq!(a.instruction, b.instruction);

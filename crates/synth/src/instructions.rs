@@ -256,18 +256,21 @@ pub const NO_TARGET: u32 = u32::MAX;
 /// the objects has ("give me the banana"), a colour none has ("grasp a purple object"), a class
 /// none fits ("I need a tool"), each with the template's verbs of `phrasing`. Their `satisfied_by` is
 /// empty and `target` [`NO_TARGET`]; at most `per_kind` of each kind, deterministic in `seed`.
+/// Categories and classes come from `vocabulary`: training sets pass [`Category::TRAINING`], so
+/// that a word is never taught only as "none" ("give me the banana" on every training scene taught
+/// the reasoner that "banana" means nothing, and it grounded 3 % of the bananas it later saw).
 pub fn absent_instructions(
     objs: &[ObjectFacts],
     phrasing: Phrasing,
     per_kind: usize,
     seed: u64,
+    vocabulary: &[Category],
 ) -> Vec<Instruction> {
     use InstructionKind as K;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut all: Vec<Category> = Category::TRAINING.to_vec();
-    all.extend(Category::UNKNOWN);
-    let absent_categories: Vec<Category> = all
-        .into_iter()
+    let absent_categories: Vec<Category> = vocabulary
+        .iter()
+        .copied()
         .filter(|c| objs.iter().all(|o| o.category != *c))
         .collect();
     let absent_colours: Vec<&str> = PALETTE
@@ -276,7 +279,7 @@ pub fn absent_instructions(
         .filter(|c| objs.iter().all(|o| o.colour != *c))
         .collect();
     let mut classes: Vec<&str> = Vec::new();
-    for c in Category::TRAINING.iter().chain(&Category::UNKNOWN) {
+    for c in vocabulary {
         if let Some(w) = class_word(*c) {
             if !classes.contains(&w) && objs.iter().all(|o| class_word(o.category) != Some(w)) {
                 classes.push(w);
@@ -446,7 +449,32 @@ mod tests {
     }
 
     fn instructions_for_absent(objs: &[ObjectFacts]) -> Vec<Instruction> {
-        absent_instructions(objs, Phrasing::Seen, 2, 7)
+        absent_instructions(objs, Phrasing::Seen, 2, 7, &Category::ALL_NAMED)
+    }
+
+    #[test]
+    fn absent_instructions_name_only_words_of_their_vocabulary() {
+        let objs = scene();
+        for seed in 0..20 {
+            for i in absent_instructions(&objs, Phrasing::Seen, 3, seed, &Category::TRAINING) {
+                for c in Category::UNKNOWN {
+                    assert!(!i.text.contains(c.label()), "{} names {c:?}", i.text);
+                }
+            }
+        }
+        let joined: Vec<Category> = Category::TRAINING
+            .iter()
+            .chain(&Category::UNKNOWN)
+            .copied()
+            .collect();
+        assert_eq!(Category::ALL_NAMED.to_vec(), joined);
+        // With every category, unknown ones are named too.
+        let all: Vec<Instruction> = (0..20)
+            .flat_map(|seed| {
+                absent_instructions(&objs, Phrasing::Seen, 3, seed, &Category::ALL_NAMED)
+            })
+            .collect();
+        assert!(all.iter().any(|i| i.text.ends_with("hammer")));
     }
 
     #[test]

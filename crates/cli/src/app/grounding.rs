@@ -18,6 +18,7 @@ use mmgrasp_semantic::reasoner::ReasonerConfig;
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::instructions::Phrasing;
+use mmgrasp_synth::objects::category::Category;
 use serde::{Deserialize, Serialize};
 
 /// Instructions that fit no object, per kind (name, colour, class) and frame.
@@ -61,15 +62,10 @@ fn set(
     stem: &str,
     scenes: &[u32],
     stride: usize,
-    phrasings: &[Phrasing],
+    (phrasings, vocabulary): (&[Phrasing], &[Category]),
     enc: (&TextEncoder, &ImageEncoder, &candle_core::Device),
 ) -> Result<GroundingSet> {
     let path = dir.join(stem);
-    if path.with_extension("json").is_file() {
-        if let Ok(s) = GroundingSet::load(&path, enc.2) {
-            return Ok(s);
-        }
-    }
     let spec = GroundingSpec {
         root: &run.data,
         camera: Camera::Realsense,
@@ -79,7 +75,18 @@ fn set(
         absent_per_kind: ABSENT_PER_KIND,
         seed: run.schedule.seed,
         colour_split: run.model.colour_split,
+        absent_vocabulary: vocabulary,
     };
+    if path.with_extension("json").is_file() {
+        match GroundingSet::load(&path, enc.2) {
+            Ok(s) if s.recipe.as_ref() == Some(&spec.recipe()) => return Ok(s),
+            Ok(_) => println!(
+                "{}: built another way (boxes or absent-object words), building it again",
+                path.display()
+            ),
+            Err(_) => {}
+        }
+    }
     let b = super::stage2::bar(0, &format!("{stem} frames"));
     let s = build(&spec, enc.0, enc.1, enc.2, |done, total| {
         b.set_length(total as u64);
@@ -110,23 +117,27 @@ pub fn run_grounding_with(
     let t0 = std::time::Instant::now();
     let seen = [Phrasing::Seen];
     let both = [Phrasing::Seen, Phrasing::Unseen];
-    let train_set = set(run, &dir, "train", &run.train_scenes, 1, &seen, enc)?;
+    // Training and validation scenes hold training categories only, and their absent-object
+    // instructions name only those (a word is never taught as "none" alone); the test's name any.
+    let known = (&seen[..], &Category::TRAINING[..]);
+    let train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
     let validation = set(
         run,
         &dir,
         "validation",
         &run.validation_scenes,
         1,
-        &seen,
+        known,
         enc,
     )?;
+    let any = (&both[..], &Category::ALL_NAMED[..]);
     let test = set(
         run,
         &dir,
         "test",
         &run.test_scenes,
         run.test_stride,
-        &both,
+        any,
         enc,
     )?;
     println!(

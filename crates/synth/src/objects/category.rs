@@ -107,6 +107,26 @@ impl Category {
         Category::Block,
         Category::Plate,
     ];
+    /// Every category an instruction can name: the training ones, then the Unknown split's.
+    pub const ALL_NAMED: [Category; 17] = [
+        Category::Box,
+        Category::Can,
+        Category::Bottle,
+        Category::Mug,
+        Category::Cup,
+        Category::Bowl,
+        Category::Ball,
+        Category::Apple,
+        Category::Lemon,
+        Category::Marker,
+        Category::Block,
+        Category::Plate,
+        Category::Banana,
+        Category::Hammer,
+        Category::Drill,
+        Category::Donut,
+        Category::SprayBottle,
+    ];
     /// Categories only in the Unknown split.
     pub const UNKNOWN: [Category; 5] = [
         Category::Banana,
