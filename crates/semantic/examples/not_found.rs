@@ -7,9 +7,8 @@
 use std::path::PathBuf;
 
 use candle_core::Device;
-use mmgrasp_semantic::grounding::{score, summarise};
+use mmgrasp_semantic::grounding::{load_trained, score, summarise};
 use mmgrasp_semantic::grounding_set::GroundingSet;
-use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_synth::instructions::Phrasing;
 
 /// The thresholds shown.
@@ -18,18 +17,7 @@ const THRESHOLDS: [f64; 8] = [0.5, 0.9, 0.99, 0.999, 0.9999, 0.99999, 0.999999, 
 fn main() -> anyhow::Result<()> {
     let dir = PathBuf::from(std::env::args().nth(1).expect("RUN/grounding"));
     let dev = Device::Cpu;
-    let info: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("reasoner.json"))?)?;
-    let cfg: ReasonerConfig = serde_json::from_value(info["model"].clone())?;
-    // SAFETY of the memory map: the file is only read while loaded.
-    let vb = unsafe {
-        candle_nn::VarBuilder::from_mmaped_safetensors(
-            &[dir.join("reasoner.safetensors")],
-            candle_core::DType::F32,
-            &dev,
-        )?
-    };
-    let net = ObjectReasoner::load(vb, &cfg)?;
+    let (net, _) = load_trained(&dir, &dev)?;
     let validation = GroundingSet::load(&dir.join("validation"), &dev)?;
     let test = GroundingSet::load(&dir.join("test"), &dev)?;
     let sets = [

@@ -3,27 +3,25 @@
 //! phrasings and the Unknown split, not only the validation scenes.
 //!
 //! `cargo run --release -p mmgrasp-semantic --example reasoner_variants -- SETS OUT VARIANT [EPOCHS]`
+//! (SETS: a run's `grounding/` folder; OUT: where a trained variant's weights go)
 //!
-//! VARIANT: `base` (the sets as built) or `known-absent` (training drops the absent-object
-//! instructions that name an Unknown-split category: "give me the banana" on a training scene
-//! taught the word itself to mean "none", so it could never ground a banana later).
+//! VARIANT: `trained` (no training: the reasoner SETS' run trained, reported), `base` (the sets as
+//! built) or `known-absent` (training drops the absent-object instructions that name an
+//! Unknown-split category: "give me the banana" on a training scene taught the word itself to mean
+//! "none", so it could never ground a banana later; sets built since name only training
+//! categories there).
 
 use std::path::PathBuf;
 
 use candle_core::Device;
-use mmgrasp_semantic::grounding::{init_reasoner, score, summarise, train};
+use mmgrasp_semantic::grounding::{
+    init_reasoner, load_trained, on_scenes, score, summarise, train, TEST_SPLITS,
+};
 use mmgrasp_semantic::grounding_set::GroundingSet;
 use mmgrasp_semantic::reasoner::ReasonerConfig;
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
 use mmgrasp_synth::objects::category::Category;
-
-/// The test splits and their scenes (GraspNet-1Billion's numbering).
-const SPLITS: [(&str, std::ops::Range<u32>); 3] = [
-    ("seen", 100..130),
-    ("similar", 130..160),
-    ("novel", 160..190),
-];
 
 fn names_unknown_category(text: &str) -> bool {
     Category::UNKNOWN.iter().any(|c| text.contains(c.label()))
@@ -45,7 +43,7 @@ fn main() -> anyhow::Result<()> {
     let test = GroundingSet::load(&sets.join("test"), &dev)?;
     let before = train_set.samples.len();
     match variant.as_str() {
-        "base" => {}
+        "base" | "trained" => {}
         "known-absent" => train_set.samples.retain(|s| {
             !(s.absent()
                 && s.instruction.kind == InstructionKind::Name
@@ -57,39 +55,35 @@ fn main() -> anyhow::Result<()> {
         "{variant}: {} of {before} training samples",
         train_set.samples.len()
     );
-    let schedule = Schedule {
-        epochs,
-        lr: 1e-3,
-        decay_every: epochs.div_ceil(3) * 2,
-        batch: 16,
-        seed: 0,
+    let net = if variant == "trained" {
+        load_trained(&sets, &dev)?.0
+    } else {
+        let schedule = Schedule {
+            epochs,
+            lr: 1e-3,
+            decay_every: epochs.div_ceil(3) * 2,
+            batch: 16,
+            seed: 0,
+        };
+        let (map, net) = init_reasoner(&cfg, schedule.seed, &dev)?;
+        train(&net, &map, &train_set, schedule, 0, |log, _| {
+            let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
+            println!(
+                "epoch {} loss {:.3} validation {:.1} % ({:.0} s)",
+                log.epoch,
+                log.loss,
+                100.0 * v.grounded_ignoring_none,
+                log.seconds
+            );
+            Ok(())
+        })?;
+        map.save(out.join("reasoner.safetensors"))?;
+        net
     };
-    let (map, net) = init_reasoner(&cfg, schedule.seed, &dev)?;
-    train(&net, &map, &train_set, schedule, 0, |log, _| {
-        let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
-        println!(
-            "epoch {} loss {:.3} validation {:.1} % ({:.0} s)",
-            log.epoch,
-            log.loss,
-            100.0 * v.grounded_ignoring_none,
-            log.seconds
-        );
-        Ok(())
-    })?;
-    map.save(out.join("reasoner.safetensors"))?;
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");
-    for (name, scenes) in SPLITS {
-        let subset = GroundingSet {
-            frames: test.frames.clone(),
-            samples: test
-                .samples
-                .iter()
-                .filter(|s| scenes.contains(&test.frames[s.frame].scene))
-                .cloned()
-                .collect(),
-            recipe: test.recipe.clone(),
-        };
+    for (name, scenes) in TEST_SPLITS {
+        let subset = on_scenes(&test, &scenes);
         for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
             let s = summarise(&score(&net, &subset, phrasing)?, 1.0);
             let kinds: Vec<String> = s

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::grounding_set::{GroundingSample, GroundingSet};
-use crate::reasoner::{reasoner_loss, ObjectReasoner, ReasonerInput};
+use crate::reasoner::{reasoner_loss, ObjectReasoner, ReasonerConfig, ReasonerInput};
 use crate::stage2::{fit, EpochLog, Schedule};
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
 
@@ -50,6 +50,56 @@ pub fn train(
         |s| Some(set.correct_rows(s)).filter(|r| !r.is_empty()),
         |s, rows| reasoner_loss(&logits(net, set, s).map_err(to_candle)?, &rows),
     )
+}
+
+/// The reasoner a run trained, from its `grounding/` folder (the model of `reasoner.json`, the
+/// weights of `reasoner.safetensors`).
+pub fn load_trained(
+    dir: &std::path::Path,
+    device: &candle_core::Device,
+) -> Result<(ObjectReasoner, ReasonerConfig)> {
+    let info = dir.join("reasoner.json");
+    let bytes = std::fs::read(&info).map_err(|_| crate::Error::MissingModel {
+        what: "trained object reasoner",
+        path: info.clone(),
+    })?;
+    let bad = |reason: String| crate::Error::CorruptModel {
+        path: info.clone(),
+        reason,
+    };
+    let file: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+    let cfg: ReasonerConfig =
+        serde_json::from_value(file["model"].clone()).map_err(|e| bad(e.to_string()))?;
+    // SAFETY of the memory map: the file is only read while loaded.
+    let vb = unsafe {
+        candle_nn::VarBuilder::from_mmaped_safetensors(
+            &[dir.join("reasoner.safetensors")],
+            candle_core::DType::F32,
+            device,
+        )?
+    };
+    Ok((ObjectReasoner::load(vb, &cfg)?, cfg))
+}
+
+/// The test scenes by split (GraspNet-1Billion's numbering: Seen, Similar, Unknown).
+pub const TEST_SPLITS: [(&str, std::ops::Range<u32>); 3] = [
+    ("seen", 100..130),
+    ("similar", 130..160),
+    ("novel", 160..190),
+];
+
+/// The samples of `set` on frames of `scenes` (all frames kept, so indices stay valid).
+pub fn on_scenes(set: &GroundingSet, scenes: &std::ops::Range<u32>) -> GroundingSet {
+    GroundingSet {
+        frames: set.frames.clone(),
+        samples: set
+            .samples
+            .iter()
+            .filter(|s| scenes.contains(&set.frames[s.frame].scene))
+            .cloned()
+            .collect(),
+        recipe: set.recipe.clone(),
+    }
 }
 
 fn to_candle(e: crate::Error) -> candle_core::Error {

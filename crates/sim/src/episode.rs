@@ -239,9 +239,11 @@ pub fn run_trial_recorded(
         }
         if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
             eprintln!(
-                "action {}: {} candidates, rejected {rejected:?}, then {tried:?}",
+                "action {}: {} candidates, rejected {rejected:?}, then {:?}, reached {:?}",
                 actions.len(),
-                grasps.len()
+                grasps.len(),
+                tried.as_ref().map(|t| &t.0),
+                tried.as_ref().map(|t| &t.1.reached)
             );
         }
         let Some((a, reach)) = tried else {
