@@ -343,6 +343,7 @@ impl Policy for Oracle {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::test_objects;
     use crate::shapes::cube;
     use mmgrasp_geometry::Matrix3;
     use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary};
@@ -381,14 +382,7 @@ mod tests {
         for _ in 0..240 {
             world.step();
         }
-        let objects: Vec<SimObject> = bodies
-            .iter()
-            .zip(&lib.objects)
-            .map(|(&body, info)| SimObject {
-                info: info.clone(),
-                body,
-            })
-            .collect();
+        let objects = test_objects(&bodies, &lib);
         assert_eq!(
             leaning_on(&world, &objects, 1),
             vec![2],

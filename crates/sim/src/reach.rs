@@ -78,6 +78,7 @@ impl Reach {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::test_objects;
     use crate::shapes::cube;
     use mmgrasp_geometry::Isometry3;
     use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary};
@@ -91,14 +92,7 @@ mod tests {
         // Two 4 cm cubes side by side, a third apart; all on the table.
         let bodies =
             [0.5, 0.5399, 0.7].map(|x| world.add_object(&[cube(0.02)], &at(x), 500.0, 0.8));
-        let objects: Vec<SimObject> = bodies
-            .iter()
-            .zip(&lib.objects)
-            .map(|(&body, info)| SimObject {
-                info: info.clone(),
-                body,
-            })
-            .collect();
+        let objects = test_objects(&bodies, &lib);
         // A kinematic finger pressed 1 mm into the first cube's free side.
         let finger = world.physics.insert_body(
             RigidBodyBuilder::kinematic_position_based()

@@ -198,6 +198,20 @@ pub fn at_rest(world: &World, objects: &[SimObject]) -> bool {
     })
 }
 
+/// Bodies already in a world as a trial's objects, with the library's first entries as their
+/// identities (for tests).
+#[cfg(test)]
+pub(crate) fn test_objects(bodies: &[RigidBodyHandle], library: &ObjectLibrary) -> Vec<SimObject> {
+    bodies
+        .iter()
+        .zip(&library.objects)
+        .map(|(&body, info)| SimObject {
+            info: info.clone(),
+            body,
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -108,25 +108,19 @@ impl Category {
         Category::Plate,
     ];
     /// Every category an instruction can name: the training ones, then the Unknown split's.
-    pub const ALL_NAMED: [Category; 17] = [
-        Category::Box,
-        Category::Can,
-        Category::Bottle,
-        Category::Mug,
-        Category::Cup,
-        Category::Bowl,
-        Category::Ball,
-        Category::Apple,
-        Category::Lemon,
-        Category::Marker,
-        Category::Block,
-        Category::Plate,
-        Category::Banana,
-        Category::Hammer,
-        Category::Drill,
-        Category::Donut,
-        Category::SprayBottle,
-    ];
+    pub const ALL_NAMED: [Category; 17] = {
+        let mut all = [Category::Other; 17];
+        let mut i = 0;
+        while i < Self::TRAINING.len() {
+            all[i] = Self::TRAINING[i];
+            i += 1;
+        }
+        while i < all.len() {
+            all[i] = Self::UNKNOWN[i - Self::TRAINING.len()];
+            i += 1;
+        }
+        all
+    };
     /// Categories only in the Unknown split.
     pub const UNKNOWN: [Category; 5] = [
         Category::Banana,
