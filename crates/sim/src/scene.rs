@@ -22,8 +22,8 @@ pub const SETTLED_SPEED_M_S: f32 = 0.005;
 /// ... for this long without a break, s (one slow instant is not rest: an object can be slow at
 /// the top of a fall).
 pub const SETTLED_FOR_S: f64 = 0.5;
-/// ... and moves less than this over that time, m: a drill tipping from its handle starts slower
-/// than any speed threshold (trial 34: 1 cm in the 1.5 s after a rest of 0.5 s by speed alone).
+/// ... and moves less than this over that time, m: an object tipping over or rocking slowly can
+/// stay under the speed threshold for a while and still be on its way.
 pub const SETTLED_DRIFT_M: f64 = 0.001;
 /// Rounds of dropping again the objects that rolled out of the workspace.
 pub const REDROP_ROUNDS: usize = 3;
