@@ -197,30 +197,6 @@ pub fn gripper_crowds(
     sweep_hits(world, grasp, margin_m, filter)
 }
 
-/// Whether an object other than `target` (the table is not counted) lies where the fingers close
-/// for `grasp`: between them over their whole length, the opening wide, the fingers high. Ground
-/// truth, for the oracle: the observed-point test of `policy::closes_on_others` covers GraspNet's
-/// closing region only (from `depth_base` behind the grasp point), and the fingers' upper part
-/// closing on a marker lying flat pushed a bottle standing beside it 3.7 cm (trial 77).
-pub fn closes_on_other_objects(world: &World, grasp: &Grasp, target: RigidBodyHandle) -> bool {
-    use crate::gripper::{to_pose, FINGER_HEIGHT_M};
-    let region = Cuboid::new(Vector::new(
-        (FINGER_LENGTH_M / 2.0) as f32,
-        (opening(grasp) / 2.0) as f32,
-        (FINGER_HEIGHT_M / 2.0) as f32,
-    ));
-    let at = palm_pose(grasp) * Translation3::new(FINGER_LENGTH_M / 2.0, 0.0, 0.0);
-    let filter = QueryFilter::default()
-        .exclude_rigid_body(target)
-        .exclude_collider(world.table);
-    let hit = world
-        .physics
-        .intersect_shape(to_pose(&at), &region, filter)
-        .next()
-        .is_some();
-    hit
-}
-
 /// The approach sweep of [`gripper_overlaps`] with shapes grown by `margin_m` and a query filter.
 fn sweep_hits(world: &World, grasp: &Grasp, margin_m: f64, filter: QueryFilter) -> bool {
     use crate::gripper::{to_pose, FINGER_HEIGHT_M, FINGER_THICKNESS_M, MAX_WIDTH_M};

@@ -18,9 +18,7 @@ use mmgrasp_synth::objects::object::MODEL_POINTS;
 use mmgrasp_synth::objects::ObjectInfo;
 
 use crate::episode::{object_points, Decision, Policy};
-use crate::execute::{
-    closes_on_other_objects, gripper_crowds, gripper_overlaps, plan_grasp, Attempt,
-};
+use crate::execute::{gripper_crowds, gripper_overlaps, plan_grasp, Attempt};
 use crate::gripper::World;
 use crate::policy::{antipodal_on_cloud, closes_on_others, on_points, trial_seed, POLICY_VOXEL_M};
 use crate::scene::SimObject;
@@ -302,15 +300,12 @@ impl Policy for Oracle {
         // labels the arm cannot reach (a flat object's low grasps, too near the table).
         let all = antipodal_on_cloud(d, self.seed);
         // Approaches that keep clear of the neighbours first: how many of the clearances one
-        // crowds, all of them counted again when the fingers would close on another object (a
-        // stable sort below: the label order stays within each group).
-        let closes_on_other = |g: &Grasp, body| closes_on_other_objects(d.world, g, body);
+        // crowds (a stable sort below: the label order stays within each group).
         let crowding = |g: &Grasp, body| {
-            let crowded = CLEARANCES_M
+            CLEARANCES_M
                 .iter()
                 .filter(|&&m| gripper_crowds(d.world, g, body, m))
-                .count();
-            crowded + usize::from(closes_on_other(g, body)) * (CLEARANCES_M.len() + 1)
+                .count()
         };
         for &i in &wanted {
             let (object, pose) = (&d.objects[i], d.poses[i]);
@@ -324,19 +319,16 @@ impl Policy for Oracle {
                 on_points(all.clone(), &object_points(d.observation, id))
                     .into_iter()
                     .filter(|g| !self.repeats_a_failure(id, &pose, g))
-                    .map(|g| (crowding(&g, object.body), (g, id, pose))),
+                    .map(|g| (g, id, pose)),
             );
         }
-        // The clearest first (as the labels), then by score.
-        fallback.sort_by(|a, b| a.0.cmp(&b.0).then(b.1 .0.score.total_cmp(&a.1 .0.score)));
-        let closing_on_others = fallback.iter().filter(|f| f.0 > CLEARANCES_M.len()).count();
-        let fallback: Vec<_> = fallback.into_iter().map(|(_, x)| x).collect();
+        fallback.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
         labelled.sort_by_key(|(tier, _)| *tier);
         let mut labelled: Vec<_> = labelled.into_iter().map(|(_, x)| x).collect();
         if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
             let ids: Vec<u32> = wanted.iter().map(|&i| d.objects[i].info.id).collect();
             eprintln!(
-                "oracle: wanted {ids:?}, {} label grasps, {} fallback ({closing_on_others} closing on another object), {} failed before",
+                "oracle: wanted {ids:?}, {} label grasps, {} fallback, {} failed before",
                 labelled.len(),
                 fallback.len(),
                 self.failed.len()
