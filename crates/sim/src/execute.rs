@@ -503,7 +503,7 @@ fn debug_moved(world: &World, objects: &[SimObject], start: &[Vector3<f64>], pha
         let d = world.pose(o.body).translation.vector - s;
         if d.norm() > DEBUG_MOVED_M {
             let name = |c: ColliderHandle| {
-                let body = world.physics.colliders.get(c).and_then(|c| c.parent());
+                let body = world.body_of(c);
                 if c == world.table {
                     "table".to_owned()
                 } else if let Some(x) = objects.iter().find(|x| Some(x.body) == body) {
@@ -512,25 +512,7 @@ fn debug_moved(world: &World, objects: &[SimObject], start: &[Vector3<f64>], pha
                     "gripper or arm".to_owned()
                 }
             };
-            let touching: Vec<String> = world.physics.bodies[o.body]
-                .colliders()
-                .iter()
-                .flat_map(|c| world.physics.narrow_phase.contact_pairs_with(*c))
-                .filter(|p| p.has_any_active_contact())
-                .map(|p| {
-                    let parent = world
-                        .physics
-                        .colliders
-                        .get(p.collider1)
-                        .and_then(|c| c.parent());
-                    let other = if parent == Some(o.body) {
-                        p.collider2
-                    } else {
-                        p.collider1
-                    };
-                    name(other)
-                })
-                .collect();
+            let touching: Vec<String> = world.touching(o.body).into_iter().map(name).collect();
             eprintln!(
                 "  after {phase}: {:?} {} moved {:.3} m, touching {touching:?}",
                 o.info.category,

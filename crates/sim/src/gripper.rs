@@ -165,6 +165,28 @@ impl World {
         self.steps as f64 * DT_S
     }
 
+    /// The colliders in active contact with any collider of `body` (as of the last step; a
+    /// collider removed since then is still listed, its handle no longer in the set).
+    pub fn touching(&self, body: RigidBodyHandle) -> Vec<ColliderHandle> {
+        let own = self.physics.bodies[body].colliders();
+        own.iter()
+            .flat_map(|&c| self.physics.narrow_phase.contact_pairs_with(c))
+            .filter(|p| p.has_any_active_contact())
+            .map(|p| {
+                if own.contains(&p.collider1) {
+                    p.collider2
+                } else {
+                    p.collider1
+                }
+            })
+            .collect()
+    }
+
+    /// The body a collider belongs to, if it is still in the world and has one.
+    pub fn body_of(&self, c: ColliderHandle) -> Option<RigidBodyHandle> {
+        self.physics.colliders.get(c).and_then(|c| c.parent())
+    }
+
     /// The pose of a body.
     pub fn pose(&self, h: RigidBodyHandle) -> Isometry3<f64> {
         from_pose(self.physics.bodies[h].position())

@@ -225,19 +225,13 @@ pub fn lever_m(g: &Grasp, com: &Point3<f64>) -> f64 {
 
 /// The objects (indices) that touch object `t` (active contacts in the physics).
 pub fn touching(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
-    let w = &world.physics;
-    let colliders = |i: usize| w.bodies[objects[i].body].colliders();
+    let bodies: Vec<_> = world
+        .touching(objects[t].body)
+        .into_iter()
+        .filter_map(|c| world.body_of(c))
+        .collect();
     (0..objects.len())
-        .filter(|&o| {
-            o != t
-                && colliders(t).iter().any(|&a| {
-                    colliders(o).iter().any(|&b| {
-                        w.narrow_phase
-                            .contact_pair(a, b)
-                            .is_some_and(|p| p.has_any_active_contact())
-                    })
-                })
-        })
+        .filter(|&o| o != t && bodies.contains(&objects[o].body))
         .collect()
 }
 

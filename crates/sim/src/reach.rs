@@ -33,38 +33,23 @@ impl Reach {
 
     /// Adds what the world's active contacts reach now, until nothing more is reached.
     pub fn update(&mut self, world: &World, objects: &[SimObject]) {
-        let w = &world.physics;
         loop {
+            let passes_on: Vec<RigidBodyHandle> = objects
+                .iter()
+                .zip(&self.reached)
+                .filter(|(_, &r)| r)
+                .map(|(o, _)| o.body)
+                .chain(self.robot.iter().copied())
+                .collect();
             let mut grew = false;
-            for i in 0..objects.len() {
-                if self.reached[i] {
-                    continue;
-                }
-                let body = objects[i].body;
-                let passes_on = |other: Option<RigidBodyHandle>| {
-                    other.is_some_and(|h| {
-                        self.robot.contains(&h)
-                            || objects
-                                .iter()
-                                .zip(&self.reached)
-                                .any(|(o, &r)| r && o.body == h)
-                    })
-                };
-                let touched = w.bodies[body].colliders().iter().any(|&c| {
-                    w.narrow_phase
-                        .contact_pairs_with(c)
-                        .filter(|p| p.has_any_active_contact())
-                        .any(|p| {
-                            let other = if p.collider1 == c {
-                                p.collider2
-                            } else {
-                                p.collider1
-                            };
-                            passes_on(w.colliders.get(other).and_then(|o| o.parent()))
-                        })
-                });
-                if touched {
-                    self.reached[i] = true;
+            for (o, reached) in objects.iter().zip(self.reached.iter_mut()) {
+                if !*reached
+                    && world
+                        .touching(o.body)
+                        .into_iter()
+                        .any(|c| world.body_of(c).is_some_and(|b| passes_on.contains(&b)))
+                {
+                    *reached = true;
                     grew = true;
                 }
             }

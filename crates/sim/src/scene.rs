@@ -29,6 +29,8 @@ pub const SETTLED_DRIFT_M: f64 = 0.001;
 pub const REDROP_ROUNDS: usize = 3;
 /// An object dropped again starts this far above the clutter's top, m.
 pub const DROP_CLEARANCE_M: f64 = 0.05;
+/// Rest counts only after this long, s: objects dropped are slow at the top of their fall.
+pub const SETTLE_AFTER_S: f64 = 0.5;
 /// Give up settling after this long, s.
 pub const MAX_SETTLE_S: f64 = 10.0;
 /// How far past the workspace's edge a settled object may rest and stay in the trial, m.
@@ -147,7 +149,7 @@ fn clutter_top(world: &World, objects: &[SimObject]) -> f64 {
 }
 
 /// Steps the world until every object has been at rest for [`SETTLED_FOR_S`] (none counts before
-/// 0.5 s: objects dropped are slow at the top of their fall), at most [`MAX_SETTLE_S`]. Returns the
+/// [`SETTLE_AFTER_S`]), at most [`MAX_SETTLE_S`]. Returns the
 /// time simulated and whether rest was reached.
 fn settle(world: &mut World, objects: &[SimObject]) -> (f64, bool) {
     let positions = |world: &World| -> Vec<Vector3<f64>> {
@@ -160,7 +162,7 @@ fn settle(world: &mut World, objects: &[SimObject]) -> (f64, bool) {
     while t < MAX_SETTLE_S {
         world.step();
         t += crate::gripper::DT_S;
-        if t > 0.5 && at_rest(world, objects) {
+        if t > SETTLE_AFTER_S && at_rest(world, objects) {
             let (since, from) = resting_since.get_or_insert_with(|| (t, positions(world)));
             if t - *since >= SETTLED_FOR_S {
                 let drift = positions(world)
