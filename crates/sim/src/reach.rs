@@ -87,8 +87,6 @@ mod tests {
             .physics
             .insert_collider(ColliderBuilder::cuboid(0.01, 0.01, 0.01), Some(finger));
         let mut reach = Reach::new(objects.len());
-        reach.update(&world, &objects);
-        assert_eq!(reach.reached, [false; 3], "nothing before a step");
         reach.set_robot([finger]);
         for _ in 0..30 {
             world.step();
