@@ -405,10 +405,27 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     if let Some(e) = first["expert"].as_u64() {
         assert!(first["on_target"][e as usize].as_bool().unwrap());
     }
-    assert!(demos
-        .join(first["frame"].as_str().unwrap())
-        .join("camK.npy")
-        .exists());
+    let at = demos.join(first["frame"].as_str().unwrap());
+    assert!(at.join("camK.npy").exists());
+    // Beside the frame, the decision as a Stage-2 sample (`train --stage 2 --demonstrations`):
+    // the same candidates, the expert's pick as its target.
+    let features: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(at.join("stage2.json")).unwrap()).unwrap();
+    assert!(at.join("stage2.safetensors").exists());
+    let index = &features;
+    assert_eq!(index["frames"].as_array().unwrap().len(), 1);
+    assert_eq!(
+        index["frames"][0]["candidate_objects"]
+            .as_array()
+            .unwrap()
+            .len(),
+        k
+    );
+    assert_eq!(index["samples"][0]["expert"], first["expert"]);
+    assert_eq!(
+        index["samples"][0]["instruction"]["text"],
+        first["instruction"]
+    );
     // Same seed, same trial.
     let again = mmgrasp(&args("oracle"));
     assert!(again.status.success());

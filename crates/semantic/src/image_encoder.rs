@@ -328,7 +328,13 @@ impl ImageEncoder {
     /// ImageNet logits `[B, 1000]` (global average pool of the map, then the classifier).
     pub fn classify(&self, x: &Tensor) -> Result<Tensor> {
         let f = self.features(x)?;
-        Ok(self.fc.forward(&f.map.mean(D::Minus1)?.mean(D::Minus1)?)?)
+        self.classify_pooled(&f.map.mean(D::Minus1)?.mean(D::Minus1)?)
+    }
+
+    /// ImageNet logits `[B, 1000]` of pooled head features `[B, 1280]` (what
+    /// [`crate::objects::appearance`] keeps of a crop).
+    pub fn classify_pooled(&self, pooled: &Tensor) -> Result<Tensor> {
+        Ok(self.fc.forward(pooled)?)
     }
 }
 

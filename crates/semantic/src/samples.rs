@@ -343,17 +343,6 @@ fn frame_features(
         enc.device,
     )?;
     let object_at = |t: &Point3<f64>| label_object_at(&label, &k, t);
-    let objects = x
-        .grasps
-        .grasps
-        .iter()
-        .map(|g| object_at(&g.translation))
-        .collect();
-    let box_objects = x
-        .boxes
-        .iter()
-        .map(|b| majority(b.points.iter().map(|&i| object_at(&x.workspace[i]))))
-        .collect();
     let (candidate_quality, box_grasps) = if spec.label_quality {
         let objects = mmgrasp_eval::scene_objects(ds, cam, scene, &enc.models, &enc.eval)
             .map_err(|e| Error::Dataset(e.to_string()))?;
@@ -375,26 +364,50 @@ fn frame_features(
         (Vec::new(), Vec::new())
     };
     let facts = frame_facts(ds, library, cam, scene, frame)?;
-    Ok((
-        FrameFeatures {
-            scene,
-            frame,
-            image: x.image,
-            grid: x.grid,
-            boxes: x.box_features,
-            descriptors: x.descriptors,
-            appearance: x.appearance,
-            candidates: x.candidates,
-            geometry: x.geometry,
-            candidate_objects: objects,
-            candidate_boxes: x.candidate_boxes,
-            candidate_quality,
-            grasps: x.grasps,
-            box_objects,
-            box_grasps,
-        },
-        facts,
-    ))
+    let mut f = labelled_frame(x, (scene, frame), &label, &k);
+    f.candidate_quality = candidate_quality;
+    f.box_grasps = box_grasps;
+    Ok((f, facts))
+}
+
+/// A frame's features from its frozen inputs, each candidate's and box's object read from the
+/// frame's label image (object id + 1; `k` its camera). `at`: (scene, frame), or for the
+/// simulator's demonstrations (trial, action). Without label qualities or cascade grasps.
+pub fn labelled_frame(
+    x: crate::pipeline::SceneInputs,
+    at: (u32, usize),
+    label: &LabelImage,
+    k: &Intrinsics,
+) -> FrameFeatures {
+    let object_at = |t: &Point3<f64>| label_object_at(label, k, t);
+    let candidate_objects = x
+        .grasps
+        .grasps
+        .iter()
+        .map(|g| object_at(&g.translation))
+        .collect();
+    let box_objects = x
+        .boxes
+        .iter()
+        .map(|b| majority(b.points.iter().map(|&i| object_at(&x.workspace[i]))))
+        .collect();
+    FrameFeatures {
+        scene: at.0,
+        frame: at.1,
+        image: x.image,
+        grid: x.grid,
+        boxes: x.box_features,
+        descriptors: x.descriptors,
+        appearance: x.appearance,
+        candidates: x.candidates,
+        geometry: x.geometry,
+        candidate_objects,
+        candidate_boxes: x.candidate_boxes,
+        candidate_quality: Vec::new(),
+        grasps: x.grasps,
+        box_objects,
+        box_grasps: Vec::new(),
+    }
 }
 
 /// The most frequent `Some` value, None when there is none (ties: the smallest id).
@@ -493,6 +506,17 @@ struct SampleIndex {
 }
 
 impl Stage2Data {
+    /// Appends `other`'s frames and samples (its samples' frame indices shifted past ours).
+    pub fn append(&mut self, other: Stage2Data) {
+        let offset = self.frames.len();
+        self.frames.extend(other.frames);
+        self.samples
+            .extend(other.samples.into_iter().map(|s| Sample {
+                frame: s.frame + offset,
+                ..s
+            }));
+    }
+
     /// Writes the features to `stem.safetensors` and `stem.json` (so that training runs can share
     /// one feature build).
     pub fn save(&self, stem: &Path) -> Result<()> {
@@ -604,6 +628,56 @@ impl Stage2Data {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn one_frame(scene: u32, expert: Option<usize>) -> Stage2Data {
+        let t = |n: usize| Tensor::zeros((n, 2), candle_core::DType::F32, &Device::Cpu).unwrap();
+        let instruction = Instruction {
+            text: format!("scene {scene}"),
+            target: 0,
+            satisfied_by: vec![0],
+            kind: mmgrasp_synth::instructions::InstructionKind::Name,
+            phrasing: Phrasing::Seen,
+        };
+        Stage2Data {
+            frames: vec![FrameFeatures {
+                scene,
+                frame: 0,
+                image: t(1),
+                grid: (1, 1),
+                boxes: t(0),
+                descriptors: t(0),
+                appearance: t(0),
+                candidates: t(0),
+                geometry: t(0),
+                candidate_objects: Vec::new(),
+                candidate_boxes: Vec::new(),
+                candidate_quality: Vec::new(),
+                grasps: Default::default(),
+                box_objects: Vec::new(),
+                box_grasps: Vec::new(),
+            }],
+            samples: vec![Sample {
+                frame: 0,
+                instruction,
+                text: t(3),
+                expert,
+            }],
+        }
+    }
+
+    #[test]
+    fn appended_samples_point_at_their_own_frames() {
+        let mut d = one_frame(1, Some(4));
+        d.append(one_frame(2, None));
+        d.append(one_frame(3, Some(0)));
+        assert_eq!(d.frames.len(), 3);
+        for (i, s) in d.samples.iter().enumerate() {
+            assert_eq!(s.frame, i);
+            assert_eq!(d.frames[s.frame].scene, i as u32 + 1);
+            assert_eq!(s.instruction.text, format!("scene {}", i + 1));
+        }
+        assert_eq!(d.samples[2].expert, Some(0));
+    }
 
     #[test]
     fn the_expert_takes_the_best_holding_grasp_on_a_correct_target() {

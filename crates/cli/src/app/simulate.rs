@@ -19,6 +19,7 @@ use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::pipeline::Grounder;
 use mmgrasp_semantic::reference::ReferenceFrame;
+use mmgrasp_semantic::samples::{labelled_frame, Sample, Stage2Data};
 use mmgrasp_sim::episode::{
     object_points, run_trial_recorded, Decision, Moment, Outcome, Policy, Protocol,
 };
@@ -176,6 +177,12 @@ impl Policy for ClassicalPolicy {
     }
 }
 
+/// Beside each demonstration's frame: its Stage-2 features and sample (`stem.json`,
+/// `stem.safetensors`, [`Stage2Data::save`]).
+pub const DEMONSTRATION_FEATURES: &str = "stage2";
+/// The demonstrations' index in their folder, one JSON record per decision.
+pub const DEMONSTRATIONS_FILE: &str = "demonstrations.jsonl";
+
 /// One decision of the oracle's demonstrations: the network's K candidates and the expert's pick.
 #[derive(Debug, Serialize)]
 struct Demonstration {
@@ -209,7 +216,7 @@ pub struct Demonstrator {
 impl Demonstrator {
     pub fn new(grounder: Grounder, dir: &Path, seed: u64) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let path = dir.join("demonstrations.jsonl");
+        let path = dir.join(DEMONSTRATIONS_FILE);
         Ok(Self {
             oracle: Oracle::new(seed),
             grounder,
@@ -274,13 +281,37 @@ impl Demonstrator {
             feasible.push(!gripper_overlaps(d.world, &b) && !closes_on_others(&b, &others));
         }
         let expert = (0..on_target.len()).find(|&i| on_target[i] && feasible[i]);
+        // The decision as a Stage-2 training sample (`mmgrasp train --stage 2 --demonstrations`):
+        // the frozen features the policy saw, the expert's pick as eq. 8's target.
+        let candidates: Vec<[f64; 17]> = x.grasps.grasps.iter().map(|g| g.to_row()).collect();
+        let text = self
+            .grounder
+            .text
+            .encode(&[d.instruction.text.as_str()])?
+            .tokens
+            .squeeze(0)?;
+        let sample = Stage2Data {
+            frames: vec![labelled_frame(
+                x,
+                (self.trial as u32, self.action),
+                &frame.label,
+                &INTRINSICS,
+            )],
+            samples: vec![Sample {
+                frame: 0,
+                instruction: d.instruction.clone(),
+                text,
+                expert,
+            }],
+        };
+        sample.save(&at.join(DEMONSTRATION_FEATURES))?;
         let record = Demonstration {
             trial: self.trial,
             action: self.action,
             instruction: d.instruction.text.clone(),
             targets: d.instruction.satisfied_by.clone(),
             frame: name,
-            candidates: x.grasps.grasps.iter().map(|g| g.to_row()).collect(),
+            candidates,
             on_target,
             feasible,
             expert,
@@ -474,7 +505,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         serde_json::to_string_pretty(&summary)?,
     )?;
     if let Some(dir) = &req.demonstrations {
-        let path = dir.join("demonstrations.jsonl");
+        let path = dir.join(DEMONSTRATIONS_FILE);
         let n = std::fs::read_to_string(&path).map_or(0, |t| t.lines().count());
         println!("wrote {n} demonstrations to {}", path.display());
     }

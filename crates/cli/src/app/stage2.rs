@@ -44,6 +44,37 @@ pub struct Stage2Run {
     /// The object reasoner as the grounding head, trained first on every training frame (its
     /// files in `out/grounding/`) and frozen while the policy learns; None: the bilinear head.
     pub reasoner: Option<super::grounding::GroundingRun>,
+    /// Folders of the simulator's expert demonstrations added to the training samples.
+    pub demonstrations: Vec<PathBuf>,
+}
+
+/// The Stage-2 samples of a demonstrations folder (`mmgrasp sim --policy oracle --demonstrations
+/// DIR`): each decision's features and the expert's pick, in the order of its index.
+pub fn read_demonstrations(dir: &Path, device: &candle_core::Device) -> Result<Stage2Data> {
+    use super::simulate::{DEMONSTRATIONS_FILE, DEMONSTRATION_FEATURES};
+    let index = dir.join(DEMONSTRATIONS_FILE);
+    let text = std::fs::read_to_string(&index).with_context(|| {
+        format!(
+            "reading {} (written by `mmgrasp sim --policy oracle --demonstrations`)",
+            index.display()
+        )
+    })?;
+    let mut data = Stage2Data::default();
+    for (i, line) in text.lines().enumerate() {
+        let record: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{} line {}", index.display(), i + 1))?;
+        let frame = record["frame"]
+            .as_str()
+            .with_context(|| format!("{} line {}: no \"frame\"", index.display(), i + 1))?;
+        let stem = dir.join(frame).join(DEMONSTRATION_FEATURES);
+        data.append(Stage2Data::load(&stem, device).with_context(|| {
+            format!(
+                "{}: no Stage-2 features (demonstrations written before they were kept?)",
+                stem.display()
+            )
+        })?);
+    }
+    Ok(data)
 }
 
 /// Where a learner starts: epoch 0, or with `resume` after the epochs `metrics` records for it,
@@ -220,6 +251,17 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         true,
         "test frames",
     )?;
+    let mut train_data = train_data;
+    for dir in &run.demonstrations {
+        let demos = read_demonstrations(dir, &device)?;
+        println!(
+            "demonstrations: {} decisions ({} with an expert pick) from {}",
+            demos.samples.len(),
+            demos.samples.iter().filter(|s| s.expert.is_some()).count(),
+            dir.display()
+        );
+        train_data.append(demos);
+    }
     println!(
         "features: {} training frames ({} instructions), {} test frames ({} instructions) in {:.0} s",
         train_data.frames.len(),
@@ -373,4 +415,43 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     );
     println!("written to {}", run.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demonstrations_without_their_features_are_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let device = candle_core::Device::Cpu;
+        let err = read_demonstrations(dir.path(), &device).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("demonstrations.jsonl"),
+            "{err:#}"
+        );
+        std::fs::write(
+            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
+            "{\"frame\": \"trial_0001/action_0\"}\n",
+        )
+        .unwrap();
+        let err = format!(
+            "{:#}",
+            read_demonstrations(dir.path(), &device).unwrap_err()
+        );
+        assert!(
+            err.contains("trial_0001/action_0") && err.contains("no Stage-2 features"),
+            "{err}"
+        );
+        std::fs::write(
+            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
+            "not json\n",
+        )
+        .unwrap();
+        let err = format!(
+            "{:#}",
+            read_demonstrations(dir.path(), &device).unwrap_err()
+        );
+        assert!(err.contains("line 1"), "{err}");
+    }
 }

@@ -96,6 +96,10 @@ pub struct TrainArgs {
     /// pair keeps the setting. Default: boxes by distance alone.
     #[arg(long)]
     colour_split: Option<f64>,
+    /// Stage 2: also learn eq. 8's policy from the simulator's expert demonstrations in this
+    /// folder (`mmgrasp sim --policy oracle --demonstrations DIR`; repeatable).
+    #[arg(long)]
+    demonstrations: Vec<PathBuf>,
 }
 
 impl TrainArgs {
@@ -133,6 +137,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         no_reasoner,
         reasoner_epochs,
         colour_split,
+        demonstrations,
     } = args;
     if stage == 2 {
         let scenes = match scenes {
@@ -187,10 +192,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
             grounding_head: !no_grounding_head,
             geometric: model,
             reasoner: (!no_grounding_head && !no_reasoner).then_some(reasoner),
+            demonstrations,
         });
     }
     if stage != 1 {
         bail!("--stage is 1 or 2, not {stage}");
+    }
+    if !demonstrations.is_empty() {
+        bail!("--demonstrations trains Stage 2's policy: use it with --stage 2");
     }
     if model.is_some() {
         bail!("--model is for --stage 2 (the geometric branch its policy chooses from); Stage 1 starts afresh or continues with --resume");
