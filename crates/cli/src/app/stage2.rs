@@ -425,25 +425,33 @@ mod tests {
     fn demonstrations_without_their_features_are_refused_by_name() {
         let dir = tempfile::tempdir().unwrap();
         let device = candle_core::Device::Cpu;
-        // The error of reading the folder with `index` as its demonstrations.jsonl (None: none).
-        let error_with = |index: Option<&str>| {
-            if let Some(text) = index {
-                let path = dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE);
-                std::fs::write(path, text).unwrap();
-            }
-            format!(
-                "{:#}",
-                read_demonstrations(dir.path(), &device).unwrap_err()
-            )
-        };
-        let err = error_with(None);
-        assert!(err.contains("demonstrations.jsonl"), "{err}");
-        let err = error_with(Some("{\"frame\": \"trial_0001/action_0\"}\n"));
+        let err = read_demonstrations(dir.path(), &device).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("demonstrations.jsonl"),
+            "{err:#}"
+        );
+        std::fs::write(
+            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
+            "{\"frame\": \"trial_0001/action_0\"}\n",
+        )
+        .unwrap();
+        let err = format!(
+            "{:#}",
+            read_demonstrations(dir.path(), &device).unwrap_err()
+        );
         assert!(
             err.contains("trial_0001/action_0") && err.contains("no Stage-2 features"),
             "{err}"
         );
-        let err = error_with(Some("not json\n"));
+        std::fs::write(
+            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
+            "not json\n",
+        )
+        .unwrap();
+        let err = format!(
+            "{:#}",
+            read_demonstrations(dir.path(), &device).unwrap_err()
+        );
         assert!(err.contains("line 1"), "{err}");
     }
 }
