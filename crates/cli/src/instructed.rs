@@ -83,6 +83,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         geometric: geometric.net.clone(),
         policy,
         device,
+        order: Default::default(),
     })
 }
 

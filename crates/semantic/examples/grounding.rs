@@ -1,9 +1,12 @@
 //! Grounding accuracy of a saved Stage-2 model on saved test features, per instruction kind and
 //! phrasing (what `mmgrasp train --stage 2` prints, split finer).
 //!
-//! `cargo run --release -p mmgrasp-semantic --example grounding -- RUN_DIR [model|text_blind]`
+//! `cargo run --release -p mmgrasp-semantic --example grounding -- RUN_DIR [model|text_blind]
+//! [DEMONSTRATIONS_DIR...]` (with demonstration folders of `mmgrasp sim --policy oracle
+//! --demonstrations`: on the simulator's decisions instead of the run's test features)
 //!
-//! Columns: grounding (the chosen grasp lies on a correct target) of the policy, the cascaded
+//! Columns: grounding (the chosen grasp lies on a correct target) of the policy, of the same
+//! policy offering its candidates box first (`ranking::box_first`), the cascaded
 //! baseline (when the run has `cascade.safetensors`), the geometric score and a random candidate;
 //! then label success (on target and force closure at μ = 0.8, collision-free) of policy and cascade.
 
@@ -28,7 +31,16 @@ fn main() -> anyhow::Result<()> {
         &cfg.model,
         &dev,
     )?;
-    let data = Stage2Data::load(&run.join("test_features"), &dev)?;
+    let demos: Vec<PathBuf> = args.map(PathBuf::from).collect();
+    let data = if demos.is_empty() {
+        Stage2Data::load(&run.join("test_features"), &dev)?
+    } else {
+        let mut d = Stage2Data::default();
+        for dir in &demos {
+            d.append(mmgrasp_semantic::demonstrations::read(dir, &dev)?);
+        }
+        d
+    };
     let cascade_path = run.join("cascade.safetensors");
     let cascade = if cascade_path.is_file() {
         // SAFETY of the memory map: the file is only read while loaded.
@@ -58,10 +70,11 @@ fn main() -> anyhow::Result<()> {
         e.samples.push(s.clone());
     }
     println!(
-        "{:<12} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} | {:>9} {:>9}",
+        "{:<12} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} | {:>9} {:>9}",
         "kind",
         "n",
         "policy",
+        "box first",
         "cascade",
         "geometric",
         "random",
@@ -76,16 +89,21 @@ fn main() -> anyhow::Result<()> {
     {
         for ph in [Phrasing::Seen, Phrasing::Unseen] {
             let p = evaluate(&Chooser::Policy(&net), d, ph)?;
+            if p.samples == 0 {
+                continue;
+            }
+            let b = evaluate(&Chooser::BoxFirst(&net), d, ph)?;
             let g = evaluate(&Chooser::GeometricScore, d, ph)?;
             let c = cascade
                 .as_ref()
                 .map(|m| evaluate(&Chooser::Cascade(m), d, ph))
                 .transpose()?;
             println!(
-                "{:<12} {:>6} {:>8.1}% {:>9} {:>8.1}% {:>8.1}% {:>8.1}% | {:>9} {:>9}  ({ph:?})",
+                "{:<12} {:>6} {:>8.1}% {:>8.1}% {:>9} {:>8.1}% {:>8.1}% {:>8.1}% | {:>9} {:>9}  ({ph:?})",
                 k,
                 p.samples,
                 100.0 * p.accuracy,
+                100.0 * b.accuracy,
                 pct(c.as_ref().map(|c| c.accuracy)),
                 100.0 * g.accuracy,
                 100.0 * p.random,

@@ -80,6 +80,37 @@ impl GroundingSet {
     }
 }
 
+impl GroundingSet {
+    /// The reasoner's view of Stage-2 samples (e.g. the simulator's decision frames,
+    /// `mmgrasp sim --policy oracle --demonstrations`): each frame's boxes and their label-image
+    /// objects, each instruction with its token features.
+    pub fn from_stage2(data: &crate::samples::Stage2Data) -> Self {
+        Self {
+            frames: data
+                .frames
+                .iter()
+                .map(|f| ObjectFrame {
+                    scene: f.scene,
+                    frame: f.frame,
+                    descriptors: f.descriptors.clone(),
+                    appearance: f.appearance.clone(),
+                    box_objects: f.box_objects.clone(),
+                })
+                .collect(),
+            samples: data
+                .samples
+                .iter()
+                .map(|s| GroundingSample {
+                    frame: s.frame,
+                    instruction: s.instruction.clone(),
+                    text: s.text.clone(),
+                })
+                .collect(),
+            recipe: None,
+        }
+    }
+}
+
 /// What to build.
 #[derive(Debug, Clone)]
 pub struct GroundingSpec<'a> {
@@ -235,6 +266,27 @@ pub fn build(
         progress(done + 1, jobs.len());
     }
     Ok(out)
+}
+
+impl GroundingSet {
+    /// Draws each training-phrasing instruction's verb again
+    /// ([`mmgrasp_synth::instructions::rephrased`], seeded per sample) and encodes the new texts;
+    /// returns how many texts changed. For training sets only: the held-out phrasings stay unseen.
+    pub fn rephrase(&mut self, text: &TextEncoder, seed: u64) -> Result<usize> {
+        use rand::SeedableRng;
+        let mut texts = TextCache::default();
+        let mut changed = 0;
+        for (i, s) in self.samples.iter_mut().enumerate() {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ ((i as u64) << 8));
+            let r = mmgrasp_synth::instructions::rephrased(&s.instruction, &mut rng);
+            if r.text != s.instruction.text {
+                s.text = texts.get(text, &r.text)?;
+                s.instruction = r;
+                changed += 1;
+            }
+        }
+        Ok(changed)
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]

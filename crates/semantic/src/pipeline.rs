@@ -129,14 +129,18 @@ pub fn scene_inputs(
         device,
     )?;
     let boxes = objects.boxes;
-    // Every object gets candidates, so the target always has some to choose.
+    // Every object gets candidates, so the target always has some to choose. The gripper is
+    // checked against everything the camera saw, the table included: against the workspace crop
+    // alone, fingers went into the table (in the simulation most of a grounded object's
+    // candidates were then rejected as "fingertips at the table", and the robot moved on to
+    // another object).
     let cands = geometric.candidates_per_group(
         &input,
         &fwd,
         settings.candidates,
         CANDIDATES_PER_OBJECT,
         |g| box_of(&g.translation, &boxes, &workspace),
-        Some(&workspace),
+        Some(cloud),
     )?;
     let mut geometry = Vec::with_capacity(cands.grasps.len() * CANDIDATE_GEOMETRY);
     let mut candidate_boxes = Vec::with_capacity(cands.grasps.len());
@@ -200,7 +204,8 @@ pub struct RankedGrasp {
 /// What an instruction-conditioned prediction returns.
 #[derive(Debug, Clone)]
 pub struct GroundedGrasps {
-    /// The candidates, most probable first: the first is the chosen grasp.
+    /// The candidates in [`Grounder::order`] (by default the grounded object's first, each
+    /// object's most probable first): the first is the chosen grasp.
     pub ranked: Vec<RankedGrasp>,
     /// The object boxes found in the cloud (camera frame, pixels).
     pub boxes: Vec<ObjectBox>,
@@ -233,6 +238,20 @@ pub struct Grounder {
     pub policy: SemanticBranch,
     pub settings: FrameSettings,
     pub device: Device,
+    /// The order of the ranked grasps.
+    pub order: CandidateOrder,
+}
+
+/// How [`Grounder::rank`] orders the candidates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CandidateOrder {
+    /// Every candidate on the grounding head's most probable object first, each object's in the
+    /// policy's order ([`crate::ranking::box_first`]; the policy's order without a grounding head).
+    #[default]
+    BoxFirst,
+    /// By eq. 8's probability alone ([`crate::ranking::by_policy`]).
+    Policy,
 }
 
 impl Grounder {
@@ -295,30 +314,34 @@ impl Grounder {
             candidate_boxes: x.candidate_boxes.clone(),
         })?;
         let cfg = self.policy.config();
-        let none_probability = match (&out.boxes, &cfg.reasoner) {
-            (Some(b), Some(_)) => {
-                let p: Vec<f32> = candle_nn::ops::softmax(b, 0)?.to_vec1()?;
-                Some(f64::from(p[0]))
-            }
+        let box_probability: Option<Vec<f32>> = out
+            .boxes
+            .as_ref()
+            .map(|b| candle_nn::ops::softmax(b, 0)?.to_vec1())
+            .transpose()?;
+        let none_probability = match (&box_probability, &cfg.reasoner) {
+            (Some(p), Some(_)) => Some(f64::from(p[0])),
             _ => None,
         };
         let not_found = none_probability
             .zip(cfg.not_found_threshold)
             .is_some_and(|(p, t)| p >= t);
         let p: Vec<f32> = candle_nn::ops::softmax(&out.logits, 0)?.to_vec1()?;
-        let mut ranked: Vec<RankedGrasp> = x
-            .grasps
-            .grasps
-            .iter()
-            .enumerate()
-            .map(|(i, g)| RankedGrasp {
-                grasp: *g,
+        let order = match (self.order, &box_probability) {
+            (CandidateOrder::BoxFirst, Some(b)) => {
+                crate::ranking::box_first(&p, b, &x.candidate_boxes)
+            }
+            _ => crate::ranking::by_policy(&p),
+        };
+        let ranked: Vec<RankedGrasp> = order
+            .into_iter()
+            .map(|i| RankedGrasp {
+                grasp: x.grasps.grasps[i],
                 probability: f64::from(p[i]),
                 geometric_rank: i,
                 object: x.candidate_boxes[i],
             })
             .collect();
-        ranked.sort_by(|a, b| b.probability.total_cmp(&a.probability));
         Ok(GroundedGrasps {
             ranked,
             boxes: x.boxes.clone(),

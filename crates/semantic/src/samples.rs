@@ -507,6 +507,20 @@ struct SampleIndex {
 
 impl Stage2Data {
     /// Appends `other`'s frames and samples (its samples' frame indices shifted past ours).
+    /// The samples on frames of the scenes `keep` accepts (all frames kept, so indices stay valid;
+    /// their tensors are shared, not copied).
+    pub fn on_scenes(&self, keep: impl Fn(u32) -> bool) -> Stage2Data {
+        Stage2Data {
+            frames: self.frames.clone(),
+            samples: self
+                .samples
+                .iter()
+                .filter(|s| keep(self.frames[s.frame].scene))
+                .cloned()
+                .collect(),
+        }
+    }
+
     pub fn append(&mut self, other: Stage2Data) {
         let offset = self.frames.len();
         self.frames.extend(other.frames);

@@ -262,6 +262,9 @@ pub enum Chooser<'a> {
     GeometricScore,
     /// The cascaded baseline: the matcher's box, then the geometric branch on it alone.
     Cascade(&'a BoxMatcher),
+    /// The same semantic branch, its candidates offered box first
+    /// ([`crate::ranking::box_first`]): the policy's best on the grounding head's object.
+    BoxFirst(&'a SemanticBranch),
 }
 
 /// A chosen grasp: the object under it and its label quality (when judged).
@@ -288,6 +291,20 @@ impl Chooser<'_> {
                 Some(candidate(
                     logits.argmax(D::Minus1)?.to_scalar::<u32>()? as usize
                 ))
+            }
+            Chooser::BoxFirst(net) => {
+                let out = net.forward_all(&input(data, s))?;
+                let policy: Vec<f32> =
+                    candle_nn::ops::softmax(&out.logits, D::Minus1)?.to_vec1()?;
+                let order = match &out.boxes {
+                    Some(b) => crate::ranking::box_first(
+                        &policy,
+                        &candle_nn::ops::softmax(b, D::Minus1)?.to_vec1()?,
+                        &f.candidate_boxes,
+                    ),
+                    None => crate::ranking::by_policy(&policy),
+                };
+                order.first().map(|&k| candidate(k))
             }
             Chooser::GeometricScore => Some(candidate(0)),
             Chooser::Cascade(m) => {

@@ -140,6 +140,57 @@ fn verbs(kind: InstructionKind, p: Phrasing) -> &'static [&'static str] {
     }
 }
 
+/// More training verbs per template, for rephrasing training instructions
+/// ([`rephrased`]): none shares a word with the held-out verbs beyond "me", "the", "a" and
+/// "something to" and "I" (a test checks it), so the held-out phrasings stay unseen.
+fn extra_training_verbs(kind: InstructionKind) -> &'static [&'static str] {
+    use InstructionKind as K;
+    match kind {
+        K::Name | K::Spatial => &[
+            "bring me the",
+            "grab the",
+            "get the",
+            "pass me the",
+            "lift the",
+        ],
+        K::Class => &["find me a", "bring me a", "I want a", "get me a"],
+        K::Attribute => &["grab a", "pick up a", "bring me a", "get a", "find a"],
+        K::Affordance => &[
+            "give me something to",
+            "find something to",
+            "I need something to",
+            "bring me something to",
+        ],
+    }
+}
+
+/// A training instruction with its verb drawn again from the training verbs and
+/// [`extra_training_verbs`] of its template (the same instruction when its text does not start
+/// with a training verb, e.g. a held-out one). Training on many verbs keeps the object reasoner
+/// from learning the few template verbs as part of the object's name: a held-out verb alone
+/// ("please take a" for "grasp a") cost attribute instructions 17 points on the test.
+pub fn rephrased<R: Rng>(ins: &Instruction, rng: &mut R) -> Instruction {
+    let seen = verbs(ins.kind, Phrasing::Seen);
+    let Some(rest) = seen
+        .iter()
+        .filter_map(|v| ins.text.strip_prefix(v).filter(|r| r.starts_with(' ')))
+        .next()
+    else {
+        return ins.clone();
+    };
+    let extra = extra_training_verbs(ins.kind);
+    let i = rng.random_range(0..seen.len() + extra.len());
+    let verb = if i < seen.len() {
+        seen[i]
+    } else {
+        extra[i - seen.len()]
+    };
+    Instruction {
+        text: format!("{verb}{rest}"),
+        ..ins.clone()
+    }
+}
+
 fn ids<'a>(objs: &'a [ObjectFacts], f: impl Fn(&ObjectFacts) -> bool + 'a) -> Vec<u32> {
     objs.iter().filter(|o| f(o)).map(|o| o.id).collect()
 }
@@ -374,6 +425,65 @@ mod tests {
             fact(4, Category::Lemon, "yellow", 0.05),
             fact(5, Category::Banana, "yellow", -0.05),
         ]
+    }
+
+    const KINDS: [InstructionKind; 5] = [
+        InstructionKind::Name,
+        InstructionKind::Class,
+        InstructionKind::Attribute,
+        InstructionKind::Affordance,
+        InstructionKind::Spatial,
+    ];
+
+    #[test]
+    fn rephrasing_swaps_only_the_verb_and_never_uses_a_held_out_word() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let ins = instructions_for(&scene(), Phrasing::Seen, 3);
+        let mut changed = 0;
+        for _ in 0..20 {
+            for i in &ins {
+                let r = rephrased(i, &mut rng);
+                let verb = verbs(i.kind, Phrasing::Seen)
+                    .iter()
+                    .find(|v| i.text.starts_with(*v))
+                    .expect("a training verb");
+                assert!(
+                    r.text.ends_with(&i.text[verb.len()..]),
+                    "{} -> {}",
+                    i.text,
+                    r.text
+                );
+                assert_eq!(
+                    (r.target, &r.satisfied_by, r.kind),
+                    (i.target, &i.satisfied_by, i.kind)
+                );
+                changed += usize::from(r.text != i.text);
+            }
+        }
+        assert!(
+            changed > ins.len() * 20 / 2,
+            "{changed} of {}",
+            ins.len() * 20
+        );
+        // Held-out instructions are left as they are.
+        for i in instructions_for(&scene(), Phrasing::Unseen, 3) {
+            assert_eq!(rephrased(&i, &mut rng), i);
+        }
+        let shared = ["I", "me", "the", "a", "something", "to"];
+        let held_out: Vec<&str> = KINDS
+            .iter()
+            .flat_map(|&k| verbs(k, Phrasing::Unseen))
+            .flat_map(|v| v.split(' '))
+            .filter(|w| !shared.contains(w))
+            .collect();
+        for extra in KINDS.iter().flat_map(|&k| extra_training_verbs(k)) {
+            for word in extra.split(' ') {
+                assert!(
+                    !held_out.contains(&word),
+                    "{extra:?} uses the held-out {word:?}"
+                );
+            }
+        }
     }
 
     #[test]

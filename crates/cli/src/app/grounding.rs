@@ -44,6 +44,9 @@ pub struct GroundingRun {
     pub schedule: Schedule,
     pub model: ReasonerConfig,
     pub resume: bool,
+    /// Draw each training instruction's verb from a wider set of training verbs
+    /// ([`GroundingSet::rephrase`]).
+    pub rephrase: bool,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -54,6 +57,9 @@ pub struct ReasonerFile {
     pub threshold: f64,
     pub schedule: Schedule,
     pub epochs_done: usize,
+    /// Trained on rephrased instructions ([`GroundingRun::rephrase`]; false in files before it).
+    #[serde(default)]
+    pub rephrased: bool,
 }
 
 fn set(
@@ -120,7 +126,14 @@ pub fn run_grounding_with(
     // Training and validation scenes hold training categories only, and their absent-object
     // instructions name only those (a word is never taught as "none" alone); the test's name any.
     let known = (&seen[..], &Category::TRAINING[..]);
-    let train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
+    let mut train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
+    if run.rephrase {
+        let n = train_set.rephrase(enc.0, run.schedule.seed)?;
+        println!(
+            "rephrased {n} of {} training instructions",
+            train_set.samples.len()
+        );
+    }
     let validation = set(
         run,
         &dir,
@@ -184,6 +197,7 @@ pub fn run_grounding_with(
                 threshold: 1.0,
                 schedule: run.schedule,
                 epochs_done: log.epoch + 1,
+                rephrased: run.rephrase,
             };
             std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
             Ok(())
@@ -205,6 +219,7 @@ pub fn run_grounding_with(
         threshold,
         schedule: run.schedule,
         epochs_done: run.schedule.epochs,
+        rephrased: run.rephrase,
     };
     std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
     let report = GroundingReport {

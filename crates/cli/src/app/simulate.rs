@@ -17,7 +17,10 @@ use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_semantic::boxes::object_boxes;
-use mmgrasp_semantic::pipeline::Grounder;
+use mmgrasp_semantic::demonstrations::{
+    FEATURES as DEMONSTRATION_FEATURES, INDEX as DEMONSTRATIONS_FILE,
+};
+use mmgrasp_semantic::pipeline::{CandidateOrder, Grounder};
 use mmgrasp_semantic::reference::ReferenceFrame;
 use mmgrasp_semantic::samples::{labelled_frame, Sample, Stage2Data};
 use mmgrasp_sim::episode::{
@@ -176,12 +179,6 @@ impl Policy for ClassicalPolicy {
         out
     }
 }
-
-/// Beside each demonstration's frame: its Stage-2 features and sample (`stem.json`,
-/// `stem.safetensors`, [`Stage2Data::save`]).
-pub const DEMONSTRATION_FEATURES: &str = "stage2";
-/// The demonstrations' index in their folder, one JSON record per decision.
-pub const DEMONSTRATIONS_FILE: &str = "demonstrations.jsonl";
 
 /// One decision of the oracle's demonstrations: the network's K candidates and the expert's pick.
 #[derive(Debug, Serialize)]
@@ -370,6 +367,8 @@ pub struct SimRequest {
     pub semantic: Option<PathBuf>,
     /// The seed paper's protocol (which also yields the strict one's figures) or the strict one.
     pub protocol: Protocol,
+    /// The order in which mmgrasp's policy offers its candidates.
+    pub candidate_order: CandidateOrder,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -377,6 +376,8 @@ pub struct SimRequest {
 pub struct SimSummary {
     pub policy: PolicyKind,
     pub protocol: Protocol,
+    /// mmgrasp's candidate order (other policies ignore it).
+    pub candidate_order: CandidateOrder,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -411,7 +412,12 @@ fn picture(moment: &Moment, library: &ObjectLibrary, path: &Path) -> Result<()> 
 pub fn run(req: &SimRequest) -> Result<SimSummary> {
     let library = ObjectLibrary::generate(&LibraryConfig::default(), 0);
     std::fs::create_dir_all(&req.out).with_context(|| format!("creating {}", req.out.display()))?;
-    let load = || mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref());
+    let load = || -> Result<Grounder> {
+        let mut g =
+            mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref())?;
+        g.order = req.candidate_order;
+        Ok(g)
+    };
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
         (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy { grounder: load()? }),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
@@ -488,6 +494,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
     let summary = SimSummary {
         policy: req.policy,
         protocol: req.protocol,
+        candidate_order: req.candidate_order,
         trials: req.trials,
         first_seed: req.seed,
         successes,

@@ -46,58 +46,42 @@ pub struct Stage2Run {
     pub reasoner: Option<super::grounding::GroundingRun>,
     /// Folders of the simulator's expert demonstrations added to the training samples.
     pub demonstrations: Vec<PathBuf>,
-}
-
-/// The Stage-2 samples of a demonstrations folder (`mmgrasp sim --policy oracle --demonstrations
-/// DIR`): each decision's features and the expert's pick, in the order of its index.
-pub fn read_demonstrations(dir: &Path, device: &candle_core::Device) -> Result<Stage2Data> {
-    use super::simulate::{DEMONSTRATIONS_FILE, DEMONSTRATION_FEATURES};
-    let index = dir.join(DEMONSTRATIONS_FILE);
-    let text = std::fs::read_to_string(&index).with_context(|| {
-        format!(
-            "reading {} (written by `mmgrasp sim --policy oracle --demonstrations`)",
-            index.display()
-        )
-    })?;
-    let mut data = Stage2Data::default();
-    for (i, line) in text.lines().enumerate() {
-        let record: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{} line {}", index.display(), i + 1))?;
-        let frame = record["frame"]
-            .as_str()
-            .with_context(|| format!("{} line {}: no \"frame\"", index.display(), i + 1))?;
-        let stem = dir.join(frame).join(DEMONSTRATION_FEATURES);
-        data.append(Stage2Data::load(&stem, device).with_context(|| {
-            format!(
-                "{}: no Stage-2 features (demonstrations written before they were kept?)",
-                stem.display()
-            )
-        })?);
-    }
-    Ok(data)
+    /// Training scenes whose frames the policy does not train on: its grounding on them after
+    /// each epoch chooses the epoch kept (the reasoner's validation scenes).
+    pub validation_scenes: Vec<u32>,
 }
 
 /// Where a learner starts: epoch 0, or with `resume` after the epochs `metrics` records for it,
-/// its checkpoint `out/<variant>.safetensors` loaded into `map`.
+/// its last checkpoint `out/<variant>.last.safetensors` loaded into `map`; and the best validation
+/// grounding recorded so far.
 fn resume_point(
     run: &Stage2Run,
     metrics: &Path,
     variant: &str,
     map: &mut candle_nn::VarMap,
-) -> Result<usize> {
-    let checkpoint = run.out.join(format!("{variant}.safetensors"));
+) -> Result<(usize, Option<f64>)> {
+    let checkpoint = last_checkpoint(&run.out, variant);
     if !run.resume || !checkpoint.is_file() {
-        return Ok(0);
+        return Ok((0, None));
     }
-    let done = std::fs::read_to_string(metrics)
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(metrics)
         .unwrap_or_default()
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
         .filter(|v| v["variant"] == variant)
-        .count();
+        .collect();
+    let best = lines
+        .iter()
+        .filter_map(|v| v["validation"].as_f64())
+        .reduce(f64::max);
     map.load(&checkpoint)
         .with_context(|| format!("resuming from {}", checkpoint.display()))?;
-    Ok(done)
+    Ok((lines.len(), best))
+}
+
+/// A learner's last weights, for `--resume` (its best are `out/<variant>.safetensors`).
+fn last_checkpoint(out: &Path, variant: &str) -> PathBuf {
+    out.join(format!("{variant}.last.safetensors"))
 }
 
 pub(crate) fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
@@ -157,24 +141,61 @@ pub(crate) fn write_atomic_safetensors(map: &candle_nn::VarMap, path: &Path) -> 
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Appends the epoch's log line (with its variant) to `metrics` and checkpoints the variant's weights
-/// atomically as `out/<variant>.safetensors`.
+/// Appends the epoch's log line (with its variant and validation grounding) to `metrics`,
+/// checkpoints the variant's weights atomically as `out/<variant>.last.safetensors`, and as
+/// `out/<variant>.safetensors` when validation improved on `best` (every epoch without validation).
 fn record_epoch(
     out: &Path,
     metrics: &Path,
     variant: &str,
-    log: &mmgrasp_semantic::stage2::EpochLog,
+    (log, validation): (&mmgrasp_semantic::stage2::EpochLog, Option<f64>),
     map: &candle_nn::VarMap,
+    best: &mut Option<f64>,
 ) -> Result<()> {
     use std::io::Write;
     let mut line = serde_json::to_value(log)?;
     line["variant"] = variant.into();
+    if let Some(v) = validation {
+        line["validation"] = v.into();
+    }
     let mut f = std::fs::OpenOptions::new()
         .append(true)
         .open(metrics)
         .with_context(|| format!("opening {}", metrics.display()))?;
     writeln!(f, "{line}").with_context(|| format!("writing {}", metrics.display()))?;
-    write_atomic_safetensors(map, &out.join(format!("{variant}.safetensors")))
+    write_atomic_safetensors(map, &last_checkpoint(out, variant))?;
+    if validation.is_none() || validation > *best {
+        *best = validation;
+        write_atomic_safetensors(map, &out.join(format!("{variant}.safetensors")))?;
+    }
+    Ok(())
+}
+
+/// Each epoch's record: its line in metrics.jsonl, the last and the best checkpoints
+/// ([`record_epoch`]); `validate` gives the learner's grounding on the validation frames (None
+/// without any), which decides the best.
+fn epoch_recorder<'a>(
+    (out, metrics): (&'a Path, &'a Path),
+    name: &'static str,
+    bar: indicatif::ProgressBar,
+    mut best: Option<f64>,
+    validate: &'a dyn Fn() -> mmgrasp_semantic::Result<Option<f64>>,
+) -> impl FnMut(
+    &mmgrasp_semantic::stage2::EpochLog,
+    &candle_nn::VarMap,
+) -> mmgrasp_semantic::Result<()>
+       + 'a {
+    move |log, map| {
+        let v = validate()?;
+        record_epoch(out, metrics, name, (log, v), map, &mut best)
+            .map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
+        bar.set_message(match v {
+            Some(v) => format!("loss {:.3}, validation {:.1} %", log.loss, 100.0 * v),
+            None => format!("loss {:.3}", log.loss),
+        });
+        bar.inc(1);
+        Ok(())
+    }
 }
 
 /// A learner thread's result, a panic turned into an error.
@@ -194,8 +215,10 @@ fn row(name: &str, seen: &Grounding, unseen: &Grounding) -> String {
 }
 
 /// Runs Stage 2 and writes `out/{config.json, model.safetensors, text_blind.safetensors,
-/// cascade.safetensors, metrics.jsonl, grounding.json}` and the frozen features (`{train,test}_features.*`, reused when
-/// present: delete them after changing the data or the geometric branch).
+/// cascade.safetensors, metrics.jsonl, grounding.json}` (each learner's best epoch by validation;
+/// its last in `<variant>.last.safetensors`, for `--resume`) and the frozen features
+/// (`{train,test}_features.*`, reused when present: delete them after changing the data or the
+/// geometric branch).
 pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     std::fs::create_dir_all(&run.out).with_context(|| format!("creating {}", run.out.display()))?;
     // The geometric branch's device (its candidate features are part of the samples).
@@ -235,7 +258,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         d.save(&run.out.join(stem))?;
         Ok(d)
     };
-    let train_data = features(
+    let all_train = features(
         "train_features",
         &run.train_scenes,
         run.train_stride,
@@ -251,9 +274,12 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         true,
         "test frames",
     )?;
-    let mut train_data = train_data;
+    // Frames of the validation scenes choose the policy's epoch and are not trained on.
+    let held_out = |scene: u32| run.validation_scenes.contains(&scene);
+    let validation = all_train.on_scenes(held_out);
+    let mut train_data = all_train.on_scenes(|scene| !held_out(scene));
     for dir in &run.demonstrations {
-        let demos = read_demonstrations(dir, &device)?;
+        let demos = mmgrasp_semantic::demonstrations::read(dir, &device)?;
         println!(
             "demonstrations: {} decisions ({} with an expert pick) from {}",
             demos.samples.len(),
@@ -263,9 +289,10 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         train_data.append(demos);
     }
     println!(
-        "features: {} training frames ({} instructions), {} test frames ({} instructions) in {:.0} s",
+        "features: {} training frames ({} instructions, {} of them on validation scenes), {} test frames ({} instructions) in {:.0} s",
         train_data.frames.len(),
-        train_data.samples.len(),
+        train_data.samples.len() + validation.samples.len(),
+        validation.samples.len(),
         test_data.frames.len(),
         test_data.samples.len(),
         t0.elapsed().as_secs_f64()
@@ -293,16 +320,8 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     // baseline's box matcher, with the same samples, optimiser and epochs.
     let bars = indicatif::MultiProgress::new();
     let progress = |name: &str| bars.add(bar(cfg.epochs, &format!("epochs ({name})")));
-    let on_epoch = |name: &'static str, b: indicatif::ProgressBar| {
-        let (out, metrics) = (&run.out, &metrics);
-        move |log: &mmgrasp_semantic::stage2::EpochLog, map: &candle_nn::VarMap| {
-            record_epoch(out, metrics, name, log, map)
-                .map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
-            b.set_message(format!("loss {:.3}", log.loss));
-            b.inc(1);
-            Ok(())
-        }
-    };
+    let paths = (run.out.as_path(), metrics.as_path());
+    let no_validation = || Ok(None);
     let branch = |blind: bool| -> Result<mmgrasp_semantic::branch::SemanticBranch> {
         let mut c = cfg.clone();
         c.model.text_blind = blind;
@@ -313,7 +332,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         }
         let name = if blind { "text_blind" } else { "model" };
         let (mut map, net) = init(&c.model, c.seed, &device)?;
-        let start = resume_point(run, &metrics, name, &mut map)?;
+        let (start, best) = resume_point(run, &metrics, name, &mut map)?;
         if start == 0 && c.model.reasoner.is_some() {
             mmgrasp_semantic::stage2::load_prefixed(
                 &map,
@@ -323,7 +342,26 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         }
         let b = progress(name);
         b.set_position(start as u64);
-        train(&net, &map, &train_data, &c, start, on_epoch(name, b))?;
+        let validate = || -> mmgrasp_semantic::Result<Option<f64>> {
+            if validation.samples.is_empty() {
+                return Ok(None);
+            }
+            Ok(Some(
+                evaluate(&Chooser::Policy(&net), &validation, Phrasing::Seen)?.accuracy,
+            ))
+        };
+        train(
+            &net,
+            &map,
+            &train_data,
+            &c,
+            start,
+            epoch_recorder(paths, name, b, best, &validate),
+        )?;
+        // The best epoch's weights are the run's result.
+        let kept = run.out.join(format!("{name}.safetensors"));
+        map.load(&kept)
+            .with_context(|| format!("loading {}", kept.display()))?;
         Ok(net)
     };
     let (net, blind, matcher) = std::thread::scope(|scope| {
@@ -331,10 +369,11 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         let blind = scope.spawn(|| branch(true));
         let matcher = scope.spawn(|| -> Result<_> {
             let (mut map, m) = init_matcher(&MatcherConfig::default(), cfg.seed, &device)?;
-            let start = resume_point(run, &metrics, "cascade", &mut map)?;
+            let (start, best) = resume_point(run, &metrics, "cascade", &mut map)?;
             let b = progress("cascade");
             b.set_position(start as u64);
-            train_matcher(&m, &map, &train_data, &cfg, start, on_epoch("cascade", b))?;
+            let record = epoch_recorder(paths, "cascade", b, best, &no_validation);
+            train_matcher(&m, &map, &train_data, &cfg, start, record)?;
             Ok(m)
         });
         Ok::<_, anyhow::Error>((
@@ -346,6 +385,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     let mut report = serde_json::Map::new();
     for (name, chooser) in [
         ("model", Chooser::Policy(&net)),
+        ("box_first", Chooser::BoxFirst(&net)),
         ("text_blind", Chooser::Policy(&blind)),
         ("cascade", Chooser::Cascade(&matcher)),
         ("geometric_score", Chooser::GeometricScore),
@@ -386,6 +426,14 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     println!(
         "{}",
         row(
+            "  offered box first",
+            &g("box_first", "seen"),
+            &g("box_first", "unseen")
+        )
+    );
+    println!(
+        "{}",
+        row(
             "text-blind",
             &g("text_blind", "seen"),
             &g("text_blind", "unseen")
@@ -415,43 +463,4 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     );
     println!("written to {}", run.out.display());
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn demonstrations_without_their_features_are_refused_by_name() {
-        let dir = tempfile::tempdir().unwrap();
-        let device = candle_core::Device::Cpu;
-        let err = read_demonstrations(dir.path(), &device).unwrap_err();
-        assert!(
-            format!("{err:#}").contains("demonstrations.jsonl"),
-            "{err:#}"
-        );
-        std::fs::write(
-            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
-            "{\"frame\": \"trial_0001/action_0\"}\n",
-        )
-        .unwrap();
-        let err = format!(
-            "{:#}",
-            read_demonstrations(dir.path(), &device).unwrap_err()
-        );
-        assert!(
-            err.contains("trial_0001/action_0") && err.contains("no Stage-2 features"),
-            "{err}"
-        );
-        std::fs::write(
-            dir.path().join(super::super::simulate::DEMONSTRATIONS_FILE),
-            "not json\n",
-        )
-        .unwrap();
-        let err = format!(
-            "{:#}",
-            read_demonstrations(dir.path(), &device).unwrap_err()
-        );
-        assert!(err.contains("line 1"), "{err}");
-    }
 }

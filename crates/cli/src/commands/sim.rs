@@ -13,6 +13,14 @@ enum ProtocolArg {
     Strict,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum OrderArg {
+    /// Every candidate on the grounded object first, each object's by the policy's probability.
+    BoxFirst,
+    /// By the policy's probability alone (eq. 8; the order before 2026-12-18).
+    Policy,
+}
+
 /// The arguments of `mmgrasp sim`.
 #[derive(Args)]
 pub struct SimArgs {
@@ -49,6 +57,9 @@ pub struct SimArgs {
     /// strict figures too); strict: one attempt, nothing removed.
     #[arg(long, value_enum, default_value = "seed")]
     protocol: ProtocolArg,
+    /// The order in which --policy mmgrasp tries its candidates.
+    #[arg(long, value_enum, default_value = "box-first")]
+    candidate_order: OrderArg,
 }
 
 /// Runs `mmgrasp sim`.
@@ -64,6 +75,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         model,
         semantic,
         protocol,
+        candidate_order,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -81,6 +93,10 @@ pub fn run(args: SimArgs) -> Result<()> {
         protocol: match protocol {
             ProtocolArg::Seed => mmgrasp::sim::episode::Protocol::Seed,
             ProtocolArg::Strict => mmgrasp::sim::episode::Protocol::Strict,
+        },
+        candidate_order: match candidate_order {
+            OrderArg::BoxFirst => mmgrasp_semantic::pipeline::CandidateOrder::BoxFirst,
+            OrderArg::Policy => mmgrasp_semantic::pipeline::CandidateOrder::Policy,
         },
     })?;
     crate::app::simulate::print_summary(&summary);

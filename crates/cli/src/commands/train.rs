@@ -100,6 +100,10 @@ pub struct TrainArgs {
     /// folder (`mmgrasp sim --policy oracle --demonstrations DIR`; repeatable).
     #[arg(long)]
     demonstrations: Vec<PathBuf>,
+    /// Stage 2: train the object reasoner on the instruction templates' own verbs alone, without
+    /// drawing each training instruction's verb from a wider set (an ablation).
+    #[arg(long)]
+    no_rephrase: bool,
 }
 
 impl TrainArgs {
@@ -138,6 +142,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         reasoner_epochs,
         colour_split,
         demonstrations,
+        no_rephrase,
     } = args;
     if stage == 2 {
         let scenes = match scenes {
@@ -158,7 +163,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 .copied()
                 .filter(|s| !validation.contains(s))
                 .collect(),
-            validation_scenes: validation,
+            validation_scenes: validation.clone(),
             test_scenes: test.clone(),
             test_stride: 2,
             schedule: mmgrasp_semantic::stage2::Schedule {
@@ -173,6 +178,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 ..Default::default()
             },
             resume,
+            rephrase: !no_rephrase,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;
@@ -193,6 +199,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             geometric: model,
             reasoner: (!no_grounding_head && !no_reasoner).then_some(reasoner),
             demonstrations,
+            validation_scenes: validation,
         });
     }
     if stage != 1 {
