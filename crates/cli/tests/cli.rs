@@ -6,6 +6,8 @@ use std::process::Command;
 #[path = "support/loopback.rs"]
 #[allow(dead_code)]
 mod loopback;
+#[path = "support/ranking.rs"]
+mod ranking;
 
 fn mmgrasp(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_mmgrasp"))
@@ -291,10 +293,7 @@ fn instructed_predict(
     // The chosen object is the chosen grasp's.
     assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
     let p: Vec<f64> = g.grasps.iter().map(|g| g.score).collect();
-    assert!(
-        p.windows(2).all(|w| w[0] >= w[1]),
-        "ranked by probability: {p:?}"
-    );
+    ranking::assert_box_first(r["grasps"].as_array().unwrap());
     assert!(
         (p.iter().sum::<f64>() - 1.0).abs() < 1e-4,
         "probabilities: {p:?}"

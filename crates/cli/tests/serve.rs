@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 #[path = "support/loopback.rs"]
 #[allow(dead_code)]
 mod loopback;
+#[path = "support/ranking.rs"]
+mod ranking;
 
 use loopback::BOUNDARY;
 use mmgrasp::serve::{spawn, Running, ServerConfig};
@@ -527,7 +529,9 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
         .iter()
         .map(|g| g["probability"].as_f64().unwrap())
         .collect();
-    assert!(!p.is_empty() && p.windows(2).all(|w| w[0] >= w[1]), "{p:?}");
+    assert!(!p.is_empty());
+    ranking::assert_box_first(r["grasps"].as_array().unwrap());
+    assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
     // Odd but valid instructions are served, their unknown words reported.
     for odd in [
