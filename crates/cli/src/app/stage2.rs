@@ -464,3 +464,58 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     println!("written to {}", run.out.display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_validated_epoch_is_kept_and_the_last_resumed() {
+        let dir = tempfile::tempdir().unwrap();
+        let metrics = dir.path().join("metrics.jsonl");
+        std::fs::write(&metrics, b"").unwrap();
+        let map = candle_nn::VarMap::new();
+        let w = map
+            .get(
+                1,
+                "w",
+                candle_nn::Init::Const(0.0),
+                candle_core::DType::F32,
+                &candle_core::Device::Cpu,
+            )
+            .unwrap();
+        let mut best = None;
+        for (epoch, v) in [0.5, 0.7, 0.6].into_iter().enumerate() {
+            map.data().lock().unwrap()["w"]
+                .set(&candle_core::Tensor::new(&[epoch as f32], w.device()).unwrap())
+                .unwrap();
+            let log = mmgrasp_semantic::stage2::EpochLog {
+                epoch,
+                lr: 1e-3,
+                loss: 1.0,
+                seconds: 0.0,
+            };
+            record_epoch(
+                dir.path(),
+                &metrics,
+                "model",
+                (&log, Some(v)),
+                &map,
+                &mut best,
+            )
+            .unwrap();
+        }
+        let read = |name: &str| -> f32 {
+            candle_core::safetensors::load(dir.path().join(name), &candle_core::Device::Cpu)
+                .unwrap()["w"]
+                .to_vec1::<f32>()
+                .unwrap()[0]
+        };
+        assert_eq!(read("model.safetensors"), 1.0, "epoch 1 validated best");
+        assert_eq!(read("model.last.safetensors"), 2.0);
+        assert_eq!(best, Some(0.7));
+        let lines = std::fs::read_to_string(&metrics).unwrap();
+        assert_eq!(lines.lines().count(), 3);
+        assert!(lines.contains("\"validation\":0.7"), "{lines}");
+    }
+}
