@@ -1,5 +1,6 @@
 //! How a trained object reasoner grounds the simulator's instructions on its own camera: the
-//! decision frames of `mmgrasp sim --policy oracle --demonstrations DIR`, scored as the benchmark's test is (the most probable box, ignoring "none"), by kind.
+//! decision frames of `mmgrasp sim --policy oracle --demonstrations DIR`, scored as the
+//! benchmark's test is (the most probable box, ignoring "none"): each decision, then by kind.
 //!
 //! `cargo run --release -p mmgrasp-semantic --example sim_grounding -- RUN/grounding DIR...`
 
@@ -24,7 +25,8 @@ fn main() -> anyhow::Result<()> {
         )?);
     }
     let set = GroundingSet::from_stage2(&data);
-    for (s, scored) in set.samples.iter().zip(score(&net, &set, Phrasing::Seen)?) {
+    let scored = score(&net, &set, Phrasing::Seen)?;
+    for (s, scored) in set.samples.iter().zip(&scored) {
         let f = &set.frames[s.frame];
         println!(
             "trial {} action {}: {:?} -> {} (p none {:.2}); boxes show {:?}, correct {:?}",
@@ -37,7 +39,7 @@ fn main() -> anyhow::Result<()> {
             s.instruction.satisfied_by
         );
     }
-    let s = summarise(&score(&net, &set, Phrasing::Seen)?, 1.0);
+    let s = summarise(&scored, 1.0);
     println!(
         "{} decisions: reachable {:.1} %, grounded (ignoring none) {:.1} %",
         s.answerable,

@@ -78,9 +78,7 @@ impl GroundingSet {
             .map(|(b, _)| b + 1)
             .collect()
     }
-}
 
-impl GroundingSet {
     /// The reasoner's view of Stage-2 samples (e.g. the simulator's decision frames,
     /// `mmgrasp sim --policy oracle --demonstrations`): each frame's boxes and their label-image
     /// objects, each instruction with its token features.

@@ -327,11 +327,13 @@ impl Grounder {
             .zip(cfg.not_found_threshold)
             .is_some_and(|(p, t)| p >= t);
         let p: Vec<f32> = candle_nn::ops::softmax(&out.logits, 0)?.to_vec1()?;
-        let order = match (self.order, &box_probability) {
-            (CandidateOrder::BoxFirst, Some(b)) => {
-                crate::ranking::box_first(&p, b, &x.candidate_boxes)
-            }
-            _ => crate::ranking::by_policy(&p),
+        let order = match self.order {
+            CandidateOrder::BoxFirst => crate::ranking::box_first_or_policy(
+                &p,
+                box_probability.as_deref(),
+                &x.candidate_boxes,
+            ),
+            CandidateOrder::Policy => crate::ranking::by_policy(&p),
         };
         let ranked: Vec<RankedGrasp> = order
             .into_iter()

@@ -28,6 +28,18 @@ pub fn box_first(
     order
 }
 
+/// Box first when the branch has a grounding head (`box_probability`), else by the policy.
+pub fn box_first_or_policy(
+    policy: &[f32],
+    box_probability: Option<&[f32]>,
+    candidate_boxes: &[Option<usize>],
+) -> Vec<usize> {
+    match box_probability {
+        Some(b) => box_first(policy, b, candidate_boxes),
+        None => by_policy(policy),
+    }
+}
+
 /// Candidate indices by the policy's probability alone (eq. 8), ties in the geometric order.
 pub fn by_policy(policy: &[f32]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..policy.len()).collect();

@@ -296,14 +296,16 @@ impl Chooser<'_> {
                 let out = net.forward_all(&input(data, s))?;
                 let policy: Vec<f32> =
                     candle_nn::ops::softmax(&out.logits, D::Minus1)?.to_vec1()?;
-                let order = match &out.boxes {
-                    Some(b) => crate::ranking::box_first(
-                        &policy,
-                        &candle_nn::ops::softmax(b, D::Minus1)?.to_vec1()?,
-                        &f.candidate_boxes,
-                    ),
-                    None => crate::ranking::by_policy(&policy),
-                };
+                let boxes: Option<Vec<f32>> = out
+                    .boxes
+                    .as_ref()
+                    .map(|b| candle_nn::ops::softmax(b, D::Minus1)?.to_vec1())
+                    .transpose()?;
+                let order = crate::ranking::box_first_or_policy(
+                    &policy,
+                    boxes.as_deref(),
+                    &f.candidate_boxes,
+                );
                 order.first().map(|&k| candidate(k))
             }
             Chooser::GeometricScore => Some(candidate(0)),
