@@ -35,6 +35,7 @@ pub mod reference_sort;
 pub mod sampling;
 pub mod sdf;
 pub mod table;
+pub mod table_clearance;
 pub mod views;
 pub mod voxel;
 pub mod workspace;

@@ -101,10 +101,21 @@ fn refine(points: &[Point3<f64>]) -> Option<Plane> {
 /// points within [`TABLE_MARGIN_M`] of one of them. All points when no plane is found or nothing
 /// stands on it.
 pub fn workspace_indices(points: &[Point3<f64>], seed: u64) -> Vec<usize> {
-    let all = || (0..points.len()).collect();
-    let Some(plane) = fit_table_plane(points, seed) else {
-        return all();
+    workspace_and_table(points, seed).0
+}
+
+/// [`workspace_indices`] and the table plane they were cropped by (`None`: no plane found).
+pub fn workspace_and_table(points: &[Point3<f64>], seed: u64) -> (Vec<usize>, Option<Plane>) {
+    let plane = fit_table_plane(points, seed);
+    let ws = match plane {
+        Some(p) => crop(points, &p),
+        None => (0..points.len()).collect(),
     };
+    (ws, plane)
+}
+
+fn crop(points: &[Point3<f64>], plane: &Plane) -> Vec<usize> {
+    let all = || (0..points.len()).collect();
     let above: Vec<[f64; 3]> = points
         .iter()
         .filter(|p| plane.height(p) > OBJECT_HEIGHT_M)

@@ -1,7 +1,7 @@
 //! The network's input cloud: the workspace of the frame (the objects and the table around them,
 //! found without labels), then a seeded random subset of at most `max_points` points.
 
-use mmgrasp_geometry::workspace::workspace_indices;
+use mmgrasp_geometry::workspace::{workspace_and_table, workspace_indices, Plane};
 use mmgrasp_geometry::Point3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -18,19 +18,30 @@ fn split_input(mut workspace: Vec<usize>, max_points: usize, seed: u64) -> Vec<u
     workspace
 }
 
-/// The workspace points and the network's input drawn from them (as [`input_indices`]).
-pub fn workspace_and_input(
-    points: &[Point3<f64>],
-    max_points: usize,
-    seed: u64,
-) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
-    let ws = workspace_indices(points, seed);
+/// One frame's cloud as the network takes it.
+#[derive(Debug, Clone)]
+pub struct FrameInput {
+    /// The workspace crop (same frame as the cloud).
+    pub workspace: Vec<Point3<f64>>,
+    /// The network's input drawn from it (as [`input_indices`]).
+    pub input: Vec<Point3<f64>>,
+    /// The table plane the crop was made by (`None`: none found, the workspace is the whole cloud).
+    pub table: Option<Plane>,
+}
+
+/// The workspace points, the network's input drawn from them (as [`input_indices`]) and the table.
+pub fn workspace_and_input(points: &[Point3<f64>], max_points: usize, seed: u64) -> FrameInput {
+    let (ws, table) = workspace_and_table(points, seed);
     let workspace = ws.iter().map(|&i| points[i]).collect();
     let input = split_input(ws, max_points, seed)
         .into_iter()
         .map(|i| points[i])
         .collect();
-    (workspace, input)
+    FrameInput {
+        workspace,
+        input,
+        table,
+    }
 }
 
 /// The input points themselves.

@@ -4,6 +4,7 @@
 use candle_core::{Device, Result, Tensor};
 use candle_nn::VarBuilder;
 use mmgrasp_geometry::group::{NMS_ROTATION_DEG, NMS_TRANSLATION_M};
+use mmgrasp_geometry::table_clearance::TableClearance;
 use mmgrasp_geometry::views::{angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES};
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -71,17 +72,37 @@ impl DecodedCells {
     /// by the rotation head's probability of its angle (the rotation classifier alone is a hard target:
     /// a seed has ~4 valid bins of 12 in the labels).
     pub fn cell(&self, m: usize) -> (usize, usize) {
-        let mut best = (0, 0, f32::NEG_INFINITY);
+        self.cell_where(m, |_, _| true)
+            .expect("every row has at least one cell")
+    }
+
+    /// The best cell of row `m` (as [`Self::cell`]) among those `admissible(angle, depth)` accepts.
+    pub fn cell_where(
+        &self,
+        m: usize,
+        admissible: impl Fn(usize, usize) -> bool,
+    ) -> Option<(usize, usize)> {
+        let mut best: Option<(usize, usize, f32)> = None;
         for (k, row) in self.score[m].iter().enumerate().take(NUM_ANGLES) {
             for (d, &s) in row.iter().enumerate() {
                 let v = s * (0.5 + self.rot[m][k]);
-                if v > best.2 {
-                    best = (k, d, v);
+                if best.is_none_or(|b| v > b.2) && admissible(k, d) {
+                    best = Some((k, d, v));
                 }
             }
         }
-        (best.0, best.1)
+        best.map(|(k, d, _)| (k, d))
     }
+}
+
+/// What a candidate must pass besides NMS.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CandidateChecks<'a> {
+    /// The gripper check against these points (same frame as the grasps).
+    pub collision_cloud: Option<&'a [Point3<f64>]>,
+    /// The open fingers clear the table: a row whose best (angle, depth) cell does not takes its
+    /// best cell that does (a shallower depth, another angle); a row with none is dropped.
+    pub clearance: Option<TableClearance>,
 }
 
 /// The `n` best views of each row of `scores` `[M, V]`, best first: `[M][n]`.
@@ -227,22 +248,40 @@ impl GeometricBranch {
     /// Per row of a forward pass its decoded grasp (camera frame): the cell of [`DecodedCells`], its
     /// width and score. No NMS.
     fn decode_rows(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
+        Ok(self.decode_rows_clearing(points, fwd, None)?.0)
+    }
+
+    /// [`Self::decode_rows`], each row's cell the best whose grasp passes `clearance` (when given);
+    /// beside the rows, whether each has such a cell (a row without keeps its best cell).
+    fn decode_rows_clearing(
+        &self,
+        points: &[Point3<f64>],
+        fwd: &Forward,
+        clearance: Option<&TableClearance>,
+    ) -> Result<(GraspGroup, Vec<bool>)> {
         let out = DecodedCells::new(fwd)?;
-        let grasps = fwd
+        let grasp = |m: usize, seed: usize, a: &Vector3<f64>, (k, d): (usize, usize)| {
+            let r = approach_to_rotation(a, angle_of(k));
+            let w = f64::from(out.width[m][k][d]).clamp(0.0, MAX_WIDTH_M);
+            Grasp::new(r, points[seed], w, DEPTHS_M[d]).with_score(f64::from(out.score[m][k][d]))
+        };
+        let (grasps, clear) = fwd
             .seeds
             .indices
             .iter()
             .zip(&fwd.approaches)
             .enumerate()
             .map(|(m, (&seed, a))| {
-                let (k, d) = out.cell(m);
-                let r = approach_to_rotation(a, angle_of(k));
-                let w = f64::from(out.width[m][k][d]).clamp(0.0, MAX_WIDTH_M);
-                Grasp::new(r, points[seed], w, DEPTHS_M[d])
-                    .with_score(f64::from(out.score[m][k][d]))
+                let best = grasp(m, seed, a, out.cell(m));
+                match clearance {
+                    Some(c) if !c.clears(&best) => out
+                        .cell_where(m, |k, d| c.clears(&grasp(m, seed, a, (k, d))))
+                        .map_or((best, false), |cell| (grasp(m, seed, a, cell), true)),
+                    _ => (best, true),
+                }
             })
-            .collect();
-        Ok(GraspGroup::new(grasps))
+            .unzip();
+        Ok((GraspGroup::new(grasps), clear))
     }
 
     /// Decodes a forward pass into grasps (camera frame): [`Self::decode_rows`], then NMS.
@@ -252,8 +291,7 @@ impl GeometricBranch {
             .nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
     }
 
-    /// The `k` best grasps after NMS (of those that pass the collision check against
-    /// `collision_cloud`, when given) with the features of the rows they came from (the fused seed
+    /// The `k` best grasps after NMS (of those that pass `checks`) with the features of the rows they came from (the fused seed
     /// feature and the per-radius group features, concatenated): the candidates the semantic branch
     /// chooses from (Sec. III-A, "K geometry-aware grasp candidates").
     pub fn candidates(
@@ -261,9 +299,9 @@ impl GeometricBranch {
         points: &[Point3<f64>],
         fwd: &Forward,
         k: usize,
-        collision_cloud: Option<&[Point3<f64>]>,
+        checks: &CandidateChecks,
     ) -> Result<Candidates> {
-        let (rows, mut kept) = self.candidate_pool(points, fwd, collision_cloud)?;
+        let (rows, mut kept) = self.candidate_pool(points, fwd, checks)?;
         kept.truncate(k);
         self.candidate_rows(fwd, &rows, &kept)
     }
@@ -279,9 +317,9 @@ impl GeometricBranch {
         k: usize,
         per_group: usize,
         group_of: impl Fn(&Grasp) -> Option<usize>,
-        collision_cloud: Option<&[Point3<f64>]>,
+        checks: &CandidateChecks,
     ) -> Result<Candidates> {
-        let (rows, pool) = self.candidate_pool(points, fwd, collision_cloud)?;
+        let (rows, pool) = self.candidate_pool(points, fwd, checks)?;
         let mut taken = vec![false; pool.len()];
         let mut per: std::collections::HashMap<usize, usize> = Default::default();
         for (j, &i) in pool.iter().enumerate() {
@@ -309,22 +347,21 @@ impl GeometricBranch {
         self.candidate_rows(fwd, &rows, &kept)
     }
 
-    /// Every decoded row and, best first, the rows that pass the collision check and NMS.
+    /// Every decoded row and, best first, the rows that pass `checks` and NMS.
     fn candidate_pool(
         &self,
         points: &[Point3<f64>],
         fwd: &Forward,
-        collision_cloud: Option<&[Point3<f64>]>,
+        checks: &CandidateChecks,
     ) -> Result<(GraspGroup, Vec<usize>)> {
-        let rows = self.decode_rows(points, fwd)?;
-        let free: Vec<usize> = match collision_cloud {
-            Some(cloud) => crate::collision::collision_mask(&rows, cloud)
-                .into_iter()
-                .enumerate()
-                .filter_map(|(i, ok)| ok.then_some(i))
-                .collect(),
-            None => (0..rows.len()).collect(),
+        let (rows, clear) = self.decode_rows_clearing(points, fwd, checks.clearance.as_ref())?;
+        let collision_free = match checks.collision_cloud {
+            Some(cloud) => crate::collision::collision_mask(&rows, cloud),
+            None => vec![true; rows.len()],
         };
+        let free: Vec<usize> = (0..rows.len())
+            .filter(|&i| clear[i] && collision_free[i])
+            .collect();
         let passing = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect());
         let kept: Vec<usize> = passing
             .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
@@ -449,7 +486,9 @@ mod tests {
             .iter()
             .all(|g| g.width >= 0.0 && g.width <= MAX_WIDTH_M && g.is_finite()));
         // Candidates: the best `k` of the same decoding, one feature row each.
-        let c = net.candidates(&pts, &fwd, 5, None).unwrap();
+        let c = net
+            .candidates(&pts, &fwd, 5, &CandidateChecks::default())
+            .unwrap();
         assert_eq!(c.grasps.len(), g.len().min(5));
         assert_eq!(
             c.features.dims(),
@@ -460,7 +499,7 @@ mod tests {
         let worst = g.grasps.last().unwrap().translation;
         let group = |x: &Grasp| Some(usize::from(x.translation == worst));
         let p = net
-            .candidates_per_group(&pts, &fwd, 1, 1, group, None)
+            .candidates_per_group(&pts, &fwd, 1, 1, group, &CandidateChecks::default())
             .unwrap();
         let groups = |gs: &[Grasp]| {
             gs.iter()
@@ -472,6 +511,23 @@ mod tests {
             assert_eq!(p.grasps.grasps[0], g.grasps[0], "best first");
             assert_eq!(groups(&p.grasps.grasps).len(), 2);
             assert_eq!(p.features.dims()[0], 2);
+        }
+        // A table 2.5 cm behind the points: every candidate's open fingers clear it, each with
+        // its own feature row, and rows whose best cell reached the table were moved or dropped.
+        let table = mmgrasp_geometry::workspace::Plane {
+            normal: nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
+            offset: -0.525,
+        };
+        let clearance = TableClearance::new(table);
+        let checks = CandidateChecks {
+            collision_cloud: None,
+            clearance: Some(clearance),
+        };
+        let cleared = net.candidates(&pts, &fwd, usize::MAX, &checks).unwrap();
+        assert!(cleared.grasps.grasps.iter().all(|x| clearance.clears(x)));
+        assert_eq!(cleared.features.dims()[0], cleared.grasps.len());
+        if g.grasps.iter().any(|x| !clearance.clears(x)) {
+            assert_ne!(cleared.grasps.grasps, g.grasps);
         }
     }
 }

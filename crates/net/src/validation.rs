@@ -10,7 +10,6 @@ use mmgrasp_data::image::read_depth;
 use mmgrasp_data::{Camera, GraspNetRoot};
 use mmgrasp_eval::{evaluate_frame, ApSummary, EvalOptions, FrameScene, ModelCache};
 use mmgrasp_geometry::approach_cone::{within_approach_cone, DEFAULT_MAX_APPROACH_DEG};
-use mmgrasp_geometry::workspace::fit_table_plane;
 use mmgrasp_geometry::{GraspGroup, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -68,16 +67,12 @@ pub fn predict_frame(
     options: &FrameOptions,
     device: &Device,
 ) -> candle_core::Result<GraspGroup> {
-    let (workspace, input) = workspace_and_input(cloud, options.points, options.seed);
-    let mut g = crate::train::predict(net, &input, device)?;
+    let frame = workspace_and_input(cloud, options.points, options.seed);
+    let mut g = crate::train::predict(net, &frame.input, device)?;
     if options.collision_filter {
-        g = crate::collision::collision_filter(&g, &workspace);
+        g = crate::collision::collision_filter(&g, &frame.workspace);
     }
-    // The same plane the workspace crop found (same points, same seed).
-    if let (Some(max), Some(table)) = (
-        options.max_approach_deg,
-        fit_table_plane(cloud, options.seed),
-    ) {
+    if let (Some(max), Some(table)) = (options.max_approach_deg, frame.table) {
         g = GraspGroup::new(
             g.grasps
                 .into_iter()

@@ -6,9 +6,10 @@
 use candle_core::{Device, Tensor};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::table_clearance::TableClearance;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use mmgrasp_net::input::workspace_and_input;
-use mmgrasp_net::model::GeometricBranch;
+use mmgrasp_net::model::{CandidateChecks, GeometricBranch};
 
 use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
@@ -115,7 +116,8 @@ pub fn scene_inputs(
     device: &Device,
 ) -> Result<SceneInputs> {
     check_cloud(cloud)?;
-    let (workspace, input) = workspace_and_input(cloud, settings.points, settings.seed);
+    let frame = workspace_and_input(cloud, settings.points, settings.seed);
+    let (workspace, input) = (frame.workspace, frame.input);
     let fwd = geometric.forward(&input, None, device)?;
     let size = (rgb.width, rgb.height);
     let objects = object_inputs(
@@ -130,17 +132,22 @@ pub fn scene_inputs(
     )?;
     let boxes = objects.boxes;
     // Every object gets candidates, so the target always has some to choose. The gripper is
-    // checked against everything the camera saw, the table included: against the workspace crop
-    // alone, fingers went into the table (in the simulation most of a grounded object's
-    // candidates were then rejected as "fingertips at the table", and the robot moved on to
-    // another object).
+    // checked against everything the camera saw, the table included, and its fingers opened for
+    // the approach must clear the table: a grasp whose fingertips reach the table (the depth head's
+    // favourite 3 cm on a lying marker or a bowl's rim) takes its best shallower cell instead. In
+    // the simulation most of a grounded object's candidates had been rejected at planning as
+    // "fingertips at the table", and the robot moved on to another object.
+    let checks = CandidateChecks {
+        collision_cloud: Some(cloud),
+        clearance: frame.table.map(TableClearance::new),
+    };
     let cands = geometric.candidates_per_group(
         &input,
         &fwd,
         settings.candidates,
         CANDIDATES_PER_OBJECT,
         |g| box_of(&g.translation, &boxes, &workspace),
-        Some(cloud),
+        &checks,
     )?;
     let mut geometry = Vec::with_capacity(cands.grasps.len() * CANDIDATE_GEOMETRY);
     let mut candidate_boxes = Vec::with_capacity(cands.grasps.len());

@@ -452,7 +452,11 @@ fn box_grasp(
     }
     let input = mmgrasp_net::input::input_cloud(&crop, spec.points, seed);
     let fwd = enc.geometric.forward(&input, None, enc.device)?;
-    let c = enc.geometric.candidates(&input, &fwd, 1, Some(workspace))?;
+    let checks = mmgrasp_net::model::CandidateChecks {
+        collision_cloud: Some(workspace),
+        clearance: None,
+    };
+    let c = enc.geometric.candidates(&input, &fwd, 1, &checks)?;
     Ok(c.grasps.grasps.first().copied())
 }
 

@@ -574,6 +574,37 @@ mod tests {
     }
 
     #[test]
+    fn the_pipelines_table_clearance_is_the_planners_fingertip_check() {
+        use mmgrasp_geometry::table_clearance::{self, TableClearance};
+        use mmgrasp_geometry::workspace::Plane;
+        // What the semantic pipeline drops or deepens must be what planning rejects: the same
+        // gripper, opening and margin, the table top (z = 0) as its plane.
+        assert_eq!(table_clearance::OPENING_MARGIN_M, OPENING_MARGIN_M);
+        assert_eq!(table_clearance::MIN_HEIGHT_M, MIN_FINGERTIP_HEIGHT_M);
+        assert_eq!(table_clearance::FINGER_LENGTH_M, FINGER_LENGTH_M);
+        let c = TableClearance::new(Plane {
+            normal: nalgebra::Unit::new_normalize(Vector3::z()),
+            offset: 0.0,
+        });
+        assert_eq!(c.max_opening_m, crate::gripper::MAX_WIDTH_M);
+        assert_eq!(c.finger_thickness_m, crate::gripper::FINGER_THICKNESS_M);
+        assert_eq!(c.finger_height_m, crate::gripper::FINGER_HEIGHT_M);
+        for i in 0..50_u32 {
+            let t = f64::from(i);
+            let axis = Vector3::new((t * 0.7).sin(), (t * 1.3).cos(), -(t * 0.4).sin().abs());
+            let rot = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), t * 0.9);
+            let g = Grasp::new(
+                *rot.matrix(),
+                nalgebra::Point3::new(0.5, 0.0, 0.01 + 0.002 * t),
+                0.002 * t,
+                [0.01, 0.02, 0.03, 0.04][i as usize % 4],
+            );
+            let planner = fingertip_height(&palm_pose(&g), opening(&g));
+            assert!((c.lowest_height(&g) - planner).abs() < 1e-9, "grasp {i}");
+        }
+    }
+
+    #[test]
     fn endings_are_typed_and_tallied_apart() {
         let out_of_reach = IkError::OutOfReach {
             distance: 1.2,
