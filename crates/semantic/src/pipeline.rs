@@ -26,7 +26,7 @@ pub const IN_BOX_M: f64 = 0.02;
 
 /// The geometric branch's best candidates on each found object that join the policy's choice
 /// (besides the scene's best up to K in all).
-pub const CANDIDATES_PER_OBJECT: usize = 2;
+pub const CANDIDATES_PER_OBJECT: usize = 4;
 
 /// How a frame is turned into the branch's inputs.
 #[derive(Debug, Clone, Copy, PartialEq)]
