@@ -285,7 +285,7 @@ fn instructed_predict(
     );
     assert!(stdout.contains("chosen grasp"), "{stdout}");
     let g = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
-    // K = 15 candidates, or more when every found object's best two need more room.
+    // K = 15 candidates, or more when every found object's best few need more room.
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let found = r["instruction"]["objects_found"].as_u64().unwrap() as usize;
     let k = 15.max(mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * found);
