@@ -222,6 +222,13 @@ pub fn run_trial_recorded(
         for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
             let Executed { attempt: a, reach } = attempt(&mut world, &objects, g, &mut arm);
             if let Attempt::Unreachable { reason } = &a {
+                if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+                    let (t, a) = (g.translation, g.approach());
+                    eprintln!(
+                        "  rejected at [{:.3}, {:.3}, {:.3}] approach [{:.2}, {:.2}, {:.2}] depth {:.3}: {reason}",
+                        t.x, t.y, t.z, a.x, a.y, a.z, g.depth
+                    );
+                }
                 rejected.push(reason.clone());
             } else {
                 aimed_id = aimed_at(&obs, g);
