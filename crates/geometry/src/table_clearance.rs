@@ -4,8 +4,6 @@
 //! it holds in the evaluator's model, whose fingers are only as far apart as the grasp's width.
 //! This is the check that drops such a grasp, or picks a shallower depth that clears.
 
-use nalgebra::Vector3;
-
 use crate::workspace::Plane;
 use crate::Grasp;
 
@@ -14,8 +12,11 @@ use crate::Grasp;
 pub const OPENING_MARGIN_M: f64 = 0.02;
 /// The lowest point of the open fingers must stay this far above the table, m.
 pub const MIN_HEIGHT_M: f64 = 0.005;
-/// Finger length from the palm face to the tip, m (the simulator's gripper).
+/// Finger length from the palm face to the tip, thickness along the closing axis and extent along
+/// the third axis, m (the simulator's gripper).
 pub const FINGER_LENGTH_M: f64 = 0.06;
+pub const FINGER_THICKNESS_M: f64 = 0.01;
+pub const FINGER_HEIGHT_M: f64 = 0.02;
 
 /// The open fingers' boxes and how far above the table they must stay.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,8 +46,8 @@ impl TableClearance {
             max_opening_m: crate::gripper_spec::GRASPNET_MAX_WIDTH_M,
             min_height_m: MIN_HEIGHT_M,
             finger_length_m: FINGER_LENGTH_M,
-            finger_thickness_m: 0.01,
-            finger_height_m: 0.02,
+            finger_thickness_m: FINGER_THICKNESS_M,
+            finger_height_m: FINGER_HEIGHT_M,
         }
     }
 
@@ -76,20 +77,13 @@ impl TableClearance {
     pub fn clears(&self, g: &Grasp) -> bool {
         self.lowest_height(g) >= self.min_height_m
     }
-
-    /// How much the fingertips rise per metre of depth given up: the approach's component into
-    /// the table (0 for a level approach, where a shallower grasp does not help).
-    pub fn rise_per_depth(&self, g: &Grasp) -> f64 {
-        let down: Vector3<f64> = -self.table.normal.into_inner();
-        g.approach().dot(&down).max(0.0)
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::views::approach_to_rotation;
-    use nalgebra::{Point3, Unit};
+    use nalgebra::{Point3, Unit, Vector3};
 
     /// A camera 0.6 m above a table, looking straight down (+z into the table).
     fn table() -> Plane {
@@ -119,7 +113,6 @@ mod tests {
         let low = top_down(0.02, 0.03, 0.03);
         assert!((c.lowest_height(&low) + 0.01).abs() < 1e-9);
         assert!(!c.clears(&low));
-        assert!((c.rise_per_depth(&low) - 1.0).abs() < 1e-9);
     }
 
     #[test]
@@ -131,6 +124,5 @@ mod tests {
         let g = Grasp::new(r, Point3::new(0.0, 0.0, 0.6 - 0.05), 0.04, 0.02);
         let expect = 0.05 - (0.04 + OPENING_MARGIN_M) / 2.0 - 0.01;
         assert!((c.lowest_height(&g) - expect).abs() < 1e-9);
-        assert_eq!(c.rise_per_depth(&g), 0.0);
     }
 }
