@@ -4,6 +4,7 @@
 //! it holds in the evaluator's model, whose fingers are only as far apart as the grasp's width.
 //! This is the check that drops such a grasp, or picks a shallower depth that clears.
 
+use crate::gripper_spec::GripperSpec;
 use crate::workspace::Plane;
 use crate::Grasp;
 
@@ -12,11 +13,9 @@ use crate::Grasp;
 pub const OPENING_MARGIN_M: f64 = 0.02;
 /// The lowest point of the open fingers must stay this far above the table, m.
 pub const MIN_HEIGHT_M: f64 = 0.005;
-/// Finger length from the palm face to the tip, thickness along the closing axis and extent along
-/// the third axis, m (the simulator's gripper).
+/// Finger length from the palm face to the tip, m (the simulator's gripper; the evaluator's model
+/// has no fixed length).
 pub const FINGER_LENGTH_M: f64 = 0.06;
-pub const FINGER_THICKNESS_M: f64 = 0.01;
-pub const FINGER_HEIGHT_M: f64 = 0.02;
 
 /// The open fingers' boxes and how far above the table they must stay.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,17 +36,19 @@ pub struct TableClearance {
 }
 
 impl TableClearance {
-    /// The defaults for `table`: the simulator's gripper (10 cm stroke, fingers 6 cm long, 1 cm
-    /// thick, 2 cm high) opened [`OPENING_MARGIN_M`] wider, [`MIN_HEIGHT_M`] above the table.
+    /// The defaults for `table`: the default gripper's stroke and fingers ([`GripperSpec`]: 10 cm,
+    /// 1 cm thick, 2 cm high, as the simulator's) [`FINGER_LENGTH_M`] long, opened
+    /// [`OPENING_MARGIN_M`] wider, [`MIN_HEIGHT_M`] above the table.
     pub fn new(table: Plane) -> Self {
+        let spec = GripperSpec::default();
         Self {
             table,
             opening_margin_m: OPENING_MARGIN_M,
-            max_opening_m: crate::gripper_spec::GRASPNET_MAX_WIDTH_M,
+            max_opening_m: spec.max_width_m,
             min_height_m: MIN_HEIGHT_M,
             finger_length_m: FINGER_LENGTH_M,
-            finger_thickness_m: FINGER_THICKNESS_M,
-            finger_height_m: FINGER_HEIGHT_M,
+            finger_thickness_m: spec.finger_width_m,
+            finger_height_m: spec.finger_height_m,
         }
     }
 

@@ -291,9 +291,10 @@ impl GeometricBranch {
             .nms(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians()))
     }
 
-    /// The `k` best grasps after NMS (of those that pass `checks`) with the features of the rows they came from (the fused seed
-    /// feature and the per-radius group features, concatenated): the candidates the semantic branch
-    /// chooses from (Sec. III-A, "K geometry-aware grasp candidates").
+    /// The `k` best grasps after NMS (of those that pass `checks`) with the features of the rows
+    /// they came from (the fused seed feature and the per-radius group features, concatenated):
+    /// the candidates the semantic branch chooses from (Sec. III-A, "K geometry-aware grasp
+    /// candidates").
     pub fn candidates(
         &self,
         points: &[Point3<f64>],

@@ -134,7 +134,7 @@ pub fn scene_inputs(
     // Every object gets candidates, so the target always has some to choose. The gripper is
     // checked against everything the camera saw, the table included, and its fingers opened for
     // the approach must clear the table: a grasp whose fingertips reach the table (the depth head's
-    // favourite 3 cm on a lying marker or a bowl's rim) takes its best shallower cell instead. In
+    // favourite 3 cm on a lying marker or a bowl's rim) takes its best cell that clears. In
     // the simulation most of a grounded object's candidates had been rejected at planning as
     // "fingertips at the table", and the robot moved on to another object.
     let checks = CandidateChecks {

@@ -185,6 +185,7 @@ pub fn run_trial_recorded(
     record: &mut dyn FnMut(&Moment),
 ) -> Result<TrialRecord, mmgrasp_data::DataError> {
     let t0 = std::time::Instant::now();
+    let debug = std::env::var("MMGRASP_SIM_DEBUG").is_ok();
     policy.begin_trial(seed);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let count = rng.random_range(OBJECTS.0..=OBJECTS.1);
@@ -222,7 +223,7 @@ pub fn run_trial_recorded(
         for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
             let Executed { attempt: a, reach } = attempt(&mut world, &objects, g, &mut arm);
             if let Attempt::Unreachable { reason } = &a {
-                if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+                if debug {
                     let (t, a) = (g.translation, g.approach());
                     eprintln!(
                         "  rejected at [{:.3}, {:.3}, {:.3}] approach [{:.2}, {:.2}, {:.2}] depth {:.3}: {reason}",
@@ -244,7 +245,7 @@ pub fn run_trial_recorded(
                 break;
             }
         }
-        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+        if debug {
             eprintln!(
                 "action {}: {} candidates, rejected {rejected:?}, then {:?}, reached {:?}",
                 actions.len(),
@@ -265,7 +266,7 @@ pub fn run_trial_recorded(
         let other = |i: usize| Some(i) != lifted;
         let disturbance = largest_displacement(&before, &after, |i| other(i) && reach.reached[i]);
         let drift = largest_displacement(&before, &after, |i| other(i) && !reach.reached[i]);
-        if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+        if debug {
             for (i, (b, a)) in before.iter().zip(&after).enumerate() {
                 if other(i) && (a - b).norm() > DISTURBANCE_M {
                     eprintln!(

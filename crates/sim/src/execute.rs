@@ -587,14 +587,8 @@ mod tests {
             offset: 0.0,
         });
         assert_eq!(c.max_opening_m, crate::gripper::MAX_WIDTH_M);
-        assert_eq!(
-            table_clearance::FINGER_THICKNESS_M,
-            crate::gripper::FINGER_THICKNESS_M
-        );
-        assert_eq!(
-            table_clearance::FINGER_HEIGHT_M,
-            crate::gripper::FINGER_HEIGHT_M
-        );
+        assert_eq!(c.finger_thickness_m, crate::gripper::FINGER_THICKNESS_M);
+        assert_eq!(c.finger_height_m, crate::gripper::FINGER_HEIGHT_M);
         for i in 0..50_u32 {
             let t = f64::from(i);
             let axis = Vector3::new((t * 0.7).sin(), (t * 1.3).cos(), -(t * 0.4).sin().abs());
