@@ -87,6 +87,14 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
     })
 }
 
+/// The warning of a [`GroundedGrasps::doubtful`] answer (CLI and HTTP).
+pub fn doubt(g: &GroundedGrasps, instruction: &str) -> String {
+    format!(
+        "the instruction models doubt that any object in view fits {instruction:?} (probability of none {:.2}): the object may be absent, or of a kind they never learned; check the chosen object before executing",
+        g.none_probability.unwrap_or(1.0)
+    )
+}
+
 /// Prints the result of an instructed prediction.
 pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
     if !g.unknown_words.is_empty() {
@@ -101,6 +109,9 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
             g.none_probability.unwrap_or(1.0)
         );
         return;
+    }
+    if g.doubtful() {
+        println!("warning: {}", doubt(g, instruction));
     }
     let Some(best) = g.chosen() else {
         println!("no grasp candidate in this scene");

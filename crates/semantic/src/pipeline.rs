@@ -225,7 +225,21 @@ pub struct GroundedGrasps {
     pub not_found: bool,
 }
 
+/// At or above this probability of none, an answer that is not refused carries a warning: the
+/// reasoner doubts that any object fits. Shipped models refuse nothing (their threshold is off):
+/// on categories never trained on (a quarter of the simulator's targets) p(none) is near 1 even
+/// when the chosen object is right (docs/semantic-branch.md, 2026-12-20, eleventh session).
+pub const DOUBTFUL_NONE_PROBABILITY: f64 = 0.5;
+
 impl GroundedGrasps {
+    /// Answered, but the reasoner thinks no object fits as likely as not.
+    pub fn doubtful(&self) -> bool {
+        !self.not_found
+            && self
+                .none_probability
+                .is_some_and(|p| p >= DOUBTFUL_NONE_PROBABILITY)
+    }
+
     /// The chosen grasp (None when the geometric branch found no candidate).
     pub fn chosen(&self) -> Option<&RankedGrasp> {
         self.ranked.first()

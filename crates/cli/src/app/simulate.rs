@@ -46,11 +46,28 @@ fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
 /// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
 pub struct MmgraspPolicy {
     pub grounder: Grounder,
+    /// The trial running (for `MMGRASP_SIM_DEBUG`'s lines; trials run side by side).
+    trial: u64,
+    debug: bool,
+}
+
+impl MmgraspPolicy {
+    pub fn new(grounder: Grounder) -> Self {
+        Self {
+            grounder,
+            trial: 0,
+            debug: std::env::var("MMGRASP_SIM_DEBUG").is_ok(),
+        }
+    }
 }
 
 impl Policy for MmgraspPolicy {
     fn name(&self) -> &str {
         "mmgrasp"
+    }
+
+    fn begin_trial(&mut self, seed: u64) {
+        self.trial = seed;
     }
 
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
@@ -62,13 +79,23 @@ impl Policy for MmgraspPolicy {
             .grounder
             .predict(&cloud, rgb, &INTRINSICS, reference, &d.instruction.text)
         {
-            // "Not found": no grasp to try.
-            Ok(g) if g.not_found => Vec::new(),
-            Ok(g) => g
-                .ranked
-                .iter()
-                .map(|r| r.grasp.transformed(&cam.pose))
-                .collect(),
+            Ok(g) => {
+                if self.debug {
+                    // One line per decision, so that a "not found" threshold can be judged offline.
+                    eprintln!(
+                        "trial {}: {:?} p(none) {:?}, not found {}",
+                        self.trial, d.instruction.text, g.none_probability, g.not_found
+                    );
+                }
+                // "Not found": no grasp to try.
+                if g.not_found {
+                    return Vec::new();
+                }
+                g.ranked
+                    .iter()
+                    .map(|r| r.grasp.transformed(&cam.pose))
+                    .collect()
+            }
             Err(e) => {
                 tracing::warn!("mmgrasp policy: {e:#}");
                 Vec::new()
@@ -419,7 +446,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         Ok(g)
     };
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
-        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy { grounder: load()? }),
+        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(load()?)),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
         (PolicyKind::Random, _) => Box::new(RandomGrasps { seed: req.seed }),
         (PolicyKind::Oracle, None) => Box::new(Oracle::new(req.seed)),

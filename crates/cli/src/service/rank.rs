@@ -101,6 +101,9 @@ impl Predictor {
             not_found: g.not_found,
             none_probability: g.none_probability,
         };
+        if g.doubtful() {
+            warnings.push(crate::instructed::doubt(&g, text));
+        }
         if g.not_found {
             warnings.push(format!(
                 "not found: no object in view fits {text:?} (probability of none {:.2}); no grasp returned",
