@@ -95,6 +95,16 @@ impl DecodedCells {
     }
 }
 
+/// A caller's own test of a candidate (same frame as the grasps): e.g. a robot's motion planner.
+#[derive(Clone, Copy)]
+pub struct Feasible<'a>(pub &'a dyn Fn(&Grasp) -> bool);
+
+impl std::fmt::Debug for Feasible<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Feasible(..)")
+    }
+}
+
 /// What a candidate must pass besides NMS.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CandidateChecks<'a> {
@@ -103,6 +113,8 @@ pub struct CandidateChecks<'a> {
     /// The open fingers clear the table: a row whose best (angle, depth) cell does not takes its
     /// best cell that does (a shallower depth, another angle); a row with none is dropped.
     pub clearance: Option<TableClearance>,
+    /// Applied after NMS, best first, so it costs one call per surviving candidate.
+    pub feasible: Option<Feasible<'a>>,
 }
 
 /// The `n` best views of each row of `scores` `[M, V]`, best first: `[M][n]`.
@@ -368,6 +380,7 @@ impl GeometricBranch {
             .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
             .into_iter()
             .map(|j| free[j])
+            .filter(|&i| checks.feasible.is_none_or(|f| (f.0)(&rows.grasps[i])))
             .collect();
         Ok((rows, kept))
     }
@@ -523,6 +536,7 @@ mod tests {
         let checks = CandidateChecks {
             collision_cloud: None,
             clearance: Some(clearance),
+            feasible: None,
         };
         let cleared = net.candidates(&pts, &fwd, usize::MAX, &checks).unwrap();
         assert!(cleared.grasps.grasps.iter().all(|x| clearance.clears(x)));
@@ -530,5 +544,21 @@ mod tests {
         if g.grasps.iter().any(|x| !clearance.clears(x)) {
             assert_ne!(cleared.grasps.grasps, g.grasps);
         }
+        // A caller's own test (a robot's planner): exactly the candidates that pass it, in order.
+        let right = |x: &Grasp| x.translation.x > 0.0;
+        let planned = net
+            .candidates(
+                &pts,
+                &fwd,
+                usize::MAX,
+                &CandidateChecks {
+                    feasible: Some(Feasible(&right)),
+                    ..checks
+                },
+            )
+            .unwrap();
+        let want: Vec<Grasp> = cleared.grasps.grasps.iter().copied().filter(right).collect();
+        assert_eq!(planned.grasps.grasps, want);
+        assert_eq!(planned.features.dims()[0], want.len());
     }
 }

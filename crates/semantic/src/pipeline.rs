@@ -9,7 +9,7 @@ use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::table_clearance::TableClearance;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use mmgrasp_net::input::workspace_and_input;
-use mmgrasp_net::model::{CandidateChecks, GeometricBranch};
+use mmgrasp_net::model::{CandidateChecks, Feasible, GeometricBranch};
 
 use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
@@ -103,13 +103,16 @@ pub fn check_cloud(cloud: &[Point3<f64>]) -> Result<()> {
 }
 
 /// The branch's inputs for a cloud (camera frame, m) and the RGB image the intrinsics project into;
-/// `reference` is the robot's base frame for spatial words (None: the camera's view of the table).
+/// `reference` is the robot's base frame for spatial words (None: the camera's view of the table);
+/// `feasible`, the robot's own test of a candidate (camera frame), e.g. its motion planner: each
+/// object's candidates are then its best that pass.
 #[allow(clippy::too_many_arguments)]
 pub fn scene_inputs(
     cloud: &[Point3<f64>],
     rgb: &RgbImage,
     k: &Intrinsics,
     reference: Option<ReferenceFrame>,
+    feasible: Option<Feasible>,
     geometric: &GeometricBranch,
     image: &ImageEncoder,
     settings: &FrameSettings,
@@ -140,6 +143,7 @@ pub fn scene_inputs(
     let checks = CandidateChecks {
         collision_cloud: Some(cloud),
         clearance: frame.table.map(TableClearance::new),
+        feasible,
     };
     let cands = geometric.candidates_per_group(
         &input,
@@ -289,6 +293,19 @@ impl Grounder {
         self.rank(&self.prepare(cloud, rgb, k, reference)?, instruction)
     }
 
+    /// [`Self::predict`] for a robot that can test candidates itself ([`scene_inputs`]'s
+    /// `feasible`): every object's candidates are ones it can execute.
+    pub fn predict_for_robot(
+        &self,
+        (cloud, rgb, k): (&[Point3<f64>], &RgbImage, &Intrinsics),
+        reference: Option<ReferenceFrame>,
+        feasible: Feasible,
+        instruction: &str,
+    ) -> Result<GroundedGrasps> {
+        let x = self.prepare_with(cloud, rgb, k, reference, Some(feasible))?;
+        self.rank(&x, instruction)
+    }
+
     /// The instruction-independent part: candidates, boxes and image tokens of a frame (to rank
     /// several instructions on one frame without repeating it).
     pub fn prepare(
@@ -298,11 +315,23 @@ impl Grounder {
         k: &Intrinsics,
         reference: Option<ReferenceFrame>,
     ) -> Result<SceneInputs> {
+        self.prepare_with(cloud, rgb, k, reference, None)
+    }
+
+    fn prepare_with(
+        &self,
+        cloud: &[Point3<f64>],
+        rgb: &RgbImage,
+        k: &Intrinsics,
+        reference: Option<ReferenceFrame>,
+        feasible: Option<Feasible>,
+    ) -> Result<SceneInputs> {
         scene_inputs(
             cloud,
             rgb,
             k,
             reference,
+            feasible,
             &self.geometric,
             &self.image,
             &self.settings,

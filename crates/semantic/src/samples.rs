@@ -337,6 +337,7 @@ fn frame_features(
         &rgb,
         &k,
         Some(reference),
+        None,
         enc.geometric,
         enc.image,
         &settings,
@@ -455,6 +456,7 @@ fn box_grasp(
     let checks = mmgrasp_net::model::CandidateChecks {
         collision_cloud: Some(workspace),
         clearance: None,
+        feasible: None,
     };
     let c = enc.geometric.candidates(&input, &fwd, 1, &checks)?;
     Ok(c.grasps.grasps.first().copied())

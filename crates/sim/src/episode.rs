@@ -226,8 +226,8 @@ pub fn run_trial_recorded(
                 if debug {
                     let (t, a) = (g.translation, g.approach());
                     eprintln!(
-                        "  rejected at [{:.3}, {:.3}, {:.3}] approach [{:.2}, {:.2}, {:.2}] depth {:.3}: {reason}",
-                        t.x, t.y, t.z, a.x, a.y, a.z, g.depth
+                        "  rejected at [{:.3}, {:.3}, {:.3}] approach [{:.2}, {:.2}, {:.2}] depth {:.3}, aimed at {:?}: {reason}",
+                        t.x, t.y, t.z, a.x, a.y, a.z, g.depth, aimed_at(&obs, g)
                     );
                 }
                 rejected.push(reason.clone());

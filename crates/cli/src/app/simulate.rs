@@ -16,6 +16,7 @@ use anyhow::{Context, Result};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_net::model::Feasible;
 use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::demonstrations::{
     FEATURES as DEMONSTRATION_FEATURES, INDEX as DEMONSTRATIONS_FILE,
@@ -26,7 +27,7 @@ use mmgrasp_semantic::samples::{labelled_frame, Sample, Stage2Data};
 use mmgrasp_sim::episode::{
     object_points, run_trial_recorded, Decision, Moment, Outcome, Policy, Protocol,
 };
-use mmgrasp_sim::execute::gripper_overlaps;
+use mmgrasp_sim::execute::{gripper_overlaps, plan_grasp};
 use mmgrasp_sim::metrics::{MetricsByAmbiguity, TrialMetrics};
 use mmgrasp_sim::observe::{observe, Observation, INTRINSICS};
 use mmgrasp_sim::policy::{antipodal_on_cloud, closes_on_others, on_points, Oracle, RandomGrasps};
@@ -46,15 +47,20 @@ fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
 /// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
 pub struct MmgraspPolicy {
     pub grounder: Grounder,
+    /// Each object's candidates are its best that the arm's planner accepts from where the arm is
+    /// ([`mmgrasp_sim::execute::plan_grasp`], the test the executor applies), as a robot's own
+    /// motion planner would filter them before the choice.
+    planned: bool,
     /// The trial running (for `MMGRASP_SIM_DEBUG`'s lines; trials run side by side).
     trial: u64,
     debug: bool,
 }
 
 impl MmgraspPolicy {
-    pub fn new(grounder: Grounder) -> Self {
+    pub fn new(grounder: Grounder, planned: bool) -> Self {
         Self {
             grounder,
+            planned,
             trial: 0,
             debug: std::env::var("MMGRASP_SIM_DEBUG").is_ok(),
         }
@@ -75,10 +81,20 @@ impl Policy for MmgraspPolicy {
         let (cloud, rgb) = front_frame(d.observation);
         // Spatial words are in the world frame the instructions were written in.
         let reference = Some(ReferenceFrame::from_base(cam.pose));
-        match self
-            .grounder
-            .predict(&cloud, rgb, &INTRINSICS, reference, &d.instruction.text)
-        {
+        let plans = |g: &Grasp| plan_grasp(d.world, &g.transformed(&cam.pose), &d.arm).is_ok();
+        let text = &d.instruction.text;
+        let answer = if self.planned {
+            self.grounder.predict_for_robot(
+                (&cloud, rgb, &INTRINSICS),
+                reference,
+                Feasible(&plans),
+                text,
+            )
+        } else {
+            self.grounder
+                .predict(&cloud, rgb, &INTRINSICS, reference, text)
+        };
+        match answer {
             Ok(g) => {
                 if self.debug {
                     // One line per decision, so that a "not found" threshold can be judged offline.
@@ -396,6 +412,8 @@ pub struct SimRequest {
     pub protocol: Protocol,
     /// The order in which mmgrasp's policy offers its candidates.
     pub candidate_order: CandidateOrder,
+    /// mmgrasp's candidates filtered by the arm's planner ([`MmgraspPolicy`]).
+    pub planned_candidates: bool,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -405,6 +423,8 @@ pub struct SimSummary {
     pub protocol: Protocol,
     /// mmgrasp's candidate order (other policies ignore it).
     pub candidate_order: CandidateOrder,
+    /// mmgrasp's candidates filtered by the arm's planner (other policies ignore it).
+    pub planned_candidates: bool,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -446,7 +466,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         Ok(g)
     };
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
-        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(load()?)),
+        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(load()?, req.planned_candidates)),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
         (PolicyKind::Random, _) => Box::new(RandomGrasps { seed: req.seed }),
         (PolicyKind::Oracle, None) => Box::new(Oracle::new(req.seed)),
@@ -522,6 +542,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         policy: req.policy,
         protocol: req.protocol,
         candidate_order: req.candidate_order,
+        planned_candidates: req.planned_candidates,
         trials: req.trials,
         first_seed: req.seed,
         successes,

@@ -60,6 +60,11 @@ pub struct SimArgs {
     /// The order in which --policy mmgrasp tries its candidates.
     #[arg(long, value_enum, default_value = "box-first")]
     candidate_order: OrderArg,
+    /// --policy mmgrasp without the arm's planner choosing among each object's candidates (by
+    /// default each object's are its best that the planner accepts; before 2026-12-20 its best
+    /// alone, and the executor then rejected the ones the arm could not follow).
+    #[arg(long)]
+    unplanned_candidates: bool,
 }
 
 /// Runs `mmgrasp sim`.
@@ -76,6 +81,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         semantic,
         protocol,
         candidate_order,
+        unplanned_candidates,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -98,6 +104,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             OrderArg::BoxFirst => mmgrasp_semantic::pipeline::CandidateOrder::BoxFirst,
             OrderArg::Policy => mmgrasp_semantic::pipeline::CandidateOrder::Policy,
         },
+        planned_candidates: !unplanned_candidates,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());
