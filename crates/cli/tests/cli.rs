@@ -396,9 +396,9 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let jsonl = std::fs::read_to_string(demos.join("demonstrations.jsonl")).unwrap();
     let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     let k = first["candidates"].as_array().unwrap().len();
-    // K = 15, or two on each found object when that needs more (a sim scene has at most 10
-    // objects; a few more boxes may be found).
-    let most = 2 * 12;
+    // K = 15, or CANDIDATES_PER_OBJECT on each found object when that needs more (a sim scene
+    // has at most 10 objects; a few more boxes may be found).
+    let most = mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * 12;
     assert!(k > 0 && k <= most, "{k} candidates");
     assert_eq!(first["candidates"][0].as_array().unwrap().len(), 17);
     if let Some(e) = first["expert"].as_u64() {
