@@ -557,7 +557,13 @@ mod tests {
                 },
             )
             .unwrap();
-        let want: Vec<Grasp> = cleared.grasps.grasps.iter().copied().filter(right).collect();
+        let want: Vec<Grasp> = cleared
+            .grasps
+            .grasps
+            .iter()
+            .copied()
+            .filter(right)
+            .collect();
         assert_eq!(planned.grasps.grasps, want);
         assert_eq!(planned.features.dims()[0], want.len());
     }

@@ -409,6 +409,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_answer_is_doubtful_from_half_a_probability_of_none_unless_refused() {
+        let answer = |none: Option<f64>, not_found: bool| GroundedGrasps {
+            ranked: Vec::new(),
+            boxes: Vec::new(),
+            unknown_words: Vec::new(),
+            none_probability: none,
+            not_found,
+        };
+        assert!(!answer(None, false).doubtful());
+        assert!(!answer(Some(0.49), false).doubtful());
+        assert!(answer(Some(DOUBTFUL_NONE_PROBABILITY), false).doubtful());
+        // A refusal is an answer of its own, not a doubtful grasp.
+        assert!(!answer(Some(0.99), true).doubtful());
+    }
+
+    #[test]
     fn bad_clouds_are_errors_that_name_the_problem() {
         let e = check_cloud(&[]).unwrap_err().to_string();
         assert!(e.contains("no points"), "{e}");
