@@ -290,19 +290,21 @@ impl Grounder {
         reference: Option<ReferenceFrame>,
         instruction: &str,
     ) -> Result<GroundedGrasps> {
-        self.rank(&self.prepare(cloud, rgb, k, reference)?, instruction)
+        self.predict_for_robot(cloud, rgb, k, reference, None, instruction)
     }
 
-    /// [`Self::predict`] for a robot that can test candidates itself ([`scene_inputs`]'s
-    /// `feasible`): every object's candidates are ones it can execute.
+    /// [`Self::predict`] for a robot that may test candidates itself ([`scene_inputs`]'s
+    /// `feasible`): every object's candidates are then ones it can execute.
     pub fn predict_for_robot(
         &self,
-        (cloud, rgb, k): (&[Point3<f64>], &RgbImage, &Intrinsics),
+        cloud: &[Point3<f64>],
+        rgb: &RgbImage,
+        k: &Intrinsics,
         reference: Option<ReferenceFrame>,
-        feasible: Feasible,
+        feasible: Option<Feasible>,
         instruction: &str,
     ) -> Result<GroundedGrasps> {
-        let x = self.prepare_with(cloud, rgb, k, reference, Some(feasible))?;
+        let x = self.prepare_with(cloud, rgb, k, reference, feasible)?;
         self.rank(&x, instruction)
     }
 

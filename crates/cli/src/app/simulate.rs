@@ -82,19 +82,14 @@ impl Policy for MmgraspPolicy {
         // Spatial words are in the world frame the instructions were written in.
         let reference = Some(ReferenceFrame::from_base(cam.pose));
         let plans = |g: &Grasp| plan_grasp(d.world, &g.transformed(&cam.pose), &d.arm).is_ok();
-        let text = &d.instruction.text;
-        let answer = if self.planned {
-            self.grounder.predict_for_robot(
-                (&cloud, rgb, &INTRINSICS),
-                reference,
-                Feasible(&plans),
-                text,
-            )
-        } else {
-            self.grounder
-                .predict(&cloud, rgb, &INTRINSICS, reference, text)
-        };
-        match answer {
+        match self.grounder.predict_for_robot(
+            &cloud,
+            rgb,
+            &INTRINSICS,
+            reference,
+            self.planned.then_some(Feasible(&plans)),
+            &d.instruction.text,
+        ) {
             Ok(g) => {
                 if self.debug {
                     // One line per decision, so that a "not found" threshold can be judged offline.
