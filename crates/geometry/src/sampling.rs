@@ -9,24 +9,23 @@ pub fn farthest_point_sampling(points: &[Point3<f64>], max: usize, min_spacing: 
         return Vec::new();
     }
     let mut chosen = vec![0usize];
-    let mut dist: Vec<f64> = points
-        .iter()
-        .map(|p| (p - points[0]).norm_squared())
-        .collect();
+    let mut dist = vec![f64::INFINITY; points.len()];
+    let mut q = points[0];
     while chosen.len() < max {
-        let (i, d) =
-            dist.iter().enumerate().fold(
-                (0, f64::NEG_INFINITY),
-                |b, (i, &d)| if d > b.1 { (i, d) } else { b },
-            );
+        // One pass: fold the last pick into the distances and find the farthest point (the first
+        // of equals, as a separate scan would).
+        let (mut i, mut d) = (0, f64::NEG_INFINITY);
+        for (j, (dj, p)) in dist.iter_mut().zip(points).enumerate() {
+            *dj = dj.min((p - q).norm_squared());
+            if *dj > d {
+                (i, d) = (j, *dj);
+            }
+        }
         if d.sqrt() < min_spacing {
             break;
         }
         chosen.push(i);
-        let q = points[i];
-        for (dj, p) in dist.iter_mut().zip(points) {
-            *dj = dj.min((p - q).norm_squared());
-        }
+        q = points[i];
     }
     chosen
 }
@@ -47,22 +46,21 @@ pub fn utility_farthest_point_sampling(
     let weight: Vec<f64> = utility.iter().map(|u| u.exp()).collect();
     let first = (0..points.len()).fold(0, |b, i| if utility[i] > utility[b] { i } else { b });
     let mut chosen = vec![first];
-    let mut dist: Vec<f64> = points.iter().map(|p| (p - points[first]).norm()).collect();
+    let mut dist = vec![f64::INFINITY; points.len()];
+    let mut q = points[first];
     while chosen.len() < m.min(points.len()) {
-        let next = (0..points.len()).fold(None, |b: Option<(usize, f64)>, i| {
-            let s = dist[i] * weight[i];
-            if dist[i] > 0.0 && b.is_none_or(|(_, bs)| s > bs) {
-                Some((i, s))
-            } else {
-                b
+        // One pass: fold the last pick into the distances and find the best weighted one.
+        let mut next: Option<(usize, f64)> = None;
+        for (i, ((dj, p), w)) in dist.iter_mut().zip(points).zip(&weight).enumerate() {
+            *dj = dj.min((p - q).norm());
+            let s = *dj * w;
+            if *dj > 0.0 && next.is_none_or(|(_, bs)| s > bs) {
+                next = Some((i, s));
             }
-        });
+        }
         let Some((i, _)) = next else { break };
         chosen.push(i);
-        let q = points[i];
-        for (dj, p) in dist.iter_mut().zip(points) {
-            *dj = dj.min((p - q).norm());
-        }
+        q = points[i];
     }
     chosen
 }
@@ -90,6 +88,76 @@ mod tests {
         s.sort_unstable();
         s.dedup();
         assert_eq!(s.len(), all.len());
+    }
+
+    #[test]
+    fn one_pass_sampling_picks_as_the_two_pass_definition() {
+        // The plain definition: update every distance, then scan for the first farthest point.
+        let reference = |pts: &[Point3<f64>], max: usize| {
+            let mut chosen = vec![0usize];
+            let mut dist: Vec<f64> = pts.iter().map(|p| (p - pts[0]).norm_squared()).collect();
+            while chosen.len() < max {
+                let (i, _) = dist
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0, f64::NEG_INFINITY),
+                        |b, (i, &d)| {
+                            if d > b.1 {
+                                (i, d)
+                            } else {
+                                b
+                            }
+                        },
+                    );
+                chosen.push(i);
+                for (dj, p) in dist.iter_mut().zip(pts) {
+                    *dj = dj.min((p - pts[i]).norm_squared());
+                }
+            }
+            chosen
+        };
+        // A grid (many equal distances) and an irregular cloud.
+        let grid: Vec<Point3<f64>> = (0..216)
+            .map(|i| Point3::new((i % 6) as f64, ((i / 6) % 6) as f64, (i / 36) as f64))
+            .collect();
+        let irregular: Vec<Point3<f64>> = (0..500)
+            .map(|i| {
+                let t = i as f64 * 0.618;
+                Point3::new((t * 1.3).sin(), (t * 0.7).cos(), (t * 2.1).sin() * 0.3)
+            })
+            .collect();
+        // Utility-weighted: distances updated, then the best weighted among those not chosen.
+        let utility_reference = |pts: &[Point3<f64>], u: &[f64], m: usize| {
+            let w: Vec<f64> = u.iter().map(|u| u.exp()).collect();
+            let first = (0..pts.len()).fold(0, |b, i| if u[i] > u[b] { i } else { b });
+            let mut chosen = vec![first];
+            let mut dist: Vec<f64> = pts.iter().map(|p| (p - pts[first]).norm()).collect();
+            while chosen.len() < m {
+                let next = (0..pts.len()).fold(None, |b: Option<(usize, f64)>, i| {
+                    let s = dist[i] * w[i];
+                    if dist[i] > 0.0 && b.is_none_or(|(_, bs)| s > bs) {
+                        Some((i, s))
+                    } else {
+                        b
+                    }
+                });
+                let Some((i, _)) = next else { break };
+                chosen.push(i);
+                for (dj, p) in dist.iter_mut().zip(pts) {
+                    *dj = dj.min((p - pts[i]).norm());
+                }
+            }
+            chosen
+        };
+        for pts in [grid, irregular] {
+            assert_eq!(farthest_point_sampling(&pts, 60, 0.0), reference(&pts, 60));
+            let u: Vec<f64> = (0..pts.len()).map(|i| ((i * 7) % 5) as f64 * 0.4).collect();
+            assert_eq!(
+                utility_farthest_point_sampling(&pts, &u, 60),
+                utility_reference(&pts, &u, 60)
+            );
+        }
     }
 
     #[test]

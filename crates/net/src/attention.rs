@@ -9,6 +9,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, VarBuilder};
 
+use crate::attention_inference::{eq9, Eq9Inputs};
+use crate::cpu_kernel::with_width;
 use crate::fused::{
     bias_relu, neighbour_diff_add, neighbour_diff_relu, neighbour_gather_add, softmax_weighted_sum,
 };
@@ -96,6 +98,9 @@ impl SharedVectorAttention {
         knn: &Tensor,
         shared: Option<&Tensor>,
     ) -> Result<Tensor> {
+        if let Some(y) = self.forward_untracked(x, pos, knn, shared)? {
+            return Ok(y);
+        }
         let k = knn.dim(1)?;
         // Δ = θ(p_i − p_j), θ's first layer applied per point: W p_i + b − W p_j. Pairs: [N·K, C].
         let w1p = pos.matmul(&self.delta_hidden.weight().t()?)?;
@@ -113,6 +118,80 @@ impl SharedVectorAttention {
         // ρ over the neighbours with the φ(φ_share) bias, and the weighted sum, fused (candle 0.11's
         // `softmax_last_dim` would have no gradient; the composed `ops::softmax` is the test reference).
         softmax_weighted_sum(&logits, &values, &self.bias(shared, k, x)?)
+    }
+}
+
+impl SharedVectorAttention {
+    /// Every tensor the layer reads, for the "does anything need a gradient" test.
+    fn parameters(&self) -> Vec<&Tensor> {
+        let mut p = Vec::new();
+        for l in [
+            &self.psi1,
+            &self.psi2,
+            &self.psi3,
+            &self.psi4_hidden,
+            &self.psi4_out,
+            &self.delta_hidden,
+            &self.delta_out,
+        ]
+        .into_iter()
+        .chain(&self.phi)
+        {
+            p.push(l.weight());
+            p.extend(l.bias());
+        }
+        p
+    }
+
+    /// Eq. 9 by [`crate::attention_inference`] when nothing needs a gradient, on the CPU in f32 at
+    /// a compiled width; `None` otherwise (then the training form runs).
+    fn forward_untracked(
+        &self,
+        x: &Tensor,
+        pos: &Tensor,
+        knn: &Tensor,
+        shared: Option<&Tensor>,
+    ) -> Result<Option<Tensor>> {
+        let inputs = [x, pos, knn].into_iter().chain(shared);
+        let untracked = inputs.chain(self.parameters()).all(|t| !t.track_op());
+        if !(untracked && x.device().is_cpu() && x.dtype() == candle_core::DType::F32) {
+            return Ok(None);
+        }
+        let (n, k) = knn.dims2()?;
+        let host = |t: &Tensor| -> Result<Vec<f32>> { t.contiguous()?.flatten_all()?.to_vec1() };
+        let delta_bias = self.delta_out.bias().expect("delta.2 has a bias");
+        let query = host(&self.psi1.forward(x)?.broadcast_add(delta_bias)?)?;
+        let key = host(&self.psi2.forward(x)?)?;
+        let value = host(&self.psi3.forward(x)?.broadcast_add(delta_bias)?)?;
+        let theta_centre = host(&self.delta_hidden.forward(pos)?)?;
+        let theta_neighbour = host(&pos.matmul(&self.delta_hidden.weight().t()?)?)?;
+        let knn_host: Vec<u32> = knn.flatten_all()?.to_vec1()?;
+        let (theta_out, psi4_hidden, psi4_out) = (
+            host(self.delta_out.weight())?,
+            host(self.psi4_hidden.weight())?,
+            host(self.psi4_out.weight())?,
+        );
+        let psi4_hidden_bias = host(self.psi4_hidden.bias().expect("psi4.0 has a bias"))?;
+        let rank_bias = host(&self.bias(shared, k, x)?)?;
+        let inputs = Eq9Inputs {
+            theta_centre: &theta_centre,
+            theta_neighbour: &theta_neighbour,
+            query: &query,
+            key: &key,
+            value: &value,
+            knn: &knn_host,
+            neighbours: k,
+            theta_out: &theta_out,
+            psi4_hidden: &psi4_hidden,
+            psi4_hidden_bias: &psi4_hidden_bias,
+            psi4_out: &psi4_out,
+            rank_bias: &rank_bias,
+        };
+        let c = self.channels;
+        let Some(out) = with_width!(c, C => Some(eq9::<C>(&inputs)), None) else {
+            return Ok(None);
+        };
+        Ok(Some(Tensor::from_vec(out, (n, c), x.device())?))
     }
 }
 
@@ -146,11 +225,15 @@ mod tests {
     }
 
     fn fixture(neighbours: usize, k: usize) -> Fixture {
+        fixture_of_width(neighbours, k, 8)
+    }
+
+    fn fixture_of_width(neighbours: usize, k: usize, channels: usize) -> Fixture {
         let dev = Device::Cpu;
         let map = VarMap::new();
         let vb = VarBuilder::from_varmap(&map, DType::F32, &dev);
         let cfg = AttentionConfig {
-            channels: 8,
+            channels,
             neighbours,
             shared_dim: 4,
         };
@@ -171,7 +254,7 @@ mod tests {
         Fixture {
             map,
             layer,
-            x: Tensor::randn(0f32, 1.0, (40, 8), &dev).unwrap(),
+            x: Tensor::randn(0f32, 1.0, (40, channels), &dev).unwrap(),
             pos,
             knn,
             shared: Var::randn(0f32, 1.0, 4, &dev).unwrap(),
@@ -226,6 +309,42 @@ mod tests {
             .unwrap();
         let err = crate::grad_check::max_abs_diff(&y, &literal_eq9(&f));
         assert!(err < 1e-5, "max error {err}");
+    }
+
+    #[test]
+    fn inference_pass_equals_eq9_evaluated_literally() {
+        // Widths in one and in two output blocks, an even and an odd neighbourhood.
+        for (channels, k) in [(8, 6), (8, 5), (64, 6)] {
+            let f = fixture_of_width(6, k, channels);
+            // The same parameters, detached (as a loaded checkpoint): nothing tracks gradients.
+            let detached: std::collections::HashMap<String, Tensor> = f
+                .map
+                .data()
+                .lock()
+                .unwrap()
+                .iter()
+                .map(|(name, v)| (name.clone(), v.as_tensor().detach()))
+                .collect();
+            let cfg = AttentionConfig {
+                channels,
+                neighbours: 6,
+                shared_dim: 4,
+            };
+            let vb = VarBuilder::from_tensors(detached, DType::F32, &Device::Cpu);
+            let loaded = SharedVectorAttention::load(vb.pp("enc0"), &cfg).unwrap();
+            let shared = f.shared.as_tensor().detach();
+            let y = loaded
+                .forward_untracked(&f.x, &f.pos, &f.knn, Some(&shared))
+                .unwrap()
+                .expect("the inference pass runs");
+            let err = crate::grad_check::max_abs_diff(&y, &literal_eq9(&f));
+            assert!(err < 1e-5, "C {channels}, K {k}: max error {err}");
+            // With a Var anywhere the training form runs instead.
+            let tracked =
+                f.layer
+                    .forward_untracked(&f.x, &f.pos, &f.knn, Some(f.shared.as_tensor()));
+            assert!(tracked.unwrap().is_none());
+        }
     }
 
     #[test]

@@ -11,6 +11,7 @@ use mmgrasp_geometry::{Point3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::cylinder_pointnet::cylinder_pointnet_max;
 use crate::manifold::{multi_manifold_regulariser, poincare_exp0, sphere_exp_north};
 
 /// Sizes of the heads.
@@ -232,7 +233,7 @@ impl GraspHeads {
     pub fn forward(&self, seed_feats: &Tensor, groups: &CylinderGroups) -> Result<GraspPrediction> {
         let mut per_radius = Vec::with_capacity(self.groups.len());
         for ((a, b), loc) in self.groups.iter().zip(&groups.local) {
-            per_radius.push(b.forward(&a.forward(loc)?.relu()?)?.max(2)?); // [M, A, G]
+            per_radius.push(cylinder_pointnet_max(loc, a, b)?); // [M, A, G]
         }
         let (m, c) = seed_feats.dims2()?;
         per_radius.push(

@@ -6,6 +6,7 @@ use candle_core::{Device, Result, Tensor};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::sampling::farthest_point_sampling;
 use mmgrasp_geometry::Point3;
+use rayon::prelude::*;
 
 /// Neighbours used to interpolate a coarse level's features onto a finer one.
 pub const UP_NEIGHBOURS: usize = 3;
@@ -45,14 +46,15 @@ fn knn(
 ) -> Result<Tensor> {
     let k = k.min(available).max(1);
     let nz = std::num::NonZero::new(k).expect("k >= 1");
-    let mut idx = Vec::with_capacity(queries.len() * k);
-    for q in queries {
-        idx.extend(
+    // Queries are independent: in parallel, collected in query order.
+    let idx: Vec<u32> = queries
+        .par_iter()
+        .flat_map_iter(|q| {
             tree.nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], nz)
-                .iter()
-                .map(|n| n.item as u32),
-        );
-    }
+                .into_iter()
+                .map(|n| n.item as u32)
+        })
+        .collect();
     Tensor::from_vec(idx, (queries.len(), k), device)
 }
 
@@ -97,19 +99,20 @@ impl Hierarchy {
                 let coarse = &clouds[l + 1];
                 let kk = UP_NEIGHBOURS.min(coarse.len());
                 let nz = std::num::NonZero::new(kk).expect("coarse level non-empty");
-                let (mut idx, mut w) = (Vec::new(), Vec::new());
-                for q in cloud {
-                    let nn = trees[l + 1].nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], nz);
-                    let inv: Vec<f64> = nn
-                        .iter()
-                        .map(|n| 1.0 / (n.distance.sqrt() + 1e-8))
-                        .collect();
-                    let s: f64 = inv.iter().sum();
-                    for (n, iw) in nn.iter().zip(&inv) {
-                        idx.push(n.item as u32);
-                        w.push((iw / s) as f32);
-                    }
-                }
+                let (idx, w): (Vec<u32>, Vec<f32>) = cloud
+                    .par_iter()
+                    .flat_map_iter(|q| {
+                        let nn = trees[l + 1].nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], nz);
+                        let inv: Vec<f64> = nn
+                            .iter()
+                            .map(|n| 1.0 / (n.distance.sqrt() + 1e-8))
+                            .collect();
+                        let s: f64 = inv.iter().sum();
+                        nn.into_iter()
+                            .zip(inv)
+                            .map(move |(n, iw)| (n.item as u32, (iw / s) as f32))
+                    })
+                    .unzip();
                 Some((
                     Tensor::from_vec(idx, (cloud.len(), kk), device)?,
                     Tensor::from_vec(w, (cloud.len(), kk, 1), device)?,

@@ -7,8 +7,11 @@
 
 pub mod adam;
 pub mod attention;
+mod attention_inference;
 pub mod checkpoint;
 pub mod collision;
+mod cpu_kernel;
+pub mod cylinder_pointnet;
 pub mod ema;
 pub mod encoder;
 pub mod fused;
