@@ -339,25 +339,21 @@ fn bad_input_is_a_clear_error() {
     assert!(!o.status.success());
 }
 
+/// One seeded simulation trial (seed 3) of `policy`, written to `out`.
+fn sim_args<'a>(policy: &'a str, out: &'a std::path::Path) -> Vec<&'a str> {
+    let out = out.to_str().unwrap();
+    vec![
+        "sim", "--trials", "1", "--seed", "3", "--policy", policy, "--out", out,
+    ]
+}
+
 #[test]
 fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("sim");
     let rec = tmp.path().join("rec");
     let demos = tmp.path().join("demos");
-    let args = |policy: &'static str| {
-        vec![
-            "sim",
-            "--trials",
-            "1",
-            "--seed",
-            "3",
-            "--policy",
-            policy,
-            "--out",
-            out.to_str().unwrap(),
-        ]
-    };
+    let args = |policy: &'static str| sim_args(policy, &out);
     let mut a = args("oracle");
     a.extend([
         "--record",
@@ -438,6 +434,42 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let o = mmgrasp(&bad);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--policy oracle"));
+}
+
+/// `mmgrasp sim --policy mmgrasp`: the shipped models in the loop (instruction, the three cameras'
+/// frame, the semantic branch's choice among candidates the arm's planner accepts), seeded.
+#[test]
+fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |out: &std::path::Path| {
+        let o = mmgrasp(&sim_args("mmgrasp", out));
+        assert!(
+            o.status.success(),
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let read = |name: &str| -> serde_json::Value {
+            serde_json::from_slice(&std::fs::read(out.join(name)).unwrap()).unwrap()
+        };
+        (read("summary.json"), read("trial_0003.json"))
+    };
+    let (summary, trial) = run(&tmp.path().join("a"));
+    assert_eq!(summary["policy"], "mmgrasp");
+    assert_eq!(summary["planned_candidates"], true);
+    assert_eq!(summary["candidate_order"], "box-first");
+    assert_eq!(summary["trials"], 1);
+    // Every action aimed at an object of the scene.
+    let ids: Vec<&serde_json::Value> = trial["object_ids"].as_array().unwrap().iter().collect();
+    let actions = trial["actions"].as_array().unwrap();
+    assert!(!actions.is_empty());
+    for a in actions {
+        assert!(ids.contains(&&a["aimed_id"]), "{a}");
+    }
+    // Same seed, same decisions and outcome.
+    let (_, again) = run(&tmp.path().join("b"));
+    assert_eq!(trial["actions"], again["actions"]);
+    assert_eq!(trial["outcome"], again["outcome"]);
 }
 
 /// `mmgrasp predict` on a robot's files: the sample RGB-D frame with its camera file (base frame,

@@ -188,31 +188,14 @@ pub(crate) fn row<const C: usize>(x: &[f32], i: usize) -> &[f32; C] {
 /// `c` is one of the compiled widths, else `fallback`.
 macro_rules! with_width {
     ($c:expr, $C:ident => $body:expr, $fallback:expr) => {
+        $crate::cpu_kernel::with_width!(@ $c, $C, $body, $fallback, [8, 16, 24, 32, 64, 128])
+    };
+    (@ $c:expr, $C:ident, $body:expr, $fallback:expr, [$($w:literal),*]) => {
         match $c {
-            8 => {
-                const $C: usize = 8;
+            $($w => {
+                const $C: usize = $w;
                 $body
-            }
-            16 => {
-                const $C: usize = 16;
-                $body
-            }
-            24 => {
-                const $C: usize = 24;
-                $body
-            }
-            32 => {
-                const $C: usize = 32;
-                $body
-            }
-            64 => {
-                const $C: usize = 64;
-                $body
-            }
-            128 => {
-                const $C: usize = 128;
-                $body
-            }
+            })*
             _ => $fallback,
         }
     };
