@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use mmgrasp_data::image::RgbImage;
 
 use crate::assets::require;
+use crate::depthwise;
 use crate::error::{Error, Result};
 use crate::torch_legacy::read_legacy_pth;
 
@@ -129,9 +130,22 @@ impl Module for ConvBn {
     /// `[B, C_in, H, W]` → `[B, C_out, ⌈H/s⌉, ⌈W/s⌉]`.
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let k = self.weight.dim(3)?;
-        let (_, _, h, w) = x.dims4()?;
+        let (_, c, h, w) = x.dims4()?;
         let (t, b) = same_padding(h, k, self.stride);
         let (l, r) = same_padding(w, k, self.stride);
+        if self.groups == c && self.groups > 1 && depthwise::applies(x, &[&self.weight, &self.bias])
+        {
+            let host = |t: &Tensor| -> candle_core::Result<Vec<f32>> { t.flatten_all()?.to_vec1() };
+            return x.contiguous()?.apply_op1_no_bwd(&depthwise::Depthwise {
+                weight: host(&self.weight)?,
+                bias: host(&self.bias)?,
+                k,
+                stride: self.stride,
+                pad: (t, l),
+                out_hw: (h.div_ceil(self.stride), w.div_ceil(self.stride)),
+                relu6: self.relu6,
+            });
+        }
         let x = x.pad_with_zeros(2, t, b)?.pad_with_zeros(3, l, r)?;
         let y = x
             .conv2d(&self.weight, 0, self.stride, 1, self.groups)?
@@ -378,4 +392,47 @@ pub fn ensure_safetensors(dir: &Path) -> Result<PathBuf> {
         reason: format!("cannot move the converted weights into place: {e}"),
     })?;
     Ok(st)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The depthwise kernel against candle's grouped convolution (a Var weight takes that path),
+    /// for the encoder's kernel sizes and strides, odd and even planes (TF "SAME" padding differs).
+    #[test]
+    fn depthwise_kernel_equals_candles_grouped_convolution() {
+        let dev = Device::Cpu;
+        for (k, stride, relu6, (h, w)) in [
+            (3, 1, true, (9, 12)),
+            (3, 2, false, (9, 12)),
+            (5, 2, true, (10, 7)),
+            (5, 1, false, (6, 6)),
+        ] {
+            let c = 6;
+            let weight = Tensor::randn(0f32, 1.0, (c, 1, k, k), &dev).unwrap();
+            let bias = Tensor::randn(0f32, 1.0, (1, c, 1, 1), &dev).unwrap();
+            let x = Tensor::randn(0f32, 2.0, (2, c, h, w), &dev).unwrap();
+            let conv = |weight: Tensor| ConvBn {
+                weight,
+                bias: bias.clone(),
+                stride,
+                groups: c,
+                relu6,
+            };
+            let fast = conv(weight.clone()).forward(&x).unwrap();
+            let var = candle_core::Var::from_tensor(&weight).unwrap();
+            let reference = conv(var.as_tensor().clone()).forward(&x).unwrap();
+            assert_eq!(fast.dims(), reference.dims());
+            let err = (fast - reference)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(err < 1e-5, "k {k} stride {stride} {h}x{w}: max error {err}");
+        }
+    }
 }

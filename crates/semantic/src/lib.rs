@@ -12,6 +12,7 @@ pub mod branch;
 pub mod cascade;
 pub mod cross_attention;
 pub mod demonstrations;
+mod depthwise;
 pub mod error;
 pub mod feature_file;
 pub mod grounding;
