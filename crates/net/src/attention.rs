@@ -154,7 +154,9 @@ impl SharedVectorAttention {
     ) -> Result<Option<Tensor>> {
         let inputs = [x, pos, knn].into_iter().chain(shared);
         let untracked = inputs.chain(self.parameters()).all(|t| !t.track_op());
-        if !(untracked && x.device().is_cpu() && x.dtype() == candle_core::DType::F32) {
+        let c = self.channels;
+        let compiled = with_width!(c, C => C == c, false);
+        if !(compiled && untracked && x.device().is_cpu() && x.dtype() == candle_core::DType::F32) {
             return Ok(None);
         }
         let (n, k) = knn.dims2()?;
@@ -166,6 +168,9 @@ impl SharedVectorAttention {
         let theta_centre = host(&self.delta_hidden.forward(pos)?)?;
         let theta_neighbour = host(&pos.matmul(&self.delta_hidden.weight().t()?)?)?;
         let knn_host: Vec<u32> = knn.flatten_all()?.to_vec1()?;
+        if let Some(j) = knn_host.iter().find(|&&j| j as usize >= n) {
+            candle_core::bail!("attention: neighbour index {j} of {n} points");
+        }
         let (theta_out, psi4_hidden, psi4_out) = (
             host(self.delta_out.weight())?,
             host(self.psi4_hidden.weight())?,
@@ -187,10 +192,7 @@ impl SharedVectorAttention {
             psi4_out: &psi4_out,
             rank_bias: &rank_bias,
         };
-        let c = self.channels;
-        let Some(out) = with_width!(c, C => Some(eq9::<C>(&inputs)), None) else {
-            return Ok(None);
-        };
+        let out = with_width!(c, C => eq9::<C>(&inputs), unreachable!("checked above"));
         Ok(Some(Tensor::from_vec(out, (n, c), x.device())?))
     }
 }

@@ -12,7 +12,7 @@ use mmgrasp_semantic::grounding::{logits, score, summarise, train};
 use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
 use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::objects::OBJECT_FEATURES;
-use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
+use mmgrasp_semantic::reasoner::{reasoner_loss, ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::{init, load_prefixed, Schedule};
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::generate::{generate, GenerateConfig};
@@ -99,10 +99,31 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         batch: 4,
         seed: 0,
     };
+    // The loss over the whole set, before and after (an epoch's running loss over shuffled
+    // batches of 4 is too noisy to compare: the last epoch's can jump by a third). Ten epochs
+    // take it from 1.69 to 1.17 (2026-12-21); a fifth off is a clear fall.
+    let set_loss = || {
+        let losses: Vec<f64> = set
+            .samples
+            .iter()
+            .filter_map(|s| {
+                let rows = set.correct_rows(s);
+                (!rows.is_empty()).then(|| {
+                    reasoner_loss(&logits(&net, &set, s).unwrap(), &rows)
+                        .unwrap()
+                        .to_scalar::<f32>()
+                        .unwrap() as f64
+                })
+            })
+            .collect();
+        losses.iter().sum::<f64>() / losses.len() as f64
+    };
+    let before = set_loss();
     let logs = train(&net, &map, &set, schedule, 0, |_, _| Ok(())).unwrap();
+    let after = set_loss();
     assert!(
-        logs[9].loss < 0.7 * logs[0].loss,
-        "loss {:?}",
+        after < 0.8 * before,
+        "set loss {before} -> {after}; epochs {:?}",
         logs.iter().map(|l| l.loss).collect::<Vec<_>>()
     );
     let s = summarise(&score(&net, &set, Phrasing::Seen).unwrap(), 0.5);
