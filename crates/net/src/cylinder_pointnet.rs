@@ -14,6 +14,7 @@ use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
 use candle_nn::Linear;
 
 use crate::cpu_kernel::{par_rows, relu, transposed, vecmat2, with_width, MulAdd, RowBlock};
+use crate::fused::contiguous_f32;
 
 /// Cylinders per parallel task (a few hundred keeps both cores busy without a task per cylinder).
 const CYLINDERS_PER_TASK: usize = 64;
@@ -132,12 +133,7 @@ impl<const G: usize> CustomOp1 for FusedPointNet<G> {
     }
 
     fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let CpuStorage::F32(v) = storage else {
-            candle_core::bail!("cylinder pointnet: f32 only")
-        };
-        let Some((a, b)) = layout.contiguous_offsets() else {
-            candle_core::bail!("cylinder pointnet: contiguous input only")
-        };
+        let x = contiguous_f32(storage, layout, self.name())?;
         let (m, angles, s, three) = layout.shape().dims4()?;
         if three != 3 || s == 0 {
             candle_core::bail!(
@@ -147,7 +143,7 @@ impl<const G: usize> CustomOp1 for FusedPointNet<G> {
         }
         let rows = Cylinders {
             net: self,
-            x: &v[a..b],
+            x,
             samples: s,
         };
         let out = par_rows(&rows, m * angles, CYLINDERS_PER_TASK);

@@ -11,7 +11,8 @@
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-fn slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+/// The f32 values of a custom op's contiguous CPU input; `what` names the op in the error.
+pub fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
     let CpuStorage::F32(v) = s else {
         candle_core::bail!("{what}: f32 only")
     };
@@ -123,13 +124,13 @@ impl CustomOp3 for PairOp {
     ) -> Result<(CpuStorage, Shape)> {
         let name = self.name();
         let (n, width) = l1.shape().dims2()?;
-        let feats = slice(s1, l1, name)?;
+        let feats = contiguous_f32(s1, l1, name)?;
         let (idx, k, extra) = match self.0 {
             Pair::DiffRelu => (indices(s3, l3)?, l3.shape().dims2()?.1, None),
             _ => (
                 indices(s2, l2)?,
                 l2.shape().dims2()?.1,
-                Some(slice(s3, l3, name)?),
+                Some(contiguous_f32(s3, l3, name)?),
             ),
         };
         let (centre, off, stride) = self.split(width);
@@ -139,7 +140,7 @@ impl CustomOp3 for PairOp {
             width
         };
         let nb_feats: &[f32] = if self.0 == Pair::DiffRelu {
-            slice(s2, l2, name)?
+            contiguous_f32(s2, l2, name)?
         } else {
             feats
         };
@@ -349,7 +350,10 @@ impl CustomOp2 for BiasRelu {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (x, b) = (slice(s1, l1, self.name())?, slice(s2, l2, self.name())?);
+        let (x, b) = (
+            contiguous_f32(s1, l1, self.name())?,
+            contiguous_f32(s2, l2, self.name())?,
+        );
         let c = b.len();
         let mut out = vec![0f32; x.len()];
         out.par_chunks_mut(c)
@@ -464,9 +468,9 @@ impl CustomOp3 for SoftmaxWeightedSum {
     ) -> Result<(CpuStorage, Shape)> {
         let name = self.name();
         let (logits, values, bias) = (
-            slice(s1, l1, name)?,
-            slice(s2, l2, name)?,
-            slice(s3, l3, name)?,
+            contiguous_f32(s1, l1, name)?,
+            contiguous_f32(s2, l2, name)?,
+            contiguous_f32(s3, l3, name)?,
         );
         let (k, c) = l3.shape().dims2()?;
         let n = l1.shape().dims2()?.0 / k;

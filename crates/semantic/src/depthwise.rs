@@ -8,6 +8,7 @@
 //! gradient take candle's path, which is also the reference of the test.
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use mmgrasp_net::fused::contiguous_f32;
 use rayon::prelude::*;
 
 /// A depthwise layer's parameters: `weight` `[C, 1, k, k]`, `bias` `[C]`.
@@ -78,12 +79,7 @@ impl CustomOp1 for Depthwise {
     }
 
     fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let CpuStorage::F32(v) = storage else {
-            candle_core::bail!("depthwise convolution: f32 only")
-        };
-        let Some((a, b)) = layout.contiguous_offsets() else {
-            candle_core::bail!("depthwise convolution: contiguous input only")
-        };
+        let x = contiguous_f32(storage, layout, self.name())?;
         let (batch, c, h, w) = layout.shape().dims4()?;
         if c != self.bias.len() {
             candle_core::bail!(
@@ -92,7 +88,6 @@ impl CustomOp1 for Depthwise {
             );
         }
         let (oh, ow) = self.out_hw;
-        let x = &v[a..b];
         let mut out = vec![0f32; batch * c * oh * ow];
         out.par_chunks_mut(oh * ow)
             .zip(x.par_chunks(h * w))
