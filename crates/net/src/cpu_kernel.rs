@@ -4,7 +4,9 @@
 //! them, and for the x86-64 baseline (SSE2) or any other target. gemm (candle's matrix products)
 //! dispatches the same way; a hand loop is needed here because the products are per neighbour
 //! pair or per cylinder point, 16-128 channels wide, chained with ReLUs and gathers that would
-//! otherwise each be a pass over memory.
+//! otherwise each be a pass over memory. The two builds round differently in the last bits (one FMA
+//! against a multiply and an add), as gemm's do: on one machine the same input gives the same
+//! bytes; across CPUs with and without FMA, outputs agree to ~1e-6.
 
 use rayon::prelude::*;
 
