@@ -12,7 +12,8 @@ use candle_nn::{linear, linear_no_bias, Linear, VarBuilder};
 use crate::attention_inference::{eq9, Eq9Inputs};
 use crate::cpu_kernel::with_width;
 use crate::fused::{
-    bias_relu, neighbour_diff_add, neighbour_diff_relu, neighbour_gather_add, softmax_weighted_sum,
+    bias_relu, inference_path, neighbour_diff_add, neighbour_diff_relu, neighbour_gather_add,
+    softmax_weighted_sum,
 };
 
 /// Sizes of one attention layer.
@@ -152,11 +153,11 @@ impl SharedVectorAttention {
         knn: &Tensor,
         shared: Option<&Tensor>,
     ) -> Result<Option<Tensor>> {
-        let inputs = [x, pos, knn].into_iter().chain(shared);
-        let untracked = inputs.chain(self.parameters()).all(|t| !t.track_op());
+        let mut others: Vec<&Tensor> = [pos, knn].into_iter().chain(shared).collect();
+        others.extend(self.parameters());
         let c = self.channels;
         let compiled = with_width!(c, C => C == c, false);
-        if !(compiled && untracked && x.device().is_cpu() && x.dtype() == candle_core::DType::F32) {
+        if !(compiled && inference_path(x, &others)) {
             return Ok(None);
         }
         let (n, k) = knn.dims2()?;

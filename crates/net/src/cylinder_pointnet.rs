@@ -14,7 +14,7 @@ use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
 use candle_nn::Linear;
 
 use crate::cpu_kernel::{par_rows, relu, transposed, vecmat2, with_width, MulAdd, RowBlock};
-use crate::fused::contiguous_f32;
+use crate::fused::{contiguous_f32, inference_path};
 
 /// Cylinders per parallel task (a few hundred keeps both cores busy without a task per cylinder).
 const CYLINDERS_PER_TASK: usize = 64;
@@ -25,10 +25,7 @@ pub fn cylinder_pointnet_max(local: &Tensor, first: &Linear, second: &Linear) ->
         first.bias().expect("group layers have biases"),
         second.bias().expect("group layers have biases"),
     );
-    let untracked = [local, first.weight(), second.weight(), b1, b2]
-        .iter()
-        .all(|t| !t.track_op());
-    if !(untracked && local.device().is_cpu() && local.dtype() == candle_core::DType::F32) {
+    if !inference_path(local, &[first.weight(), second.weight(), b1, b2]) {
         return cylinder_pointnet_max_composed(local, first, second);
     }
     let host = |t: &Tensor| -> Result<Vec<f32>> { t.flatten_all()?.to_vec1() };

@@ -36,6 +36,12 @@ fn fused_path(t: &Tensor) -> bool {
     t.device().is_cpu() && t.dtype() == candle_core::DType::F32
 }
 
+/// Whether an inference kernel may run instead of the composed ops: `x` is an f32 CPU tensor and
+/// neither it nor any of `params` tracks a gradient (a loaded checkpoint, not training's Vars).
+pub fn inference_path(x: &Tensor, params: &[&Tensor]) -> bool {
+    fused_path(x) && !x.track_op() && params.iter().all(|p| !p.track_op())
+}
+
 fn host(t: &Tensor) -> Result<Vec<f32>> {
     t.contiguous()?.flatten_all()?.to_vec1()
 }

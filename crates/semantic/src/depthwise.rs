@@ -7,7 +7,7 @@
 //! and the optional ReLU6 applied on the way. Other devices, dtypes, and anything that needs a
 //! gradient take candle's path, which is also the reference of the test.
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape};
 use mmgrasp_net::fused::contiguous_f32;
 use rayon::prelude::*;
 
@@ -95,14 +95,6 @@ impl CustomOp1 for Depthwise {
             .for_each(|(plane, (o, xin))| self.plane(plane % c, xin, (h, w), o));
         Ok((CpuStorage::F32(out), Shape::from((batch, c, oh, ow))))
     }
-}
-
-/// Whether `x` can take the depthwise kernel with these parameters.
-pub(crate) fn applies(x: &Tensor, params: &[&Tensor]) -> bool {
-    x.device().is_cpu()
-        && x.dtype() == candle_core::DType::F32
-        && !x.track_op()
-        && params.iter().all(|p| !p.track_op())
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ use crate::assets::require;
 use crate::depthwise;
 use crate::error::{Error, Result};
 use crate::torch_legacy::read_legacy_pth;
+use mmgrasp_net::fused::inference_path;
 
 /// The PyTorch file of the package, under the image model folder.
 pub const LITE0_PTH: &str = "efficientnet-lite0-57934424.pth";
@@ -133,8 +134,7 @@ impl Module for ConvBn {
         let (_, c, h, w) = x.dims4()?;
         let (t, b) = same_padding(h, k, self.stride);
         let (l, r) = same_padding(w, k, self.stride);
-        if self.groups == c && self.groups > 1 && depthwise::applies(x, &[&self.weight, &self.bias])
-        {
+        if self.groups == c && self.groups > 1 && inference_path(x, &[&self.weight, &self.bias]) {
             let host = |t: &Tensor| -> candle_core::Result<Vec<f32>> { t.flatten_all()?.to_vec1() };
             return x.contiguous()?.apply_op1_no_bwd(&depthwise::Depthwise {
                 weight: host(&self.weight)?,
