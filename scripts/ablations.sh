@@ -5,6 +5,11 @@
 #   bash scripts/ablations.sh BENCH OUT [EPOCHS] [SCENES] [SEEDS] [TEST_SCENES]
 #   e.g. bash scripts/ablations.sh bench runs/ablations 2 0-49 "0 1"
 #   VARIANTS="full no-manifold" bash scripts/ablations.sh ...   (a subset)
+#   RESULTS=docs/ablations bash scripts/ablations.sh ...          (keep each run's AP there too)
+#
+# RESULTS (a folder in the repository) keeps, per run, its test AP (<name>.json) and its training
+# log (<name>.metrics.jsonl): OUT (checkpoints, dumps) is scratch, but a run whose result is in
+# RESULTS is never run again, so seeded runs accumulate across machines and sessions.
 #
 # Writes OUT/<variant>-s<seed>/ (checkpoints, metrics, test dump, ap.json) and prints one table row per
 # run. Resumable: finished runs are skipped.
@@ -34,12 +39,22 @@ for v in "${variants[@]}"; do
   for s in $seeds; do
     name="${v//[=,]/_}-s$s"
     dir="$out/$name"
+    kept="${RESULTS:+$RESULTS/$name.json}"
+    if [ -n "$kept" ] && [ -f "$kept" ]; then
+      mkdir -p "$dir"
+      cp "$kept" "$dir/ap.json"
+    fi
     if [ ! -f "$dir/ap.json" ]; then
       args=(--data "$bench" --scenes "$scenes" --epochs "$epochs" --seed "$s" --out "$dir")
       [ "$v" != full ] && args+=(--ablation "$v")
       "$bin" train "${args[@]}" --resume
       "$bin" detect --root "$bench" --dump "$dir/dump" --method net --model "$dir" --scenes "$test_scenes"
       "$bin" eval --root "$bench" --dump "$dir/dump" --split all --scenes "$test_scenes" --json "$dir/ap.json" >/dev/null
+      if [ -n "$kept" ]; then
+        mkdir -p "$RESULTS"
+        cp "$dir/ap.json" "$kept"
+        cp "$dir/metrics.jsonl" "$RESULTS/$name.metrics.jsonl"
+      fi
     fi
     printf '%-22s ' "$name"
     jq -r '[.splits | to_entries[] | "\(.key) \(.value.ap | . * 100 | round / 100)"] | join("  ")' "$dir/ap.json"

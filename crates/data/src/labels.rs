@@ -97,7 +97,13 @@ pub fn write_object_labels(root: &Path, id: u32, labels: &ObjectLabels) -> Resul
 /// Reads `grasp_label/%03d_labels.npz` back: points, widths, μ and, where the file has it, the
 /// tolerance (empty otherwise, e.g. for GraspNet's own files, whose tolerance is a separate `.npy`).
 pub fn read_object_labels(root: &Path, id: u32) -> Result<ObjectLabels, DataError> {
-    let path = root.join("grasp_label").join(format!("{id:03}_labels.npz"));
+    read_label_file(&root.join("grasp_label").join(format!("{id:03}_labels.npz")))
+}
+
+/// Reads one object's label file (the `%03d_labels.npz` format of [`write_object_labels`]) wherever
+/// it lies, e.g. in a label cache.
+pub fn read_label_file(path: &Path) -> Result<ObjectLabels, DataError> {
+    let path = path.to_path_buf();
     let f = std::fs::File::open(&path).map_err(|e| DataError::io(&path, e))?;
     let bad = |e: ndarray_npy::ReadNpzError| DataError::format(&path, e.to_string());
     let mut npz = ndarray_npy::NpzReader::new(f).map_err(bad)?;

@@ -16,7 +16,7 @@ use crate::execute::{
 };
 use crate::gripper::World;
 use crate::observe::{observe, Observation};
-use crate::scene::{drop_clutter, SimObject};
+use crate::scene::{drop_clutter, settle, SimObject, MAX_SETTLE_BETWEEN_ACTIONS_S};
 
 /// Objects per trial (inclusive range).
 pub const OBJECTS: (usize, usize) = (5, 10);
@@ -299,6 +299,9 @@ pub fn run_trial_recorded(
             remove_object(&mut world, &objects[object]);
             objects.remove(object);
         }
+        // What the attempt knocked or the removed object carried comes to rest before the next
+        // observation (the next decision saw it in mid-fall and planned on a pose it had left).
+        settle(&mut world, &objects, MAX_SETTLE_BETWEEN_ACTIONS_S);
     }
     Ok(TrialRecord {
         seed,

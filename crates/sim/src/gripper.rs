@@ -19,6 +19,8 @@ pub const CONTACT_DAMPING_RATIO: f32 = 1.0;
 pub const LENGTH_UNIT_M: f32 = 0.1;
 /// Solver iterations per step.
 pub const SOLVER_ITERATIONS: usize = 4;
+/// A contact holds the upper body up when its normal's upward component is at least this (cos 45°).
+pub const SUPPORT_NORMAL_Z: f32 = std::f32::consts::FRAC_1_SQRT_2;
 /// Largest opening (GraspNet's gripper), m.
 pub const MAX_WIDTH_M: f64 = 0.1;
 /// Finger length along the approach, m; the fingertips' centre is this far ahead of the palm.
@@ -180,6 +182,61 @@ impl World {
                 }
             })
             .collect()
+    }
+
+    /// Whether body `below` holds body `above` up: some active contact between them whose normal,
+    /// from `below` towards `above`, points upwards within 45 degrees ([`SUPPORT_NORMAL_Z`]).
+    pub fn supports(&self, below: RigidBodyHandle, above: RigidBodyHandle) -> bool {
+        let (lower, upper) = (
+            self.physics.bodies[below].colliders(),
+            self.physics.bodies[above].colliders(),
+        );
+        lower.iter().any(|&c| {
+            self.physics
+                .narrow_phase
+                .contact_pairs_with(c)
+                .filter(|p| p.has_any_active_contact())
+                .any(|p| {
+                    // A manifold's normal points from the pair's first collider to its second.
+                    let sign = if upper.contains(&p.collider2) {
+                        1.0
+                    } else if upper.contains(&p.collider1) {
+                        -1.0
+                    } else {
+                        return false;
+                    };
+                    p.solver_manifolds()
+                        .iter()
+                        .filter(|m| !m.data.solver_contacts.is_empty())
+                        .any(|m| sign * m.data.normal.z >= SUPPORT_NORMAL_Z)
+                })
+        })
+    }
+
+    /// A copy of the world to try something in (what moves if a body is taken away) without
+    /// touching this one. The pipelines are workspaces and start afresh; the sets, the broad and
+    /// narrow phases (contacts with their warm-start impulses) and the islands are copied.
+    pub fn fork(&self) -> Self {
+        let w = &self.physics;
+        Self {
+            physics: PhysicsWorld {
+                gravity: w.gravity,
+                integration_parameters: w.integration_parameters,
+                physics_pipeline: PhysicsPipeline::new(),
+                collision_pipeline: CollisionPipeline::new(),
+                islands: w.islands.clone(),
+                broad_phase: w.broad_phase.clone(),
+                narrow_phase: w.narrow_phase.clone(),
+                bodies: w.bodies.clone(),
+                colliders: w.colliders.clone(),
+                impulse_joints: w.impulse_joints.clone(),
+                multibody_joints: w.multibody_joints.clone(),
+                soft_bodies: w.soft_bodies.clone(),
+                ccd_solver: CCDSolver::new(),
+            },
+            table: self.table,
+            steps: self.steps,
+        }
     }
 
     /// The body a collider belongs to, if it is still in the world and has one.

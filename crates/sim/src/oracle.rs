@@ -7,17 +7,20 @@
 //! simulator (or the physics of the scene) is the problem.
 
 use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use mmgrasp_data::labels::read_label_file;
 use mmgrasp_geometry::gripper::GripperModel;
 use mmgrasp_geometry::views::{ViewGrid, DEPTHS_M, NUM_ANGLES, NUM_VIEWS};
 use mmgrasp_geometry::voxel::voxel_downsample;
 use mmgrasp_geometry::{Grasp, Isometry3, Point3, Vector3};
+use mmgrasp_synth::generate::LABELS_VERSION;
 use mmgrasp_synth::labels::{label_grasp, label_index, label_object, LabelConfig, ObjectLabels};
 use mmgrasp_synth::objects::object::MODEL_POINTS;
 use mmgrasp_synth::objects::ObjectInfo;
 
-use crate::episode::{object_points, Decision, Policy};
+use crate::episode::{object_points, Decision, Policy, DISTURBANCE_M};
 use crate::execute::{gripper_crowds, gripper_overlaps, plan_grasp, Attempt};
 use crate::gripper::World;
 use crate::policy::{antipodal_on_cloud, closes_on_others, on_points, trial_seed, POLICY_VOXEL_M};
@@ -49,6 +52,8 @@ pub const REPEAT_COS: f64 = 0.9;
 /// library objects (computed once per object and kept), the record of this trial's failures.
 pub struct Oracle {
     pub seed: u64,
+    /// A label cache to read dense labels from ([`Oracle::with_label_cache`]).
+    label_cache: Option<PathBuf>,
     labels: HashMap<u32, Arc<ObjectLabels>>,
     /// The grasps of the last decision: the object each aims at and its pose then.
     offered: Vec<(Grasp, u32, Isometry3<f64>)>,
@@ -60,15 +65,34 @@ impl Oracle {
     pub fn new(seed: u64) -> Self {
         Self {
             seed,
+            label_cache: None,
             labels: Default::default(),
             offered: Vec::new(),
             failed: Vec::new(),
         }
     }
 
+    /// Reads an object's labels from `dir` (a label cache of `mmgrasp data generate
+    /// --label-cache`: `NNN_labels.npz` beside `NNN.key`, the benchmark's 96 points an object in
+    /// `data/label-cache`) when its key names this very object; other objects are labelled as
+    /// before, [`ORACLE_LABEL_POINTS`] points on the fly.
+    pub fn with_label_cache(mut self, dir: PathBuf) -> Self {
+        self.label_cache = Some(dir);
+        self
+    }
+
     fn labels_of(&mut self, info: &ObjectInfo) -> Option<Arc<ObjectLabels>> {
         if let Some(l) = self.labels.get(&info.id) {
             return Some(l.clone());
+        }
+        if let Some(l) = self
+            .label_cache
+            .as_deref()
+            .and_then(|dir| cached_labels(dir, info))
+        {
+            let l = Arc::new(l);
+            self.labels.insert(info.id, l.clone());
+            return Some(l);
         }
         let object = info.object().ok()?;
         let points = object.surface_points(MODEL_POINTS, u64::from(info.id));
@@ -215,6 +239,20 @@ impl Oracle {
     }
 }
 
+/// An object's labels from a label cache, if its key (`NNN.key`, JSON) was written for an object
+/// equal to `info` (same shape, scale, mass: the labels hold for it whatever points they were
+/// sampled at) by the labeller of this build ([`LABELS_VERSION`]).
+pub fn cached_labels(dir: &Path, info: &ObjectInfo) -> Option<ObjectLabels> {
+    let key = std::fs::read_to_string(dir.join(format!("{:03}.key", info.id))).ok()?;
+    let key: serde_json::Value = serde_json::from_str(&key).ok()?;
+    if key.get("object")? != &serde_json::to_value(info).ok()?
+        || key.get("labels_version")?.as_u64()? != u64::from(LABELS_VERSION)
+    {
+        return None;
+    }
+    read_label_file(&dir.join(format!("{:03}_labels.npz", info.id))).ok()
+}
+
 /// Distance of `com` from the closing line of `g` (through its centre along its closing axis), m:
 /// the lever gravity has to twist the object about the fingers' contacts.
 pub fn lever_m(g: &Grasp, com: &Point3<f64>) -> f64 {
@@ -236,7 +274,8 @@ pub fn touching(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
 }
 
 /// The objects (indices) that touch object `t` and do not carry it (a carrier's top is below the
-/// target's centre of mass: a plate under it), highest first: they move when it comes up (a cup
+/// target's centre of mass, a plate under it, or [`carries`] holds, a bowl the target lies in),
+/// highest first: they move when it comes up (a cup
 /// the target leans on falls back, a ball beside it rolls). Other targets count too: a target
 /// that touches another one is not free either.
 pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
@@ -258,10 +297,34 @@ fn leaning_among(world: &World, objects: &[SimObject], t: usize, touch: &[usize]
     let mut out: Vec<usize> = touch
         .iter()
         .copied()
-        .filter(|&o| top(o) > com_z(t))
+        .filter(|&o| top(o) > com_z(t) && !carries(world, objects, o, t))
         .collect();
     out.sort_by(|&a, &b| com_z(b).total_cmp(&com_z(a)));
     out
+}
+
+/// How long the oracle lets a copy of the world run without the target to see what falls, s.
+pub const WITHOUT_TARGET_S: f64 = 0.5;
+
+/// Whether object `o` carries target `t`: it holds the target up by a contact from below
+/// ([`World::supports`]) and stays put in a copy of the world with the target taken away. A bowl
+/// round a banana rises above the banana's centre of mass and still carries it; a can propping
+/// up the rim of a tilted bowl holds it from below too, but falls (moves more than
+/// [`DISTURBANCE_M`]) once the bowl is gone, so it leans on the bowl as much as it carries it.
+pub fn carries(world: &World, objects: &[SimObject], o: usize, t: usize) -> bool {
+    if !world.supports(objects[o].body, objects[t].body) {
+        return false;
+    }
+    let mut without = world.fork();
+    let start = without.pose(objects[o].body).translation.vector;
+    without
+        .physics
+        .remove_body_with_colliders(objects[t].body, true);
+    for _ in 0..(WITHOUT_TARGET_S / crate::gripper::DT_S).round() as usize {
+        without.step();
+    }
+    // Moving less than a disturbance: a bowl rocking back level once the banana is gone stays.
+    (without.pose(objects[o].body).translation.vector - start).norm() <= DISTURBANCE_M
 }
 
 impl Policy for Oracle {
@@ -389,6 +452,82 @@ mod tests {
         // The slab carries the target, and the target rests on it: from the slab's side the
         // target leans on it.
         assert_eq!(leaning_on(&world, &objects, 0), vec![1]);
+    }
+
+    #[test]
+    fn what_holds_a_target_up_from_below_does_not_lean_on_it_however_tall() {
+        let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 0);
+        let mut world = World::new();
+        let scaled = |sx: f64, sy: f64, sz: f64, dx: f64, dz: f64| -> Vec<Point3<f64>> {
+            cube(0.04)
+                .into_iter()
+                .map(|p| Point3::new(p.x * sx + dx, p.y * sy, p.z * sz + dz))
+                .collect()
+        };
+        // A tray: a 1 cm floor and, at one end, a 6 cm wall (its top far above the cube's
+        // centre of mass), like a bowl round a banana; a 4 cm cube on the floor, clear of the wall.
+        let tray = [
+            scaled(2.0, 1.0, 0.125, 0.0, 0.0),
+            scaled(0.125, 1.0, 0.75, 0.075, 0.035),
+        ];
+        let bodies = [
+            world.add_object(&tray, &Isometry3::translation(0.5, 0.0, 0.006), 500.0, 0.8),
+            world.add_object(
+                &[cube(0.02)],
+                &Isometry3::translation(0.48, 0.0, 0.032),
+                500.0,
+                0.8,
+            ),
+        ];
+        for _ in 0..240 {
+            world.step();
+        }
+        let objects = test_objects(&bodies, &lib);
+        assert_eq!(
+            touching(&world, &objects, 1),
+            vec![0],
+            "the cube rests on the tray"
+        );
+        assert!(world.supports(bodies[0], bodies[1]));
+        assert!(!world.supports(bodies[1], bodies[0]));
+        let before = (world.steps, world.pose(bodies[1]));
+        assert!(
+            carries(&world, &objects, 0, 1),
+            "the tray stays without the cube"
+        );
+        assert!(!carries(&world, &objects, 1, 0));
+        assert_eq!(
+            before,
+            (world.steps, world.pose(bodies[1])),
+            "tried in a copy"
+        );
+        assert!(
+            leaning_on(&world, &objects, 1).is_empty(),
+            "the tray carries the cube"
+        );
+        assert_eq!(
+            leaning_on(&world, &objects, 0),
+            vec![1],
+            "the cube rests on it"
+        );
+    }
+
+    #[test]
+    fn the_repositorys_label_cache_holds_the_simulated_library_and_only_it() {
+        let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/label-cache");
+        let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
+        let info = &lib.objects[3];
+        let l = cached_labels(&cache, info).expect("the benchmark library's labels");
+        assert_eq!(l.points.len(), 96);
+        assert_eq!(l.mu.len(), 96 * mmgrasp_data::labels::PER_POINT);
+        assert!(l.mu.iter().any(|&m| m > 0.0 && m <= ORACLE_MU));
+        // Another object under the same id (scaled) is not given them.
+        let mut other = info.clone();
+        other.scale *= 1.1;
+        assert!(cached_labels(&cache, &other).is_none());
+        // Nor is an object the cache lacks.
+        other.id = 9999;
+        assert!(cached_labels(&cache, &other).is_none());
     }
 
     #[test]

@@ -33,6 +33,10 @@ pub const DROP_CLEARANCE_M: f64 = 0.05;
 pub const SETTLE_AFTER_S: f64 = 0.5;
 /// Give up settling after this long, s.
 pub const MAX_SETTLE_S: f64 = 10.0;
+/// Between two actions the scene settles for at most this long, s (about the time a robot takes
+/// to put a wrong object aside and return): what the last attempt knocked over, or what the
+/// object it removed carried, comes to rest before the next observation.
+pub const MAX_SETTLE_BETWEEN_ACTIONS_S: f64 = 3.0;
 /// How far past the workspace's edge a settled object may rest and stay in the trial, m.
 pub const WORKSPACE_SLACK_M: f64 = 0.02;
 /// Friction of the objects.
@@ -88,7 +92,7 @@ pub fn drop_clutter(
     let mut t = 0.0;
     let mut round = 0;
     let settled = loop {
-        let (dt, rest) = settle(world, &objects);
+        let (dt, rest) = settle(world, &objects, MAX_SETTLE_S);
         t += dt;
         let outside: Vec<usize> = (0..objects.len())
             .filter(|&i| !in_workspace(&world.pose(objects[i].body).translation.vector))
@@ -104,7 +108,7 @@ pub fn drop_clutter(
                     .remove_body_with_colliders(objects[i].body, true);
                 objects.remove(i);
             }
-            let (dt, rest) = settle(world, &objects);
+            let (dt, rest) = settle(world, &objects, MAX_SETTLE_S);
             t += dt;
             break rest;
         }
@@ -149,9 +153,8 @@ fn clutter_top(world: &World, objects: &[SimObject]) -> f64 {
 }
 
 /// Steps the world until every object has been at rest for [`SETTLED_FOR_S`] (none counts before
-/// [`SETTLE_AFTER_S`]), at most [`MAX_SETTLE_S`]. Returns the
-/// time simulated and whether rest was reached.
-fn settle(world: &mut World, objects: &[SimObject]) -> (f64, bool) {
+/// [`SETTLE_AFTER_S`]), at most `max_s`. Returns the time simulated and whether rest was reached.
+pub fn settle(world: &mut World, objects: &[SimObject], max_s: f64) -> (f64, bool) {
     let positions = |world: &World| -> Vec<Vector3<f64>> {
         objects
             .iter()
@@ -159,7 +162,7 @@ fn settle(world: &mut World, objects: &[SimObject]) -> (f64, bool) {
             .collect()
     };
     let (mut t, mut resting_since) = (0.0, None);
-    while t < MAX_SETTLE_S {
+    while t < max_s {
         world.step();
         t += crate::gripper::DT_S;
         if t > SETTLE_AFTER_S && at_rest(world, objects) {

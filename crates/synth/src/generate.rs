@@ -258,7 +258,7 @@ fn ensure_object(
 
 /// Bump when labelling changes what it writes for the same object and settings: cached labels of
 /// another version are made anew.
-const LABELS_VERSION: u32 = 1;
+pub const LABELS_VERSION: u32 = 1;
 
 /// One object's entry in a label cache ([`GenerateConfig::label_cache`]).
 struct LabelCache {

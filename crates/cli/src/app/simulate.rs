@@ -249,11 +249,11 @@ pub struct Demonstrator {
 }
 
 impl Demonstrator {
-    pub fn new(grounder: Grounder, dir: &Path, seed: u64) -> Result<Self> {
+    pub fn new(grounder: Grounder, dir: &Path, oracle: Oracle) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join(DEMONSTRATIONS_FILE);
         Ok(Self {
-            oracle: Oracle::new(seed),
+            oracle,
             grounder,
             dir: dir.to_path_buf(),
             trial: 0,
@@ -409,6 +409,8 @@ pub struct SimRequest {
     pub candidate_order: CandidateOrder,
     /// mmgrasp's candidates filtered by the arm's planner ([`MmgraspPolicy`]).
     pub planned_candidates: bool,
+    /// The oracle's labels from this label cache ([`Oracle::with_label_cache`]).
+    pub label_cache: Option<PathBuf>,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -420,6 +422,8 @@ pub struct SimSummary {
     pub candidate_order: CandidateOrder,
     /// mmgrasp's candidates filtered by the arm's planner (other policies ignore it).
     pub planned_candidates: bool,
+    /// The oracle's label cache, if it read one (other policies ignore it).
+    pub label_cache: Option<PathBuf>,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -460,12 +464,16 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         g.order = req.candidate_order;
         Ok(g)
     };
+    let oracle = || match &req.label_cache {
+        Some(dir) => Oracle::new(req.seed).with_label_cache(dir.clone()),
+        None => Oracle::new(req.seed),
+    };
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
         (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(load()?, req.planned_candidates)),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
         (PolicyKind::Random, _) => Box::new(RandomGrasps { seed: req.seed }),
-        (PolicyKind::Oracle, None) => Box::new(Oracle::new(req.seed)),
-        (PolicyKind::Oracle, Some(dir)) => Box::new(Demonstrator::new(load()?, dir, req.seed)?),
+        (PolicyKind::Oracle, None) => Box::new(oracle()),
+        (PolicyKind::Oracle, Some(dir)) => Box::new(Demonstrator::new(load()?, dir, oracle())?),
     };
     let bar = indicatif::ProgressBar::new(req.trials);
     bar.set_style(
@@ -538,6 +546,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         protocol: req.protocol,
         candidate_order: req.candidate_order,
         planned_candidates: req.planned_candidates,
+        label_cache: req.label_cache.clone(),
         trials: req.trials,
         first_seed: req.seed,
         successes,

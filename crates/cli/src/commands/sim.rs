@@ -65,6 +65,11 @@ pub struct SimArgs {
     /// alone, and the executor then rejected the ones the arm could not follow).
     #[arg(long)]
     unplanned_candidates: bool,
+    /// With --policy oracle: read the objects' labels from this label cache (`data/label-cache`
+    /// in the repository holds the library's, 96 points an object) instead of labelling 24
+    /// points an object on the fly; an object the cache lacks is labelled as before.
+    #[arg(long)]
+    label_cache: Option<PathBuf>,
 }
 
 /// Runs `mmgrasp sim`.
@@ -82,9 +87,18 @@ pub fn run(args: SimArgs) -> Result<()> {
         protocol,
         candidate_order,
         unplanned_candidates,
+        label_cache,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
+    }
+    if let Some(dir) = &label_cache {
+        if policy != crate::app::simulate::PolicyKind::Oracle {
+            bail!("--label-cache gives the oracle its labels: use it with --policy oracle");
+        }
+        if !dir.is_dir() {
+            bail!("--label-cache {}: no such folder", dir.display());
+        }
     }
     let summary = crate::app::simulate::run(&crate::app::simulate::SimRequest {
         trials,
@@ -105,6 +119,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             OrderArg::Policy => mmgrasp_semantic::pipeline::CandidateOrder::Policy,
         },
         planned_candidates: !unplanned_candidates,
+        label_cache,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());
