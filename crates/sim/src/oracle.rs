@@ -21,10 +21,14 @@ use mmgrasp_synth::objects::object::MODEL_POINTS;
 use mmgrasp_synth::objects::ObjectInfo;
 
 use crate::episode::{object_points, Decision, Policy, DISTURBANCE_M};
-use crate::execute::{gripper_crowds, gripper_overlaps, plan_grasp, Attempt};
+use crate::execute::{
+    attempt, gripper_crowds, gripper_overlaps, largest_displacement, plan_grasp, positions,
+    Attempt, Executed,
+};
 use crate::gripper::World;
 use crate::policy::{antipodal_on_cloud, closes_on_others, on_points, trial_seed, POLICY_VOXEL_M};
 use crate::scene::SimObject;
+use crate::ur5::Joints;
 
 /// Label points per object for the oracle.
 pub const ORACLE_LABEL_POINTS: usize = 24;
@@ -43,6 +47,9 @@ pub const CLEARANCES_M: [f64; 2] = [0.005, 0.02];
 /// clearing a neighbour; a target that keeps failing, an upside-down bowl, goes after the other
 /// targets).
 pub const MAX_TRIES: usize = 2;
+/// Candidates the oracle tries at most per decision in a copy of the world ([`rehearse`]) before
+/// it settles for its ranking.
+pub const REHEARSALS: usize = 12;
 /// A grasp this close (centre, m) and this aligned (approach and closing axes, cosine) to one that
 /// failed on the same object is not offered again.
 pub const REPEAT_M: f64 = 0.015;
@@ -327,6 +334,59 @@ pub fn carries(world: &World, objects: &[SimObject], o: usize, t: usize) -> bool
     (without.pose(objects[o].body).translation.vector - start).norm() <= DISTURBANCE_M
 }
 
+/// The oracle's look-ahead: the candidates (grasp, object id, pose) that the arm can plan are
+/// tried in turn, at most `limit` of them, each in a copy of the world ([`World::fork`]), the
+/// whole attempt as the executor runs it; the first that would lift the object it aims at, hold
+/// it and move nothing else it reaches more than [`DISTURBANCE_M`] goes first, the others keep
+/// their order. Ground truth about the physics, as the poses and labels are: a ceiling, not a
+/// policy a robot has.
+pub fn rehearse<T: Copy>(
+    world: &World,
+    objects: &[SimObject],
+    arm: &Joints,
+    mut candidates: Vec<(Grasp, u32, T)>,
+    limit: usize,
+) -> Vec<(Grasp, u32, T)> {
+    let mut tried = 0;
+    let mut found = None;
+    for (i, c) in candidates.iter().enumerate() {
+        if tried == limit {
+            break;
+        }
+        if plan_grasp(world, &c.0, arm).is_ok() {
+            tried += 1;
+            if works(world, objects, arm, &c.0, c.1) {
+                found = Some(i);
+                break;
+            }
+        }
+    }
+    if std::env::var("MMGRASP_SIM_DEBUG").is_ok() {
+        eprintln!("oracle: rehearsed {tried} grasps, the one that works: {found:?}");
+    }
+    if let Some(i) = found {
+        let c = candidates.remove(i);
+        candidates.insert(0, c);
+    }
+    candidates
+}
+
+/// Whether grasp `g`, tried in a copy of the decision's world, lifts and holds object `id` and
+/// moves nothing else it reaches more than [`DISTURBANCE_M`].
+fn works(world: &World, objects: &[SimObject], arm: &Joints, g: &Grasp, id: u32) -> bool {
+    let mut world = world.fork();
+    let mut arm = *arm;
+    let before = positions(&world, objects);
+    let Executed { attempt: a, reach } = attempt(&mut world, objects, g, &mut arm);
+    let Attempt::Lifted { object, held: true } = a else {
+        return false;
+    };
+    let after = positions(&world, objects);
+    objects[object].info.id == id
+        && largest_displacement(&before, &after, |i| i != object && reach.reached[i])
+            <= DISTURBANCE_M
+}
+
 impl Policy for Oracle {
     fn name(&self) -> &str {
         "oracle"
@@ -392,6 +452,7 @@ impl Policy for Oracle {
             );
         }
         labelled.extend(fallback);
+        let labelled = rehearse(d.world, d.objects, &d.arm, labelled, REHEARSALS);
         self.offered = labelled;
         self.offered.iter().map(|(g, _, _)| *g).collect()
     }
@@ -510,6 +571,59 @@ mod tests {
             vec![1],
             "the cube rests on it"
         );
+    }
+
+    #[test]
+    fn a_rehearsed_grasp_that_works_goes_before_one_that_misses() {
+        let lib = ObjectLibrary::generate(&LibraryConfig::quick(), 0);
+        let mut world = World::new();
+        // A 5 x 5 x 20 cm block standing on the table (low top-down grasps put the arm's links
+        // on the table).
+        let block: Vec<Point3<f64>> = cube(0.025)
+            .into_iter()
+            .map(|p| Point3::new(p.x, p.y, p.z * 4.0))
+            .collect();
+        let body = world.add_object(
+            &[block],
+            &Isometry3::translation(0.5, 0.0, 0.101),
+            200.0,
+            0.8,
+        );
+        for _ in 0..240 {
+            world.step();
+        }
+        let objects = test_objects(&[body], &lib);
+        let id = objects[0].info.id;
+        let at = |y: f64| {
+            Grasp::new(
+                top_down(Point3::origin()).rotation,
+                Point3::new(0.5, y, 0.19),
+                0.08,
+                0.02,
+            )
+        };
+        let (on_block, beside) = (at(0.0), at(0.15));
+        let arm = crate::execute::HOME;
+        let before = (world.steps, world.pose(body));
+        let order = |limit| -> Vec<Grasp> {
+            rehearse(
+                &world,
+                &objects,
+                &arm,
+                vec![(beside, id, ()), (on_block, id, ())],
+                limit,
+            )
+            .into_iter()
+            .map(|c| c.0)
+            .collect()
+        };
+        assert_eq!(
+            order(4),
+            vec![on_block, beside],
+            "the one that lifts the block first"
+        );
+        assert_eq!(order(1), vec![beside, on_block], "only the first was tried");
+        assert_eq!(before, (world.steps, world.pose(body)), "tried in copies");
     }
 
     #[test]
