@@ -434,6 +434,27 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let o = mmgrasp(&bad);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--policy oracle"));
+    // The oracle on the repository's label cache: it runs and says so; the cache is the
+    // oracle's, and a folder that is not there is named.
+    let cache = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/label-cache");
+    let cache = cache.to_str().unwrap();
+    let mut cached = args("oracle");
+    cached.extend(["--label-cache", cache]);
+    let o = mmgrasp(&cached);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["label_cache"], cache);
+    let mut bad = args("random");
+    bad.extend(["--label-cache", cache]);
+    let o = mmgrasp(&bad);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--policy oracle"));
+    let mut bad = args("oracle");
+    bad.extend(["--label-cache", "/no/such/cache"]);
+    let o = mmgrasp(&bad);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/no/such/cache: no such folder"));
 }
 
 /// `mmgrasp sim --policy mmgrasp`: the shipped models in the loop (instruction, the three cameras'
