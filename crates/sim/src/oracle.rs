@@ -1,10 +1,12 @@
 //! The simulator's ceiling: a policy that knows the target and the scene's ground truth. It plans
 //! like a careful person would with perfect knowledge — a target that nothing leans on first, else
-//! the objects that lean on one cleared away; the target's dense force-closure labels (posed by the
-//! true pose) ranked by the friction they need, then by how little they let gravity twist the
-//! object, approaches that keep clear of the neighbours first; a grasp that failed is not tried
-//! again, and an object that failed twice waits behind the others. If it fails, the
-//! simulator (or the physics of the scene) is the problem.
+//! the objects that lean on one cleared away (not what carries it); the target's dense
+//! force-closure labels (posed by the true pose) ranked by the friction they need, then by how
+//! little they let gravity twist the object, approaches that keep clear of the neighbours first;
+//! and, knowing the physics too, it tries its candidates in a copy of the world and offers first
+//! the first that works ([`rehearse`]). A grasp that failed is not tried again, and an object that
+//! failed twice waits behind the others. If it fails, the simulator (or the physics of the scene)
+//! is the problem.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -282,9 +284,8 @@ pub fn touching(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
 
 /// The objects (indices) that touch object `t` and do not carry it (a carrier's top is below the
 /// target's centre of mass, a plate under it, or [`carries`] holds, a bowl the target lies in),
-/// highest first: they move when it comes up (a cup
-/// the target leans on falls back, a ball beside it rolls). Other targets count too: a target
-/// that touches another one is not free either.
+/// highest first: they move when it comes up (a cup the target leans on falls back, a ball beside
+/// it rolls). Other targets count too: a target that touches another one is not free either.
 pub fn leaning_on(world: &World, objects: &[SimObject], t: usize) -> Vec<usize> {
     leaning_among(world, objects, t, &touching(world, objects, t))
 }
