@@ -344,8 +344,26 @@ pub fn attempt(
     grasp: &Grasp,
     arm: &mut Joints,
 ) -> Executed {
+    match plan_grasp(world, grasp, arm) {
+        Ok(plan) => attempt_planned(world, objects, grasp, plan, arm),
+        Err(reason) => Executed {
+            attempt: Attempt::Unreachable { reason },
+            reach: Reach::new(objects.len()),
+        },
+    }
+}
+
+/// [`attempt`] of a grasp already planned from `arm` ([`plan_grasp`]), for a caller that planned
+/// it to choose it (the oracle's look-ahead).
+pub fn attempt_planned(
+    world: &mut World,
+    objects: &[SimObject],
+    grasp: &Grasp,
+    plan: PlannedGrasp,
+    arm: &mut Joints,
+) -> Executed {
     let mut reach = Reach::new(objects.len());
-    let attempt = run_attempt(world, objects, grasp, arm, &mut reach);
+    let attempt = run_attempt(world, objects, grasp, plan, arm, &mut reach);
     Executed { attempt, reach }
 }
 
@@ -353,6 +371,7 @@ fn run_attempt(
     world: &mut World,
     objects: &[SimObject],
     grasp: &Grasp,
+    plan: PlannedGrasp,
     arm: &mut Joints,
     reach: &mut Reach,
 ) -> Attempt {
@@ -361,10 +380,7 @@ fn run_attempt(
         palm,
         lift,
         joints,
-    } = match plan_grasp(world, grasp, arm) {
-        Ok(p) => p,
-        Err(reason) => return Attempt::Unreachable { reason },
-    };
+    } = plan;
     let approach = palm.rotation * Vector3::x();
     let start: Vec<Vector3<f64>> = objects
         .iter()

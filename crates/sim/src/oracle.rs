@@ -24,8 +24,8 @@ use mmgrasp_synth::objects::ObjectInfo;
 
 use crate::episode::{object_points, Decision, Policy, DISTURBANCE_M};
 use crate::execute::{
-    attempt, gripper_crowds, gripper_overlaps, largest_displacement, plan_grasp, positions,
-    Attempt, Executed,
+    attempt_planned, gripper_crowds, gripper_overlaps, largest_displacement, plan_grasp, positions,
+    Attempt, Executed, PlannedGrasp,
 };
 use crate::gripper::World;
 use crate::policy::{antipodal_on_cloud, closes_on_others, on_points, trial_seed, POLICY_VOXEL_M};
@@ -354,9 +354,9 @@ pub fn rehearse<T: Copy>(
         if tried == limit {
             break;
         }
-        if plan_grasp(world, &c.0, arm).is_ok() {
+        if let Ok(plan) = plan_grasp(world, &c.0, arm) {
             tried += 1;
-            if works(world, objects, arm, &c.0, c.1) {
+            if works(world, objects, arm, &c.0, plan, c.1) {
                 found = Some(i);
                 break;
             }
@@ -374,11 +374,18 @@ pub fn rehearse<T: Copy>(
 
 /// Whether grasp `g`, tried in a copy of the decision's world, lifts and holds object `id` and
 /// moves nothing else it reaches more than [`DISTURBANCE_M`].
-fn works(world: &World, objects: &[SimObject], arm: &Joints, g: &Grasp, id: u32) -> bool {
+fn works(
+    world: &World,
+    objects: &[SimObject],
+    arm: &Joints,
+    g: &Grasp,
+    plan: PlannedGrasp,
+    id: u32,
+) -> bool {
     let mut world = world.fork();
     let mut arm = *arm;
     let before = positions(&world, objects);
-    let Executed { attempt: a, reach } = attempt(&mut world, objects, g, &mut arm);
+    let Executed { attempt: a, reach } = attempt_planned(&mut world, objects, g, plan, &mut arm);
     let Attempt::Lifted { object, held: true } = a else {
         return false;
     };
