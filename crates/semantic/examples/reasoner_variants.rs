@@ -9,7 +9,9 @@
 //! built) or `known-absent` (training drops the absent-object instructions that name an
 //! Unknown-split category: "give me the banana" on a training scene taught the word itself to mean
 //! "none", so it could never ground a banana later; sets built since name only training
-//! categories there).
+//! categories there), `relations` / `no-relations` (the reasoner with or without the pairwise
+//! terms of [`mmgrasp_semantic::relations`]; `base` keeps the sets' own configuration),
+//! `sentence` (the sentence-embedding token) and `both`.
 
 use std::path::PathBuf;
 
@@ -37,13 +39,17 @@ fn main() -> anyhow::Result<()> {
     let dev = Device::Cpu;
     let info: serde_json::Value =
         serde_json::from_slice(&std::fs::read(sets.join("reasoner.json"))?)?;
-    let cfg: ReasonerConfig = serde_json::from_value(info["model"].clone())?;
+    let mut cfg: ReasonerConfig = serde_json::from_value(info["model"].clone())?;
     let mut train_set = GroundingSet::load(&sets.join("train"), &dev)?;
     let validation = GroundingSet::load(&sets.join("validation"), &dev)?;
     let test = GroundingSet::load(&sets.join("test"), &dev)?;
     let before = train_set.samples.len();
     match variant.as_str() {
         "base" | "trained" => {}
+        "relations" => cfg.relations = true,
+        "no-relations" => cfg.relations = false,
+        "sentence" => cfg.sentence = true,
+        "both" => (cfg.relations, cfg.sentence) = (true, true),
         "known-absent" => train_set.samples.retain(|s| {
             !(s.absent()
                 && s.instruction.kind == InstructionKind::Name

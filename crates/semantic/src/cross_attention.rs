@@ -41,6 +41,24 @@ impl CrossAttention {
 
     /// `queries` `[Nq, D]`, `keys` and `values` `[Nk, D]` → `[Nq, D]`.
     pub fn forward(&self, queries: &Tensor, keys: &Tensor, values: &Tensor) -> Result<Tensor> {
+        self.forward_with(queries, keys, values, None)
+    }
+
+    /// Heads.
+    pub fn heads(&self) -> usize {
+        self.heads
+    }
+
+    /// [`Self::forward`] with pairwise terms between each query and key ([`PairTerms`]), as
+    /// relation-aware attention has them (Shaw et al. 2018): a bias on the attention logits and a
+    /// vector added to the key's value for that query alone.
+    pub fn forward_with(
+        &self,
+        queries: &Tensor,
+        keys: &Tensor,
+        values: &Tensor,
+        pairs: Option<&PairTerms>,
+    ) -> Result<Tensor> {
         let (nq, d) = queries.dims2()?;
         let nk = keys.dim(0)?;
         let h = self.heads;
@@ -48,9 +66,17 @@ impl CrossAttention {
         let q = split(self.q.forward(queries)?, nq)?; // [H, Nq, D/H]
         let k = split(self.k.forward(keys)?, nk)?;
         let v = split(self.v.forward(values)?, nk)?;
-        let scores = (q.matmul(&k.t()?)? / ((d / h) as f64).sqrt())?; // [H, Nq, Nk]
-                                                                      // `ops::softmax` (composed) has a gradient; `softmax_last_dim` does not in candle 0.11.
-        let attn = candle_nn::ops::softmax(&scores, D::Minus1)?.matmul(&v)?; // [H, Nq, D/H]
+        let mut scores = (q.matmul(&k.t()?)? / ((d / h) as f64).sqrt())?; // [H, Nq, Nk]
+        if let Some(p) = pairs {
+            scores = (scores + &p.bias)?;
+        }
+        // `ops::softmax` (composed) has a gradient; `softmax_last_dim` does not in candle 0.11.
+        let weights = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let mut attn = weights.matmul(&v)?; // [H, Nq, D/H]
+        if let Some(p) = pairs {
+            // Σ_k a_qk · e_qk: [H, Nq, Nk, 1] x [H, Nq, Nk, D/H] summed over the keys.
+            attn = (attn + weights.unsqueeze(3)?.broadcast_mul(&p.values)?.sum(2)?)?;
+        }
         let merged = attn.transpose(0, 1)?.contiguous()?.reshape((nq, d))?;
         let x = self
             .norm1
@@ -58,6 +84,15 @@ impl CrossAttention {
         let ff = self.ff_b.forward(&self.ff_a.forward(&x)?.relu()?)?;
         self.norm2.forward(&(x + ff)?)
     }
+}
+
+/// Pairwise terms of [`CrossAttention::forward_with`].
+#[derive(Debug, Clone)]
+pub struct PairTerms {
+    /// Added to the attention logits, `[H, Nq, Nk]`.
+    pub bias: Tensor,
+    /// Added to each key's value for each query, `[H, Nq, Nk, D/H]`.
+    pub values: Tensor,
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@ pub mod pipeline;
 pub mod ranking;
 pub mod reasoner;
 pub mod reference;
+pub mod relations;
 pub mod samples;
 pub mod stage2;
 pub mod text;

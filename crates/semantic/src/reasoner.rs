@@ -19,6 +19,7 @@ use crate::branch::Mlp;
 use crate::cross_attention::CrossAttention;
 use crate::image_encoder::HEAD_CHANNELS;
 use crate::objects::OBJECT_FEATURES;
+use crate::relations::{pair_features, PairRelations};
 use crate::text::TEXT_CHANNELS;
 use mmgrasp_net::norm::LayerNorm;
 
@@ -39,6 +40,16 @@ pub struct ReasonerConfig {
     /// pipeline builds its boxes the same way, so a policy sees the boxes it was trained on.
     #[serde(default)]
     pub colour_split: Option<f64>,
+    /// Whether object-to-object attention sees where each object stands from the other
+    /// ([`crate::relations`]); configurations saved before it existed have none.
+    #[serde(default)]
+    pub relations: bool,
+    /// Whether the instruction's sentence embedding (the mean of its token features, as
+    /// all-MiniLM-L6-v2 was trained to pool them, L2-normalised) is one more token: sentences that
+    /// say the same with other words lie close in it, while each token's features depend on its
+    /// own word ("pen" for "marker"). Saved configurations without it have none.
+    #[serde(default)]
+    pub sentence: bool,
 }
 
 fn yes() -> bool {
@@ -53,6 +64,8 @@ impl Default for ReasonerConfig {
             layers: 3,
             appearance: true,
             colour_split: None,
+            relations: true,
+            sentence: true,
         }
     }
 }
@@ -68,16 +81,21 @@ pub struct ReasonerInput<'a> {
     pub appearance: &'a Tensor,
 }
 
-/// Checkpoint names: `text`, `object.{0,2}`, `appearance`, `appearance_norm`, `kind`, `none`, `layers.{i}.*`, `score`.
+/// Checkpoint names: `text`, `object.{0,2}`, `appearance`, `appearance_norm`, `kind`, `none`,
+/// `layers.{i}.*`, `relations.{i}.*` (with relations), `sentence` (with the sentence token),
+/// `score`.
 pub struct ObjectReasoner {
     cfg: ReasonerConfig,
     text: Linear,
+    sentence: Option<Linear>,
     object: Mlp,
     appearance: Option<(Linear, LayerNorm)>,
     /// Learned type embeddings `[2, D]`: row 0 for words, row 1 for objects.
     kind: Tensor,
     none: Tensor,
     layers: Vec<CrossAttention>,
+    /// One per layer with relations, else none.
+    relations: Vec<PairRelations>,
     score: Linear,
 }
 
@@ -92,6 +110,11 @@ impl ObjectReasoner {
         Ok(Self {
             cfg: cfg.clone(),
             text: linear(TEXT_CHANNELS, d, vb.pp("text"))?,
+            sentence: if cfg.sentence {
+                Some(linear(TEXT_CHANNELS, d, vb.pp("sentence"))?)
+            } else {
+                None
+            },
             object: Mlp::load(vb.pp("object"), OBJECT_FEATURES, d, d)?,
             appearance: if cfg.appearance {
                 Some((
@@ -106,6 +129,9 @@ impl ObjectReasoner {
             layers: (0..cfg.layers)
                 .map(|i| CrossAttention::load(vb.pp(format!("layers.{i}")), d, cfg.heads))
                 .collect::<Result<_>>()?,
+            relations: (0..if cfg.relations { cfg.layers } else { 0 })
+                .map(|i| PairRelations::load(vb.pp(format!("relations.{i}")), d, cfg.heads))
+                .collect::<Result<_>>()?,
             // No bias: a constant over the rows cancels in their softmax.
             score: candle_nn::linear_no_bias(d, 1, vb.pp("score"))?,
         })
@@ -119,11 +145,14 @@ impl ObjectReasoner {
     /// Logits over "none" (row 0) and the objects, `[1 + N]`.
     pub fn forward(&self, x: &ReasonerInput) -> Result<Tensor> {
         let n = x.objects.dim(0)?;
-        let t = x.text.dim(0)?;
-        let words = self
-            .text
-            .forward(x.text)?
-            .broadcast_add(&self.kind.narrow(0, 0, 1)?)?;
+        let mut words = self.text.forward(x.text)?;
+        if let Some(sentence) = &self.sentence {
+            let mean = x.text.mean_keepdim(0)?; // [1, 384]
+            let unit = mean.broadcast_div(&mean.sqr()?.sum_keepdim(1)?.sqrt()?.clamp(1e-6, f64::MAX)?)?;
+            words = Tensor::cat(&[words, sentence.forward(&unit)?], 0)?;
+        }
+        let t = words.dim(0)?; // the instruction's tokens
+        let words = words.broadcast_add(&self.kind.narrow(0, 0, 1)?)?;
         let mut tokens = vec![words, self.none.clone()];
         if n > 0 {
             let mut o = self.object.forward(x.objects)?;
@@ -136,8 +165,16 @@ impl ObjectReasoner {
             tokens.push(o.broadcast_add(&self.kind.narrow(0, 1, 1)?)?);
         }
         let mut h = Tensor::cat(&tokens, 0)?; // [T + 1 + N, D]
-        for layer in &self.layers {
-            h = layer.forward(&h, &h, &h)?;
+        let pairs = match (self.relations.is_empty(), n) {
+            (false, 1..) => Some(pair_features(x.objects, t + 1)?), // [L, L, R]
+            _ => None,
+        };
+        for (i, layer) in self.layers.iter().enumerate() {
+            let terms = match &pairs {
+                Some(p) => Some(self.relations[i].terms(p)?),
+                None => None,
+            };
+            h = layer.forward_with(&h, &h, &h, terms.as_ref())?;
         }
         self.score
             .forward(&h.narrow(0, t, 1 + n)?)?

@@ -88,6 +88,8 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         layers: 2,
         appearance: true,
         colour_split: None,
+        relations: true,
+        sentence: true,
     };
     let map = VarMap::new();
     let net =

@@ -107,6 +107,8 @@ fn stage2_learns_its_samples_and_grounding_is_measured() {
         layers: 1,
         appearance: true,
         colour_split: None,
+        relations: true,
+        sentence: true,
     });
     let (vars, net) = init(&rc.model, 0, &dev).unwrap();
     let before = reasoner_parameters(&vars);
