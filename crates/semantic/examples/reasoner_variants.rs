@@ -11,7 +11,9 @@
 //! "none", so it could never ground a banana later; sets built since name only training
 //! categories there), `relations` / `no-relations` (the reasoner with or without the pairwise
 //! terms of [`mmgrasp_semantic::relations`]; `base` keeps the sets' own configuration),
-//! `sentence` (the sentence-embedding token) and `both`.
+//! `sentence` (the sentence-embedding token), `both`, `modifiers` (training names and relations
+//! with a word before the label, [`mmgrasp_synth::instructions::with_modifier`]) and
+//! `relations-modifiers`.
 
 use std::path::PathBuf;
 
@@ -22,7 +24,10 @@ use mmgrasp_semantic::grounding::{
 use mmgrasp_semantic::grounding_set::GroundingSet;
 use mmgrasp_semantic::reasoner::ReasonerConfig;
 use mmgrasp_semantic::stage2::Schedule;
-use mmgrasp_synth::instructions::{InstructionKind, Phrasing};
+use mmgrasp_synth::instructions::{rephrased, with_modifier, InstructionKind, Phrasing};
+
+/// How often a training instruction by name or relation gets a modifier in `modifiers` variants.
+const MODIFIER_P: f64 = 0.5;
 use mmgrasp_synth::objects::category::Category;
 
 fn names_unknown_category(text: &str) -> bool {
@@ -50,12 +55,28 @@ fn main() -> anyhow::Result<()> {
         "no-relations" => cfg.relations = false,
         "sentence" => cfg.sentence = true,
         "both" => (cfg.relations, cfg.sentence) = (true, true),
+        "modifiers" => {}
+        "relations-modifiers" => cfg.relations = true,
         "known-absent" => train_set.samples.retain(|s| {
             !(s.absent()
                 && s.instruction.kind == InstructionKind::Name
                 && names_unknown_category(&s.instruction.text))
         }),
         v => anyhow::bail!("unknown variant {v}"),
+    }
+    if variant != "trained" && info["rephrased"].as_bool().unwrap_or(false) {
+        // As the run did (`train --stage 2` rephrases its training set after loading it).
+        let home = mmgrasp_semantic::assets::ModelHome::from_env();
+        let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
+        let seed = info["schedule"]["seed"].as_u64().unwrap_or(0);
+        let n = if variant.contains("modifiers") {
+            train_set.rephrase_with(&text, seed, |i, rng| {
+                with_modifier(&rephrased(i, rng), MODIFIER_P, rng)
+            })?
+        } else {
+            train_set.rephrase(&text, seed)?
+        };
+        println!("rephrased {n} training instructions, as the run");
     }
     println!(
         "{variant}: {} of {before} training samples",

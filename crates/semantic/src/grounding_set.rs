@@ -271,12 +271,25 @@ impl GroundingSet {
     /// ([`mmgrasp_synth::instructions::rephrased`], seeded per sample) and encodes the new texts;
     /// returns how many texts changed. For training sets only: the held-out phrasings stay unseen.
     pub fn rephrase(&mut self, text: &TextEncoder, seed: u64) -> Result<usize> {
+        self.rephrase_with(text, seed, mmgrasp_synth::instructions::rephrased)
+    }
+
+    /// [`Self::rephrase`] by another rephrasing (e.g. [`rephrased`] then
+    /// [`mmgrasp_synth::instructions::with_modifier`]).
+    ///
+    /// [`rephrased`]: mmgrasp_synth::instructions::rephrased
+    pub fn rephrase_with(
+        &mut self,
+        text: &TextEncoder,
+        seed: u64,
+        rephrased: impl Fn(&Instruction, &mut rand_chacha::ChaCha8Rng) -> Instruction,
+    ) -> Result<usize> {
         use rand::SeedableRng;
         let mut texts = TextCache::default();
         let mut changed = 0;
         for (i, s) in self.samples.iter_mut().enumerate() {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ ((i as u64) << 8));
-            let r = mmgrasp_synth::instructions::rephrased(&s.instruction, &mut rng);
+            let r = rephrased(&s.instruction, &mut rng);
             if r.text != s.instruction.text {
                 s.text = texts.get(text, &r.text)?;
                 s.instruction = r;

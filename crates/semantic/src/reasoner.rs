@@ -148,7 +148,8 @@ impl ObjectReasoner {
         let mut words = self.text.forward(x.text)?;
         if let Some(sentence) = &self.sentence {
             let mean = x.text.mean_keepdim(0)?; // [1, 384]
-            let unit = mean.broadcast_div(&mean.sqr()?.sum_keepdim(1)?.sqrt()?.clamp(1e-6, f64::MAX)?)?;
+            let unit =
+                mean.broadcast_div(&mean.sqr()?.sum_keepdim(1)?.sqrt()?.clamp(1e-6, f64::MAX)?)?;
             words = Tensor::cat(&[words, sentence.forward(&unit)?], 0)?;
         }
         let t = words.dim(0)?; // the instruction's tokens

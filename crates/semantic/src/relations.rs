@@ -90,20 +90,39 @@ mod tests {
         assert_eq!(at(3, 4), vec![3.0, -4.0, 0.5, 5.0, 1.0]);
         assert_eq!(at(4, 3), vec![-3.0, 4.0, -0.5, 5.0, 1.0]);
         assert_eq!(at(3, 3), vec![0.0, 0.0, 0.0, 0.0, 1.0]);
-        assert_eq!(at(0, 4), vec![0.0; RELATION_FEATURES], "a word and an object");
+        assert_eq!(
+            at(0, 4),
+            vec![0.0; RELATION_FEATURES],
+            "a word and an object"
+        );
         assert_eq!(at(4, 2), vec![0.0; RELATION_FEATURES]);
         // Terms vanish where there is no pair of objects.
         let map = candle_nn::VarMap::new();
-        let r =
-            PairRelations::load(candle_nn::VarBuilder::from_varmap(&map, DType::F32, &dev), 8, 2)
-                .unwrap();
+        let r = PairRelations::load(
+            candle_nn::VarBuilder::from_varmap(&map, DType::F32, &dev),
+            8,
+            2,
+        )
+        .unwrap();
         let t = r.terms(&p).unwrap();
         assert_eq!(t.bias.dims(), &[2, 5, 5]);
         assert_eq!(t.values.dims(), &[2, 5, 5, 4]);
         let v = t.values.abs().unwrap();
-        let zero = v.narrow(1, 0, 3).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+        let zero = v
+            .narrow(1, 0, 3)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert_eq!(zero, 0.0);
-        let some = v.narrow(1, 3, 2).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+        let some = v
+            .narrow(1, 3, 2)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(some > 0.0);
     }
 }

@@ -191,6 +191,44 @@ pub fn rephrased<R: Rng>(ins: &Instruction, rng: &mut R) -> Instruction {
     }
 }
 
+/// Words a training instruction may put before its target's label ("grab the old mug"): none is
+/// a held-out word (a test checks it), a colour, a shape or a size, so none changes which objects
+/// fit.
+pub const TRAINING_MODIFIERS: &[&str] = &[
+    "plastic", "old", "new", "clean", "empty", "kitchen", "nice", "dirty",
+];
+
+/// A training instruction by name or spatial relation with a [`TRAINING_MODIFIERS`] word before
+/// its target's label, with probability `p` (else, and for other kinds or held-out instructions,
+/// the same). Held-out labels are often a training label with a word before it ("coffee mug",
+/// "paper cup", "toy ball"): training with such words teaches the reasoner that a word before the
+/// label does not change the object (held-out names grounded 33 % against 50 % for training
+/// ones, 2026-12-20).
+pub fn with_modifier<R: Rng>(ins: &Instruction, p: f64, rng: &mut R) -> Instruction {
+    use InstructionKind as K;
+    if ins.phrasing != Phrasing::Seen || !matches!(ins.kind, K::Name | K::Spatial) {
+        return ins.clone();
+    }
+    let mut training: Vec<&str> = verbs(ins.kind, Phrasing::Seen).to_vec();
+    training.extend(extra_training_verbs(ins.kind));
+    // The longest verb that starts the text ("give me the" before a shorter one).
+    let Some(verb) = training
+        .iter()
+        .filter(|v| ins.text.starts_with(**v) && ins.text[v.len()..].starts_with(' '))
+        .max_by_key(|v| v.len())
+    else {
+        return ins.clone();
+    };
+    if !rng.random_bool(p) {
+        return ins.clone();
+    }
+    let word = pick(rng, TRAINING_MODIFIERS);
+    Instruction {
+        text: format!("{verb} {word}{}", &ins.text[verb.len()..]),
+        ..ins.clone()
+    }
+}
+
 fn ids<'a>(objs: &'a [ObjectFacts], f: impl Fn(&ObjectFacts) -> bool + 'a) -> Vec<u32> {
     objs.iter().filter(|o| f(o)).map(|o| o.id).collect()
 }
@@ -434,6 +472,57 @@ mod tests {
         InstructionKind::Affordance,
         InstructionKind::Spatial,
     ];
+
+    #[test]
+    fn modifiers_go_before_the_target_label_and_are_never_held_out_words() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let ins = instructions_for(&scene(), Phrasing::Seen, 3);
+        let mut changed = 0;
+        for i in &ins {
+            let r = with_modifier(&rephrased(i, &mut rng), 1.0, &mut rng);
+            assert_eq!((r.target, &r.satisfied_by), (i.target, &i.satisfied_by));
+            if matches!(i.kind, InstructionKind::Name | InstructionKind::Spatial) {
+                let word = TRAINING_MODIFIERS
+                    .iter()
+                    .find(|w| r.text.contains(&format!(" the {w} ")))
+                    .unwrap_or_else(|| panic!("no modifier in {}", r.text));
+                // The rest is the instruction's own after its verb.
+                let rest = r.text.split_once(&format!(" {word} ")).unwrap().1;
+                assert!(
+                    i.text.ends_with(&format!(" {rest}")),
+                    "{} -> {}",
+                    i.text,
+                    r.text
+                );
+                changed += 1;
+            } else {
+                assert_eq!(with_modifier(i, 1.0, &mut rng), *i);
+            }
+        }
+        assert!(changed > 0);
+        for i in instructions_for(&scene(), Phrasing::Unseen, 3) {
+            assert_eq!(with_modifier(&i, 1.0, &mut rng), i, "held out: unchanged");
+        }
+        // No modifier is a word of a held-out phrasing, a colour, a shape or a category.
+        let held_out: Vec<String> = instructions_for(&scene(), Phrasing::Unseen, 3)
+            .iter()
+            .flat_map(|i| i.text.split(' ').map(str::to_owned).collect::<Vec<_>>())
+            .chain(PALETTE.iter().map(|(c, _)| c.to_string()))
+            .chain(
+                Category::ALL_NAMED
+                    .iter()
+                    .flat_map(|c| c.label().split(' ').map(str::to_owned)),
+            )
+            .collect();
+        for w in TRAINING_MODIFIERS {
+            assert!(!held_out.iter().any(|h| h == w), "{w} is held out");
+        }
+        assert_eq!(
+            with_modifier(&ins[0], 0.0, &mut rng),
+            ins[0],
+            "p = 0 changes nothing"
+        );
+    }
 
     #[test]
     fn rephrasing_swaps_only_the_verb_and_never_uses_a_held_out_word() {
