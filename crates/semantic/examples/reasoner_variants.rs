@@ -13,7 +13,7 @@
 //! terms of [`mmgrasp_semantic::relations`]; `base` keeps the sets' own configuration),
 //! `sentence` (the sentence-embedding token), `both`, `modifiers` (training names and relations
 //! with a word before the label, [`mmgrasp_synth::instructions::with_modifier`]) and
-//! `relations-modifiers`.
+//! `relations-modifiers`, `sentence-modifiers`, `all` (relations, sentence and modifiers).
 
 use std::path::PathBuf;
 
@@ -57,6 +57,8 @@ fn main() -> anyhow::Result<()> {
         "both" => (cfg.relations, cfg.sentence) = (true, true),
         "modifiers" => {}
         "relations-modifiers" => cfg.relations = true,
+        "sentence-modifiers" => cfg.sentence = true,
+        "all" => (cfg.relations, cfg.sentence) = (true, true),
         "known-absent" => train_set.samples.retain(|s| {
             !(s.absent()
                 && s.instruction.kind == InstructionKind::Name
@@ -69,7 +71,7 @@ fn main() -> anyhow::Result<()> {
         let home = mmgrasp_semantic::assets::ModelHome::from_env();
         let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
         let seed = info["schedule"]["seed"].as_u64().unwrap_or(0);
-        let n = if variant.contains("modifiers") {
+        let n = if variant.contains("modifiers") || variant == "all" {
             train_set.rephrase_with(&text, seed, |i, rng| {
                 with_modifier(&rephrased(i, rng), MODIFIER_P, rng)
             })?

@@ -128,7 +128,7 @@ enum BoxScorer {
 }
 
 /// Two linear layers with a ReLU between (checkpoint names `0`, `2`, as PyTorch's `Sequential`).
-pub(crate) struct Mlp(Linear, Linear);
+pub(crate) struct Mlp(pub(crate) Linear, pub(crate) Linear);
 
 impl Mlp {
     pub(crate) fn load(vb: VarBuilder, i: usize, h: usize, o: usize) -> Result<Self> {

@@ -10,7 +10,7 @@
 //! Pairs with a word or "none" token get nothing.
 
 use candle_core::{Module, Result, Tensor};
-use candle_nn::{linear_no_bias, Linear, VarBuilder};
+use candle_nn::{Linear, VarBuilder};
 
 use crate::boxes::BOX_FEATURES;
 use crate::branch::Mlp;
@@ -19,6 +19,8 @@ use crate::cross_attention::PairTerms;
 /// Features of a pair: the offset `c_j − c_i` (x, y, z; reference frame, dm), its horizontal
 /// length (dm), and 1 (a pair of objects: the others are all zeros).
 pub const RELATION_FEATURES: usize = 5;
+/// Standard deviation of the initial weights that map a pair to its logit bias and value.
+pub const INITIAL_STDEV: f64 = 0.01;
 /// The descriptor's columns with the object's centroid (reference frame, dm; [`crate::objects`]).
 pub const CENTROID_COLUMN: usize = BOX_FEATURES;
 
@@ -45,10 +47,33 @@ pub struct PairRelations {
 impl PairRelations {
     /// `dim` channels split into `heads` heads.
     pub fn load(vb: VarBuilder, dim: usize, heads: usize) -> Result<Self> {
+        // Small at first, so that attention starts as it is without relations: with the default
+        // initialisation, offsets of several dm gave logit biases of ±5 that drew every object's
+        // attention to the other objects and away from the words, and the reasoner learned
+        // nothing (validation 25-27 % after two epochs, against 80 %).
+        let small = candle_nn::Init::Randn {
+            mean: 0.0,
+            stdev: INITIAL_STDEV,
+        };
+        let value = vb.pp("value");
         Ok(Self {
             // No bias: pairs without an object get no logit bias.
-            bias: linear_no_bias(RELATION_FEATURES, heads, vb.pp("bias"))?,
-            value: Mlp::load(vb.pp("value"), RELATION_FEATURES, dim, dim)?,
+            bias: Linear::new(
+                vb.pp("bias")
+                    .get_with_hints((heads, RELATION_FEATURES), "weight", small)?,
+                None,
+            ),
+            value: Mlp(
+                candle_nn::linear(RELATION_FEATURES, dim, value.pp("0"))?,
+                Linear::new(
+                    value.pp("2").get_with_hints((dim, dim), "weight", small)?,
+                    Some(
+                        value
+                            .pp("2")
+                            .get_with_hints(dim, "bias", candle_nn::Init::Const(0.0))?,
+                    ),
+                ),
+            ),
             heads,
         })
     }
