@@ -2,7 +2,7 @@
 //! reports each on the test scenes by split and phrasing: which change helps the held-out
 //! phrasings and the Unknown split, not only the validation scenes.
 //!
-//! `cargo run --release -p mmgrasp-semantic --example reasoner_variants -- SETS OUT VARIANT [EPOCHS]`
+//! `cargo run --release -p mmgrasp-semantic --example reasoner_variants -- SETS OUT VARIANT [EPOCHS] [SEED]`
 //! (SETS: a run's `grounding/` folder; OUT: where a trained variant's weights go)
 //!
 //! VARIANT: `trained` (no training: the reasoner SETS' run trained, reported), `base` (the sets as
@@ -24,10 +24,9 @@ use mmgrasp_semantic::grounding::{
 use mmgrasp_semantic::grounding_set::GroundingSet;
 use mmgrasp_semantic::reasoner::ReasonerConfig;
 use mmgrasp_semantic::stage2::Schedule;
-use mmgrasp_synth::instructions::{rephrased, with_modifier, InstructionKind, Phrasing};
-
-/// How often a training instruction by name or relation gets a modifier in `modifiers` variants.
-const MODIFIER_P: f64 = 0.5;
+use mmgrasp_synth::instructions::{
+    rephrased, with_modifier, InstructionKind, Phrasing, MODIFIER_PROBABILITY,
+};
 use mmgrasp_synth::objects::category::Category;
 
 fn names_unknown_category(text: &str) -> bool {
@@ -40,6 +39,8 @@ fn main() -> anyhow::Result<()> {
     let out = PathBuf::from(args.next().expect("OUT"));
     let variant = args.next().expect("VARIANT");
     let epochs: usize = args.next().map_or(Ok(6), |e| e.parse())?;
+    // The initialisation's and shuffling's seed (the rephrasing keeps the run's).
+    let seed: u64 = args.next().map_or(Ok(0), |e| e.parse())?;
     std::fs::create_dir_all(&out)?;
     let dev = Device::Cpu;
     let info: serde_json::Value =
@@ -73,7 +74,7 @@ fn main() -> anyhow::Result<()> {
         let seed = info["schedule"]["seed"].as_u64().unwrap_or(0);
         let n = if variant.contains("modifiers") || variant == "all" {
             train_set.rephrase_with(&text, seed, |i, rng| {
-                with_modifier(&rephrased(i, rng), MODIFIER_P, rng)
+                with_modifier(&rephrased(i, rng), MODIFIER_PROBABILITY, rng)
             })?
         } else {
             train_set.rephrase(&text, seed)?
@@ -92,7 +93,7 @@ fn main() -> anyhow::Result<()> {
             lr: 1e-3,
             decay_every: epochs.div_ceil(3) * 2,
             batch: 16,
-            seed: 0,
+            seed,
         };
         let (map, net) = init_reasoner(&cfg, schedule.seed, &dev)?;
         train(&net, &map, &train_set, schedule, 0, |log, _| {

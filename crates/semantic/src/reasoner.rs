@@ -47,7 +47,8 @@ pub struct ReasonerConfig {
     /// Whether the instruction's sentence embedding (the mean of its token features, as
     /// all-MiniLM-L6-v2 was trained to pool them, L2-normalised) is one more token: sentences that
     /// say the same with other words lie close in it, while each token's features depend on its
-    /// own word ("pen" for "marker"). Saved configurations without it have none.
+    /// own word ("pen" for "marker"). Saved configurations without it have none. Measured
+    /// 2026-12-22 over two seeds: no gain (held-out phrasings 69.1 / 67.6 % against 66.1 / 72.0).
     #[serde(default)]
     pub sentence: bool,
 }
@@ -64,8 +65,10 @@ impl Default for ReasonerConfig {
             layers: 3,
             appearance: true,
             colour_split: None,
-            relations: true,
-            sentence: true,
+            // Neither showed a gain beyond the spread between seeds (docs/semantic-branch.md,
+            // 2026-12-22), so the default stays the measured design.
+            relations: false,
+            sentence: false,
         }
     }
 }
@@ -213,11 +216,13 @@ mod tests {
     fn every_parameter_learns_and_the_loss_counts_every_correct_row() {
         let dev = Device::Cpu;
         let map = VarMap::new();
-        let net = ObjectReasoner::load(
-            VarBuilder::from_varmap(&map, DType::F32, &dev),
-            &ReasonerConfig::default(),
-        )
-        .unwrap();
+        let cfg = ReasonerConfig {
+            relations: true,
+            sentence: true,
+            ..Default::default()
+        };
+        let net =
+            ObjectReasoner::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg).unwrap();
         let r = |s: (usize, usize)| Tensor::randn(0f32, 1.0, s, &dev).unwrap();
         let (text, objects, appearance) = (
             r((5, TEXT_CHANNELS)),

@@ -8,6 +8,10 @@
 //! its offset (`c_j − c_i` in the reference frame) as a bias on the attention logit and as a vector
 //! added to the value the pair passes, so "the anchor is to my right" arrives in the cup's token.
 //! Pairs with a word or "none" token get nothing.
+//!
+//! Measured 2026-12-22 (one seed; `ReasonerConfig::relations`, off by default): spatial
+//! instructions on held-out phrasings 33-50 → 36-59 % by split, all test 69.1 → 71.2 %, within
+//! the spread two seeds of the plain reasoner give (66.1-72.0 %), at 3-4x the training time.
 
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Linear, VarBuilder};

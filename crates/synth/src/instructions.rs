@@ -198,6 +198,9 @@ pub const TRAINING_MODIFIERS: &[&str] = &[
     "plastic", "old", "new", "clean", "empty", "kitchen", "nice", "dirty",
 ];
 
+/// How often a training instruction by name or relation gets a modifier ([`with_modifier`]).
+pub const MODIFIER_PROBABILITY: f64 = 0.5;
+
 /// A training instruction by name or spatial relation with a [`TRAINING_MODIFIERS`] word before
 /// its target's label, with probability `p` (else, and for other kinds or held-out instructions,
 /// the same). Held-out labels are often a training label with a word before it ("coffee mug",

@@ -47,6 +47,9 @@ pub struct GroundingRun {
     /// Draw each training instruction's verb from a wider set of training verbs
     /// ([`GroundingSet::rephrase`]).
     pub rephrase: bool,
+    /// With `rephrase`: a word before the target's label in some training names and relations
+    /// ([`mmgrasp_synth::instructions::with_modifier`]).
+    pub modifiers: bool,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -60,6 +63,9 @@ pub struct ReasonerFile {
     /// Trained on rephrased instructions ([`GroundingRun::rephrase`]; false in files before it).
     #[serde(default)]
     pub rephrased: bool,
+    /// With modifiers before labels ([`GroundingRun::modifiers`]; false in files before it).
+    #[serde(default)]
+    pub modifiers: bool,
 }
 
 fn set(
@@ -128,7 +134,14 @@ pub fn run_grounding_with(
     let known = (&seen[..], &Category::TRAINING[..]);
     let mut train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
     if run.rephrase {
-        let n = train_set.rephrase(enc.0, run.schedule.seed)?;
+        use mmgrasp_synth::instructions::{rephrased, with_modifier, MODIFIER_PROBABILITY};
+        let n = if run.modifiers {
+            train_set.rephrase_with(enc.0, run.schedule.seed, |i, rng| {
+                with_modifier(&rephrased(i, rng), MODIFIER_PROBABILITY, rng)
+            })?
+        } else {
+            train_set.rephrase(enc.0, run.schedule.seed)?
+        };
         println!(
             "rephrased {n} of {} training instructions",
             train_set.samples.len()
@@ -198,6 +211,7 @@ pub fn run_grounding_with(
                 schedule: run.schedule,
                 epochs_done: log.epoch + 1,
                 rephrased: run.rephrase,
+                modifiers: run.rephrase && run.modifiers,
             };
             std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
             Ok(())
@@ -220,6 +234,7 @@ pub fn run_grounding_with(
         schedule: run.schedule,
         epochs_done: run.schedule.epochs,
         rephrased: run.rephrase,
+        modifiers: run.rephrase && run.modifiers,
     };
     std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
     let report = GroundingReport {

@@ -104,6 +104,19 @@ pub struct TrainArgs {
     /// drawing each training instruction's verb from a wider set (an ablation).
     #[arg(long)]
     no_rephrase: bool,
+    /// Stage 2: put a word before the target's label in half the training names and relations
+    /// ("grab the old mug"). Off: no gain overall with one seed (docs/semantic-branch.md).
+    #[arg(long)]
+    modifiers: bool,
+    /// Stage 2: the object reasoner with relation-aware attention between objects (each pair's
+    /// offset as a logit bias and a value; 3-4x the training time). Off: no gain beyond the
+    /// spread between seeds yet (docs/semantic-branch.md).
+    #[arg(long)]
+    relations: bool,
+    /// Stage 2: the object reasoner with the instruction's sentence embedding as one more token.
+    /// Off: no gain over two seeds (docs/semantic-branch.md).
+    #[arg(long)]
+    sentence_token: bool,
 }
 
 impl TrainArgs {
@@ -143,6 +156,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         colour_split,
         demonstrations,
         no_rephrase,
+        modifiers,
+        relations,
+        sentence_token,
     } = args;
     if stage == 2 {
         let scenes = match scenes {
@@ -175,10 +191,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
             },
             model: mmgrasp_semantic::reasoner::ReasonerConfig {
                 colour_split,
+                relations,
+                sentence: sentence_token,
                 ..Default::default()
             },
             resume,
             rephrase: !no_rephrase,
+            modifiers,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;
