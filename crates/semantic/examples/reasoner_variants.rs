@@ -13,16 +13,20 @@
 //! terms of [`mmgrasp_semantic::relations`]; `base` keeps the sets' own configuration),
 //! `sentence` (the sentence-embedding token), `both`, `modifiers` (training names and relations
 //! with a word before the label, [`mmgrasp_synth::instructions::with_modifier`]) and
-//! `relations-modifiers`, `sentence-modifiers`, `all` (relations, sentence and modifiers).
+//! `relations-modifiers`, `sentence-modifiers`, `all` (relations, sentence and modifiers), and
+//! `ensemble=W1,W2,...` (no training: reasoners of the sets' configuration with the weights of
+//! each file, their probabilities averaged).
 
 use std::path::PathBuf;
 
+use candle_core::DType;
 use candle_core::Device;
 use mmgrasp_semantic::grounding::{
-    init_reasoner, load_trained, on_scenes, score, summarise, train, TEST_SPLITS,
+    init_reasoner, load_trained, on_scenes, probabilities, score, score_by, summarise, train,
+    TEST_SPLITS,
 };
-use mmgrasp_semantic::grounding_set::GroundingSet;
-use mmgrasp_semantic::reasoner::ReasonerConfig;
+use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
+use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_synth::instructions::{
     rephrased, with_modifier, InstructionKind, Phrasing, MODIFIER_PROBABILITY,
@@ -52,6 +56,7 @@ fn main() -> anyhow::Result<()> {
     let before = train_set.samples.len();
     match variant.as_str() {
         "base" | "trained" => {}
+        v if v.starts_with("ensemble=") => {}
         "relations" => cfg.relations = true,
         "no-relations" => cfg.relations = false,
         "sentence" => cfg.sentence = true,
@@ -67,7 +72,8 @@ fn main() -> anyhow::Result<()> {
         }),
         v => anyhow::bail!("unknown variant {v}"),
     }
-    if variant != "trained" && info["rephrased"].as_bool().unwrap_or(false) {
+    let trained = variant == "trained" || variant.starts_with("ensemble=");
+    if !trained && info["rephrased"].as_bool().unwrap_or(false) {
         // As the run did (`train --stage 2` rephrases its training set after loading it).
         let home = mmgrasp_semantic::assets::ModelHome::from_env();
         let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
@@ -85,8 +91,18 @@ fn main() -> anyhow::Result<()> {
         "{variant}: {} of {before} training samples",
         train_set.samples.len()
     );
-    let net = if variant == "trained" {
-        load_trained(&sets, &dev)?.0
+    let nets = if let Some(list) = variant.strip_prefix("ensemble=") {
+        list.split(',')
+            .map(|w| {
+                // SAFETY of the memory map: the file is only read while loaded.
+                let vb = unsafe {
+                    candle_nn::VarBuilder::from_mmaped_safetensors(&[w], DType::F32, &dev)?
+                };
+                Ok(ObjectReasoner::load(vb, &cfg)?)
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?
+    } else if variant == "trained" {
+        vec![load_trained(&sets, &dev)?.0]
     } else {
         let schedule = Schedule {
             epochs,
@@ -108,14 +124,24 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         })?;
         map.save(out.join("reasoner.safetensors"))?;
-        net
+        vec![net]
+    };
+    // The nets' probabilities averaged (one net: its own).
+    let answer = |set: &GroundingSet, s: &GroundingSample| -> mmgrasp_semantic::Result<Vec<f32>> {
+        let mut sum = probabilities(&nets[0], set, s)?;
+        for n in &nets[1..] {
+            for (a, b) in sum.iter_mut().zip(probabilities(n, set, s)?) {
+                *a += b;
+            }
+        }
+        Ok(sum.into_iter().map(|p| p / nets.len() as f32).collect())
     };
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");
     for (name, scenes) in TEST_SPLITS {
         let subset = on_scenes(&test, &scenes);
         for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-            let s = summarise(&score(&net, &subset, phrasing)?, 1.0);
+            let s = summarise(&score_by(&subset, phrasing, |x| answer(&subset, x))?, 1.0);
             let kinds: Vec<String> = s
                 .by_kind
                 .iter()
@@ -130,7 +156,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-        let s = summarise(&score(&net, &test, phrasing)?, 1.0);
+        let s = summarise(&score_by(&test, phrasing, |x| answer(&test, x))?, 1.0);
         println!(
             "all test, {phrasing:?}: {:.1} % ignoring none",
             100.0 * s.grounded_ignoring_none

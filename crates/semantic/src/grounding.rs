@@ -122,13 +122,32 @@ pub struct Scored {
 
 /// Every sample of `phrasing`, answered.
 pub fn score(net: &ObjectReasoner, set: &GroundingSet, phrasing: Phrasing) -> Result<Vec<Scored>> {
+    score_by(set, phrasing, |s| probabilities(net, set, s))
+}
+
+/// The reasoner's probabilities over "none" (row 0) and the boxes for a sample.
+pub fn probabilities(
+    net: &ObjectReasoner,
+    set: &GroundingSet,
+    s: &GroundingSample,
+) -> Result<Vec<f32>> {
+    Ok(candle_nn::ops::softmax(&logits(net, set, s)?, D::Minus1)?.to_vec1()?)
+}
+
+/// [`score`] with the probabilities over "none" and the boxes from `answer` (e.g. several
+/// reasoners averaged).
+pub fn score_by(
+    set: &GroundingSet,
+    phrasing: Phrasing,
+    answer: impl Fn(&GroundingSample) -> Result<Vec<f32>>,
+) -> Result<Vec<Scored>> {
     let mut out = Vec::new();
     for s in set
         .samples
         .iter()
         .filter(|s| s.instruction.phrasing == phrasing)
     {
-        let p: Vec<f32> = candle_nn::ops::softmax(&logits(net, set, s)?, D::Minus1)?.to_vec1()?;
+        let p = answer(s)?;
         let rows = set.correct_rows(s);
         let best = (1..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b]));
         out.push(Scored {
