@@ -22,9 +22,12 @@ use std::path::PathBuf;
 use candle_core::DType;
 use candle_core::Device;
 use mmgrasp_semantic::grounding::{
-    init_reasoner, load_trained, on_scenes, probabilities, score, score_by, summarise, train,
-    TEST_SPLITS,
+    choose_threshold, init_reasoner, load_trained, on_scenes, probabilities, score, score_by,
+    summarise, train, TEST_SPLITS,
 };
+
+/// The CLI's budget for refusing answerable validation instructions (`app::grounding`).
+const MAX_ANSWERABLE_REFUSED: f64 = 0.02;
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
@@ -155,11 +158,20 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
+    // "Not found" at the threshold the CLI would choose on the validation scenes.
+    let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;
+    let threshold = choose_threshold(&validated, MAX_ANSWERABLE_REFUSED);
     for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-        let s = summarise(&score_by(&test, phrasing, |x| answer(&test, x))?, 1.0);
+        let scored = score_by(&test, phrasing, |x| answer(&test, x))?;
+        let s = summarise(&scored, 1.0);
+        let t = summarise(&scored, threshold);
         println!(
-            "all test, {phrasing:?}: {:.1} % ignoring none",
-            100.0 * s.grounded_ignoring_none
+            "all test, {phrasing:?}: {:.1} % ignoring none; not found at p(none) >= {threshold:.4}: \
+             {:.1} % of absent refused, {:.1} % of answerable ({:.1} % of reachable)",
+            100.0 * s.grounded_ignoring_none,
+            100.0 * t.absent_refused,
+            100.0 * t.answerable_refused,
+            100.0 * t.reachable_refused
         );
     }
     Ok(())
