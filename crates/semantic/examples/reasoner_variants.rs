@@ -23,17 +23,12 @@ use candle_core::DType;
 use candle_core::Device;
 use mmgrasp_semantic::grounding::{
     choose_threshold, init_reasoner, load_trained, on_scenes, probabilities, score, score_by,
-    summarise, train, TEST_SPLITS,
+    summarise, train, MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
 };
-
-/// The CLI's budget for refusing answerable validation instructions (`app::grounding`).
-const MAX_ANSWERABLE_REFUSED: f64 = 0.02;
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
-use mmgrasp_synth::instructions::{
-    rephrased, with_modifier, InstructionKind, Phrasing, MODIFIER_PROBABILITY,
-};
+use mmgrasp_synth::instructions::{rephrased_with_modifier, InstructionKind, Phrasing};
 use mmgrasp_synth::objects::category::Category;
 
 fn names_unknown_category(text: &str) -> bool {
@@ -82,9 +77,7 @@ fn main() -> anyhow::Result<()> {
         let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
         let seed = info["schedule"]["seed"].as_u64().unwrap_or(0);
         let n = if variant.contains("modifiers") || variant == "all" {
-            train_set.rephrase_with(&text, seed, |i, rng| {
-                with_modifier(&rephrased(i, rng), MODIFIER_PROBABILITY, rng)
-            })?
+            train_set.rephrase_with(&text, seed, rephrased_with_modifier)?
         } else {
             train_set.rephrase(&text, seed)?
         };

@@ -44,11 +44,6 @@ impl CrossAttention {
         self.forward_with(queries, keys, values, None)
     }
 
-    /// Heads.
-    pub fn heads(&self) -> usize {
-        self.heads
-    }
-
     /// [`Self::forward`] with pairwise terms between each query and key ([`PairTerms`]), as
     /// relation-aware attention has them (Shaw et al. 2018): a bias on the attention logits and a
     /// vector added to the key's value for that query alone.

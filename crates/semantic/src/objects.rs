@@ -29,6 +29,9 @@ pub const DARK_VALUE: f64 = 0.2;
 pub const GREY_SATURATION: f64 = 0.2;
 /// Above this value an unsaturated pixel is white.
 pub const WHITE_VALUE: f64 = 0.75;
+/// The descriptor's first column of the centroid (x, y, z; reference frame, [`SHAPE_UNITS_PER_M`]),
+/// right after the box features.
+pub const CENTROID_COLUMN: usize = BOX_FEATURES;
 /// Shape and place: centroid (3) relative to the boxes' mean and extent (3) in the reference
 /// frame, principal standard deviations (3, largest first), all in [`SHAPE_UNITS_PER_M`]; log10 of
 /// the point count (1).

@@ -16,17 +16,15 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Linear, VarBuilder};
 
-use crate::boxes::BOX_FEATURES;
 use crate::branch::Mlp;
 use crate::cross_attention::PairTerms;
+use crate::objects::CENTROID_COLUMN;
 
 /// Features of a pair: the offset `c_j − c_i` (x, y, z; reference frame, dm), its horizontal
 /// length (dm), and 1 (a pair of objects: the others are all zeros).
 pub const RELATION_FEATURES: usize = 5;
 /// Standard deviation of the initial weights that map a pair to its logit bias and value.
 pub const INITIAL_STDEV: f64 = 0.01;
-/// The descriptor's columns with the object's centroid (reference frame, dm; [`crate::objects`]).
-pub const CENTROID_COLUMN: usize = BOX_FEATURES;
 
 /// The pair features of a joint sequence `[L, L, RELATION_FEATURES]`, L = `before` + N: `before`
 /// tokens that are not objects, then the N objects of `descriptors` `[N, OBJECT_FEATURES]`.

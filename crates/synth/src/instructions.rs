@@ -232,6 +232,12 @@ pub fn with_modifier<R: Rng>(ins: &Instruction, p: f64, rng: &mut R) -> Instruct
     }
 }
 
+/// [`rephrased`], then [`with_modifier`] at [`MODIFIER_PROBABILITY`]: the training rephrasing of
+/// `train --stage 2 --modifiers`.
+pub fn rephrased_with_modifier<R: Rng>(ins: &Instruction, rng: &mut R) -> Instruction {
+    with_modifier(&rephrased(ins, rng), MODIFIER_PROBABILITY, rng)
+}
+
 fn ids<'a>(objs: &'a [ObjectFacts], f: impl Fn(&ObjectFacts) -> bool + 'a) -> Vec<u32> {
     objs.iter().filter(|o| f(o)).map(|o| o.id).collect()
 }

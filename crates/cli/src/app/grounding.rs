@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use mmgrasp_data::Camera;
 use mmgrasp_semantic::assets::ModelHome;
 use mmgrasp_semantic::grounding::{
-    choose_threshold, init_reasoner, score, summarise, train, Summary,
+    choose_threshold, init_reasoner, score, summarise, train, Summary, MAX_ANSWERABLE_REFUSED,
 };
 use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
 use mmgrasp_semantic::image_encoder::ImageEncoder;
@@ -23,12 +23,6 @@ use serde::{Deserialize, Serialize};
 
 /// Instructions that fit no object, per kind (name, colour, class) and frame.
 pub const ABSENT_PER_KIND: usize = 1;
-/// At most this share of the answerable validation instructions a box shows may be refused ("not
-/// found"). Stricter than the 5 % one would allow on test scenes: those hold categories never
-/// trained on, which the reasoner calls "none" far more often (5 % on validation gave a threshold of
-/// 0.09 that refused 21-28 % of such test instructions; 2 % gives about 0.5, see
-/// `examples/not_found.rs`).
-pub const MAX_ANSWERABLE_REFUSED: f64 = 0.02;
 
 /// Settings of one reasoner run.
 #[derive(Debug, Clone)]
@@ -134,11 +128,12 @@ pub fn run_grounding_with(
     let known = (&seen[..], &Category::TRAINING[..]);
     let mut train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
     if run.rephrase {
-        use mmgrasp_synth::instructions::{rephrased, with_modifier, MODIFIER_PROBABILITY};
         let n = if run.modifiers {
-            train_set.rephrase_with(enc.0, run.schedule.seed, |i, rng| {
-                with_modifier(&rephrased(i, rng), MODIFIER_PROBABILITY, rng)
-            })?
+            train_set.rephrase_with(
+                enc.0,
+                run.schedule.seed,
+                mmgrasp_synth::instructions::rephrased_with_modifier,
+            )?
         } else {
             train_set.rephrase(enc.0, run.schedule.seed)?
         };
