@@ -13,7 +13,9 @@
 //! terms of [`mmgrasp_semantic::relations`]; `base` keeps the sets' own configuration),
 //! `sentence` (the sentence-embedding token), `both`, `modifiers` (training names and relations
 //! with a word before the label, [`mmgrasp_synth::instructions::with_modifier`]) and
-//! `relations-modifiers`, `sentence-modifiers`, `all` (relations, sentence and modifiers), and
+//! `relations-modifiers`, `sentence-modifiers`, `all` (relations, sentence and modifiers),
+//! `sizes` / `sizes=LOG` (the training objects resized, [`mmgrasp_semantic::objects::jitter_sizes`],
+//! by up to [`mmgrasp_semantic::objects::SIZE_JITTER`] or LOG), and
 //! `ensemble=W1,W2,...` (no training: reasoners of the sets' configuration with the weights of
 //! each file, their probabilities averaged).
 
@@ -52,8 +54,11 @@ fn main() -> anyhow::Result<()> {
     let validation = GroundingSet::load(&sets.join("validation"), &dev)?;
     let test = GroundingSet::load(&sets.join("test"), &dev)?;
     let before = train_set.samples.len();
+    let mut size_jitter = 0.0;
     match variant.as_str() {
         "base" | "trained" => {}
+        "sizes" => size_jitter = mmgrasp_semantic::objects::SIZE_JITTER,
+        v if v.starts_with("sizes=") => size_jitter = v["sizes=".len()..].parse()?,
         v if v.starts_with("ensemble=") => {}
         "relations" => cfg.relations = true,
         "no-relations" => cfg.relations = false,
@@ -108,17 +113,24 @@ fn main() -> anyhow::Result<()> {
             seed,
         };
         let (map, net) = init_reasoner(&cfg, schedule.seed, &dev)?;
-        train(&net, &map, &train_set, schedule, 0, |log, _| {
-            let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
-            println!(
-                "epoch {} loss {:.3} validation {:.1} % ({:.0} s)",
-                log.epoch,
-                log.loss,
-                100.0 * v.grounded_ignoring_none,
-                log.seconds
-            );
-            Ok(())
-        })?;
+        train(
+            &net,
+            &map,
+            &train_set,
+            (schedule, 0),
+            size_jitter,
+            |log, _| {
+                let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
+                println!(
+                    "epoch {} loss {:.3} validation {:.1} % ({:.0} s)",
+                    log.epoch,
+                    log.loss,
+                    100.0 * v.grounded_ignoring_none,
+                    log.seconds
+                );
+                Ok(())
+            },
+        )?;
         map.save(out.join("reasoner.safetensors"))?;
         vec![net]
     };

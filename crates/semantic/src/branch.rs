@@ -23,8 +23,9 @@ use serde::{Deserialize, Serialize};
 use crate::boxes::BOX_FEATURES;
 use crate::cascade::roi_pool;
 use crate::cross_attention::CrossAttention;
+use crate::ensemble::{member_path, ReasonerEnsemble};
 use crate::image_encoder::HEAD_CHANNELS;
-use crate::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
+use crate::reasoner::{ReasonerConfig, ReasonerInput};
 use crate::text::TEXT_CHANNELS;
 
 /// Candidate descriptors beside its learned features: image position (u, v in [0, 1]), grasp centre
@@ -62,10 +63,18 @@ pub struct SemanticConfig {
     /// design. Needs `grounding_head` and not `text_blind`.
     #[serde(default)]
     pub reasoner: Option<ReasonerConfig>,
+    /// With the reasoner: how many of it, trained alike from seeds `seed..seed + n`, their box
+    /// probabilities averaged ([`ReasonerEnsemble`]).
+    #[serde(default = "one")]
+    pub reasoners: usize,
     /// With the reasoner: "not found" when its probability of "none" is at least this (chosen on
     /// validation scenes).
     #[serde(default)]
     pub not_found_threshold: Option<f64>,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl SemanticConfig {
@@ -79,6 +88,7 @@ impl SemanticConfig {
             text_blind: false,
             grounding_head: true,
             reasoner: None,
+            reasoners: 1,
             not_found_threshold: None,
         }
     }
@@ -124,7 +134,7 @@ struct GroundingHead {
 
 enum BoxScorer {
     Bilinear { boxes: Linear, instruction: Linear },
-    Reasoner(ObjectReasoner),
+    Reasoner(ReasonerEnsemble),
 }
 
 /// Two linear layers with a ReLU between (checkpoint names `0`, `2`, as PyTorch's `Sequential`).
@@ -205,9 +215,11 @@ impl SemanticBranch {
                             if cfg.text_blind {
                                 candle_core::bail!("the object reasoner reads the instruction: not with text_blind");
                             }
-                            BoxScorer::Reasoner(ObjectReasoner::load(
-                                vb.pp(REASONER_PREFIX.trim_end_matches('.')),
+                            BoxScorer::Reasoner(ReasonerEnsemble::load(
+                                vb.clone(),
+                                REASONER_PATH,
                                 r,
+                                cfg.reasoners,
                             )?)
                         }
                         None => BoxScorer::Bilinear {
@@ -382,8 +394,16 @@ fn candidate_rects(geometry: &Tensor) -> Result<Tensor> {
     rect.broadcast_mul(&in_box)? + point.broadcast_mul(&(1.0 - in_box)?)?
 }
 
-/// Where the object reasoner's parameters live in the semantic branch's checkpoint.
+/// Where the object reasoner's parameters live in the semantic branch's checkpoint (the first
+/// member's; every member's names start with [`REASONER_PATH`]).
 pub const REASONER_PREFIX: &str = "grounding.reasoner.";
+/// The reasoners' path: member i at [`reasoner_prefix`]`(i)`.
+pub const REASONER_PATH: &str = "grounding.reasoner";
+
+/// Where member `i` of the reasoner ensemble lives in the checkpoint (0: [`REASONER_PREFIX`]).
+pub fn reasoner_prefix(i: usize) -> String {
+    format!("{}.", member_path(REASONER_PATH, i))
+}
 
 /// Weight of the grounding head's cross-entropy beside eq. 8's.
 pub const GROUNDING_LOSS_WEIGHT: f64 = 1.0;
@@ -465,34 +485,39 @@ mod tests {
     #[test]
     fn with_the_reasoner_its_box_logits_join_the_policy() {
         let dev = Device::Cpu;
-        let map = VarMap::new();
-        let mut cfg = SemanticConfig::new(20);
-        cfg.reasoner = Some(ReasonerConfig::default());
-        let net =
-            SemanticBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg).unwrap();
-        let x = input(&dev, 3);
-        let out = net.forward_all(&x).unwrap();
-        assert_eq!(out.boxes.as_ref().unwrap().dims(), &[4]);
-        let grads = stage2_loss(&out, 1, Some(2)).unwrap().backward().unwrap();
-        mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |n| {
-            // The frozen reasoner gets no gradient (it learns in `grounding`); the rest all learn.
-            n.starts_with(REASONER_PREFIX)
-        });
-        let reasoner_grads = map
-            .data()
-            .lock()
-            .unwrap()
-            .iter()
-            .filter(|(k, v)| k.starts_with(REASONER_PREFIX) && grads.get(v.as_tensor()).is_some())
-            .count();
-        assert_eq!(reasoner_grads, 0, "the reasoner is frozen in Stage 2");
-        assert!(map
-            .data()
-            .lock()
-            .unwrap()
-            .keys()
-            .any(|k| k.starts_with(REASONER_PREFIX)));
-        let mut blind = cfg.clone();
+        for reasoners in [1, 2] {
+            let map = VarMap::new();
+            let mut cfg = SemanticConfig::new(20);
+            cfg.reasoner = Some(ReasonerConfig::default());
+            cfg.reasoners = reasoners;
+            let net = SemanticBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &cfg)
+                .unwrap();
+            let x = input(&dev, 3);
+            let out = net.forward_all(&x).unwrap();
+            assert_eq!(out.boxes.as_ref().unwrap().dims(), &[4]);
+            let grads = stage2_loss(&out, 1, Some(2)).unwrap().backward().unwrap();
+            mmgrasp_net::grad_check::assert_every_parameter_learns(&map, &grads, |n| {
+                // The frozen reasoners get no gradient (they learn in `grounding`); the rest all do.
+                n.starts_with(REASONER_PATH)
+            });
+            let data = map.data().lock().unwrap();
+            let reasoner_grads = data
+                .iter()
+                .filter(|(k, v)| k.starts_with(REASONER_PATH) && grads.get(v.as_tensor()).is_some())
+                .count();
+            assert_eq!(reasoner_grads, 0, "the reasoners are frozen in Stage 2");
+            for i in 0..reasoners {
+                assert!(
+                    data.keys().any(|k| k.starts_with(&reasoner_prefix(i))),
+                    "member {i} of {reasoners}"
+                );
+            }
+            assert!(!data
+                .keys()
+                .any(|k| k.starts_with(&reasoner_prefix(reasoners))));
+        }
+        let mut blind = SemanticConfig::new(20);
+        blind.reasoner = Some(ReasonerConfig::default());
         blind.text_blind = true;
         assert!(SemanticBranch::load(
             VarBuilder::from_varmap(&VarMap::new(), DType::F32, &dev),

@@ -7,6 +7,7 @@ use candle_core::{Tensor, D};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
+use crate::ensemble::ReasonerEnsemble;
 use crate::error::Result;
 use crate::grounding_set::{GroundingSample, GroundingSet};
 use crate::reasoner::{reasoner_loss, ObjectReasoner, ReasonerConfig, ReasonerInput};
@@ -24,22 +25,28 @@ pub fn init_reasoner(
 
 /// The reasoner's logits `[1 + N_b]` for a sample.
 pub fn logits(net: &ObjectReasoner, set: &GroundingSet, s: &GroundingSample) -> Result<Tensor> {
+    Ok(net.forward(&input(set, s))?)
+}
+
+/// The reasoner's inputs for a sample: its words, its frame's objects.
+fn input<'a>(set: &'a GroundingSet, s: &'a GroundingSample) -> ReasonerInput<'a> {
     let f = &set.frames[s.frame];
-    Ok(net.forward(&ReasonerInput {
+    ReasonerInput {
         text: &s.text,
         objects: &f.descriptors,
         appearance: &f.appearance,
-    })?)
+    }
 }
 
 /// Trains the reasoner (parameters in `map`) by [`reasoner_loss`] on the samples with a correct
-/// box (or none), epochs `start..`.
+/// box (or none), epochs `start..`; with `size_jitter` > 0 each sample's objects resized by up to
+/// that log factor ([`crate::objects::jitter_sizes`]).
 pub fn train(
     net: &ObjectReasoner,
     map: &VarMap,
     set: &GroundingSet,
-    schedule: Schedule,
-    start: usize,
+    (schedule, start): (Schedule, usize),
+    size_jitter: f64,
     on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
 ) -> Result<Vec<EpochLog>> {
     fit(
@@ -48,7 +55,20 @@ pub fn train(
         (schedule, start, None),
         on_epoch,
         |s| Some(set.correct_rows(s)).filter(|r| !r.is_empty()),
-        |s, rows| reasoner_loss(&logits(net, set, s).map_err(to_candle)?, &rows),
+        |s, rows, seed| {
+            let logits = if size_jitter > 0.0 {
+                let f = &set.frames[s.frame];
+                let objects = crate::objects::jitter_sizes(&f.descriptors, size_jitter, seed)
+                    .map_err(to_candle)?;
+                net.forward(&ReasonerInput {
+                    objects: &objects,
+                    ..input(set, s)
+                })?
+            } else {
+                logits(net, set, s).map_err(to_candle)?
+            };
+            reasoner_loss(&logits, &rows)
+        },
     )
 }
 
@@ -123,6 +143,18 @@ pub struct Scored {
 /// Every sample of `phrasing`, answered.
 pub fn score(net: &ObjectReasoner, set: &GroundingSet, phrasing: Phrasing) -> Result<Vec<Scored>> {
     score_by(set, phrasing, |s| probabilities(net, set, s))
+}
+
+/// [`score`] for an ensemble: the members' probabilities averaged.
+pub fn ensemble_score(
+    ens: &ReasonerEnsemble,
+    set: &GroundingSet,
+    phrasing: Phrasing,
+) -> Result<Vec<Scored>> {
+    score_by(set, phrasing, |s| {
+        let logits = ens.forward(&input(set, s))?;
+        Ok(candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?)
+    })
 }
 
 /// The reasoner's probabilities over "none" (row 0) and the boxes for a sample.

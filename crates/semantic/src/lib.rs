@@ -13,6 +13,7 @@ pub mod cascade;
 pub mod cross_attention;
 pub mod demonstrations;
 mod depthwise;
+pub mod ensemble;
 pub mod error;
 pub mod feature_file;
 pub mod grounding;

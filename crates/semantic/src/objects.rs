@@ -174,6 +174,70 @@ pub fn descriptors(
     )?)
 }
 
+/// Descriptor columns that are lengths of the object itself: the camera-frame extent of the box
+/// features (7-9), the reference-frame extent and principal spreads (shape columns 3-8).
+const SIZE_COLUMNS: [usize; 9] = [
+    7,
+    8,
+    9,
+    CENTROID_COLUMN + 3,
+    CENTROID_COLUMN + 4,
+    CENTROID_COLUMN + 5,
+    CENTROID_COLUMN + 6,
+    CENTROID_COLUMN + 7,
+    CENTROID_COLUMN + 8,
+];
+/// The image box's columns (u0, v0, u1, v1), scaled about their centre.
+const IMAGE_BOX_COLUMNS: usize = 4;
+/// The log10 point count's column (points on a surface grow with its area).
+const POINT_COUNT_COLUMN: usize = CENTROID_COLUMN + 9;
+
+/// The training size jitter of `train --stage 2 --size-jitter` (a log factor: sizes × 0.74-1.35).
+pub const SIZE_JITTER: f64 = 0.3;
+
+/// Training augmentation of descriptors `[N_b, OBJECT_FEATURES]`: each object drawn a size factor
+/// `s = exp(u)`, u uniform in `[-max_log, max_log]`, and its lengths (extents, spreads, image box
+/// about its centre, point count as an area) scaled by it, each length column by a further
+/// `exp(u')` with u' in `[-max_log / 3, max_log / 3]` (aspect). Place and colour stay. So that an
+/// object's name is not learned as the exact size of the few training instances of its category
+/// (names on the Similar split, the same categories resized, were grounded 57 % against 89 % on
+/// the Seen split). Deterministic in `seed`.
+pub fn jitter_sizes(descriptors: &Tensor, max_log: f64, seed: u64) -> Result<Tensor> {
+    use rand::{Rng, SeedableRng};
+    if max_log <= 0.0 {
+        // Exactly the input: resizing the image box by 1 would still round it.
+        return Ok(descriptors.clone());
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut rows: Vec<Vec<f32>> = descriptors.to_vec2()?;
+    let factor = |r: &mut rand_chacha::ChaCha8Rng, m: f64| {
+        if m > 0.0 {
+            r.random_range(-m..=m).exp()
+        } else {
+            1.0
+        }
+    };
+    for row in &mut rows {
+        let s = factor(&mut rng, max_log);
+        for &c in &SIZE_COLUMNS {
+            row[c] *= (s * factor(&mut rng, max_log / 3.0)) as f32;
+        }
+        for axis in 0..IMAGE_BOX_COLUMNS / 2 {
+            let (lo, hi) = (row[axis], row[axis + 2]);
+            let (mid, half) = ((lo + hi) / 2.0, (hi - lo) / 2.0 * s as f32);
+            row[axis] = mid - half;
+            row[axis + 2] = mid + half;
+        }
+        row[POINT_COUNT_COLUMN] += (2.0 * s.log10()) as f32;
+    }
+    let n = rows.len();
+    Ok(Tensor::from_vec(
+        rows.concat(),
+        (n, OBJECT_FEATURES),
+        descriptors.device(),
+    )?)
+}
+
 /// Standard deviations of points along their principal axes, largest first (m).
 fn principal_spread(pts: &[Vector3<f64>]) -> [f64; 3] {
     if pts.len() < 2 {
@@ -282,6 +346,60 @@ pub fn appearance(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn size_jitter_resizes_lengths_and_keeps_place_and_colour() {
+        let dev = Device::Cpu;
+        let x = Tensor::rand(0.1f32, 1.0, (4, OBJECT_FEATURES), &dev).unwrap();
+        let before: Vec<Vec<f32>> = x.to_vec2().unwrap();
+        let j = jitter_sizes(&x, SIZE_JITTER, 7).unwrap();
+        let after: Vec<Vec<f32>> = j.to_vec2().unwrap();
+        assert_eq!(
+            after,
+            jitter_sizes(&x, SIZE_JITTER, 7)
+                .unwrap()
+                .to_vec2::<f32>()
+                .unwrap()
+        );
+        assert_ne!(
+            after,
+            jitter_sizes(&x, SIZE_JITTER, 8)
+                .unwrap()
+                .to_vec2::<f32>()
+                .unwrap()
+        );
+        let bound = (SIZE_JITTER * 4.0 / 3.0).exp() as f32 + 1e-5;
+        for (b, a) in before.iter().zip(&after) {
+            for c in 0..OBJECT_FEATURES {
+                let length = SIZE_COLUMNS.contains(&c);
+                let image = c < IMAGE_BOX_COLUMNS;
+                if length {
+                    let r = a[c] / b[c];
+                    assert!(r <= bound && r >= 1.0 / bound, "column {c}: x{r}");
+                    assert_ne!(a[c], b[c], "column {c} resized");
+                } else if image {
+                    let axis = c % 2;
+                    let mid = |r: &[f32]| r[axis] + r[axis + 2];
+                    assert!(
+                        (mid(a) - mid(b)).abs() < 1e-5,
+                        "the image box keeps its centre"
+                    );
+                } else if c != POINT_COUNT_COLUMN {
+                    assert_eq!(a[c], b[c], "column {c} (place or colour) unchanged");
+                }
+            }
+        }
+        assert_eq!(
+            jitter_sizes(&x, 0.0, 7).unwrap().to_vec2::<f32>().unwrap(),
+            before,
+            "no jitter, no change"
+        );
+        let empty = Tensor::zeros((0, OBJECT_FEATURES), candle_core::DType::F32, &dev).unwrap();
+        assert_eq!(
+            jitter_sizes(&empty, SIZE_JITTER, 1).unwrap().dims(),
+            &[0, OBJECT_FEATURES]
+        );
+    }
 
     #[test]
     fn colour_words_fall_into_their_bins() {

@@ -67,6 +67,15 @@ pub struct Schedule {
 /// Mixes the epoch into the shuffling seed (the golden-ratio constant, as in Stage 1).
 const EPOCH_SEED_STRIDE: u64 = 0x9E37_79B9;
 
+/// The augmentation seed of sample `i` in the epoch of `epoch_seed` (SplitMix64's finaliser, so
+/// that neighbouring samples' seeds share no bits).
+fn sample_seed(epoch_seed: u64, i: usize) -> u64 {
+    let mut z = epoch_seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// One finished epoch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {
@@ -133,7 +142,7 @@ pub fn train(
         .model
         .reasoner
         .as_ref()
-        .map(|_| crate::branch::REASONER_PREFIX);
+        .map(|_| crate::branch::REASONER_PATH);
     fit(
         map,
         &data.samples,
@@ -141,7 +150,7 @@ pub fn train(
         on_epoch,
         |s| s.expert,
         // A frozen reasoner's box logits are detached: its cross-entropy would only add a constant.
-        |s, e| {
+        |s, e, _| {
             let target = frozen.is_none().then(|| target_box(data, s)).flatten();
             stage2_loss(&net.forward_all(&input(data, s))?, e, target)
         },
@@ -183,13 +192,14 @@ pub fn train_matcher(
         (cfg.schedule(), start, None),
         on_epoch,
         |s| target_box(data, s),
-        |s, b| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
+        |s, b, _| matcher_loss(&matcher.forward(&matcher_input(data, s))?, b),
     )
 }
 
 /// Adam (the paper's lr and step decay) over shuffled mini-batches of the samples with a `target`
-/// (the others are skipped), minimising `loss(sample, target)`, epochs `start..`; parameters whose
-/// names start with `frozen` are not changed. Each epoch's order
+/// (the others are skipped), minimising `loss(sample, target, seed)`, epochs `start..`, where
+/// `seed` is the sample's own in this epoch (for augmentation); parameters whose names start with
+/// `frozen` are not changed. Each epoch's order
 /// comes from its own seed, so a resumed run sees the orders an uninterrupted one would (Adam's
 /// moments restart, as in Stage 1).
 pub(crate) fn fit<S, T>(
@@ -198,7 +208,7 @@ pub(crate) fn fit<S, T>(
     (cfg, start, frozen): (Schedule, usize, Option<&str>),
     mut on_epoch: impl FnMut(&EpochLog, &VarMap) -> Result<()>,
     target: impl Fn(&S) -> Option<T>,
-    loss: impl Fn(&S, T) -> candle_core::Result<Tensor>,
+    loss: impl Fn(&S, T, u64) -> candle_core::Result<Tensor>,
 ) -> Result<Vec<EpochLog>> {
     let vars = {
         let data = map.data().lock().expect("var map lock");
@@ -223,16 +233,19 @@ pub(crate) fn fit<S, T>(
         let t0 = std::time::Instant::now();
         let lr = cfg.lr * 0.1f64.powi((epoch / cfg.decay_every.max(1)) as i32);
         opt.set_learning_rate(lr);
+        let epoch_seed = cfg.seed ^ (epoch as u64).wrapping_mul(EPOCH_SEED_STRIDE);
         let mut order = targeted.clone();
-        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(
-            cfg.seed ^ (epoch as u64).wrapping_mul(EPOCH_SEED_STRIDE),
-        ));
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(epoch_seed));
         let mut total = 0.0;
         for batch in order.chunks(cfg.batch.max(1)) {
             let mut sum: Option<Tensor> = None;
             for &i in batch {
                 let s = &samples[i];
-                let l = loss(s, target(s).expect("filtered to samples with a target"))?;
+                let l = loss(
+                    s,
+                    target(s).expect("filtered to samples with a target"),
+                    sample_seed(epoch_seed, i),
+                )?;
                 sum = Some(match sum {
                     Some(a) => (a + l)?,
                     None => l,

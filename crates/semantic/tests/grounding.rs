@@ -121,7 +121,7 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         losses.iter().sum::<f64>() / losses.len() as f64
     };
     let before = set_loss();
-    let logs = train(&net, &map, &set, schedule, 0, |_, _| Ok(())).unwrap();
+    let logs = train(&net, &map, &set, (schedule, 0), 0.0, |_, _| Ok(())).unwrap();
     let after = set_loss();
     assert!(
         after < 0.8 * before,

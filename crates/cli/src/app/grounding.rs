@@ -9,12 +9,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use mmgrasp_data::Camera;
 use mmgrasp_semantic::assets::ModelHome;
+use mmgrasp_semantic::ensemble::{member_path, ReasonerEnsemble};
 use mmgrasp_semantic::grounding::{
-    choose_threshold, init_reasoner, score, summarise, train, Summary, MAX_ANSWERABLE_REFUSED,
+    choose_threshold, ensemble_score, init_reasoner, score, summarise, train, Summary,
+    MAX_ANSWERABLE_REFUSED,
 };
 use mmgrasp_semantic::grounding_set::{build, GroundingSet, GroundingSpec};
 use mmgrasp_semantic::image_encoder::ImageEncoder;
-use mmgrasp_semantic::reasoner::ReasonerConfig;
+use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_semantic::text::TextEncoder;
 use mmgrasp_synth::instructions::Phrasing;
@@ -44,6 +46,12 @@ pub struct GroundingRun {
     /// With `rephrase`: a word before the target's label in some training names and relations
     /// ([`mmgrasp_synth::instructions::with_modifier`]).
     pub modifiers: bool,
+    /// Reasoners trained alike from seeds `seed..seed + members` (the rephrasing is seed's for all),
+    /// answering together ([`ReasonerEnsemble`]); the reported figures and threshold are theirs.
+    pub members: usize,
+    /// Training objects resized by up to this log factor ([`mmgrasp_semantic::objects::jitter_sizes`];
+    /// 0: none).
+    pub size_jitter: f64,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -60,6 +68,9 @@ pub struct ReasonerFile {
     /// With modifiers before labels ([`GroundingRun::modifiers`]; false in files before it).
     #[serde(default)]
     pub modifiers: bool,
+    /// [`GroundingRun::size_jitter`] (0 in files before it).
+    #[serde(default)]
+    pub size_jitter: f64,
 }
 
 fn set(
@@ -171,71 +182,22 @@ pub fn run_grounding_with(
         test.samples.len(),
         t0.elapsed().as_secs_f64()
     );
-    let (mut map, net) = init_reasoner(&run.model, run.schedule.seed, device)?;
-    let weights = dir.join("reasoner.safetensors");
-    let metrics = dir.join("metrics.jsonl");
-    let info = dir.join("reasoner.json");
-    let mut start = 0;
-    if run.resume && weights.is_file() && info.is_file() {
-        let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
-        map.load(&weights)
-            .with_context(|| format!("resuming from {}", weights.display()))?;
-        start = f.epochs_done;
-    } else {
-        std::fs::write(&metrics, b"")?;
-    }
-    let bar = super::stage2::bar(run.schedule.epochs, "epochs (reasoner)");
-    bar.set_position(start as u64);
-    train(&net, &map, &train_set, run.schedule, start, |log, map| {
-        let v = summarise(&score(&net, &validation, Phrasing::Seen)?, 1.0);
-        let line = serde_json::json!({
-            "epoch": log.epoch, "lr": log.lr, "loss": log.loss, "seconds": log.seconds,
-            "validation_grounded": v.grounded_ignoring_none, "validation_by_kind": v.by_kind,
-        });
-        let write = || -> Result<()> {
-            use std::io::Write;
-            let mut f = std::fs::OpenOptions::new()
-                .append(true)
-                .create(true)
-                .open(&metrics)?;
-            writeln!(f, "{line}")?;
-            super::stage2::write_atomic_safetensors(map, &weights)?;
-            let file = ReasonerFile {
-                model: run.model.clone(),
-                threshold: 1.0,
-                schedule: run.schedule,
-                epochs_done: log.epoch + 1,
-                rephrased: run.rephrase,
-                modifiers: run.rephrase && run.modifiers,
-            };
-            std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
-            Ok(())
-        };
-        write().map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
-        bar.set_message(format!(
-            "loss {:.3}, validation {:.1} %",
-            log.loss,
-            100.0 * v.grounded_ignoring_none
-        ));
-        bar.inc(1);
-        Ok(())
-    })?;
-    bar.finish_and_clear();
-    let validated = score(&net, &validation, Phrasing::Seen)?;
+    let nets = (0..run.members)
+        .map(|i| train_member(run, i, (&train_set, &validation), device))
+        .collect::<Result<Vec<_>>>()?;
+    let ensemble = ReasonerEnsemble::from_members(nets)?;
+    let validated = ensemble_score(&ensemble, &validation, Phrasing::Seen)?;
     let threshold = choose_threshold(&validated, MAX_ANSWERABLE_REFUSED);
-    let file = ReasonerFile {
-        model: run.model.clone(),
-        threshold,
-        schedule: run.schedule,
-        epochs_done: run.schedule.epochs,
-        rephrased: run.rephrase,
-        modifiers: run.rephrase && run.modifiers,
-    };
-    std::fs::write(&info, serde_json::to_vec_pretty(&file)?)?;
     let report = GroundingReport {
         validation: summarise(&validated, threshold),
-        test_seen: summarise(&score(&net, &test, Phrasing::Seen)?, threshold),
-        test_unseen: summarise(&score(&net, &test, Phrasing::Unseen)?, threshold),
+        test_seen: summarise(
+            &ensemble_score(&ensemble, &test, Phrasing::Seen)?,
+            threshold,
+        ),
+        test_unseen: summarise(
+            &ensemble_score(&ensemble, &test, Phrasing::Unseen)?,
+            threshold,
+        ),
     };
     std::fs::write(
         dir.join("summary.json"),
@@ -243,6 +205,103 @@ pub fn run_grounding_with(
     )?;
     print_report(&report);
     Ok(report)
+}
+
+/// Trains (or resumes) member `i` of the ensemble with seed `seed + i` on the training set:
+/// `OUT/grounding/{reasoner, reasoner_<i>}.{safetensors, json}` and `metrics{, _<i>}.jsonl`, its
+/// own "not found" threshold (chosen on validation) in its json.
+fn train_member(
+    run: &GroundingRun,
+    i: usize,
+    (train_set, validation): (&GroundingSet, &GroundingSet),
+    device: &candle_core::Device,
+) -> Result<ObjectReasoner> {
+    let dir = run.out.join("grounding");
+    let schedule = Schedule {
+        seed: run.schedule.seed + i as u64,
+        ..run.schedule
+    };
+    let (mut map, net) = init_reasoner(&run.model, schedule.seed, device)?;
+    let stem = member_path("reasoner", i);
+    let weights = dir.join(format!("{stem}.safetensors"));
+    let metrics = dir.join(format!("{}.jsonl", member_path("metrics", i)));
+    let info = dir.join(format!("{stem}.json"));
+    let file = |epochs_done: usize, threshold: f64| ReasonerFile {
+        model: run.model.clone(),
+        threshold,
+        schedule,
+        epochs_done,
+        rephrased: run.rephrase,
+        modifiers: run.rephrase && run.modifiers,
+        size_jitter: run.size_jitter,
+    };
+    let mut start = 0;
+    if run.resume && weights.is_file() && info.is_file() {
+        let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
+        if f.model != run.model || f.schedule.seed != schedule.seed {
+            anyhow::bail!(
+                "{} was trained another way ({:?}, seed {}): remove it or train into another --out",
+                info.display(),
+                f.model,
+                f.schedule.seed
+            );
+        }
+        map.load(&weights)
+            .with_context(|| format!("resuming from {}", weights.display()))?;
+        start = f.epochs_done;
+    } else {
+        std::fs::write(&metrics, b"")?;
+    }
+    let label = if run.members > 1 {
+        format!("epochs (reasoner {} of {})", i + 1, run.members)
+    } else {
+        "epochs (reasoner)".to_owned()
+    };
+    let bar = super::stage2::bar(schedule.epochs, &label);
+    bar.set_position(start as u64);
+    train(
+        &net,
+        &map,
+        train_set,
+        (schedule, start),
+        run.size_jitter,
+        |log, map| {
+            let v = summarise(&score(&net, validation, Phrasing::Seen)?, 1.0);
+            let line = serde_json::json!({
+                "epoch": log.epoch, "lr": log.lr, "loss": log.loss, "seconds": log.seconds,
+                "validation_grounded": v.grounded_ignoring_none, "validation_by_kind": v.by_kind,
+            });
+            let write = || -> Result<()> {
+                use std::io::Write;
+                let mut f = std::fs::OpenOptions::new()
+                    .append(true)
+                    .create(true)
+                    .open(&metrics)?;
+                writeln!(f, "{line}")?;
+                super::stage2::write_atomic_safetensors(map, &weights)?;
+                std::fs::write(&info, serde_json::to_vec_pretty(&file(log.epoch + 1, 1.0))?)?;
+                Ok(())
+            };
+            write().map_err(|e| mmgrasp_semantic::Error::Dataset(format!("{e:#}")))?;
+            bar.set_message(format!(
+                "loss {:.3}, validation {:.1} %",
+                log.loss,
+                100.0 * v.grounded_ignoring_none
+            ));
+            bar.inc(1);
+            Ok(())
+        },
+    )?;
+    bar.finish_and_clear();
+    let own = choose_threshold(
+        &score(&net, validation, Phrasing::Seen)?,
+        MAX_ANSWERABLE_REFUSED,
+    );
+    std::fs::write(
+        &info,
+        serde_json::to_vec_pretty(&file(schedule.epochs, own))?,
+    )?;
+    Ok(net)
 }
 
 /// The reasoner's figures on the validation and test scenes.

@@ -301,10 +301,17 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     cfg.epochs = run.epochs;
     cfg.seed = run.seed;
     cfg.model.grounding_head = run.grounding_head;
-    let reasoner_weights = run.out.join("grounding").join("reasoner.safetensors");
+    // Member i's weights (OUT/grounding/reasoner{,_<i>}.safetensors).
+    let reasoner_weights = |i: usize| {
+        run.out.join("grounding").join(format!(
+            "{}.safetensors",
+            mmgrasp_semantic::ensemble::member_path("reasoner", i)
+        ))
+    };
     if let Some(r) = &run.reasoner {
         let report = super::grounding::run_grounding_with(r, (&text, &image, &device))?;
         cfg.model.reasoner = Some(r.model.clone());
+        cfg.model.reasoners = r.members;
         cfg.model.not_found_threshold = Some(report.validation.threshold);
     }
     std::fs::write(
@@ -334,11 +341,13 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
         let (mut map, net) = init(&c.model, c.seed, &device)?;
         let (start, best) = resume_point(run, &metrics, name, &mut map)?;
         if start == 0 && c.model.reasoner.is_some() {
-            mmgrasp_semantic::stage2::load_prefixed(
-                &map,
-                &reasoner_weights,
-                mmgrasp_semantic::branch::REASONER_PREFIX,
-            )?;
+            for i in 0..c.model.reasoners {
+                mmgrasp_semantic::stage2::load_prefixed(
+                    &map,
+                    &reasoner_weights(i),
+                    &mmgrasp_semantic::branch::reasoner_prefix(i),
+                )?;
+            }
         }
         let b = progress(name);
         b.set_position(start as u64);

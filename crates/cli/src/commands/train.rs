@@ -117,6 +117,16 @@ pub struct TrainArgs {
     /// Off: no gain over two seeds (docs/semantic-branch.md).
     #[arg(long)]
     sentence_token: bool,
+    /// Stage 2: train this many object reasoners alike, from seeds SEED, SEED+1, ..., and average
+    /// their box probabilities (the training seed alone moves one reasoner's grounding by 5 points;
+    /// docs/semantic-branch.md).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=16))]
+    reasoners: u16,
+    /// Stage 2: resize each training object's descriptor by a random factor of up to
+    /// exp(±LOG) (e.g. 0.3: × 0.74-1.35), so names are not learned as the training instances'
+    /// exact sizes. Default 0 (none).
+    #[arg(long, default_value_t = 0.0)]
+    size_jitter: f64,
 }
 
 impl TrainArgs {
@@ -159,8 +169,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
         modifiers,
         relations,
         sentence_token,
+        reasoners,
+        size_jitter,
     } = args;
     if stage == 2 {
+        if !(size_jitter.is_finite() && (0.0..=1.0).contains(&size_jitter)) {
+            bail!("--size-jitter is a log factor in [0, 1] (0.3: sizes x 0.74-1.35), not {size_jitter}");
+        }
         let scenes = match scenes {
             Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
             None => (0..100).collect(),
@@ -198,6 +213,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
             resume,
             rephrase: !no_rephrase,
             modifiers,
+            members: usize::from(reasoners),
+            size_jitter,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;
