@@ -907,12 +907,13 @@ fn predict_writes_only_what_was_asked() {
 /// segmentation in label.png): an instruction for an object in view grounds on it (grasp 0's
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
-/// other objects. Not met yet (issue 16): with the 2026-12-17 pair 3 of the 8 pass (the orange mug,
-/// the banana and the yellow object); the pink and the white can are swapped, the flat plate is in
-/// no box, "drill" (a category never trained on) is "not found" and nonsense gets a grasp. Run it
-/// with `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
+/// other objects. Not met yet (issue 16): with the 2026-12-22 pair (and the one before its
+/// reasoner ensemble) 3 of the 8 pass (the pink can, the orange mug, the drill); the blue plate
+/// and the white can get the white and the pink can, and with "not found" off the three
+/// instructions for nothing in view get a grasp. Run it with
+/// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 3 of 8 sample instructions right with the 2026-12-17 pair"]
+#[ignore = "issue 16: 3 of 8 sample instructions right with the 2026-12-22 pair"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =
