@@ -124,7 +124,7 @@ pub struct TrainArgs {
     reasoners: u16,
     /// Stage 2: resize each training object's descriptor by a random factor of up to
     /// exp(±LOG) (e.g. 0.3: × 0.74-1.35), so names are not learned as the training instances'
-    /// exact sizes. Default 0 (none).
+    /// exact sizes. Default 0 (none): over three seeds 0.3 gained nothing (docs/semantic-branch.md).
     #[arg(long, default_value_t = 0.0)]
     size_jitter: f64,
 }
