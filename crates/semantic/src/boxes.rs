@@ -14,6 +14,8 @@ use mmgrasp_geometry::{Point3, Vector3};
 /// Features per box: image box (u0, v0, u1, v1) normalised to [0, 1], 3D centroid (m), extent (m),
 /// mean colour (RGB in [0, 1]).
 pub const BOX_FEATURES: usize = 13;
+/// The box features' first extent column (x, y, z; m).
+pub const EXTENT_COLUMN: usize = 7;
 /// Boxes per scene at most (the largest clusters).
 pub const MAX_BOXES: usize = 16;
 

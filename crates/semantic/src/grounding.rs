@@ -56,17 +56,14 @@ pub fn train(
         on_epoch,
         |s| Some(set.correct_rows(s)).filter(|r| !r.is_empty()),
         |s, rows, seed| {
-            let logits = if size_jitter > 0.0 {
-                let f = &set.frames[s.frame];
-                let objects = crate::objects::jitter_sizes(&f.descriptors, size_jitter, seed)
+            // The identity when size_jitter is 0.
+            let objects =
+                crate::objects::jitter_sizes(&set.frames[s.frame].descriptors, size_jitter, seed)
                     .map_err(to_candle)?;
-                net.forward(&ReasonerInput {
-                    objects: &objects,
-                    ..input(set, s)
-                })?
-            } else {
-                logits(net, set, s).map_err(to_candle)?
-            };
+            let logits = net.forward(&ReasonerInput {
+                objects: &objects,
+                ..input(set, s)
+            })?;
             reasoner_loss(&logits, &rows)
         },
     )

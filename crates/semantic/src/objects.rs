@@ -13,7 +13,7 @@ use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::{Point3, Vector3};
 
-use crate::boxes::{pixel_colour, ObjectBox, BOX_FEATURES};
+use crate::boxes::{pixel_colour, ObjectBox, BOX_FEATURES, EXTENT_COLUMN};
 use crate::error::Result;
 use crate::image_encoder::{resize_rgb, ImageEncoder};
 use crate::reference::ReferenceFrame;
@@ -175,11 +175,11 @@ pub fn descriptors(
 }
 
 /// Descriptor columns that are lengths of the object itself: the camera-frame extent of the box
-/// features (7-9), the reference-frame extent and principal spreads (shape columns 3-8).
+/// features ([`EXTENT_COLUMN`]..+3), the reference-frame extent and principal spreads (shape columns 3-8).
 const SIZE_COLUMNS: [usize; 9] = [
-    7,
-    8,
-    9,
+    EXTENT_COLUMN,
+    EXTENT_COLUMN + 1,
+    EXTENT_COLUMN + 2,
     CENTROID_COLUMN + 3,
     CENTROID_COLUMN + 4,
     CENTROID_COLUMN + 5,
@@ -210,13 +210,7 @@ pub fn jitter_sizes(descriptors: &Tensor, max_log: f64, seed: u64) -> Result<Ten
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut rows: Vec<Vec<f32>> = descriptors.to_vec2()?;
-    let factor = |r: &mut rand_chacha::ChaCha8Rng, m: f64| {
-        if m > 0.0 {
-            r.random_range(-m..=m).exp()
-        } else {
-            1.0
-        }
-    };
+    let factor = |r: &mut rand_chacha::ChaCha8Rng, m: f64| r.random_range(-m..=m).exp();
     for row in &mut rows {
         let s = factor(&mut rng, max_log);
         for &c in &SIZE_COLUMNS {

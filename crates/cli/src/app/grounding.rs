@@ -207,6 +207,12 @@ pub fn run_grounding_with(
     Ok(report)
 }
 
+/// Member `i`'s weights in the run folder `out`: `out/grounding/reasoner{,_<i>}.safetensors`.
+pub fn reasoner_weights(out: &Path, i: usize) -> PathBuf {
+    out.join("grounding")
+        .join(format!("{}.safetensors", member_path("reasoner", i)))
+}
+
 /// Trains (or resumes) member `i` of the ensemble with seed `seed + i` on the training set:
 /// `OUT/grounding/{reasoner, reasoner_<i>}.{safetensors, json}` and `metrics{, _<i>}.jsonl`, its
 /// own "not found" threshold (chosen on validation) in its json.
@@ -222,10 +228,9 @@ fn train_member(
         ..run.schedule
     };
     let (mut map, net) = init_reasoner(&run.model, schedule.seed, device)?;
-    let stem = member_path("reasoner", i);
-    let weights = dir.join(format!("{stem}.safetensors"));
+    let weights = reasoner_weights(&run.out, i);
     let metrics = dir.join(format!("{}.jsonl", member_path("metrics", i)));
-    let info = dir.join(format!("{stem}.json"));
+    let info = weights.with_extension("json");
     let file = |epochs_done: usize, threshold: f64| ReasonerFile {
         model: run.model.clone(),
         threshold,

@@ -301,13 +301,6 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
     cfg.epochs = run.epochs;
     cfg.seed = run.seed;
     cfg.model.grounding_head = run.grounding_head;
-    // Member i's weights (OUT/grounding/reasoner{,_<i>}.safetensors).
-    let reasoner_weights = |i: usize| {
-        run.out.join("grounding").join(format!(
-            "{}.safetensors",
-            mmgrasp_semantic::ensemble::member_path("reasoner", i)
-        ))
-    };
     if let Some(r) = &run.reasoner {
         let report = super::grounding::run_grounding_with(r, (&text, &image, &device))?;
         cfg.model.reasoner = Some(r.model.clone());
@@ -344,7 +337,7 @@ pub fn run_stage2(run: &Stage2Run) -> Result<()> {
             for i in 0..c.model.reasoners {
                 mmgrasp_semantic::stage2::load_prefixed(
                     &map,
-                    &reasoner_weights(i),
+                    &super::grounding::reasoner_weights(&run.out, i),
                     &mmgrasp_semantic::branch::reasoner_prefix(i),
                 )?;
             }
