@@ -79,6 +79,29 @@ impl GroundingSet {
             .collect()
     }
 
+    /// Appends another set's frames and samples (e.g. of another dataset root: its boxes' object
+    /// ids are its own library's, which only its own samples' correct objects refer to).
+    /// The recipes must agree; a set of no recipe takes the other's.
+    pub fn extend(&mut self, other: GroundingSet) -> Result<()> {
+        match (&self.recipe, &other.recipe) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(Error::Dataset(format!(
+                    "grounding sets built different ways cannot be joined: {a:?} and {b:?}"
+                )))
+            }
+            (None, Some(_)) if self.frames.is_empty() => self.recipe = other.recipe.clone(),
+            _ => {}
+        }
+        let offset = self.frames.len();
+        self.frames.extend(other.frames);
+        self.samples
+            .extend(other.samples.into_iter().map(|s| GroundingSample {
+                frame: s.frame + offset,
+                ..s
+            }));
+        Ok(())
+    }
+
     /// The reasoner's view of Stage-2 samples (e.g. the simulator's decision frames,
     /// `mmgrasp sim --policy oracle --demonstrations`): each frame's boxes and their label-image
     /// objects, each instruction with its token features.

@@ -81,6 +81,24 @@ fn the_reasoner_learns_its_set_and_answers_alike_inside_the_branch() {
         assert_eq!(max_diff(&a.appearance, &b.appearance), 0.0);
     }
 
+    // Joining sets (another root's training scenes) keeps every sample on its own frame, and
+    // sets built another way are refused.
+    let mut joined = set.clone();
+    joined.extend(back.clone()).unwrap();
+    assert_eq!(joined.frames.len(), 2 * set.frames.len());
+    assert_eq!(joined.samples.len(), 2 * set.samples.len());
+    let n = set.samples.len();
+    for (i, s) in set.samples.iter().enumerate() {
+        let t = &joined.samples[n + i];
+        assert_eq!(t.frame, s.frame + set.frames.len());
+        assert_eq!(t.instruction, s.instruction);
+        assert_eq!(joined.correct_rows(t), set.correct_rows(s));
+    }
+    let mut other = back.clone();
+    other.recipe.as_mut().unwrap().colour_split = Some(0.2);
+    let err = joined.extend(other).unwrap_err().to_string();
+    assert!(err.contains("built different ways"), "{err}");
+
     // Training lowers the loss on its own samples.
     let cfg = ReasonerConfig {
         dim: 32,

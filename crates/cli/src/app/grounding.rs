@@ -52,6 +52,9 @@ pub struct GroundingRun {
     /// Training objects resized by up to this log factor ([`mmgrasp_semantic::objects::jitter_sizes`];
     /// 0: none).
     pub size_jitter: f64,
+    /// Further dataset roots whose `train_scenes` join the training set (e.g. one generated with
+    /// more object instances, `data generate --seen-per-category`); validation and test stay `data`'s.
+    pub extra_data: Vec<PathBuf>,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -71,10 +74,14 @@ pub struct ReasonerFile {
     /// [`GroundingRun::size_jitter`] (0 in files before it).
     #[serde(default)]
     pub size_jitter: f64,
+    /// [`GroundingRun::extra_data`] (none in files before it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_data: Vec<PathBuf>,
 }
 
 fn set(
     run: &GroundingRun,
+    root: &Path,
     dir: &Path,
     stem: &str,
     scenes: &[u32],
@@ -84,7 +91,7 @@ fn set(
 ) -> Result<GroundingSet> {
     let path = dir.join(stem);
     let spec = GroundingSpec {
-        root: &run.data,
+        root,
         camera: Camera::Realsense,
         scenes,
         frame_stride: stride,
@@ -137,7 +144,35 @@ pub fn run_grounding_with(
     // Training and validation scenes hold training categories only, and their absent-object
     // instructions name only those (a word is never taught as "none" alone); the test's name any.
     let known = (&seen[..], &Category::TRAINING[..]);
-    let mut train_set = set(run, &dir, "train", &run.train_scenes, 1, known, enc)?;
+    let mut train_set = set(
+        run,
+        &run.data,
+        &dir,
+        "train",
+        &run.train_scenes,
+        1,
+        known,
+        enc,
+    )?;
+    for (i, root) in run.extra_data.iter().enumerate() {
+        // Named by place and root, so a cached set of another root is not taken for it.
+        let name = root.file_name().map_or_else(
+            || "root".to_owned(),
+            |n| {
+                n.to_string_lossy()
+                    .replace(|c: char| !c.is_ascii_alphanumeric(), "_")
+            },
+        );
+        let stem = format!("train-extra{i}-{name}");
+        let extra = set(run, root, &dir, &stem, &run.train_scenes, 1, known, enc)?;
+        println!(
+            "{}: {} frames, {} instructions joined to the training set",
+            root.display(),
+            extra.frames.len(),
+            extra.samples.len()
+        );
+        train_set.extend(extra)?;
+    }
     if run.rephrase {
         let n = if run.modifiers {
             train_set.rephrase_with(
@@ -155,6 +190,7 @@ pub fn run_grounding_with(
     }
     let validation = set(
         run,
+        &run.data,
         &dir,
         "validation",
         &run.validation_scenes,
@@ -165,6 +201,7 @@ pub fn run_grounding_with(
     let any = (&both[..], &Category::ALL_NAMED[..]);
     let test = set(
         run,
+        &run.data,
         &dir,
         "test",
         &run.test_scenes,
@@ -239,6 +276,7 @@ fn train_member(
         rephrased: run.rephrase,
         modifiers: run.rephrase && run.modifiers,
         size_jitter: run.size_jitter,
+        extra_data: run.extra_data.clone(),
     };
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {

@@ -37,6 +37,15 @@ pub enum DataCommand {
         /// benchmark's.
         #[arg(long)]
         label_cache: Option<PathBuf>,
+        /// Seen instances per training category (default 3: the benchmark's library). More give a
+        /// training set of other objects of the same categories (e.g. for the object reasoner,
+        /// `train --stage 2 --grounding-data`); their ids differ from the benchmark's.
+        #[arg(long)]
+        seen_per_category: Option<usize>,
+        /// At most this many label points per object (default 96). Labelling is most of the time;
+        /// a set only the object reasoner reads needs few.
+        #[arg(long)]
+        label_points: Option<usize>,
     },
     /// Draw a frame: RGB, depth, segmentation and the cloud with the best labelled grasps.
     Show {
@@ -67,6 +76,8 @@ pub fn run(command: DataCommand) -> Result<()> {
             quick,
             extra_unknown,
             label_cache,
+            seen_per_category,
+            label_points,
         } => {
             let mut cfg = if quick {
                 GenerateConfig::quick(out.clone(), seed)
@@ -84,6 +95,18 @@ pub fn run(command: DataCommand) -> Result<()> {
             }
             cfg.shard = parse_shard(&shard)?;
             cfg.label_cache = label_cache;
+            if let Some(n) = seen_per_category {
+                if n == 0 {
+                    bail!("--seen-per-category must be at least 1");
+                }
+                cfg.library.seen_per_category = n;
+            }
+            if let Some(n) = label_points {
+                if n == 0 {
+                    bail!("--label-points must be at least 1");
+                }
+                cfg.labels.max_points = n;
+            }
             if let Some(dir) = extra_unknown {
                 cfg.extra_meshes = mesh_files(&dir)?;
                 println!(

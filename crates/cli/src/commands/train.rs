@@ -127,6 +127,12 @@ pub struct TrainArgs {
     /// exact sizes. Default 0 (none): over three seeds 0.3 gained nothing (docs/semantic-branch.md).
     #[arg(long, default_value_t = 0.0)]
     size_jitter: f64,
+    /// Stage 2: another dataset root whose training scenes join the object reasoner's training
+    /// set (repeatable), e.g. one made with `mmgrasp data generate --seed 1 --seen-per-category 12
+    /// --label-points 4 --scenes 0-94`: other objects of the training categories. Validation and
+    /// test stay on --data.
+    #[arg(long)]
+    grounding_data: Vec<PathBuf>,
 }
 
 impl TrainArgs {
@@ -171,6 +177,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         sentence_token,
         reasoners,
         size_jitter,
+        grounding_data,
     } = args;
     if stage == 2 {
         if !(size_jitter.is_finite() && (0.0..=1.0).contains(&size_jitter)) {
@@ -215,6 +222,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             modifiers,
             members: usize::from(reasoners),
             size_jitter,
+            extra_data: grounding_data,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;
