@@ -4,9 +4,10 @@
 //! depend on the box probabilities (their log is one constant per object in eq. 8's logits), so
 //! only which object is meant changes.
 //!
-//! `cargo run --release -p mmgrasp-semantic --example add_reasoners -- SEMANTIC_DIR OUT_DIR W1 [W2...]`
+//! `cargo run --release -p mmgrasp-semantic --example add_reasoners -- SEMANTIC_DIR OUT_DIR [--replace] W1 [W2...]`
 //! (SEMANTIC_DIR: a folder with `config.json` and `model.safetensors` whose configuration has the
-//! reasoner; the members' configuration must be its reasoner's)
+//! reasoner; the members' configuration must be its reasoner's; `--replace`: the given reasoners
+//! become the whole ensemble, the branch's own members are dropped)
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -20,7 +21,15 @@ fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let dir = PathBuf::from(args.next().context("SEMANTIC_DIR")?);
     let out = PathBuf::from(args.next().context("OUT_DIR")?);
-    let members: Vec<PathBuf> = args.map(PathBuf::from).collect();
+    let mut replace = false;
+    let members: Vec<PathBuf> = args
+        .filter(|a| {
+            let flag = a == "--replace";
+            replace |= flag;
+            !flag
+        })
+        .map(PathBuf::from)
+        .collect();
     if members.is_empty() {
         bail!("no reasoner to add");
     }
@@ -40,6 +49,11 @@ fn main() -> anyhow::Result<()> {
         v
     };
     let first = shapes(&reasoner_prefix(0), &tensors);
+    if replace {
+        let own: Vec<String> = (0..cfg.model.reasoners).map(reasoner_prefix).collect();
+        tensors.retain(|k, _| !own.iter().any(|p| k.starts_with(p.as_str())));
+        cfg.model.reasoners = 0;
+    }
     for (j, path) in members.iter().enumerate() {
         let i = cfg.model.reasoners + j;
         let member = candle_core::safetensors::load(path, &dev)
@@ -64,10 +78,11 @@ fn main() -> anyhow::Result<()> {
     candle_core::safetensors::save(&tensors, out.join("model.safetensors"))?;
     std::fs::write(out.join("config.json"), serde_json::to_vec_pretty(&cfg)?)?;
     println!(
-        "{}: {} reasoners ({} added)",
+        "{}: {} reasoners ({} added{})",
         out.display(),
         cfg.model.reasoners,
-        members.len()
+        members.len(),
+        if replace { ", the branch's own dropped" } else { "" }
     );
     Ok(())
 }
