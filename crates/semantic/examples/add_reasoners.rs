@@ -82,7 +82,11 @@ fn main() -> anyhow::Result<()> {
         out.display(),
         cfg.model.reasoners,
         members.len(),
-        if replace { ", the branch's own dropped" } else { "" }
+        if replace {
+            ", the branch's own dropped"
+        } else {
+            ""
+        }
     );
     Ok(())
 }

@@ -79,13 +79,12 @@ pub struct ReasonerFile {
     pub extra_data: Vec<PathBuf>,
 }
 
+/// The set of `frames` (a dataset root, its scenes, every n-th frame), cached as `dir/stem`.
 fn set(
     run: &GroundingRun,
-    root: &Path,
+    (root, scenes, stride): (&Path, &[u32], usize),
     dir: &Path,
     stem: &str,
-    scenes: &[u32],
-    stride: usize,
     (phrasings, vocabulary): (&[Phrasing], &[Category]),
     enc: (&TextEncoder, &ImageEncoder, &candle_core::Device),
 ) -> Result<GroundingSet> {
@@ -146,11 +145,9 @@ pub fn run_grounding_with(
     let known = (&seen[..], &Category::TRAINING[..]);
     let mut train_set = set(
         run,
-        &run.data,
+        (&run.data, &run.train_scenes, 1),
         &dir,
         "train",
-        &run.train_scenes,
-        1,
         known,
         enc,
     )?;
@@ -164,7 +161,7 @@ pub fn run_grounding_with(
             },
         );
         let stem = format!("train-extra{i}-{name}");
-        let extra = set(run, root, &dir, &stem, &run.train_scenes, 1, known, enc)?;
+        let extra = set(run, (root, &run.train_scenes, 1), &dir, &stem, known, enc)?;
         println!(
             "{}: {} frames, {} instructions joined to the training set",
             root.display(),
@@ -190,22 +187,18 @@ pub fn run_grounding_with(
     }
     let validation = set(
         run,
-        &run.data,
+        (&run.data, &run.validation_scenes, 1),
         &dir,
         "validation",
-        &run.validation_scenes,
-        1,
         known,
         enc,
     )?;
     let any = (&both[..], &Category::ALL_NAMED[..]);
     let test = set(
         run,
-        &run.data,
+        (&run.data, &run.test_scenes, run.test_stride),
         &dir,
         "test",
-        &run.test_scenes,
-        run.test_stride,
         any,
         enc,
     )?;
