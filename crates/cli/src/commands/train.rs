@@ -183,6 +183,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
         if !(size_jitter.is_finite() && (0.0..=1.0).contains(&size_jitter)) {
             bail!("--size-jitter is a log factor in [0, 1] (0.3: sizes x 0.74-1.35), not {size_jitter}");
         }
+        if let Some(root) = grounding_data
+            .iter()
+            .find(|r| !r.join("library.json").is_file())
+        {
+            bail!(
+                "--grounding-data {}: not a generated dataset root (no library.json; make one with `mmgrasp data generate`)",
+                root.display()
+            );
+        }
         let scenes = match scenes {
             Some(s) => parse_scene_list(&s).map_err(anyhow::Error::msg)?,
             None => (0..100).collect(),
