@@ -274,12 +274,16 @@ fn train_member(
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {
         let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
-        if f.model != run.model || f.schedule.seed != schedule.seed {
+        if f.model != run.model
+            || f.schedule.seed != schedule.seed
+            || f.extra_data != run.extra_data
+        {
             anyhow::bail!(
-                "{} was trained another way ({:?}, seed {}): remove it or train into another --out",
+                "{} was trained another way ({:?}, seed {}, extra training roots {:?}): remove it or train into another --out",
                 info.display(),
                 f.model,
-                f.schedule.seed
+                f.schedule.seed,
+                f.extra_data
             );
         }
         map.load(&weights)
