@@ -337,6 +337,47 @@ fn bad_input_is_a_clear_error() {
         "eval", "--root", "/tmp", "--dump", "/tmp", "--camera", "webcam",
     ]);
     assert!(!o.status.success());
+    // An extra grounding root that is no dataset is refused before anything is built or trained.
+    let tmp = tempfile::tempdir().unwrap();
+    let o = mmgrasp(&[
+        "train",
+        "--stage",
+        "2",
+        "--reasoner-only",
+        "--data",
+        "/tmp",
+        "--out",
+        tmp.path().to_str().unwrap(),
+        "--grounding-data",
+        "/nonexistent/ground",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--grounding-data /nonexistent/ground: not a generated dataset root"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    for (flag, value) in [("--seen-per-category", "0"), ("--label-points", "0")] {
+        let out = tmp.path().join("g");
+        let o = mmgrasp(&[
+            "data",
+            "generate",
+            "--out",
+            out.to_str().unwrap(),
+            flag,
+            value,
+        ]);
+        assert!(!o.status.success());
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(&format!("{flag} must be at least 1")),
+            "{flag}"
+        );
+    }
 }
 
 /// One seeded simulation trial (seed 3) of `policy`, written to `out`.
