@@ -373,9 +373,10 @@ fn bad_input_is_a_clear_error() {
             value,
         ]);
         assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
         assert!(
-            String::from_utf8_lossy(&o.stderr).contains(&format!("{flag} must be at least 1")),
-            "{flag}"
+            err.contains(flag) && err.contains("0 is not in 1.."),
+            "{flag}: {err}"
         );
     }
 }

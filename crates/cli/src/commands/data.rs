@@ -40,12 +40,12 @@ pub enum DataCommand {
         /// Seen instances per training category (default 3: the benchmark's library). More give a
         /// training set of other objects of the same categories (e.g. for the object reasoner,
         /// `train --stage 2 --grounding-data`); their ids differ from the benchmark's.
-        #[arg(long)]
-        seen_per_category: Option<usize>,
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        seen_per_category: Option<u32>,
         /// At most this many label points per object (default 96). Labelling is most of the time;
         /// a set only the object reasoner reads needs few.
-        #[arg(long)]
-        label_points: Option<usize>,
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        label_points: Option<u32>,
     },
     /// Draw a frame: RGB, depth, segmentation and the cloud with the best labelled grasps.
     Show {
@@ -96,16 +96,10 @@ pub fn run(command: DataCommand) -> Result<()> {
             cfg.shard = parse_shard(&shard)?;
             cfg.label_cache = label_cache;
             if let Some(n) = seen_per_category {
-                if n == 0 {
-                    bail!("--seen-per-category must be at least 1");
-                }
-                cfg.library.seen_per_category = n;
+                cfg.library.seen_per_category = n as usize;
             }
             if let Some(n) = label_points {
-                if n == 0 {
-                    bail!("--label-points must be at least 1");
-                }
-                cfg.labels.max_points = n;
+                cfg.labels.max_points = n as usize;
             }
             if let Some(dir) = extra_unknown {
                 cfg.extra_meshes = mesh_files(&dir)?;
