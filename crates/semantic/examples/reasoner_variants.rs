@@ -30,7 +30,7 @@ use mmgrasp_semantic::grounding::{
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
-use mmgrasp_synth::instructions::{rephrased_with_modifier, InstructionKind, Phrasing};
+use mmgrasp_synth::instructions::{InstructionKind, Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
 
 fn names_unknown_category(text: &str) -> bool {
@@ -82,7 +82,11 @@ fn main() -> anyhow::Result<()> {
         let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
         let seed = info["schedule"]["seed"].as_u64().unwrap_or(0);
         let n = if variant.contains("modifiers") || variant == "all" {
-            train_set.rephrase_with(&text, seed, rephrased_with_modifier)?
+            let how = Rephrasing {
+                modifiers: true,
+                synonyms: false,
+            };
+            train_set.rephrase_with(&text, seed, |i, r| how.apply(i, r))?
         } else {
             train_set.rephrase(&text, seed)?
         };
@@ -162,6 +166,30 @@ fn main() -> anyhow::Result<()> {
                 kinds.join(", ")
             );
         }
+    }
+    // Names by the label they use (the text after the verb): which words the reasoner misreads.
+    for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
+        let scored = score_by(&test, phrasing, |x| answer(&test, x))?;
+        let samples = test
+            .samples
+            .iter()
+            .filter(|s| s.instruction.phrasing == phrasing);
+        let mut by_label: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+        for (s, r) in samples.zip(&scored) {
+            if r.kind != InstructionKind::Name || r.absent {
+                continue;
+            }
+            let words: Vec<&str> = s.instruction.text.split(' ').collect();
+            let after = words.iter().rposition(|w| *w == "the").map_or(0, |i| i + 1);
+            let e = by_label.entry(words[after..].join(" ")).or_default();
+            e.0 += 1;
+            e.1 += usize::from(r.hit);
+        }
+        let row: Vec<String> = by_label
+            .iter()
+            .map(|(l, (n, h))| format!("{l} {:.0} ({n})", 100.0 * *h as f64 / *n as f64))
+            .collect();
+        println!("names, {phrasing:?}, ignoring none: {}", row.join(", "));
     }
     // "Not found" at the threshold the CLI would choose on the validation scenes.
     let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;

@@ -232,10 +232,107 @@ pub fn with_modifier<R: Rng>(ins: &Instruction, p: f64, rng: &mut R) -> Instruct
     }
 }
 
-/// [`rephrased`], then [`with_modifier`] at [`MODIFIER_PROBABILITY`]: the training rephrasing of
-/// `train --stage 2 --modifiers`.
-pub fn rephrased_with_modifier<R: Rng>(ins: &Instruction, rng: &mut R) -> Instruction {
-    with_modifier(&rephrased(ins, rng), MODIFIER_PROBABILITY, rng)
+/// Training-only synonyms of the training categories' labels ([`with_synonyms`]): none is or
+/// holds a held-out word, another category's label, a class word, a colour or a shape word (a test
+/// checks it), so that the held-out synonyms ("pen", "carton", "saucer", ...) stay unseen. Training
+/// on several names of one category teaches the reasoner to read a name by its meaning in the text
+/// encoder's space rather than as one exact token (held-out names grounded 58 % on the Similar
+/// split against 89 % for training names, 2026-12-22).
+pub fn training_synonyms(c: Category) -> &'static [&'static str] {
+    use Category as C;
+    match c {
+        C::Box => &["package", "parcel", "cardboard box"],
+        C::Can => &["soda can", "beer can", "aluminium can"],
+        C::Bottle => &["flask", "soda bottle", "plastic bottle"],
+        C::Mug => &["tea mug", "tankard", "beer mug"],
+        C::Cup => &["tumbler", "beaker", "plastic cup"],
+        C::Bowl => &["basin", "soup bowl", "salad bowl"],
+        C::Ball => &["sphere", "rubber ball", "tennis ball"],
+        C::Lemon => &["citrus"],
+        C::Marker => &["felt-tip", "highlighter", "sharpie"],
+        C::Block => &["cube", "brick", "wooden block"],
+        C::Plate => &["platter", "dinner plate", "tray"],
+        _ => &[],
+    }
+}
+
+/// How often [`with_synonyms`] swaps each training label it finds.
+pub const SYNONYM_PROBABILITY: f64 = 0.3;
+
+/// The training category whose label `text` ends with (the longest: "spray bottle" before
+/// "bottle", so an Unknown category is never taken for a training one), and its label's length.
+fn trailing_training_label(text: &str) -> Option<(Category, usize)> {
+    Category::ALL_NAMED
+        .iter()
+        .map(|c| (*c, c.label()))
+        .filter(|(_, l)| text.strip_suffix(l).is_some_and(|r| r.ends_with(' ')))
+        .max_by_key(|(_, l)| l.len())
+        .filter(|(c, _)| Category::TRAINING.contains(c))
+        .map(|(c, l)| (c, l.len()))
+}
+
+/// `part` with its trailing training label swapped for a [`training_synonyms`] one with
+/// probability `p`.
+fn swap_label<R: Rng>(part: &str, p: f64, rng: &mut R) -> String {
+    match trailing_training_label(part) {
+        Some((c, n)) if !training_synonyms(c).is_empty() && rng.random_bool(p) => {
+            let word = pick(rng, training_synonyms(c));
+            format!("{}{word}", &part[..part.len() - n])
+        }
+        _ => part.to_owned(),
+    }
+}
+
+/// A training instruction by name or spatial relation with each training label in it (the
+/// target's and, in a relation, the anchor's) swapped for one of its [`training_synonyms`] with
+/// probability `p`, independently (else, and for other kinds or held-out instructions, the same).
+pub fn with_synonyms<R: Rng>(ins: &Instruction, p: f64, rng: &mut R) -> Instruction {
+    use InstructionKind as K;
+    if ins.phrasing != Phrasing::Seen {
+        return ins.clone();
+    }
+    let text = match ins.kind {
+        K::Name => swap_label(&ins.text, p, rng),
+        K::Spatial => {
+            let Some((at, side)) = [" left of the ", " right of the "]
+                .iter()
+                .find_map(|s| ins.text.find(s).map(|at| (at, *s)))
+            else {
+                return ins.clone();
+            };
+            let target = swap_label(&ins.text[..at], p, rng);
+            let anchor = swap_label(&ins.text[at + side.len()..], p, rng);
+            format!("{target}{side}{anchor}")
+        }
+        _ => return ins.clone(),
+    };
+    Instruction {
+        text,
+        ..ins.clone()
+    }
+}
+
+/// How a training instruction is rephrased (`train --stage 2`): its verb always
+/// ([`rephrased`]), then a word before its label ([`with_modifier`]) and its labels' synonyms
+/// ([`with_synonyms`]) when asked.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rephrasing {
+    pub modifiers: bool,
+    pub synonyms: bool,
+}
+
+impl Rephrasing {
+    /// `ins` rephrased so.
+    pub fn apply<R: Rng>(self, ins: &Instruction, rng: &mut R) -> Instruction {
+        let mut out = rephrased(ins, rng);
+        if self.modifiers {
+            out = with_modifier(&out, MODIFIER_PROBABILITY, rng);
+        }
+        if self.synonyms {
+            out = with_synonyms(&out, SYNONYM_PROBABILITY, rng);
+        }
+        out
+    }
 }
 
 fn ids<'a>(objs: &'a [ObjectFacts], f: impl Fn(&ObjectFacts) -> bool + 'a) -> Vec<u32> {
@@ -582,6 +679,95 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn synonyms_swap_only_training_labels_and_are_never_held_out_words() {
+        use crate::objects::PALETTE;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let ins = instructions_for(&scene(), Phrasing::Seen, 3);
+        let mut swapped = 0;
+        for i in &ins {
+            let once = with_synonyms(i, 1.0, &mut rng);
+            assert_eq!(
+                (once.target, &once.satisfied_by, once.kind, once.phrasing),
+                (i.target, &i.satisfied_by, i.kind, i.phrasing)
+            );
+            match i.kind {
+                InstructionKind::Name | InstructionKind::Spatial => {
+                    // The banana is not a training category: at most one label per part.
+                    let parts = 1 + usize::from(i.kind == InstructionKind::Spatial);
+                    assert!(ins_labels(&i.text).len() <= parts, "{}", i.text);
+                    // At p = 1 every training label with synonyms is gone, and the side stays.
+                    for c in ins_labels(&i.text) {
+                        if !training_synonyms(c).is_empty() {
+                            swapped += 1;
+                            assert!(
+                                training_synonyms(c).iter().any(|w| once.text.contains(w)),
+                                "{} -> {}",
+                                i.text,
+                                once.text
+                            );
+                        }
+                    }
+                    for side in ["left of", "right of"] {
+                        assert_eq!(i.text.contains(side), once.text.contains(side));
+                    }
+                }
+                _ => assert_eq!(once, *i, "other kinds unchanged"),
+            }
+            assert_eq!(with_synonyms(i, 0.0, &mut rng), *i, "p = 0 changes nothing");
+        }
+        assert!(swapped > 3, "{swapped}");
+        for i in instructions_for(&scene(), Phrasing::Unseen, 3) {
+            assert_eq!(with_synonyms(&i, 1.0, &mut rng), i, "held out: unchanged");
+        }
+        // An Unknown category that ends in a training label is not one ("spray bottle").
+        assert_eq!(trailing_training_label("grasp the spray bottle"), None);
+        // Held-out words: those of the held-out labels and verbs that no training one has.
+        let words = |p: Phrasing| -> Vec<&str> {
+            let labels = Category::ALL_NAMED.iter().map(move |c| label(*c, p));
+            let verbs = KINDS.iter().flat_map(move |k| verbs(*k, p).iter().copied());
+            labels.chain(verbs).flat_map(|t| t.split(' ')).collect()
+        };
+        let seen = words(Phrasing::Seen);
+        let held_out: Vec<&str> = words(Phrasing::Unseen)
+            .into_iter()
+            .filter(|w| !seen.contains(w))
+            .collect();
+        assert!(held_out.contains(&"saucer") && held_out.contains(&"fetch"));
+        // No synonym holds a held-out word, another category's label, a class word, a colour or
+        // a shape word.
+        for c in Category::ALL_NAMED {
+            for syn in training_synonyms(c) {
+                for w in syn.split([' ', '-']) {
+                    assert!(!held_out.contains(&w), "{syn} uses the held-out {w:?}");
+                    let own = c.label().split(' ').any(|l| l == w);
+                    let other = !own
+                        && Category::ALL_NAMED
+                            .iter()
+                            .any(|o| o.label().split(' ').any(|l| l == w));
+                    assert!(!other, "{syn} names another category");
+                    assert!(own || class_word_of_any(w).is_none(), "{syn}: a class word");
+                    assert!(PALETTE.iter().all(|(p, _)| *p != w), "{syn}: a colour");
+                    assert!(!["round", "long", "flat", "boxy"].contains(&w), "{syn}");
+                }
+            }
+        }
+    }
+
+    fn ins_labels(text: &str) -> Vec<Category> {
+        text.split(" left of the ")
+            .flat_map(|p| p.split(" right of the "))
+            .filter_map(|part| trailing_training_label(part).map(|(c, _)| c))
+            .collect()
+    }
+
+    fn class_word_of_any(w: &str) -> Option<&'static str> {
+        Category::ALL_NAMED
+            .iter()
+            .filter_map(|c| class_word(*c))
+            .find(|cw| *cw == w)
     }
 
     #[test]

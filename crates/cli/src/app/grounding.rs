@@ -19,7 +19,7 @@ use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_semantic::text::TextEncoder;
-use mmgrasp_synth::instructions::Phrasing;
+use mmgrasp_synth::instructions::{Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
 use serde::{Deserialize, Serialize};
 
@@ -46,6 +46,9 @@ pub struct GroundingRun {
     /// With `rephrase`: a word before the target's label in some training names and relations
     /// ([`mmgrasp_synth::instructions::with_modifier`]).
     pub modifiers: bool,
+    /// With `rephrase`: training labels swapped for training-only synonyms in some names and
+    /// relations ([`mmgrasp_synth::instructions::with_synonyms`]).
+    pub synonyms: bool,
     /// Reasoners trained alike from seeds `seed..seed + members` (the rephrasing is seed's for all),
     /// answering together ([`ReasonerEnsemble`]); the reported figures and threshold are theirs.
     pub members: usize,
@@ -71,6 +74,9 @@ pub struct ReasonerFile {
     /// With modifiers before labels ([`GroundingRun::modifiers`]; false in files before it).
     #[serde(default)]
     pub modifiers: bool,
+    /// With synonyms of labels ([`GroundingRun::synonyms`]; false in files before it).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub synonyms: bool,
     /// [`GroundingRun::size_jitter`] (0 in files before it).
     #[serde(default)]
     pub size_jitter: f64,
@@ -171,15 +177,11 @@ pub fn run_grounding_with(
         train_set.extend(extra)?;
     }
     if run.rephrase {
-        let n = if run.modifiers {
-            train_set.rephrase_with(
-                enc.0,
-                run.schedule.seed,
-                mmgrasp_synth::instructions::rephrased_with_modifier,
-            )?
-        } else {
-            train_set.rephrase(enc.0, run.schedule.seed)?
+        let how = Rephrasing {
+            modifiers: run.modifiers,
+            synonyms: run.synonyms,
         };
+        let n = train_set.rephrase_with(enc.0, run.schedule.seed, |i, rng| how.apply(i, rng))?;
         println!(
             "rephrased {n} of {} training instructions",
             train_set.samples.len()
@@ -268,22 +270,28 @@ fn train_member(
         epochs_done,
         rephrased: run.rephrase,
         modifiers: run.rephrase && run.modifiers,
+        synonyms: run.rephrase && run.synonyms,
         size_jitter: run.size_jitter,
         extra_data: run.extra_data.clone(),
     };
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {
         let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
+        let want = file(0, 0.0);
+        let data = |f: &ReasonerFile| (f.rephrased, f.modifiers, f.synonyms, f.size_jitter);
         if f.model != run.model
             || f.schedule.seed != schedule.seed
             || f.extra_data != run.extra_data
+            || data(&f) != data(&want)
         {
             anyhow::bail!(
-                "{} was trained another way ({:?}, seed {}, extra training roots {:?}): remove it or train into another --out",
+                "{} was trained another way ({:?}, seed {}, extra training roots {:?}, \
+                 rephrased / modifiers / synonyms / size jitter {:?}): remove it or train into another --out",
                 info.display(),
                 f.model,
                 f.schedule.seed,
-                f.extra_data
+                f.extra_data,
+                data(&f)
             );
         }
         map.load(&weights)

@@ -108,6 +108,10 @@ pub struct TrainArgs {
     /// ("grab the old mug"). Off: no gain overall with one seed (docs/semantic-branch.md).
     #[arg(long)]
     modifiers: bool,
+    /// Stage 2: swap the labels in some training names and relations (each with probability 0.3)
+    /// for training-only synonyms ("grab the parcel" for a box), none of them a held-out word.
+    #[arg(long)]
+    synonyms: bool,
     /// Stage 2: the object reasoner with relation-aware attention between objects (each pair's
     /// offset as a logit bias and a value; 3-4x the training time). Off: no gain beyond the
     /// spread between seeds yet (docs/semantic-branch.md).
@@ -173,6 +177,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         demonstrations,
         no_rephrase,
         modifiers,
+        synonyms,
         relations,
         sentence_token,
         reasoners,
@@ -229,6 +234,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             resume,
             rephrase: !no_rephrase,
             modifiers,
+            synonyms,
             members: usize::from(reasoners),
             size_jitter,
             extra_data: grounding_data,
