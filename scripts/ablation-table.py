@@ -5,7 +5,7 @@
 
 One Markdown row per variant: the seeds run, each split's AP (mean over seeds), the overall AP per
 seed and its mean with a 95 % interval. The interval is a bootstrap over the test scenes (10 000
-draws, seed 0): each draw resamples the scenes and averages their AP over every seed of the
+draws, seed 0 for each variant): each draw resamples the scenes and averages their AP over every seed of the
 variant, so it holds both the scenes' spread and the seeds'. Standard library only.
 """
 import json
@@ -26,8 +26,9 @@ def main(folder: str) -> None:
             runs.setdefault(m.group(1), {})[int(m.group(2))] = json.loads(path.read_text())
     print("| variant | seeds | Seen AP | Similar AP | Novel AP | all AP (per seed) | all mean (95 % interval) |")
     print("|---|---|---|---|---|---|---|")
-    rng = random.Random(0)
     for variant, by_seed in runs.items():
+        # Seeded per variant, so one variant's interval does not move when another is added.
+        rng = random.Random(0)
         seeds = sorted(by_seed)
         mean = lambda xs: sum(xs) / len(xs)
         split = {s: mean([by_seed[k]["splits"][s]["ap"] for k in seeds]) for s in SPLITS}
