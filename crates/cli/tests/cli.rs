@@ -949,15 +949,15 @@ fn predict_writes_only_what_was_asked() {
 /// segmentation in label.png): an instruction for an object in view grounds on it (grasp 0's
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
-/// other objects. Not met yet (issue 16): with the pair shipped on 2026-12-22 (sixteenth session,
-/// and the two before it) 3 of the 8 pass (the pink can, the orange mug, the drill); the blue
-/// plate and the white can get the pink can, and with "not found" off the three instructions for
-/// nothing in view get a grasp (at the ensemble's threshold, 0.395, the banana and the yellow
-/// object would be refused, but so would the drill, p(none) 0.99, and "xyzzy frobnicate" would
-/// not, 0.31). Run it with
+/// other objects. Not met yet (issue 16): with the pair shipped on 2026-12-22 (seventeenth
+/// session, reasoners trained with synonyms) 4 of the 8 pass (the pink can, the orange mug, the
+/// white can, the drill; before it 3, the white can getting the pink can); the blue plate (under
+/// the pink can) still gets the pink can, and with "not found" off the three instructions for
+/// nothing in view get a grasp.
+/// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 3 of 8 sample instructions right with the shipped pair"]
+#[ignore = "issue 16: 4 of 8 sample instructions right with the shipped pair"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =
