@@ -21,13 +21,11 @@ fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let dir = PathBuf::from(args.next().context("SEMANTIC_DIR")?);
     let out = PathBuf::from(args.next().context("OUT_DIR")?);
-    let mut replace = false;
-    let members: Vec<PathBuf> = args
-        .filter(|a| {
-            let flag = a == "--replace";
-            replace |= flag;
-            !flag
-        })
+    let rest: Vec<String> = args.collect();
+    let replace = rest.iter().any(|a| a == "--replace");
+    let members: Vec<PathBuf> = rest
+        .iter()
+        .filter(|a| *a != "--replace")
         .map(PathBuf::from)
         .collect();
     if members.is_empty() {

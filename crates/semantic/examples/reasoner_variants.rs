@@ -167,15 +167,20 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
+    // Every test sample answered once per phrasing, for the two reports below.
+    let scored_test = [Phrasing::Seen, Phrasing::Unseen]
+        .into_iter()
+        .map(|phrasing| Ok((phrasing, score_by(&test, phrasing, |x| answer(&test, x))?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     // Names by the label they use (the text after the verb): which words the reasoner misreads.
-    for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-        let scored = score_by(&test, phrasing, |x| answer(&test, x))?;
+    for (phrasing, scored) in &scored_test {
+        let phrasing = *phrasing;
         let samples = test
             .samples
             .iter()
             .filter(|s| s.instruction.phrasing == phrasing);
         let mut by_label: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
-        for (s, r) in samples.zip(&scored) {
+        for (s, r) in samples.zip(scored) {
             if r.kind != InstructionKind::Name || r.absent {
                 continue;
             }
@@ -194,10 +199,9 @@ fn main() -> anyhow::Result<()> {
     // "Not found" at the threshold the CLI would choose on the validation scenes.
     let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;
     let threshold = choose_threshold(&validated, MAX_ANSWERABLE_REFUSED);
-    for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-        let scored = score_by(&test, phrasing, |x| answer(&test, x))?;
-        let s = summarise(&scored, 1.0);
-        let t = summarise(&scored, threshold);
+    for (phrasing, scored) in &scored_test {
+        let s = summarise(scored, 1.0);
+        let t = summarise(scored, threshold);
         println!(
             "all test, {phrasing:?}: {:.1} % ignoring none; not found at p(none) >= {threshold:.4}: \
              {:.1} % of absent refused, {:.1} % of answerable ({:.1} % of reachable)",

@@ -283,6 +283,17 @@ fn swap_label<R: Rng>(part: &str, p: f64, rng: &mut R) -> String {
     }
 }
 
+/// The two sides a spatial relation names ([`spatial`] writes "{target} {side} the {anchor}").
+const SIDES: [&str; 2] = ["left of", "right of"];
+
+/// A relation's text split as (verb and target, side, anchor's colour and label).
+fn split_relation(text: &str) -> Option<(&str, &'static str, &str)> {
+    SIDES.iter().find_map(|side| {
+        let (target, anchor) = text.split_once(&format!(" {side} the "))?;
+        Some((target, *side, anchor))
+    })
+}
+
 /// A training instruction by name or spatial relation with each training label in it (the
 /// target's and, in a relation, the anchor's) swapped for one of its [`training_synonyms`] with
 /// probability `p`, independently (else, and for other kinds or held-out instructions, the same).
@@ -294,15 +305,12 @@ pub fn with_synonyms<R: Rng>(ins: &Instruction, p: f64, rng: &mut R) -> Instruct
     let text = match ins.kind {
         K::Name => swap_label(&ins.text, p, rng),
         K::Spatial => {
-            let Some((at, side)) = [" left of the ", " right of the "]
-                .iter()
-                .find_map(|s| ins.text.find(s).map(|at| (at, *s)))
-            else {
+            let Some((target, side, anchor)) = split_relation(&ins.text) else {
                 return ins.clone();
             };
-            let target = swap_label(&ins.text[..at], p, rng);
-            let anchor = swap_label(&ins.text[at + side.len()..], p, rng);
-            format!("{target}{side}{anchor}")
+            let target = swap_label(target, p, rng);
+            let anchor = swap_label(anchor, p, rng);
+            format!("{target} {side} the {anchor}")
         }
         _ => return ins.clone(),
     };
@@ -431,7 +439,7 @@ fn spatial<R: Rng>(
     }
     // +1: "left of" (larger y), −1: "right of".
     let sign = dy.signum();
-    let side = if sign > 0.0 { "left of" } else { "right of" };
+    let side = if sign > 0.0 { SIDES[0] } else { SIDES[1] };
     let on_side = |x: &ObjectFacts| sign * (x.position[1] - a.position[1]) >= SPATIAL_MARGIN_M;
     let fits = ids(objs, |x| x.category == o.category && on_side(x));
     let verb = pick(rng, verbs(InstructionKind::Spatial, phrasing));
@@ -710,9 +718,8 @@ mod tests {
                             );
                         }
                     }
-                    for side in ["left of", "right of"] {
-                        assert_eq!(i.text.contains(side), once.text.contains(side));
-                    }
+                    let side = |t: &str| split_relation(t).map(|r| r.1);
+                    assert_eq!(side(&i.text), side(&once.text));
                 }
                 _ => assert_eq!(once, *i, "other kinds unchanged"),
             }
@@ -757,8 +764,12 @@ mod tests {
     }
 
     fn ins_labels(text: &str) -> Vec<Category> {
-        text.split(" left of the ")
-            .flat_map(|p| p.split(" right of the "))
+        let parts = match split_relation(text) {
+            Some((target, _, anchor)) => vec![target, anchor],
+            None => vec![text],
+        };
+        parts
+            .into_iter()
             .filter_map(|part| trailing_training_label(part).map(|(c, _)| c))
             .collect()
     }

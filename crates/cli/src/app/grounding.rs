@@ -277,13 +277,12 @@ fn train_member(
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {
         let f: ReasonerFile = serde_json::from_slice(&std::fs::read(&info)?)?;
-        let want = file(0, 0.0);
-        let data = |f: &ReasonerFile| (f.rephrased, f.modifiers, f.synonyms, f.size_jitter);
-        if f.model != run.model
-            || f.schedule.seed != schedule.seed
-            || f.extra_data != run.extra_data
-            || data(&f) != data(&want)
-        {
+        // Everything that shaped the member's training but the epochs (which --resume may extend).
+        let how = |f: &ReasonerFile| {
+            let data = (f.rephrased, f.modifiers, f.synonyms, f.size_jitter);
+            (f.model.clone(), f.schedule.seed, f.extra_data.clone(), data)
+        };
+        if how(&f) != how(&file(0, 0.0)) {
             anyhow::bail!(
                 "{} was trained another way ({:?}, seed {}, extra training roots {:?}, \
                  rephrased / modifiers / synonyms / size jitter {:?}): remove it or train into another --out",
@@ -291,7 +290,7 @@ fn train_member(
                 f.model,
                 f.schedule.seed,
                 f.extra_data,
-                data(&f)
+                how(&f).3
             );
         }
         map.load(&weights)
