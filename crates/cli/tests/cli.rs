@@ -285,10 +285,11 @@ fn instructed_predict(
     );
     assert!(stdout.contains("chosen grasp"), "{stdout}");
     let g = mmgrasp::geometry::GraspGroup::read_npy(&npy).unwrap();
-    // K = 15 candidates, or more when every found object's best few need more room.
+    // K = 15 candidates, or more when every found object's best few need more room, and a second
+    // look's few on each object the first pass left without any.
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let found = r["instruction"]["objects_found"].as_u64().unwrap() as usize;
-    let k = 15.max(mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * found);
+    let k = 15 + mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * found;
     assert!(!g.is_empty() && g.len() <= k, "{} candidates", g.len());
     // The chosen object is the chosen grasp's.
     assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
@@ -434,9 +435,10 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     let jsonl = std::fs::read_to_string(demos.join("demonstrations.jsonl")).unwrap();
     let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     let k = first["candidates"].as_array().unwrap().len();
-    // K = 15, or CANDIDATES_PER_OBJECT on each found object when that needs more (a sim scene
-    // has at most 10 objects; a few more boxes may be found).
-    let most = mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * 12;
+    // K = 15, or CANDIDATES_PER_OBJECT on each found object when that needs more, and as many
+    // again from a second look at objects left without any (a sim scene has at most 10 objects;
+    // a few more boxes may be found).
+    let most = 15 + mmgrasp::semantic::pipeline::CANDIDATES_PER_OBJECT * 12;
     assert!(k > 0 && k <= most, "{k} candidates");
     assert_eq!(first["candidates"][0].as_array().unwrap().len(), 17);
     if let Some(e) = first["expert"].as_u64() {

@@ -14,6 +14,9 @@ use crate::generation::{GenerationConfig, PointScores, SceneAwareGeneration, See
 use crate::grasp_head::{CylinderGroups, GraspHeadConfig, GraspHeads, GraspPrediction};
 use crate::hierarchy::{Hierarchy, NET_UNITS_PER_M};
 
+mod second_look;
+pub use second_look::{SECOND_LOOK_SEEDS, SECOND_LOOK_VIEWS};
+
 /// Widest predicted opening, m.
 pub const MAX_WIDTH_M: f64 = 0.1;
 
@@ -143,6 +146,8 @@ pub struct Teacher {
 pub struct Forward {
     /// Per-point objectness and graspness.
     pub points: PointScores,
+    /// The encoder's per-point features `[N, C]` (eq. 9), kept for a second look at chosen seeds.
+    pub point_features: Tensor,
     /// Seeds, their fused features and view scores; at inference each seed appears once per view it
     /// was grouped along (rows aligned with `approaches` and the head outputs).
     pub seeds: Seeds,
@@ -229,21 +234,9 @@ impl GeometricBranch {
             }
             Some(t) => t.approaches.clone(),
             None => {
-                let n = self.cfg.views_per_seed.max(1);
-                let top = top_views(&seeds.view_scores, n)?;
-                let rows: Vec<u32> = (0..top.len())
-                    .flat_map(|m| std::iter::repeat_n(m as u32, top[m].len()))
-                    .collect();
-                let idx = Tensor::from_vec(rows.clone(), rows.len(), device)?;
-                seeds = Seeds {
-                    indices: rows.iter().map(|&m| seeds.indices[m as usize]).collect(),
-                    features: seeds.features.index_select(&idx, 0)?,
-                    view_scores: seeds.view_scores.index_select(&idx, 0)?,
-                };
-                top.iter()
-                    .flatten()
-                    .map(|&v| -self.grid.views()[v])
-                    .collect()
+                let (rows, approaches) = self.along_best_views(seeds, self.cfg.views_per_seed)?;
+                seeds = rows;
+                approaches
             }
         };
         let groups =
@@ -251,10 +244,32 @@ impl GeometricBranch {
         let grasps = self.heads.forward(&seeds.features, &groups)?;
         Ok(Forward {
             points: scores,
+            point_features: feats,
             seeds,
             approaches,
             grasps,
         })
+    }
+
+    /// Each seed once per one of its `n` best views (rows of the heads) and those views'
+    /// approaches (unit, camera frame; against the view direction).
+    fn along_best_views(&self, seeds: Seeds, n: usize) -> Result<(Seeds, Vec<Vector3<f64>>)> {
+        let top = top_views(&seeds.view_scores, n.max(1))?;
+        let rows: Vec<u32> = (0..top.len())
+            .flat_map(|m| std::iter::repeat_n(m as u32, top[m].len()))
+            .collect();
+        let idx = Tensor::from_vec(rows.clone(), rows.len(), seeds.features.device())?;
+        let expanded = Seeds {
+            indices: rows.iter().map(|&m| seeds.indices[m as usize]).collect(),
+            features: seeds.features.index_select(&idx, 0)?,
+            view_scores: seeds.view_scores.index_select(&idx, 0)?,
+        };
+        let approaches = top
+            .iter()
+            .flatten()
+            .map(|&v| -self.grid.views()[v])
+            .collect();
+        Ok((expanded, approaches))
     }
 
     /// Per row of a forward pass its decoded grasp (camera frame): the cell of [`DecodedCells`], its

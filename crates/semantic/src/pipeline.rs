@@ -85,6 +85,28 @@ fn box_of(p: &Point3<f64>, boxes: &[ObjectBox], cloud: &[Point3<f64>]) -> Option
         .map(|(i, _)| i)
 }
 
+/// Indices of the points of `input` that [`box_of`] puts in box `b`.
+fn points_in_box(
+    input: &[Point3<f64>],
+    b: usize,
+    boxes: &[ObjectBox],
+    cloud: &[Point3<f64>],
+) -> Vec<usize> {
+    let own: Vec<&Point3<f64>> = boxes[b].points.iter().map(|&j| &cloud[j]).collect();
+    let (lo, hi) = own.iter().fold(
+        (
+            Point3::from([f64::INFINITY; 3]),
+            Point3::from([f64::NEG_INFINITY; 3]),
+        ),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    // Only the points near the box's bounds can be nearest to it.
+    let near = |p: &Point3<f64>| (0..3).all(|a| p[a] > lo[a] - IN_BOX_M && p[a] < hi[a] + IN_BOX_M);
+    (0..input.len())
+        .filter(|&i| near(&input[i]) && box_of(&input[i], boxes, cloud) == Some(b))
+        .collect()
+}
+
 /// Checks that a cloud can be used: not empty, every coordinate finite.
 pub fn check_cloud(cloud: &[Point3<f64>]) -> Result<()> {
     if cloud.is_empty() {
@@ -145,12 +167,16 @@ pub fn scene_inputs(
         clearance: frame.table.map(TableClearance::new),
         feasible,
     };
-    let cands = geometric.candidates_per_group(
+    // An object left without a candidate gets a second look on its own points.
+    let every_box: Vec<usize> = (0..boxes.len()).collect();
+    let cands = geometric.candidates_on_every_group(
         &input,
         &fwd,
         settings.candidates,
         CANDIDATES_PER_OBJECT,
         |g| box_of(&g.translation, &boxes, &workspace),
+        &every_box,
+        |b| points_in_box(&input, b, &boxes, &workspace),
         &checks,
     )?;
     let mut geometry = Vec::with_capacity(cands.grasps.len() * CANDIDATE_GEOMETRY);
@@ -222,6 +248,9 @@ pub struct GroundedGrasps {
     pub boxes: Vec<ObjectBox>,
     /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
     pub unknown_words: Vec<String>,
+    /// With a grounding head: its probability per box of [`Self::boxes`] (without "none"),
+    /// the object it grounds the instruction in being the most probable.
+    pub box_probabilities: Option<Vec<f64>>,
     /// With the object reasoner: its probability that no object fits the instruction.
     pub none_probability: Option<f64>,
     /// "Not found": the probability of none reached the model's threshold; the ranking is kept
@@ -350,6 +379,7 @@ impl Grounder {
                 ranked: Vec::new(),
                 boxes: x.boxes.clone(),
                 unknown_words,
+                box_probabilities: None,
                 none_probability: None,
                 not_found: false,
             });
@@ -396,10 +426,15 @@ impl Grounder {
                 object: x.candidate_boxes[i],
             })
             .collect();
+        // Row 0 of the head's softmax is "none"; the boxes follow.
+        let box_probabilities = box_probability
+            .as_ref()
+            .map(|p| p.iter().skip(1).map(|&v| f64::from(v)).collect());
         Ok(GroundedGrasps {
             ranked,
             boxes: x.boxes.clone(),
             unknown_words,
+            box_probabilities,
             none_probability,
             not_found,
         })
@@ -416,6 +451,7 @@ mod tests {
             ranked: Vec::new(),
             boxes: Vec::new(),
             unknown_words: Vec::new(),
+            box_probabilities: None,
             none_probability: none,
             not_found,
         };

@@ -21,7 +21,7 @@ use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::demonstrations::{
     FEATURES as DEMONSTRATION_FEATURES, INDEX as DEMONSTRATIONS_FILE,
 };
-use mmgrasp_semantic::pipeline::{CandidateOrder, Grounder};
+use mmgrasp_semantic::pipeline::{CandidateOrder, GroundedGrasps, Grounder};
 use mmgrasp_semantic::reference::ReferenceFrame;
 use mmgrasp_semantic::samples::{labelled_frame, Sample, Stage2Data};
 use mmgrasp_sim::episode::{
@@ -42,6 +42,25 @@ fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
         .map(|(_, p)| p)
         .collect();
     (cloud, &frame.rgb)
+}
+
+/// The grounding head's most probable box: its index, the library id the front camera's label
+/// image shows at its centroid (ground truth, for the debug lines only) and its candidates.
+fn grounded_box(g: &GroundedGrasps, obs: &Observation) -> Option<(usize, Option<u32>, usize)> {
+    let p = g.box_probabilities.as_ref()?;
+    let b = (0..p.len()).max_by(|&i, &j| p[i].total_cmp(&p[j]))?;
+    // Its points index the workspace, which the answer does not keep: the point nearest its
+    // centroid stands for it.
+    let (_, frame) = obs.front();
+    let c = g.boxes[b].centroid;
+    let object = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .min_by(|a, b| (a.1 - c).norm().total_cmp(&(b.1 - c).norm()))
+        .map(|(i, _)| frame.label.data[i])
+        .filter(|&l| l > 0)
+        .map(|l| u32::from(l) - 1);
+    let candidates = g.ranked.iter().filter(|r| r.object == Some(b)).count();
+    Some((b, object, candidates))
 }
 
 /// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
@@ -92,10 +111,18 @@ impl Policy for MmgraspPolicy {
         ) {
             Ok(g) => {
                 if self.debug {
-                    // One line per decision, so that a "not found" threshold can be judged offline.
+                    // One line per decision, so that a "not found" threshold and the grounding
+                    // (apart from the candidates it had) can be judged offline.
+                    let grounded = grounded_box(&g, d.observation);
                     eprintln!(
-                        "trial {}: {:?} p(none) {:?}, not found {}",
-                        self.trial, d.instruction.text, g.none_probability, g.not_found
+                        "trial {}: {:?} p(none) {:?}, not found {}, grounded box {:?} on object {:?} with {} candidates",
+                        self.trial,
+                        d.instruction.text,
+                        g.none_probability,
+                        g.not_found,
+                        grounded.map(|x| x.0),
+                        grounded.and_then(|x| x.1),
+                        grounded.map_or(0, |x| x.2),
                     );
                 }
                 // "Not found": no grasp to try.
