@@ -63,6 +63,24 @@ pub struct InstructionOut {
     /// The object reasoner's probability that no object fits (absent with the first design's head).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub none_probability: Option<f64>,
+    /// Every object found, in index order: what the instruction could have meant.
+    #[serde(default)]
+    pub objects: Vec<FoundObjectOut>,
+}
+
+/// One object box found in the frame, as the grounding saw it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FoundObjectOut {
+    /// Centroid (output frame, m).
+    pub centroid_m: [f64; 3],
+    /// Image box `[u0, v0, u1, v1]`, px.
+    pub box_px: [f64; 4],
+    /// The grounding head's probability that the instruction means this object (absent without
+    /// a grounding head).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub probability: Option<f64>,
+    /// Candidate grasps the geometric branch offered on it (before the gripper's checks).
+    pub candidates: usize,
 }
 
 /// What was read.

@@ -293,6 +293,17 @@ fn instructed_predict(
     assert!(!g.is_empty() && g.len() <= k, "{} candidates", g.len());
     // The chosen object is the chosen grasp's.
     assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
+    // Every found object is listed with the grounding's probability and its candidates.
+    let objects = r["instruction"]["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), found);
+    let none = r["instruction"]["none_probability"].as_f64().unwrap();
+    let mass: f64 = objects
+        .iter()
+        .map(|o| o["probability"].as_f64().unwrap())
+        .sum();
+    assert!((mass + none - 1.0).abs() < 1e-4, "{mass} + {none}");
+    let chosen = r["instruction"]["object_index"].as_u64().unwrap() as usize;
+    assert!(objects[chosen]["candidates"].as_u64().unwrap() > 0);
     let p: Vec<f64> = g.grasps.iter().map(|g| g.score).collect();
     ranking::assert_box_first(r["grasps"].as_array().unwrap());
     assert!(
@@ -954,8 +965,10 @@ fn predict_writes_only_what_was_asked() {
 /// other objects. Not met yet (issue 16): with the pair shipped on 2026-12-22 (seventeenth
 /// session, reasoners trained with synonyms) 4 of the 8 pass (the pink can, the orange mug, the
 /// white can, the drill; before it 3, the white can getting the pink can); the blue plate (under
-/// the pink can) still gets the pink can, and with "not found" off the three instructions for
-/// nothing in view get a grasp.
+/// the pink can) still gets the pink can: it is grounded (its box has probability 0.98, the
+/// answer's `instruction.objects`) but neither pass finds a grasp on it that clears the table,
+/// and a warning says so. With "not found" off the three instructions for nothing in view get a
+/// grasp.
 /// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]

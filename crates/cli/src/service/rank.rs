@@ -7,7 +7,7 @@ use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_sensor::{BaseFromCamera, Frame, PointCloud, SensorError};
 
 use super::{PredictRequest, Predictor, ServiceError};
-use crate::report::InstructionOut;
+use crate::report::{FoundObjectOut, InstructionOut};
 
 /// One ranked grasp and what the instruction said of it.
 #[derive(Debug, Clone, Copy)]
@@ -100,7 +100,21 @@ impl Predictor {
             objects_found: g.boxes.len(),
             not_found: g.not_found,
             none_probability: g.none_probability,
+            objects: g
+                .boxes
+                .iter()
+                .enumerate()
+                .map(|(i, b)| FoundObjectOut {
+                    centroid_m: to_frame(b.centroid).coords.into(),
+                    box_px: b.image,
+                    probability: g.box_probabilities.as_ref().map(|p| p[i]),
+                    candidates: g.ranked.iter().filter(|r| r.object == Some(i)).count(),
+                })
+                .collect(),
         };
+        if let Some(w) = ungraspable_grounded_object(&instruction) {
+            warnings.push(w);
+        }
         if g.doubtful() {
             warnings.push(crate::instructed::doubt(&g, text));
         }
@@ -129,5 +143,54 @@ impl Predictor {
                 .map(|b| (to_frame(b.centroid).coords.into(), b.image))
                 .collect(),
         })
+    }
+}
+
+/// A warning when the object the grounding head finds most probable has no candidate grasp (a
+/// plate lying flat, or out of the gripper's reach), so that grasp 0 lies on another object.
+fn ungraspable_grounded_object(i: &InstructionOut) -> Option<String> {
+    let (index, o, p) = i
+        .objects
+        .iter()
+        .enumerate()
+        .filter_map(|(k, o)| Some((k, o, o.probability?)))
+        .max_by(|a, b| a.2.total_cmp(&b.2))?;
+    (o.candidates == 0).then(|| {
+        format!(
+            "the object the instruction most likely means (object {index}, probability {p:.2}, box {:?} px) has no candidate grasp; the grasps returned are on other objects",
+            o.box_px
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grounded_object_without_candidates_is_named_in_a_warning() {
+        let object = |probability: f64, candidates: usize| FoundObjectOut {
+            centroid_m: [0.0; 3],
+            box_px: [1.0, 2.0, 3.0, 4.0],
+            probability: Some(probability),
+            candidates,
+        };
+        let mut i = InstructionOut {
+            text: "give me the blue plate".into(),
+            unknown_words: Vec::new(),
+            object_index: Some(0),
+            object_centroid_m: None,
+            object_box_px: None,
+            objects_found: 2,
+            not_found: false,
+            none_probability: Some(0.01),
+            objects: vec![object(0.01, 4), object(0.98, 0)],
+        };
+        let w = ungraspable_grounded_object(&i).expect("a warning");
+        assert!(w.contains("object 1") && w.contains("0.98"), "{w}");
+        i.objects[1].candidates = 2;
+        assert_eq!(ungraspable_grounded_object(&i), None);
+        i.objects.iter_mut().for_each(|o| o.probability = None);
+        assert_eq!(ungraspable_grounded_object(&i), None);
     }
 }
