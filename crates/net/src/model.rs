@@ -239,12 +239,25 @@ impl GeometricBranch {
                 approaches
             }
         };
+        self.heads_on(points, scores, feats, seeds, approaches)
+    }
+
+    /// The heads on each seed row grouped along its approach: the rest of a [`Forward`].
+    fn heads_on(
+        &self,
+        points: &[Point3<f64>],
+        scores: PointScores,
+        point_features: Tensor,
+        seeds: Seeds,
+        approaches: Vec<Vector3<f64>>,
+    ) -> Result<Forward> {
+        let device = point_features.device();
         let groups =
             CylinderGroups::build(points, &seeds.indices, &approaches, &self.cfg.heads, device)?;
         let grasps = self.heads.forward(&seeds.features, &groups)?;
         Ok(Forward {
             points: scores,
-            point_features: feats,
+            point_features,
             seeds,
             approaches,
             grasps,

@@ -13,7 +13,6 @@ use mmgrasp_geometry::sampling::farthest_point_sampling;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 
 use super::{CandidateChecks, Candidates, Forward, GeometricBranch};
-use crate::grasp_head::CylinderGroups;
 
 /// Seeds a second look takes on one object.
 pub const SECOND_LOOK_SEEDS: usize = 32;
@@ -34,17 +33,13 @@ impl GeometricBranch {
             .generation
             .forward(points, &fwd.point_features, Some(seeds))?;
         let (seeds, approaches) = self.along_best_views(chosen, views)?;
-        let device = fwd.point_features.device();
-        let groups =
-            CylinderGroups::build(points, &seeds.indices, &approaches, &self.cfg.heads, device)?;
-        let grasps = self.heads.forward(&seeds.features, &groups)?;
-        Ok(Forward {
-            points: scores,
-            point_features: fwd.point_features.clone(),
+        self.heads_on(
+            points,
+            scores,
+            fwd.point_features.clone(),
             seeds,
             approaches,
-            grasps,
-        })
+        )
     }
 
     /// [`GeometricBranch::candidates_per_group`], then for every group of `groups` left without a
