@@ -214,6 +214,17 @@ impl SceneAwareGeneration {
             Some(g) => g.to_vec(),
             None => self.select_seeds(points, &scores)?,
         };
+        Ok((scores, self.seed_rows(points, feats, indices)?))
+    }
+
+    /// The seeds at `indices` (into `points`): their fused features (eq. 11-13) and view scores,
+    /// from the encoder's per-point features `feats` `[N, C]`.
+    pub fn seed_rows(
+        &self,
+        points: &[Point3<f64>],
+        feats: &Tensor,
+        indices: Vec<usize>,
+    ) -> Result<Seeds> {
         let idx = Tensor::from_vec(
             indices.iter().map(|&i| i as u32).collect::<Vec<_>>(),
             indices.len(),
@@ -235,14 +246,11 @@ impl SceneAwareGeneration {
         };
         let seed_points: Vec<Point3<f64>> = indices.iter().map(|&i| points[i]).collect();
         let view_scores = self.view.forward(&features, &seed_points, &normals)?;
-        Ok((
-            scores,
-            Seeds {
-                indices,
-                features,
-                view_scores,
-            },
-        ))
+        Ok(Seeds {
+            indices,
+            features,
+            view_scores,
+        })
     }
 }
 

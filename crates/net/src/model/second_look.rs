@@ -29,13 +29,14 @@ impl GeometricBranch {
         seeds: &[usize],
         views: usize,
     ) -> Result<Forward> {
-        let (scores, chosen) = self
+        // The per-point scores do not depend on the seeds: the first pass's are kept.
+        let chosen = self
             .generation
-            .forward(points, &fwd.point_features, Some(seeds))?;
+            .seed_rows(points, &fwd.point_features, seeds.to_vec())?;
         let (seeds, approaches) = self.along_best_views(chosen, views)?;
         self.heads_on(
             points,
-            scores,
+            fwd.points.clone(),
             fwd.point_features.clone(),
             seeds,
             approaches,
