@@ -34,6 +34,9 @@ pub struct ObjectFrame {
     pub appearance: Tensor,
     /// The object (library id) most of each box's points show, None for the table or clutter.
     pub box_objects: Vec<Option<u32>>,
+    /// Every object of the frame's annotation (library id, category); empty in sets saved before
+    /// it was kept and in the simulator's demonstrations.
+    pub objects: Vec<(u32, Category)>,
 }
 
 /// One instruction on one frame.
@@ -116,6 +119,7 @@ impl GroundingSet {
                     descriptors: f.descriptors.clone(),
                     appearance: f.appearance.clone(),
                     box_objects: f.box_objects.clone(),
+                    objects: Vec::new(),
                 })
                 .collect(),
             samples: data
@@ -283,6 +287,7 @@ pub fn build(
             descriptors: x.descriptors,
             appearance: x.appearance,
             box_objects,
+            objects: facts.iter().map(|o| (o.id, o.category)).collect(),
         });
         progress(done + 1, jobs.len());
     }
@@ -323,6 +328,56 @@ impl GroundingSet {
     }
 }
 
+impl GroundingSet {
+    /// Takes the `held` training categories' names away from the training-phrasing instructions,
+    /// frame by frame ([`mmgrasp_synth::instructions::with_novel_words`]: their names become
+    /// nouns of no category, dropped where a relation or an absent-object name used them), and
+    /// encodes the new texts; returns how many samples there were and are. Errors on a set whose
+    /// frames do not know their objects (saved before they were kept: build it again).
+    pub fn with_novel_words(
+        &mut self,
+        text: &TextEncoder,
+        seed: u64,
+        held: &[Category],
+    ) -> Result<(usize, usize)> {
+        use rand::SeedableRng;
+        if let Some(f) = self.frames.iter().find(|f| f.objects.is_empty()) {
+            return Err(Error::Dataset(format!(
+                "scene {} frame {}: the set does not know the frame's objects (built before they \
+                 were kept, or from demonstrations); build it again",
+                f.scene, f.frame
+            )));
+        }
+        let before = self.samples.len();
+        let mut by_frame: Vec<Vec<GroundingSample>> = vec![Vec::new(); self.frames.len()];
+        for s in std::mem::take(&mut self.samples) {
+            by_frame[s.frame].push(s);
+        }
+        let mut texts = TextCache::default();
+        for (fi, samples) in by_frame.into_iter().enumerate() {
+            let f = &self.frames[fi];
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                seed ^ (u64::from(f.scene) << 20) ^ ((f.frame as u64) << 4),
+            );
+            let ins: Vec<Instruction> = samples.iter().map(|s| s.instruction.clone()).collect();
+            for i in mmgrasp_synth::instructions::with_novel_words(&ins, &f.objects, held, &mut rng)
+            {
+                let kept = samples.iter().find(|s| s.instruction == i);
+                let text = match kept {
+                    Some(s) => s.text.clone(),
+                    None => texts.get(text, &i.text)?,
+                };
+                self.samples.push(GroundingSample {
+                    frame: fi,
+                    instruction: i,
+                    text,
+                });
+            }
+        }
+        Ok((before, self.samples.len()))
+    }
+}
+
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Index {
     frames: Vec<FrameIndex>,
@@ -337,6 +392,8 @@ struct FrameIndex {
     scene: u32,
     frame: usize,
     box_objects: Vec<Option<u32>>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    objects: Vec<(u32, Category)>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -377,6 +434,7 @@ impl GroundingSet {
                     scene: f.scene,
                     frame: f.frame,
                     box_objects: f.box_objects.clone(),
+                    objects: f.objects.clone(),
                 })
                 .collect(),
             samples,
@@ -397,6 +455,7 @@ impl GroundingSet {
                 descriptors: take(format!("f{i}.descriptors"))?,
                 appearance: take(format!("f{i}.appearance"))?,
                 box_objects: f.box_objects,
+                objects: f.objects,
             });
         }
         let mut texts: HashMap<usize, Tensor> = HashMap::new();

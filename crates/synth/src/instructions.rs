@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 use crate::objects::{Affordance, Category, ObjectLibrary, ShapeWord, PALETTE};
 use crate::scene::SettledScene;
 
+mod novel_words;
+pub use novel_words::{held_categories, with_novel_words, NOVEL_WORDS};
+
 /// How an instruction names its target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -19,7 +19,7 @@ use mmgrasp_semantic::image_encoder::ImageEncoder;
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_semantic::text::TextEncoder;
-use mmgrasp_synth::instructions::{Phrasing, Rephrasing};
+use mmgrasp_synth::instructions::{held_categories, Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
 use serde::{Deserialize, Serialize};
 
@@ -58,6 +58,9 @@ pub struct GroundingRun {
     /// Further dataset roots whose `train_scenes` join the training set (e.g. one generated with
     /// more object instances, `data generate --seen-per-category`); validation and test stay `data`'s.
     pub extra_data: Vec<PathBuf>,
+    /// Training categories each member never reads the names of, named instead by nouns of no
+    /// category ([`mmgrasp_synth::instructions::held_categories`], different per member; 0: none).
+    pub novel_words: usize,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -83,6 +86,10 @@ pub struct ReasonerFile {
     /// [`GroundingRun::extra_data`] (none in files before it).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub extra_data: Vec<PathBuf>,
+    /// The training categories whose names this member never read ([`GroundingRun::novel_words`];
+    /// none in files before it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub held_categories: Vec<Category>,
 }
 
 /// The set of `frames` (a dataset root, its scenes, every n-th frame), cached as `dir/stem`.
@@ -94,6 +101,9 @@ fn set(
     (phrasings, vocabulary): (&[Phrasing], &[Category]),
     enc: (&TextEncoder, &ImageEncoder, &candle_core::Device),
 ) -> Result<GroundingSet> {
+    // Holding names out needs each frame's objects, which sets before them did not keep.
+    let complete =
+        |s: &GroundingSet| run.novel_words == 0 || s.frames.iter().all(|f| !f.objects.is_empty());
     let path = dir.join(stem);
     let spec = GroundingSpec {
         root,
@@ -108,7 +118,7 @@ fn set(
     };
     if path.with_extension("json").is_file() {
         match GroundingSet::load(&path, enc.2) {
-            Ok(s) if s.recipe.as_ref() == Some(&spec.recipe()) => return Ok(s),
+            Ok(s) if s.recipe.as_ref() == Some(&spec.recipe()) && complete(&s) => return Ok(s),
             Ok(_) => println!(
                 "{}: built another way (boxes or absent-object words), building it again",
                 path.display()
@@ -176,17 +186,6 @@ pub fn run_grounding_with(
         );
         train_set.extend(extra)?;
     }
-    if run.rephrase {
-        let how = Rephrasing {
-            modifiers: run.modifiers,
-            synonyms: run.synonyms,
-        };
-        let n = train_set.rephrase_with(enc.0, run.schedule.seed, |i, rng| how.apply(i, rng))?;
-        println!(
-            "rephrased {n} of {} training instructions",
-            train_set.samples.len()
-        );
-    }
     let validation = set(
         run,
         (&run.data, &run.validation_scenes, 1),
@@ -214,9 +213,31 @@ pub fn run_grounding_with(
         test.samples.len(),
         t0.elapsed().as_secs_f64()
     );
-    let nets = (0..run.members)
-        .map(|i| train_member(run, i, (&train_set, &validation), device))
-        .collect::<Result<Vec<_>>>()?;
+    // Without held-out names every member trains on one rephrased set; with them each on its own.
+    let shared = if run.novel_words == 0 {
+        Some(rephrase(run, train_set.clone(), enc.0)?)
+    } else {
+        None
+    };
+    let mut nets = Vec::with_capacity(run.members);
+    for i in 0..run.members {
+        let held = member_held(run, i)?;
+        let net = match &shared {
+            Some(set) => train_member(run, i, &held, (set, &validation), device)?,
+            None => {
+                let mut own = train_set.clone();
+                let (before, after) =
+                    own.with_novel_words(enc.0, run.schedule.seed + i as u64, &held)?;
+                println!(
+                    "reasoner {}: the names of {held:?} held out ({before} -> {after} training instructions)",
+                    i + 1
+                );
+                let own = rephrase(run, own, enc.0)?;
+                train_member(run, i, &held, (&own, &validation), device)?
+            }
+        };
+        nets.push(net);
+    }
     let ensemble = ReasonerEnsemble::from_members(nets)?;
     let validated = ensemble_score(&ensemble, &validation, Phrasing::Seen)?;
     let threshold = choose_threshold(&validated, MAX_ANSWERABLE_REFUSED);
@@ -239,6 +260,27 @@ pub fn run_grounding_with(
     Ok(report)
 }
 
+/// The training set's instructions rephrased as `run` asks (once per set: seeded by the run).
+fn rephrase(run: &GroundingRun, mut set: GroundingSet, text: &TextEncoder) -> Result<GroundingSet> {
+    if run.rephrase {
+        let how = Rephrasing {
+            modifiers: run.modifiers,
+            synonyms: run.synonyms,
+        };
+        let n = set.rephrase_with(text, run.schedule.seed, |i, rng| how.apply(i, rng))?;
+        println!(
+            "rephrased {n} of {} training instructions",
+            set.samples.len()
+        );
+    }
+    Ok(set)
+}
+
+/// The training categories member `i` never reads the names of.
+fn member_held(run: &GroundingRun, i: usize) -> Result<Vec<Category>> {
+    held_categories(i, run.members, run.novel_words, run.schedule.seed).map_err(anyhow::Error::msg)
+}
+
 /// Member `i`'s weights in the run folder `out`: `out/grounding/reasoner{,_<i>}.safetensors`.
 pub fn reasoner_weights(out: &Path, i: usize) -> PathBuf {
     out.join("grounding")
@@ -251,6 +293,7 @@ pub fn reasoner_weights(out: &Path, i: usize) -> PathBuf {
 fn train_member(
     run: &GroundingRun,
     i: usize,
+    held: &[Category],
     (train_set, validation): (&GroundingSet, &GroundingSet),
     device: &candle_core::Device,
 ) -> Result<ObjectReasoner> {
@@ -273,6 +316,7 @@ fn train_member(
         synonyms: run.rephrase && run.synonyms,
         size_jitter: run.size_jitter,
         extra_data: run.extra_data.clone(),
+        held_categories: held.to_vec(),
     };
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {
@@ -280,17 +324,26 @@ fn train_member(
         // Everything that shaped the member's training but the epochs (which --resume may extend).
         let how = |f: &ReasonerFile| {
             let data = (f.rephrased, f.modifiers, f.synonyms, f.size_jitter);
-            (f.model.clone(), f.schedule.seed, f.extra_data.clone(), data)
+            let names = f.held_categories.clone();
+            (
+                f.model.clone(),
+                f.schedule.seed,
+                f.extra_data.clone(),
+                data,
+                names,
+            )
         };
         if how(&f) != how(&file(0, 0.0)) {
             anyhow::bail!(
                 "{} was trained another way ({:?}, seed {}, extra training roots {:?}, \
-                 rephrased / modifiers / synonyms / size jitter {:?}): remove it or train into another --out",
+                 rephrased / modifiers / synonyms / size jitter {:?}, names held out {:?}): remove it \
+                 or train into another --out",
                 info.display(),
                 f.model,
                 f.schedule.seed,
                 f.extra_data,
-                how(&f).3
+                how(&f).3,
+                f.held_categories
             );
         }
         map.load(&weights)

@@ -112,6 +112,14 @@ pub struct TrainArgs {
     /// for training-only synonyms ("grab the parcel" for a box), none of them a held-out word.
     #[arg(long)]
     synonyms: bool,
+    /// Stage 2: hold the names of N training categories out of each object reasoner (different
+    /// ones per member) and name their objects by nouns of no category instead, drawn afresh each
+    /// time ("grasp the penguin"), so that a reasoner learns that a word it does not know means an
+    /// object it cannot name (or none). 0: off, as shipped: the members learned the held
+    /// categories' look instead, and lost grounding in the benchmark and the simulation
+    /// (docs/semantic-branch.md).
+    #[arg(long, default_value_t = 0)]
+    novel_words: usize,
     /// Stage 2: the object reasoner with relation-aware attention between objects (each pair's
     /// offset as a logit bias and a value; 3-4x the training time). Off: no gain beyond the
     /// spread between seeds yet (docs/semantic-branch.md).
@@ -178,6 +186,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         no_rephrase,
         modifiers,
         synonyms,
+        novel_words,
         relations,
         sentence_token,
         reasoners,
@@ -238,6 +247,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             members: usize::from(reasoners),
             size_jitter,
             extra_data: grounding_data,
+            novel_words,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;
