@@ -563,7 +563,8 @@ pub fn scene_instructions(
 mod tests {
     use super::*;
 
-    fn fact(id: u32, category: Category, colour: &str, y: f64) -> ObjectFacts {
+    /// An object for a test scene (also [`novel_words`]'s tests).
+    pub(super) fn fact(id: u32, category: Category, colour: &str, y: f64) -> ObjectFacts {
         ObjectFacts {
             id,
             category,

@@ -225,18 +225,10 @@ pub fn with_novel_words<R: Rng>(
 mod tests {
     use rand::SeedableRng;
 
+    use super::super::tests::fact;
     use super::super::{absent_instructions, class_word, instructions_for, label, ObjectFacts};
     use super::*;
     use crate::objects::PALETTE;
-
-    fn fact(id: u32, category: Category, colour: &str, y: f64) -> ObjectFacts {
-        ObjectFacts {
-            id,
-            category,
-            colour: colour.into(),
-            position: [0.0, y, 0.02],
-        }
-    }
 
     fn frame(facts: &[ObjectFacts]) -> Vec<Instruction> {
         let mut ins = instructions_for(facts, Phrasing::Seen, 3);
