@@ -120,7 +120,7 @@ fn set(
         match GroundingSet::load(&path, enc.2) {
             Ok(s) if s.recipe.as_ref() == Some(&spec.recipe()) && complete(&s) => return Ok(s),
             Ok(_) => println!(
-                "{}: built another way (boxes or absent-object words), building it again",
+                "{}: built another way (boxes or absent-object words, or without its frames' objects), building it again",
                 path.display()
             ),
             Err(_) => {}
@@ -215,7 +215,7 @@ pub fn run_grounding_with(
     );
     // Without held-out names every member trains on one rephrased set; with them each on its own.
     let shared = if run.novel_words == 0 {
-        Some(rephrase(run, train_set.clone(), enc.0)?)
+        Some(rephrase(run, std::mem::take(&mut train_set), enc.0)?)
     } else {
         None
     };

@@ -148,8 +148,8 @@ pub fn held_categories(
     Ok(order[member * per_member..(member + 1) * per_member].to_vec())
 }
 
-/// The category an instruction's name or relation uses with a label in `held`, if any: a name's
-/// target (or its label when it names nothing in the scene), a relation's target or anchor.
+/// Whether an instruction's name or relation uses a `held` category: a name's target (or its
+/// label when it names nothing in the scene), a relation's target or anchor.
 fn names_held(
     ins: &Instruction,
     category_of: &impl Fn(u32) -> Option<Category>,
