@@ -84,6 +84,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         policy,
         device,
         order: Default::default(),
+        exclusivity: false,
     })
 }
 

@@ -17,18 +17,20 @@
 //! `sizes` / `sizes=LOG` (the training objects resized, [`mmgrasp_semantic::objects::jitter_sizes`],
 //! by up to [`mmgrasp_semantic::objects::SIZE_JITTER`] or LOG), and
 //! `ensemble=W1,W2,...` (no training: reasoners of the sets' configuration with the weights of
-//! each file, their probabilities averaged).
+//! each file, their probabilities averaged). A `+exclusivity` suffix (e.g.
+//! `ensemble=W1,W2+exclusivity`) answers with mutual exclusivity for unfamiliar target nouns
+//! ([`mmgrasp_semantic::exclusivity`]), as `mmgrasp predict --exclusivity` does.
 
 use std::path::PathBuf;
 
-use candle_core::DType;
-use candle_core::Device;
+use candle_core::{DType, Device, D};
+use mmgrasp_semantic::exclusivity;
 use mmgrasp_semantic::grounding::{
-    choose_threshold, init_reasoner, load_trained, on_scenes, probabilities, score, score_by,
-    summarise, train, MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
+    choose_threshold, init_reasoner, load_trained, on_scenes, score, score_by, summarise, train,
+    MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
 };
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
-use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig};
+use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
@@ -42,6 +44,10 @@ fn main() -> anyhow::Result<()> {
     let sets = PathBuf::from(args.next().expect("SETS"));
     let out = PathBuf::from(args.next().expect("OUT"));
     let variant = args.next().expect("VARIANT");
+    let (variant, exclusivity) = match variant.strip_suffix("+exclusivity") {
+        Some(v) => (v.to_owned(), true),
+        None => (variant, false),
+    };
     let epochs: usize = args.next().map_or(Ok(6), |e| e.parse())?;
     // The initialisation's and shuffling's seed (the rephrasing keeps the run's).
     let seed: u64 = args.next().map_or(Ok(0), |e| e.parse())?;
@@ -138,15 +144,51 @@ fn main() -> anyhow::Result<()> {
         map.save(out.join("reasoner.safetensors"))?;
         vec![net]
     };
+    // With exclusivity: each training category asked for by its label, as the pipeline does.
+    let named_tokens = if exclusivity {
+        let home = mmgrasp_semantic::assets::ModelHome::from_env();
+        let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
+        Category::TRAINING
+            .iter()
+            .map(|c| {
+                let ins = format!("{} {}", exclusivity::NAME_TEMPLATE, c.label());
+                Ok(text.encode(&[ins.as_str()])?.tokens.squeeze(0)?)
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?
+    } else {
+        Vec::new()
+    };
     // The nets' probabilities averaged (one net: its own).
-    let answer = |set: &GroundingSet, s: &GroundingSample| -> mmgrasp_semantic::Result<Vec<f32>> {
-        let mut sum = probabilities(&nets[0], set, s)?;
-        for n in &nets[1..] {
-            for (a, b) in sum.iter_mut().zip(probabilities(n, set, s)?) {
+    let mean = |x: &ReasonerInput| -> mmgrasp_semantic::Result<Vec<f32>> {
+        let mut sum = vec![0f32; 1 + x.objects.dim(0)?];
+        for n in &nets {
+            let p = candle_nn::ops::softmax(&n.forward(x)?, D::Minus1)?.to_vec1::<f32>()?;
+            for (a, b) in sum.iter_mut().zip(p) {
                 *a += b;
             }
         }
         Ok(sum.into_iter().map(|p| p / nets.len() as f32).collect())
+    };
+    let answer = |set: &GroundingSet, s: &GroundingSample| -> mmgrasp_semantic::Result<Vec<f32>> {
+        let f = &set.frames[s.frame];
+        let x = ReasonerInput {
+            text: &s.text,
+            objects: &f.descriptors,
+            appearance: &f.appearance,
+        };
+        let p = mean(&x)?;
+        let n = f.descriptors.dim(0)?;
+        if named_tokens.is_empty()
+            || n == 0
+            || mmgrasp_synth::instructions::unfamiliar_name(&s.instruction.text).is_none()
+        {
+            return Ok(p);
+        }
+        let named = named_tokens
+            .iter()
+            .map(|t| mean(&ReasonerInput { text: t, ..x }))
+            .collect::<mmgrasp_semantic::Result<Vec<_>>>()?;
+        Ok(exclusivity::exclusive(&p, &exclusivity::unnamed(&named, n)))
     };
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");

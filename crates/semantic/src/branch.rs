@@ -245,6 +245,27 @@ impl SemanticBranch {
         &self.cfg
     }
 
+    /// With the object reasoner as grounding head: its logits over "none" and the boxes
+    /// `[1 + N_b]` for another instruction's tokens `text` `[T, 384]` on the same boxes (the rest
+    /// of the branch is not run); None without the reasoner.
+    pub fn reasoner_logits(
+        &self,
+        text: &Tensor,
+        objects: &Tensor,
+        appearance: &Tensor,
+    ) -> Result<Option<Tensor>> {
+        match self.grounding.as_ref().map(|h| &h.scorer) {
+            Some(BoxScorer::Reasoner(r)) => r
+                .forward(&ReasonerInput {
+                    text,
+                    objects,
+                    appearance,
+                })
+                .map(Some),
+            _ => Ok(None),
+        }
+    }
+
     /// Policy logits over the K candidates, `[K]` (eq. 8 before the softmax).
     pub fn forward(&self, x: &SemanticInput) -> Result<Tensor> {
         Ok(self.forward_all(x)?.logits)

@@ -15,6 +15,7 @@ pub mod demonstrations;
 mod depthwise;
 pub mod ensemble;
 pub mod error;
+pub mod exclusivity;
 pub mod feature_file;
 pub mod grounding;
 pub mod grounding_set;

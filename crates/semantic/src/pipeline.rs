@@ -14,6 +14,7 @@ use mmgrasp_net::model::{CandidateChecks, Feasible, GeometricBranch};
 use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
 use crate::error::{Error, Result};
+use crate::exclusivity::Exclusivity;
 use crate::image_encoder::ImageEncoder;
 use crate::objects::object_inputs;
 use crate::reference::ReferenceFrame;
@@ -256,6 +257,9 @@ pub struct GroundedGrasps {
     /// "Not found": the probability of none reached the model's threshold; the ranking is kept
     /// for inspection, but no grasp should be executed.
     pub not_found: bool,
+    /// With [`Grounder::exclusivity`]: the rule as applied, when the target's noun is no training
+    /// name ([`crate::exclusivity`]); [`Self::box_probabilities`] are then the weighted ones.
+    pub exclusivity: Option<Exclusivity>,
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
@@ -294,6 +298,9 @@ pub struct Grounder {
     pub device: Device,
     /// The order of the ranked grasps.
     pub order: CandidateOrder,
+    /// Whether a target noun that is no training name is resolved by mutual exclusivity
+    /// ([`crate::exclusivity`]).
+    pub exclusivity: bool,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -382,6 +389,7 @@ impl Grounder {
                 box_probabilities: None,
                 none_probability: None,
                 not_found: false,
+                exclusivity: None,
             });
         }
         let out = self.policy.forward_all(&SemanticInput {
@@ -396,11 +404,27 @@ impl Grounder {
             candidate_boxes: x.candidate_boxes.clone(),
         })?;
         let cfg = self.policy.config();
-        let box_probability: Option<Vec<f32>> = out
+        let mut box_probability: Option<Vec<f32>> = out
             .boxes
             .as_ref()
             .map(|b| candle_nn::ops::softmax(b, 0)?.to_vec1())
             .transpose()?;
+        let exclusivity = match (&mut box_probability, self.exclusivity) {
+            (Some(p), true) => {
+                let rule = crate::exclusivity::resolve(
+                    &self.policy,
+                    &self.text,
+                    &x.descriptors,
+                    &x.appearance,
+                    instruction,
+                )?;
+                if let Some(e) = &rule {
+                    *p = crate::exclusivity::exclusive(p, &e.unnamed);
+                }
+                rule
+            }
+            _ => None,
+        };
         let none_probability = match (&box_probability, &cfg.reasoner) {
             (Some(p), Some(_)) => Some(f64::from(p[0])),
             _ => None,
@@ -437,6 +461,7 @@ impl Grounder {
             box_probabilities,
             none_probability,
             not_found,
+            exclusivity,
         })
     }
 }
@@ -454,6 +479,7 @@ mod tests {
             box_probabilities: None,
             none_probability: none,
             not_found,
+            exclusivity: None,
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

@@ -13,7 +13,9 @@ use crate::objects::{Affordance, Category, ObjectLibrary, ShapeWord, PALETTE};
 use crate::scene::SettledScene;
 
 mod novel_words;
+mod unfamiliar;
 pub use novel_words::{held_categories, with_novel_words, NOVEL_WORDS};
+pub use unfamiliar::{target_head, training_name_heads, unfamiliar_name};
 
 /// How an instruction names its target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

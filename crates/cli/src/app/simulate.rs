@@ -17,7 +17,7 @@ use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_net::model::Feasible;
-use mmgrasp_semantic::boxes::object_boxes;
+use mmgrasp_semantic::boxes::{object_boxes, ObjectBox};
 use mmgrasp_semantic::demonstrations::{
     FEATURES as DEMONSTRATION_FEATURES, INDEX as DEMONSTRATIONS_FILE,
 };
@@ -49,18 +49,21 @@ fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
 fn grounded_box(g: &GroundedGrasps, obs: &Observation) -> Option<(usize, Option<u32>, usize)> {
     let p = g.box_probabilities.as_ref()?;
     let b = (0..p.len()).max_by(|&i, &j| p[i].total_cmp(&p[j]))?;
-    // Its points index the workspace, which the answer does not keep: the point nearest its
-    // centroid stands for it.
+    let candidates = g.ranked.iter().filter(|r| r.object == Some(b)).count();
+    Some((b, object_at(&g.boxes[b], obs), candidates))
+}
+
+/// The object a box shows: its points index the workspace, which the answer does not keep, so the
+/// front camera's point nearest its centroid stands for it.
+fn object_at(b: &ObjectBox, obs: &Observation) -> Option<u32> {
     let (_, frame) = obs.front();
-    let c = g.boxes[b].centroid;
-    let object = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
+    let c = b.centroid;
+    depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
         .into_iter()
         .min_by(|a, b| (a.1 - c).norm().total_cmp(&(b.1 - c).norm()))
         .map(|(i, _)| frame.label.data[i])
         .filter(|&l| l > 0)
-        .map(|l| u32::from(l) - 1);
-    let candidates = g.ranked.iter().filter(|r| r.object == Some(b)).count();
-    Some((b, object, candidates))
+        .map(|l| u32::from(l) - 1)
 }
 
 /// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
@@ -124,6 +127,23 @@ impl Policy for MmgraspPolicy {
                         grounded.and_then(|x| x.1),
                         grounded.map_or(0, |x| x.2),
                     );
+                    if let Some(e) = &g.exclusivity {
+                        let objects: Vec<Option<u32>> = (0..g.boxes.len())
+                            .map(|b| object_at(&g.boxes[b], d.observation))
+                            .collect();
+                        eprintln!(
+                            "trial {}: exclusivity {}",
+                            self.trial,
+                            serde_json::json!({
+                                "instruction": d.instruction.text,
+                                "word": e.word,
+                                "objects": objects,
+                                "boxes": g.box_probabilities,
+                                "unnamed": e.unnamed,
+                                "named": e.named,
+                            })
+                        );
+                    }
                 }
                 // "Not found": no grasp to try.
                 if g.not_found {
@@ -438,6 +458,9 @@ pub struct SimRequest {
     pub planned_candidates: bool,
     /// The oracle's labels from this label cache ([`Oracle::with_label_cache`]).
     pub label_cache: Option<PathBuf>,
+    /// mmgrasp's grounder resolving unfamiliar target nouns by mutual exclusivity
+    /// ([`Grounder::exclusivity`]).
+    pub exclusivity: bool,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -451,6 +474,9 @@ pub struct SimSummary {
     pub planned_candidates: bool,
     /// The oracle's label cache, if it read one (other policies ignore it).
     pub label_cache: Option<PathBuf>,
+    /// mmgrasp's grounder with mutual exclusivity (other policies ignore it).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub exclusivity: bool,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -489,6 +515,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         let mut g =
             mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref())?;
         g.order = req.candidate_order;
+        g.exclusivity = req.exclusivity;
         Ok(g)
     };
     let oracle = || match &req.label_cache {
@@ -574,6 +601,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         candidate_order: req.candidate_order,
         planned_candidates: req.planned_candidates,
         label_cache: req.label_cache.clone(),
+        exclusivity: req.exclusivity,
         trials: req.trials,
         first_seed: req.seed,
         successes,

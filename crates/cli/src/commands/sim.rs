@@ -70,6 +70,11 @@ pub struct SimArgs {
     /// points an object on the fly; an object the cache lacks is labelled as before.
     #[arg(long)]
     label_cache: Option<PathBuf>,
+    /// --policy mmgrasp resolving a target noun that is no training name ("give me the hammer")
+    /// by mutual exclusivity: the boxes that no training category's name claims weighted up
+    /// (`mmgrasp_semantic::exclusivity`; measured 2026-12-23 on seeds 0-99: no gain, so off).
+    #[arg(long)]
+    exclusivity: bool,
 }
 
 /// Runs `mmgrasp sim`.
@@ -88,6 +93,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         candidate_order,
         unplanned_candidates,
         label_cache,
+        exclusivity,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -120,6 +126,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         },
         planned_candidates: !unplanned_candidates,
         label_cache,
+        exclusivity,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());

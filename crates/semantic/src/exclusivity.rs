@@ -1,0 +1,132 @@
+//! Mutual exclusivity at answer time: a name the reasoner never read means an object it cannot
+//! name. "Give me the hammer" in a scene of a bowl, a can and a hammer: a child who knows "bowl"
+//! and "can" takes the hammer. The reasoner has no such rule (trained on training names only, it
+//! sends an unfamiliar word wherever the text encoder's space puts it: 11 of the simulation's 21
+//! wrong first choices on seeds 0-99 named a category never trained on, 2026-12-23), and training
+//! one in failed (`train --stage 2 --novel-words`, docs/semantic-branch.md). Here the rule is
+//! applied to the trained reasoner's own answers: when the instruction's target noun is no
+//! training name ([`mmgrasp_synth::instructions::unfamiliar_name`]), the reasoner is asked for
+//! every training category by its label ("give me the bowl", ...), and each box's probability is
+//! weighted by how little any of them claims it.
+
+use candle_core::{Tensor, D};
+use mmgrasp_synth::objects::Category;
+
+use crate::branch::SemanticBranch;
+use crate::text::TextEncoder;
+use crate::Result;
+
+/// The training template each category is asked for by ("give me the {label}").
+pub const NAME_TEMPLATE: &str = "give me the";
+
+/// Added to every box's weight, so that a scene whose objects all have names (every weight near 0)
+/// keeps the reasoner's own order instead of amplifying noise.
+pub const UNNAMED_FLOOR: f32 = 0.05;
+
+/// The rule applied to one answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exclusivity {
+    /// The unfamiliar target noun ("hammer").
+    pub word: String,
+    /// Per box, the probability that no training name fits it ([`unnamed`]).
+    pub unnamed: Vec<f32>,
+    /// The reasoner's answer for each training category's label, in [`Category::TRAINING`]'s
+    /// order, over "none" and the boxes `[1 + N_b]` (to judge the rule offline).
+    pub named: Vec<Vec<f32>>,
+}
+
+/// Per box of `n_boxes`, 1 − the largest probability that any training name's answer gives it;
+/// `named` holds one answer per name, each over "none" (row 0) and the boxes `[1 + N_b]`.
+pub fn unnamed(named: &[Vec<f32>], n_boxes: usize) -> Vec<f32> {
+    (0..n_boxes)
+        .map(|b| {
+            let claimed = named.iter().map(|p| p[b + 1]).fold(0.0, f32::max);
+            (1.0 - claimed).clamp(0.0, 1.0)
+        })
+        .collect()
+}
+
+/// The answer `p` over "none" and the boxes `[1 + N_b]` with each box's probability weighted by
+/// its `unnamed` probability plus [`UNNAMED_FLOOR`], the boxes' total kept (row 0, "none", as it
+/// was).
+pub fn exclusive(p: &[f32], unnamed: &[f32]) -> Vec<f32> {
+    let boxes: f32 = p[1..].iter().sum();
+    let weighted: Vec<f32> = p[1..]
+        .iter()
+        .zip(unnamed)
+        .map(|(q, u)| q * (u + UNNAMED_FLOOR))
+        .collect();
+    let total: f32 = weighted.iter().sum();
+    let mut out = vec![p[0]];
+    if total > 0.0 {
+        out.extend(weighted.iter().map(|w| w / total * boxes));
+    } else {
+        out.extend_from_slice(&p[1..]);
+    }
+    out
+}
+
+/// The rule for `instruction` on a frame's boxes (descriptors `[N_b, OBJECT_FEATURES]`, crop
+/// appearance `[N_b, 1280]`), or None when its target is named familiarly, there are no boxes or
+/// the branch has no object reasoner.
+pub fn resolve(
+    branch: &SemanticBranch,
+    text: &TextEncoder,
+    objects: &Tensor,
+    appearance: &Tensor,
+    instruction: &str,
+) -> Result<Option<Exclusivity>> {
+    let n = objects.dim(0)?;
+    let Some(word) = mmgrasp_synth::instructions::unfamiliar_name(instruction) else {
+        return Ok(None);
+    };
+    if n == 0 {
+        return Ok(None);
+    }
+    let mut named = Vec::with_capacity(Category::TRAINING.len());
+    for c in Category::TRAINING {
+        let tokens = text
+            .encode(&[&format!("{NAME_TEMPLATE} {}", c.label())])?
+            .tokens
+            .squeeze(0)?;
+        let Some(logits) = branch.reasoner_logits(&tokens, objects, appearance)? else {
+            return Ok(None);
+        };
+        named.push(candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?);
+    }
+    Ok(Some(Exclusivity {
+        word,
+        unnamed: unnamed(&named, n),
+        named,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_unfamiliar_word_goes_to_the_object_no_name_claims() {
+        // Boxes: a bowl ("the bowl" claims it), a can ("the can"), a hammer (claimed by nothing).
+        let named = vec![vec![0.1, 0.85, 0.03, 0.02], vec![0.2, 0.05, 0.7, 0.05]];
+        let u = unnamed(&named, 3);
+        assert!((u[0] - 0.15).abs() < 1e-6 && (u[1] - 0.3).abs() < 1e-6);
+        assert!((u[2] - 0.95).abs() < 1e-6);
+        // The reasoner alone prefers the bowl for "hammer"; with the rule, the hammer.
+        let p = [0.3, 0.35, 0.15, 0.2];
+        let q = exclusive(&p, &u);
+        let best = (1..4).max_by(|&a, &b| q[a].total_cmp(&q[b])).unwrap();
+        assert_eq!(best, 3, "{q:?}");
+        assert_eq!(q[0], p[0], "none kept");
+        let boxes = |v: &[f32]| v[1..].iter().sum::<f32>();
+        assert!((boxes(&q) - boxes(&p)).abs() < 1e-6, "boxes' total kept");
+        // Every object as unnamed as the others: the reasoner's own order.
+        let same = exclusive(&p, &[0.4, 0.4, 0.4]);
+        for (a, b) in same.iter().zip(p) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        // All named: the floor keeps the answer defined.
+        let all = exclusive(&p, &[0.0, 0.0, 0.0]);
+        assert!(all.iter().all(|v| v.is_finite()));
+    }
+}

@@ -1,0 +1,126 @@
+//! Which instructions name their target by a word no training instruction uses as a name
+//! ("give me the hammer"): the cue for resolving the word by mutual exclusivity at answer time
+//! (`mmgrasp_semantic::exclusivity`). Training names are the training categories' labels, their
+//! training synonyms and class words; a noun phrase whose head is one of them, or a generic noun
+//! ("object", "thing"), is familiar, whatever comes before it ("coffee mug", "spray bottle").
+
+use std::collections::BTreeSet;
+
+use super::{class_word, training_synonyms, SIDES};
+use crate::objects::Category;
+
+/// Nouns that name no kind of object: attribute instructions ("grasp a red object") use them.
+const GENERIC_NOUNS: [&str; 6] = ["object", "objects", "thing", "things", "one", "something"];
+
+/// Determiners after which an instruction's noun phrase starts ("give me the", "I need a").
+const DETERMINERS: [&str; 4] = ["the", "a", "an", "some"];
+
+/// The last word of every name a training instruction may use: the training categories' labels
+/// and [`training_synonyms`], their class words, and the generic nouns.
+pub fn training_name_heads() -> BTreeSet<&'static str> {
+    let last = |s: &'static str| s.rsplit(' ').next().unwrap_or(s);
+    let mut heads: BTreeSet<&'static str> = GENERIC_NOUNS.into_iter().collect();
+    for c in Category::TRAINING {
+        heads.insert(last(c.label()));
+        heads.extend(training_synonyms(c).iter().map(|s| last(s)));
+        heads.extend(class_word(c));
+    }
+    heads
+}
+
+/// The head noun of the phrase an instruction names its target by, lower case: the last word
+/// after the last determiner, before any spatial side ("grasp the red hammer left of the box" →
+/// "hammer"); None when the instruction has no determiner ("get something to eat").
+pub fn target_head(text: &str) -> Option<String> {
+    let lower = text.to_lowercase();
+    let target = SIDES
+        .iter()
+        .filter_map(|side| lower.find(&format!(" {side} ")))
+        .min()
+        .map_or(lower.as_str(), |at| &lower[..at]);
+    let words: Vec<&str> = target
+        .split(|c: char| !(c.is_alphanumeric() || c == '-'))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let start = words.iter().rposition(|w| DETERMINERS.contains(w))? + 1;
+    words.get(start..)?.last().map(|w| (*w).to_owned())
+}
+
+/// The head noun of the instruction's target when it is no training name (see
+/// [`training_name_heads`]): "give me the hammer" → Some("hammer"), "give me the coffee mug" →
+/// None.
+pub fn unfamiliar_name(text: &str) -> Option<String> {
+    let head = target_head(text)?;
+    (!training_name_heads().contains(head.as_str())).then_some(head)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{instructions_for, ObjectFacts, Phrasing};
+    use super::*;
+
+    #[test]
+    fn the_target_head_is_the_last_word_after_the_last_determiner_before_a_side() {
+        assert_eq!(target_head("give me the hammer").as_deref(), Some("hammer"));
+        assert_eq!(
+            target_head("grasp the red Hammer left of the blue box").as_deref(),
+            Some("hammer")
+        );
+        assert_eq!(target_head("I need a tool").as_deref(), Some("tool"));
+        assert_eq!(target_head("get something to eat"), None);
+        assert_eq!(target_head("give me the"), None, "nothing after it");
+        assert_eq!(
+            target_head("hand me the felt-tip.").as_deref(),
+            Some("felt-tip")
+        );
+    }
+
+    #[test]
+    fn every_training_instruction_names_familiarly_and_unknown_categories_do_not() {
+        let facts: Vec<ObjectFacts> = Category::ALL_NAMED
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| ObjectFacts {
+                id: i as u32,
+                category: c,
+                colour: "red".into(),
+                position: [0.0, 0.3 * i as f64, 0.0],
+            })
+            .collect();
+        let unknown: Vec<u32> = facts
+            .iter()
+            .filter(|f| Category::UNKNOWN.contains(&f.category))
+            .map(|f| f.id)
+            .collect();
+        let mut flagged = BTreeSet::new();
+        for ins in instructions_for(&facts, Phrasing::Seen, 3) {
+            let name = unfamiliar_name(&ins.text);
+            let by_name = matches!(
+                ins.kind,
+                super::super::InstructionKind::Name | super::super::InstructionKind::Spatial
+            );
+            if unknown.contains(&ins.target)
+                && by_name
+                && facts[ins.target as usize].category != Category::SprayBottle
+            {
+                assert!(name.is_some(), "{:?} names an Unknown category", ins.text);
+                flagged.extend(name);
+            } else if !unknown.contains(&ins.target) {
+                assert_eq!(name, None, "{:?} is a training name", ins.text);
+            }
+        }
+        assert_eq!(
+            flagged,
+            ["banana", "donut", "drill", "hammer"]
+                .map(str::to_owned)
+                .into(),
+        );
+        // A word before a training label does not make it unfamiliar; a held-out synonym does.
+        assert_eq!(unfamiliar_name("hand me the coffee mug"), None);
+        assert_eq!(unfamiliar_name("give me the spray bottle"), None);
+        assert_eq!(
+            unfamiliar_name("could you fetch the saucer").as_deref(),
+            Some("saucer")
+        );
+    }
+}
