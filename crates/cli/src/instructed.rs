@@ -85,6 +85,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         device,
         order: Default::default(),
         exclusivity: false,
+        relations_by_parts: true,
     })
 }
 

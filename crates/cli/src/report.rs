@@ -66,6 +66,10 @@ pub struct InstructionOut {
     /// Every object found, in index order: what the instruction could have meant.
     #[serde(default)]
     pub objects: Vec<FoundObjectOut>,
+    /// A spatial relation grounded by its parts (the target's and the anchor's names, joined by
+    /// where the objects stand): the two parts as the object reasoner was asked them.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub relation: Option<mmgrasp_semantic::composition::RelationParts>,
 }
 
 /// One object box found in the frame, as the grounding saw it.

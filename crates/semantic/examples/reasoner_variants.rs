@@ -24,7 +24,6 @@
 use std::path::PathBuf;
 
 use candle_core::{DType, Device, D};
-use mmgrasp_semantic::exclusivity;
 use mmgrasp_semantic::grounding::{
     choose_threshold, init_reasoner, load_trained, on_scenes, score, score_by, summarise, train,
     MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
@@ -32,6 +31,7 @@ use mmgrasp_semantic::grounding::{
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
 use mmgrasp_semantic::stage2::Schedule;
+use mmgrasp_semantic::{composition, exclusivity};
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
 
@@ -44,10 +44,16 @@ fn main() -> anyhow::Result<()> {
     let sets = PathBuf::from(args.next().expect("SETS"));
     let out = PathBuf::from(args.next().expect("OUT"));
     let variant = args.next().expect("VARIANT");
-    let (variant, exclusivity) = match variant.strip_suffix("+exclusivity") {
-        Some(v) => (v.to_owned(), true),
-        None => (variant, false),
-    };
+    let mut flags = variant.split('+');
+    let (variant, flags): (String, Vec<String>) = (
+        flags.next().unwrap_or_default().to_owned(),
+        flags.map(str::to_owned).collect(),
+    );
+    let exclusivity = flags.iter().any(|f| f == "exclusivity");
+    // Relations by their parts ([`mmgrasp_semantic::composition`]); "parts-own" also multiplies
+    // in the reasoner's own answer to the whole relation.
+    let parts = flags.iter().any(|f| f.starts_with("parts"));
+    let parts_own = flags.iter().any(|f| f == "parts-own");
     let epochs: usize = args.next().map_or(Ok(6), |e| e.parse())?;
     // The initialisation's and shuffling's seed (the rephrasing keeps the run's).
     let seed: u64 = args.next().map_or(Ok(0), |e| e.parse())?;
@@ -144,10 +150,33 @@ fn main() -> anyhow::Result<()> {
         map.save(out.join("reasoner.safetensors"))?;
         vec![net]
     };
+    let home = mmgrasp_semantic::assets::ModelHome::from_env();
+    let encoder = if exclusivity || parts {
+        Some(mmgrasp_semantic::text::TextEncoder::load(
+            &home.text_model(),
+            &dev,
+        )?)
+    } else {
+        None
+    };
+    let encoded: std::cell::RefCell<std::collections::HashMap<String, candle_core::Tensor>> =
+        Default::default();
+    let encode = |s: &str| -> mmgrasp_semantic::Result<candle_core::Tensor> {
+        if let Some(t) = encoded.borrow().get(s) {
+            return Ok(t.clone());
+        }
+        let t = encoder
+            .as_ref()
+            .expect("an encoder")
+            .encode(&[s])?
+            .tokens
+            .squeeze(0)?;
+        encoded.borrow_mut().insert(s.to_owned(), t.clone());
+        Ok(t)
+    };
     // With exclusivity: each training category asked for by its label, as the pipeline does.
     let named_tokens = if exclusivity {
-        let home = mmgrasp_semantic::assets::ModelHome::from_env();
-        let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
+        let text = encoder.as_ref().expect("an encoder");
         Category::TRAINING
             .iter()
             .map(|c| {
@@ -178,6 +207,30 @@ fn main() -> anyhow::Result<()> {
         };
         let p = mean(&x)?;
         let n = f.descriptors.dim(0)?;
+        if parts && n > 0 {
+            if let Some((t, side, a)) =
+                mmgrasp_synth::instructions::split_relation(&s.instruction.text)
+            {
+                let sign = composition::side_sign(side).expect("a side");
+                let tt = encode(t)?;
+                let at = encode(&format!("{} {a}", composition::ANCHOR_TEMPLATE))?;
+                let target = mean(&ReasonerInput { text: &tt, ..x })?;
+                let anchor = mean(&ReasonerInput { text: &at, ..x })?;
+                let lateral: Vec<f32> = f
+                    .descriptors
+                    .narrow(1, mmgrasp_semantic::objects::CENTROID_COLUMN + 1, 1)?
+                    .flatten_all()?
+                    .to_vec1()?;
+                let target = if parts_own {
+                    let own: Vec<f32> = target.iter().zip(&p).map(|(a, b)| a * b).collect();
+                    let total: f32 = own.iter().sum();
+                    own.iter().map(|v| v / total).collect()
+                } else {
+                    target
+                };
+                return Ok(composition::by_parts(&target, &anchor, &lateral, sign));
+            }
+        }
         if named_tokens.is_empty()
             || n == 0
             || mmgrasp_synth::instructions::unfamiliar_name(&s.instruction.text).is_none()

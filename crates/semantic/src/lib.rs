@@ -10,6 +10,7 @@ pub mod assets;
 pub mod boxes;
 pub mod branch;
 pub mod cascade;
+pub mod composition;
 pub mod cross_attention;
 pub mod demonstrations;
 mod depthwise;

@@ -13,6 +13,7 @@ use mmgrasp_net::model::{CandidateChecks, Feasible, GeometricBranch};
 
 use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
+use crate::composition::RelationParts;
 use crate::error::{Error, Result};
 use crate::exclusivity::Exclusivity;
 use crate::image_encoder::ImageEncoder;
@@ -260,6 +261,9 @@ pub struct GroundedGrasps {
     /// With [`Grounder::exclusivity`]: the rule as applied, when the target's noun is no training
     /// name ([`crate::exclusivity`]); [`Self::box_probabilities`] are then the weighted ones.
     pub exclusivity: Option<Exclusivity>,
+    /// With [`Grounder::relations_by_parts`]: the parts a spatial relation was grounded by
+    /// ([`crate::composition`]); [`Self::box_probabilities`] are then the joined ones.
+    pub relation: Option<RelationParts>,
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
@@ -301,6 +305,9 @@ pub struct Grounder {
     /// Whether a target noun that is no training name is resolved by mutual exclusivity
     /// ([`crate::exclusivity`]).
     pub exclusivity: bool,
+    /// Whether a spatial relation ("the cup left of the red box") is grounded by its parts, the
+    /// target's name and the anchor's, joined by where the boxes stand ([`crate::composition`]).
+    pub relations_by_parts: bool,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -390,6 +397,7 @@ impl Grounder {
                 none_probability: None,
                 not_found: false,
                 exclusivity: None,
+                relation: None,
             });
         }
         let out = self.policy.forward_all(&SemanticInput {
@@ -423,6 +431,21 @@ impl Grounder {
                 }
                 rule
             }
+            _ => None,
+        };
+        let relation = match (&mut box_probability, self.relations_by_parts) {
+            (Some(p), true) => crate::composition::resolve(
+                &self.policy,
+                &self.text,
+                &x.descriptors,
+                &x.appearance,
+                instruction,
+                p,
+            )?
+            .map(|(parts, joined)| {
+                *p = joined;
+                parts
+            }),
             _ => None,
         };
         let none_probability = match (&box_probability, &cfg.reasoner) {
@@ -462,6 +485,7 @@ impl Grounder {
             none_probability,
             not_found,
             exclusivity,
+            relation,
         })
     }
 }
@@ -480,6 +504,7 @@ mod tests {
             none_probability: none,
             not_found,
             exclusivity: None,
+            relation: None,
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

@@ -289,10 +289,11 @@ fn swap_label<R: Rng>(part: &str, p: f64, rng: &mut R) -> String {
 }
 
 /// The two sides a spatial relation names ([`spatial`] writes "{target} {side} the {anchor}").
-const SIDES: [&str; 2] = ["left of", "right of"];
+pub const SIDES: [&str; 2] = ["left of", "right of"];
 
-/// A relation's text split as (verb and target, side, anchor's colour and label).
-fn split_relation(text: &str) -> Option<(&str, &'static str, &str)> {
+/// A relation's text split as (verb and target, side, anchor's colour and label): "grasp the cup
+/// left of the red box" → ("grasp the cup", "left of", "red box").
+pub fn split_relation(text: &str) -> Option<(&str, &'static str, &str)> {
     SIDES.iter().find_map(|side| {
         let (target, anchor) = text.split_once(&format!(" {side} the "))?;
         Some((target, *side, anchor))

@@ -461,6 +461,8 @@ pub struct SimRequest {
     /// mmgrasp's grounder resolving unfamiliar target nouns by mutual exclusivity
     /// ([`Grounder::exclusivity`]).
     pub exclusivity: bool,
+    /// mmgrasp's grounder joining a relation's parts ([`Grounder::relations_by_parts`]).
+    pub relations_by_parts: bool,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -477,6 +479,8 @@ pub struct SimSummary {
     /// mmgrasp's grounder with mutual exclusivity (other policies ignore it).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub exclusivity: bool,
+    /// mmgrasp's relations grounded by their parts (other policies ignore it).
+    pub relations_by_parts: bool,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -516,6 +520,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
             mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref())?;
         g.order = req.candidate_order;
         g.exclusivity = req.exclusivity;
+        g.relations_by_parts = req.relations_by_parts;
         Ok(g)
     };
     let oracle = || match &req.label_cache {
@@ -602,6 +607,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         planned_candidates: req.planned_candidates,
         label_cache: req.label_cache.clone(),
         exclusivity: req.exclusivity,
+        relations_by_parts: req.relations_by_parts,
         trials: req.trials,
         first_seed: req.seed,
         successes,

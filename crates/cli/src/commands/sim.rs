@@ -75,6 +75,11 @@ pub struct SimArgs {
     /// (`mmgrasp_semantic::exclusivity`; measured 2026-12-23 on seeds 0-99: no gain, so off).
     #[arg(long)]
     exclusivity: bool,
+    /// --policy mmgrasp grounding a spatial relation as the object reasoner reads it whole,
+    /// instead of by its parts (the target's and the anchor's names joined by where the objects
+    /// stand, `mmgrasp_semantic::composition`; the default since 2026-12-23).
+    #[arg(long)]
+    whole_relations: bool,
 }
 
 /// Runs `mmgrasp sim`.
@@ -94,6 +99,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         unplanned_candidates,
         label_cache,
         exclusivity,
+        whole_relations,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -127,6 +133,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         planned_candidates: !unplanned_candidates,
         label_cache,
         exclusivity,
+        relations_by_parts: !whole_relations,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());

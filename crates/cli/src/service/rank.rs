@@ -111,6 +111,7 @@ impl Predictor {
                     candidates: g.ranked.iter().filter(|r| r.object == Some(i)).count(),
                 })
                 .collect(),
+            relation: g.relation.clone(),
         };
         if let Some(w) = ungraspable_grounded_object(&instruction) {
             warnings.push(w);
@@ -185,6 +186,7 @@ mod tests {
             not_found: false,
             none_probability: Some(0.01),
             objects: vec![object(0.01, 4), object(0.98, 0)],
+            relation: None,
         };
         let w = ungraspable_grounded_object(&i).expect("a warning");
         assert!(w.contains("object 1") && w.contains("0.98"), "{w}");
