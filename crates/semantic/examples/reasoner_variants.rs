@@ -208,12 +208,10 @@ fn main() -> anyhow::Result<()> {
         let p = mean(&x)?;
         let n = f.descriptors.dim(0)?;
         if parts && n > 0 {
-            if let Some((t, side, a)) =
-                mmgrasp_synth::instructions::split_relation(&s.instruction.text)
-            {
-                let sign = composition::side_sign(side).expect("a side");
-                let tt = encode(t)?;
-                let at = encode(&format!("{} {a}", composition::ANCHOR_TEMPLATE))?;
+            if let Some(parts) = composition::parts(&s.instruction.text) {
+                let sign = composition::side_sign(&parts.side).expect("a side");
+                let tt = encode(&parts.target)?;
+                let at = encode(&parts.anchor)?;
                 let target = mean(&ReasonerInput { text: &tt, ..x })?;
                 let anchor = mean(&ReasonerInput { text: &at, ..x })?;
                 let lateral: Vec<f32> = f

@@ -76,6 +76,23 @@ pub struct RelationParts {
     pub anchor: String,
 }
 
+/// Words people put between a relation's target and its side ("the cup to the left of the box").
+const SIDE_LEADS: [&str; 3] = [" to the", " on the", " just"];
+
+/// The two parts of a relation instruction, as the reasoner is asked them: "grasp the cup to the
+/// left of the red box" → "grasp the cup", "left of", "give me the red box".
+pub fn parts(instruction: &str) -> Option<RelationParts> {
+    let (target, side, anchor) = split_relation(instruction)?;
+    let target = SIDE_LEADS
+        .iter()
+        .fold(target, |t, lead| t.strip_suffix(lead).unwrap_or(t));
+    Some(RelationParts {
+        target: target.to_owned(),
+        side: side.to_owned(),
+        anchor: format!("{ANCHOR_TEMPLATE} {anchor}"),
+    })
+}
+
 /// The answer over "none" and the boxes `[1 + N_b]` for a relation `instruction` on a frame's
 /// boxes (descriptors `[N_b, OBJECT_FEATURES]`, crop appearance `[N_b, 1280]`) by its parts
 /// ([`by_parts`]), `own` (the reasoner's answer to the whole instruction) multiplied in; None when
@@ -89,16 +106,11 @@ pub fn resolve(
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(RelationParts, Vec<f32>)>> {
-    let Some((target, side, anchor)) = split_relation(instruction) else {
+    let (Some(parts), true) = (parts(instruction), objects.dim(0)? > 0) else {
         return Ok(None);
     };
-    let (Some(sign), true) = (side_sign(side), objects.dim(0)? > 0) else {
+    let Some(sign) = side_sign(&parts.side) else {
         return Ok(None);
-    };
-    let parts = RelationParts {
-        target: target.to_owned(),
-        side: side.to_owned(),
-        anchor: format!("{ANCHOR_TEMPLATE} {anchor}"),
     };
     let mut answers = Vec::with_capacity(2);
     for part in [&parts.target, &parts.anchor] {
@@ -150,6 +162,19 @@ mod tests {
         let near = by_parts(&target, &anchor, &[0.3, 0.1, 0.0], 1.0);
         assert!((near[1] / near[2] - 0.45 / 0.44).abs() < 1e-4, "{near:?}");
         assert_eq!(side_sign("next to"), None);
+    }
+
+    #[test]
+    fn a_relation_splits_into_the_targets_and_the_anchors_names() {
+        let p = parts("grasp the cup left of the red box").unwrap();
+        assert_eq!(
+            (p.target.as_str(), p.side.as_str(), p.anchor.as_str()),
+            ("grasp the cup", "left of", "give me the red box")
+        );
+        let p = parts("pick up the mug to the right of the green bowl").unwrap();
+        assert_eq!(p.target, "pick up the mug");
+        assert_eq!(p.side, "right of");
+        assert_eq!(parts("give me the cup"), None);
     }
 
     #[test]
