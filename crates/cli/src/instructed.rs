@@ -86,6 +86,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         order: Default::default(),
         exclusivity: false,
         relations_by_parts: true,
+        nearest_names: true,
     })
 }
 

@@ -70,6 +70,10 @@ pub struct InstructionOut {
     /// where the objects stand): the two parts as the object reasoner was asked them.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub relation: Option<mmgrasp_semantic::composition::RelationParts>,
+    /// A name that is no training name, also asked by the nearest training name's category: the
+    /// `phrase`, the `name` it is nearest, the `label` asked and their `similarity`.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub nearest_name: Option<mmgrasp_semantic::nearest_name::NearestName>,
 }
 
 /// One object box found in the frame, as the grounding saw it.

@@ -31,7 +31,7 @@ use mmgrasp_semantic::grounding::{
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
 use mmgrasp_semantic::stage2::Schedule;
-use mmgrasp_semantic::{composition, exclusivity};
+use mmgrasp_semantic::{composition, exclusivity, nearest_name};
 use mmgrasp_synth::instructions::{InstructionKind, Phrasing, Rephrasing};
 use mmgrasp_synth::objects::category::Category;
 
@@ -54,6 +54,15 @@ fn main() -> anyhow::Result<()> {
     // in the reasoner's own answer to the whole relation.
     let parts = flags.iter().any(|f| f.starts_with("parts"));
     let parts_own = flags.iter().any(|f| f == "parts-own");
+    // Names whose phrase is no training name asked again by the nearest training category's
+    // label (by the text encoder's sentence similarity), when at least this similar.
+    let nearest: Option<f32> = match flags.iter().find(|f| f.starts_with("nearest")) {
+        Some(f) => Some(match f.strip_prefix("nearest=") {
+            Some(v) => v.parse()?,
+            None => mmgrasp_semantic::nearest_name::MIN_SIMILARITY,
+        }),
+        None => None,
+    };
     let epochs: usize = args.next().map_or(Ok(6), |e| e.parse())?;
     // The initialisation's and shuffling's seed (the rephrasing keeps the run's).
     let seed: u64 = args.next().map_or(Ok(0), |e| e.parse())?;
@@ -151,7 +160,7 @@ fn main() -> anyhow::Result<()> {
         vec![net]
     };
     let home = mmgrasp_semantic::assets::ModelHome::from_env();
-    let encoder = if exclusivity || parts {
+    let encoder = if exclusivity || parts || nearest.is_some() {
         Some(mmgrasp_semantic::text::TextEncoder::load(
             &home.text_model(),
             &dev,
@@ -198,6 +207,26 @@ fn main() -> anyhow::Result<()> {
         }
         Ok(sum.into_iter().map(|p| p / nets.len() as f32).collect())
     };
+    let sentence = |t: &str| -> mmgrasp_semantic::Result<Vec<f32>> {
+        Ok(encoder
+            .as_ref()
+            .expect("an encoder")
+            .encode(&[t])?
+            .sentence
+            .squeeze(0)?
+            .to_vec1()?)
+    };
+    let training_names = nearest_name::training_names();
+    let name_vectors: Vec<Vec<f32>> = if nearest.is_some() {
+        training_names
+            .iter()
+            .map(|(_, n)| sentence(n))
+            .collect::<mmgrasp_semantic::Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    let mapped: std::cell::RefCell<std::collections::BTreeMap<String, (&str, f32)>> =
+        Default::default();
     let answer = |set: &GroundingSet, s: &GroundingSample| -> mmgrasp_semantic::Result<Vec<f32>> {
         let f = &set.frames[s.frame];
         let x = ReasonerInput {
@@ -205,8 +234,23 @@ fn main() -> anyhow::Result<()> {
             objects: &f.descriptors,
             appearance: &f.appearance,
         };
-        let p = mean(&x)?;
+        let mut p = mean(&x)?;
         let n = f.descriptors.dim(0)?;
+        let relation = composition::parts(&s.instruction.text).is_some();
+        if let (Some(tau), false, true) = (nearest, relation && parts, n > 0) {
+            // As the pipeline does ([`mmgrasp_semantic::nearest_name::resolve`]).
+            if let Some(phrase) = mmgrasp_synth::instructions::name_phrase(&s.instruction.text) {
+                let (i, sim) =
+                    nearest_name::nearest(&sentence(&phrase)?, &name_vectors).expect("names");
+                let c = training_names[i].0;
+                mapped.borrow_mut().insert(phrase.clone(), (c.label(), sim));
+                if sim >= tau {
+                    let q = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, c.label()))?;
+                    let other = mean(&ReasonerInput { text: &q, ..x })?;
+                    p = composition::with_own(&other, &p);
+                }
+            }
+        }
         if parts && n > 0 {
             if let Some(parts) = composition::parts(&s.instruction.text) {
                 let sign = composition::side_sign(&parts.side).expect("a side");
@@ -288,6 +332,14 @@ fn main() -> anyhow::Result<()> {
             .map(|(l, (n, h))| format!("{l} {:.0} ({n})", 100.0 * *h as f64 / *n as f64))
             .collect();
         println!("names, {phrasing:?}, ignoring none: {}", row.join(", "));
+    }
+    if nearest.is_some() {
+        let row: Vec<String> = mapped
+            .borrow()
+            .iter()
+            .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
+            .collect();
+        println!("nearest training names: {}", row.join(", "));
     }
     // "Not found" at the threshold the CLI would choose on the validation scenes.
     let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;

@@ -132,7 +132,7 @@ pub fn resolve(
 }
 
 /// `target` times `own`, row by row, renormalised (`target` itself when the product vanishes).
-fn with_own(target: &[f32], own: &[f32]) -> Vec<f32> {
+pub fn with_own(target: &[f32], own: &[f32]) -> Vec<f32> {
     let product: Vec<f32> = target.iter().zip(own).map(|(a, b)| a * b).collect();
     let total: f32 = product.iter().sum();
     if total > 0.0 {

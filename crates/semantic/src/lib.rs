@@ -21,6 +21,7 @@ pub mod feature_file;
 pub mod grounding;
 pub mod grounding_set;
 pub mod image_encoder;
+pub mod nearest_name;
 pub mod objects;
 pub mod pipeline;
 pub mod ranking;

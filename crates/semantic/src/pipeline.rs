@@ -17,6 +17,7 @@ use crate::composition::RelationParts;
 use crate::error::{Error, Result};
 use crate::exclusivity::Exclusivity;
 use crate::image_encoder::ImageEncoder;
+use crate::nearest_name::NearestName;
 use crate::objects::object_inputs;
 use crate::reference::ReferenceFrame;
 use crate::text::TextEncoder;
@@ -264,6 +265,9 @@ pub struct GroundedGrasps {
     /// With [`Grounder::relations_by_parts`]: the parts a spatial relation was grounded by
     /// ([`crate::composition`]); [`Self::box_probabilities`] are then the joined ones.
     pub relation: Option<RelationParts>,
+    /// With [`Grounder::nearest_names`]: the training name an unfamiliar name was asked again by
+    /// ([`crate::nearest_name`]); [`Self::box_probabilities`] are then the joined ones.
+    pub nearest_name: Option<NearestName>,
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
@@ -308,6 +312,9 @@ pub struct Grounder {
     /// Whether a spatial relation ("the cup left of the red box") is grounded by its parts, the
     /// target's name and the anchor's, joined by where the boxes stand ([`crate::composition`]).
     pub relations_by_parts: bool,
+    /// Whether a name that is no training name ("saucer") is also asked by the nearest training
+    /// category's label ("plate"), the answers multiplied ([`crate::nearest_name`]).
+    pub nearest_names: bool,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -398,6 +405,7 @@ impl Grounder {
                 not_found: false,
                 exclusivity: None,
                 relation: None,
+                nearest_name: None,
             });
         }
         let out = self.policy.forward_all(&SemanticInput {
@@ -448,6 +456,21 @@ impl Grounder {
             }),
             _ => None,
         };
+        let nearest_name = match (&mut box_probability, self.nearest_names, &relation) {
+            (Some(p), true, None) => crate::nearest_name::resolve(
+                &self.policy,
+                &self.text,
+                &x.descriptors,
+                &x.appearance,
+                instruction,
+                p,
+            )?
+            .map(|(name, joined)| {
+                *p = joined;
+                name
+            }),
+            _ => None,
+        };
         let none_probability = match (&box_probability, &cfg.reasoner) {
             (Some(p), Some(_)) => Some(f64::from(p[0])),
             _ => None,
@@ -486,6 +509,7 @@ impl Grounder {
             not_found,
             exclusivity,
             relation,
+            nearest_name,
         })
     }
 }
@@ -505,6 +529,7 @@ mod tests {
             not_found,
             exclusivity: None,
             relation: None,
+            nearest_name: None,
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

@@ -463,6 +463,9 @@ pub struct SimRequest {
     pub exclusivity: bool,
     /// mmgrasp's grounder joining a relation's parts ([`Grounder::relations_by_parts`]).
     pub relations_by_parts: bool,
+    /// mmgrasp's grounder asking unfamiliar names by the nearest training name
+    /// ([`Grounder::nearest_names`]).
+    pub nearest_names: bool,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -481,6 +484,8 @@ pub struct SimSummary {
     pub exclusivity: bool,
     /// mmgrasp's relations grounded by their parts (other policies ignore it).
     pub relations_by_parts: bool,
+    /// mmgrasp's unfamiliar names also asked by the nearest training name (others ignore it).
+    pub nearest_names: bool,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -521,6 +526,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         g.order = req.candidate_order;
         g.exclusivity = req.exclusivity;
         g.relations_by_parts = req.relations_by_parts;
+        g.nearest_names = req.nearest_names;
         Ok(g)
     };
     let oracle = || match &req.label_cache {
@@ -608,6 +614,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         label_cache: req.label_cache.clone(),
         exclusivity: req.exclusivity,
         relations_by_parts: req.relations_by_parts,
+        nearest_names: req.nearest_names,
         trials: req.trials,
         first_seed: req.seed,
         successes,

@@ -80,6 +80,11 @@ pub struct SimArgs {
     /// stand, `mmgrasp_semantic::composition`; the default since 2026-12-23).
     #[arg(long)]
     whole_relations: bool,
+    /// --policy mmgrasp reading a name that is no training name only as the object reasoner
+    /// does, instead of also asking it by the nearest training category's label
+    /// (`mmgrasp_semantic::nearest_name`; the default since 2026-12-23).
+    #[arg(long)]
+    exact_names: bool,
 }
 
 /// Runs `mmgrasp sim`.
@@ -100,6 +105,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         label_cache,
         exclusivity,
         whole_relations,
+        exact_names,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -134,6 +140,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         label_cache,
         exclusivity,
         relations_by_parts: !whole_relations,
+        nearest_names: !exact_names,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());

@@ -112,6 +112,7 @@ impl Predictor {
                 })
                 .collect(),
             relation: g.relation.clone(),
+            nearest_name: g.nearest_name.clone(),
         };
         if let Some(w) = ungraspable_grounded_object(&instruction) {
             warnings.push(w);
@@ -187,6 +188,7 @@ mod tests {
             none_probability: Some(0.01),
             objects: vec![object(0.01, 4), object(0.98, 0)],
             relation: None,
+            nearest_name: None,
         };
         let w = ungraspable_grounded_object(&i).expect("a warning");
         assert!(w.contains("object 1") && w.contains("0.98"), "{w}");

@@ -46,6 +46,35 @@ pub fn target_head(text: &str) -> Option<String> {
     words.get(start..)?.last().map(|w| (*w).to_owned())
 }
 
+/// The phrase an instruction names its target by, lower case, when it names a kind of object by a
+/// word that is no training name: the words after the last determiner, before any spatial side
+/// ("hand me the saucer" → "saucer", "could you fetch the tin can" → "tin can"); None when there
+/// is no such phrase, when it is exactly a training label or synonym, or when its head is a
+/// generic noun or a class word ("a red object", "a tool", which name no one kind).
+pub fn name_phrase(text: &str) -> Option<String> {
+    let lower = text.to_lowercase();
+    let target = SIDES
+        .iter()
+        .filter_map(|side| lower.find(&format!(" {side} ")))
+        .min()
+        .map_or(lower.as_str(), |at| &lower[..at]);
+    let words: Vec<&str> = target
+        .split(|c: char| !(c.is_alphanumeric() || c == '-'))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let start = words.iter().rposition(|w| DETERMINERS.contains(w))? + 1;
+    let phrase = words.get(start..)?;
+    let head = *phrase.last()?;
+    let class = Category::ALL_NAMED
+        .iter()
+        .any(|c| class_word(*c) == Some(head));
+    let phrase = phrase.join(" ");
+    let training = Category::TRAINING
+        .iter()
+        .any(|&c| c.label() == phrase || training_synonyms(c).contains(&phrase.as_str()));
+    (!GENERIC_NOUNS.contains(&head) && !class && !training).then_some(phrase)
+}
+
 /// The head noun of the instruction's target when it is no training name (see
 /// [`training_name_heads`]): "give me the hammer" → Some("hammer"), "give me the coffee mug" →
 /// None.
@@ -73,6 +102,26 @@ mod tests {
             target_head("hand me the felt-tip.").as_deref(),
             Some("felt-tip")
         );
+    }
+
+    #[test]
+    fn a_name_phrase_is_a_kind_named_by_no_training_name() {
+        assert_eq!(name_phrase("hand me the saucer").as_deref(), Some("saucer"));
+        assert_eq!(
+            name_phrase("could you fetch the Tin Can left of the box").as_deref(),
+            Some("tin can")
+        );
+        assert_eq!(name_phrase("give me the hammer").as_deref(), Some("hammer"));
+        for familiar in [
+            "give me the plate",
+            "grab the cardboard box",
+            "grasp a red object",
+            "I need a tool",
+            "I am looking for a container",
+            "get something to eat",
+        ] {
+            assert_eq!(name_phrase(familiar), None, "{familiar}");
+        }
     }
 
     #[test]

@@ -1,0 +1,121 @@
+//! A name the reasoner never read, asked again by the nearest name it did read: "hand me the
+//! saucer" is also asked as "give me the plate" when the text encoder puts "saucer" nearest a
+//! plate's training name, and the two answers are multiplied.
+//!
+//! Why: the reasoner reads training names well and their synonyms badly (held-out names on the
+//! test scenes, 2026-12-22: "saucer" 16 %, "carton" 28 %, "tin can" 42 %, against 71-77 % for
+//! their training labels); it matched the training tokens more than their meaning. The sentence
+//! embedding of all-MiniLM-L6-v2 was trained for exactly that similarity, so the meaning is used
+//! where it is strong, and the reasoner where it is.
+
+use candle_core::{Tensor, D};
+use mmgrasp_synth::instructions::{name_phrase, training_synonyms};
+use mmgrasp_synth::objects::Category;
+use serde::{Deserialize, Serialize};
+
+use crate::branch::SemanticBranch;
+use crate::composition::with_own;
+use crate::text::TextEncoder;
+use crate::Result;
+
+/// The template the nearest category is asked by ("give me the plate").
+pub const NAME_TEMPLATE: &str = "give me the";
+
+/// A phrase is asked again only when it is at least this similar (cosine of the sentence
+/// embeddings) to a training name: the median, over the training synonyms, of the similarity to
+/// the most similar label of another category (0.26-0.65, median 0.39), so that a word is taken
+/// for a name only when it is closer to it than a synonym typically is to a wrong category.
+/// ("hammer" and "drill" are 0.38 from their nearest names, cup and box.)
+pub const MIN_SIMILARITY: f32 = 0.39;
+
+/// The rule as applied to one answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NearestName {
+    /// The instruction's phrase ("saucer").
+    pub phrase: String,
+    /// The training name nearest it ("platter") and its category's label, asked ("plate").
+    pub name: String,
+    pub label: String,
+    /// Their cosine similarity.
+    pub similarity: f32,
+}
+
+/// Every training name: each training category's label and training synonyms.
+pub fn training_names() -> Vec<(Category, &'static str)> {
+    Category::TRAINING
+        .iter()
+        .flat_map(|&c| {
+            std::iter::once((c, c.label())).chain(training_synonyms(c).iter().map(move |s| (c, *s)))
+        })
+        .collect()
+}
+
+/// The index of the row of `names` `[M, 384]` (unit sentence embeddings) most similar to
+/// `phrase` `[384]`, and the similarity.
+pub fn nearest(phrase: &[f32], names: &[Vec<f32>]) -> Option<(usize, f32)> {
+    names
+        .iter()
+        .map(|n| phrase.iter().zip(n).map(|(a, b)| a * b).sum::<f32>())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
+/// answer) times its answer for the nearest training category ([`with_own`]); None when the
+/// instruction names its target by a training name or none ([`name_phrase`]), when no training
+/// name is [`MIN_SIMILARITY`] similar, there are no boxes or the branch has no object reasoner.
+pub fn resolve(
+    branch: &SemanticBranch,
+    text: &TextEncoder,
+    objects: &Tensor,
+    appearance: &Tensor,
+    instruction: &str,
+    own: &[f32],
+) -> Result<Option<(NearestName, Vec<f32>)>> {
+    let (Some(phrase), true) = (name_phrase(instruction), objects.dim(0)? > 0) else {
+        return Ok(None);
+    };
+    let names = training_names();
+    let mut texts: Vec<&str> = vec![phrase.as_str()];
+    texts.extend(names.iter().map(|(_, n)| *n));
+    let vectors: Vec<Vec<f32>> = text.encode(&texts)?.sentence.to_vec2()?;
+    let Some((i, similarity)) = nearest(&vectors[0], &vectors[1..]) else {
+        return Ok(None);
+    };
+    if similarity < MIN_SIMILARITY {
+        return Ok(None);
+    }
+    let (category, name) = names[i];
+    let asked = format!("{NAME_TEMPLATE} {}", category.label());
+    let tokens = text.encode(&[asked.as_str()])?.tokens.squeeze(0)?;
+    let Some(logits) = branch.reasoner_logits(&tokens, objects, appearance)? else {
+        return Ok(None);
+    };
+    let other: Vec<f32> = candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?;
+    Ok(Some((
+        NearestName {
+            phrase,
+            name: name.to_owned(),
+            label: category.label().to_owned(),
+            similarity,
+        },
+        with_own(&other, own),
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nearest_name_is_the_most_similar_row() {
+        let names = vec![vec![1.0, 0.0], vec![0.6, 0.8], vec![0.0, 1.0]];
+        assert_eq!(nearest(&[0.8, 0.6], &names).map(|x| x.0), Some(1));
+        assert_eq!(nearest(&[0.0, 1.0], &names).map(|x| x.0), Some(2));
+        assert_eq!(nearest(&[1.0, 0.0], &[]), None);
+        let all = training_names();
+        assert!(all.contains(&(Category::Plate, "platter")));
+        assert!(all.contains(&(Category::Box, "box")));
+        assert!(all.iter().all(|(c, _)| Category::TRAINING.contains(c)));
+    }
+}
