@@ -6,13 +6,11 @@
 //! seeds 0-99's 10 wrong first choices on training categories were relations), although a relation
 //! is two names and a comparison of two centroids the descriptors hold exactly.
 
-use candle_core::{Tensor, D};
 use mmgrasp_synth::instructions::{split_relation, SIDES, SPATIAL_MARGIN_M};
 use serde::{Deserialize, Serialize};
 
-use crate::branch::SemanticBranch;
+use crate::asking::{reweighted, Asking};
 use crate::objects::{CENTROID_COLUMN, SHAPE_UNITS_PER_M};
-use crate::text::TextEncoder;
 use crate::Result;
 
 /// The template an anchor is asked for by ("give me the red box").
@@ -49,20 +47,8 @@ pub fn by_parts(target: &[f32], anchor: &[f32], lateral: &[f32], sign: f32) -> V
                 .sum::<f32>()
         })
         .collect();
-    let weighted: Vec<f32> = target[1..]
-        .iter()
-        .zip(&on_side)
-        .map(|(p, s)| p * (s + OFF_SIDE_FLOOR))
-        .collect();
-    let total: f32 = weighted.iter().sum();
-    let boxes: f32 = target[1..].iter().sum();
-    let mut out = vec![target[0]];
-    if total > 0.0 {
-        out.extend(weighted.iter().map(|w| w / total * boxes));
-    } else {
-        out.extend_from_slice(&target[1..]);
-    }
-    out
+    let weight: Vec<f32> = on_side.iter().map(|s| s + OFF_SIDE_FLOOR).collect();
+    reweighted(target, &weight)
 }
 
 /// A relation as grounded by its parts.
@@ -94,41 +80,31 @@ pub fn parts(instruction: &str) -> Option<RelationParts> {
 }
 
 /// The answer over "none" and the boxes `[1 + N_b]` for a relation `instruction` on a frame's
-/// boxes (descriptors `[N_b, OBJECT_FEATURES]`, crop appearance `[N_b, 1280]`) by its parts
-/// ([`by_parts`]), `own` (the reasoner's answer to the whole instruction) multiplied in; None when
-/// the instruction is no "… left of / right of the …" relation, there are no boxes or the branch
-/// has no object reasoner.
+/// boxes by its parts ([`by_parts`]), `own` (the reasoner's answer to the whole instruction)
+/// multiplied in; None when the instruction is no "… left of / right of the …" relation, there
+/// are no boxes or the branch has no object reasoner.
 pub fn resolve(
-    branch: &SemanticBranch,
-    text: &TextEncoder,
-    objects: &Tensor,
-    appearance: &Tensor,
+    frame: &Asking,
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(RelationParts, Vec<f32>)>> {
-    let (Some(parts), true) = (parts(instruction), objects.dim(0)? > 0) else {
+    let (Some(parts), true) = (parts(instruction), frame.boxes()? > 0) else {
         return Ok(None);
     };
     let Some(sign) = side_sign(&parts.side) else {
         return Ok(None);
     };
-    let mut answers = Vec::with_capacity(2);
-    for part in [&parts.target, &parts.anchor] {
-        let tokens = text.encode(&[part.as_str()])?.tokens.squeeze(0)?;
-        let Some(logits) = branch.reasoner_logits(&tokens, objects, appearance)? else {
-            return Ok(None);
-        };
-        answers.push(candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1::<f32>()?);
-    }
-    let lateral: Vec<f32> = objects
+    let (Some(target), Some(anchor)) = (frame.ask(&parts.target)?, frame.ask(&parts.anchor)?)
+    else {
+        return Ok(None);
+    };
+    let lateral: Vec<f32> = frame
+        .objects
         .narrow(1, CENTROID_COLUMN + 1, 1)?
         .flatten_all()?
         .to_vec1()?;
-    let target = with_own(&answers[0], own);
-    Ok(Some((
-        parts,
-        by_parts(&target, &answers[1], &lateral, sign),
-    )))
+    let joined = by_parts(&with_own(&target, own), &anchor, &lateral, sign);
+    Ok(Some((parts, joined)))
 }
 
 /// `target` times `own`, row by row, renormalised (`target` itself when the product vanishes).

@@ -9,11 +9,9 @@
 //! every training category by its label ("give me the bowl", ...), and each box's probability is
 //! weighted by how little any of them claims it.
 
-use candle_core::{Tensor, D};
 use mmgrasp_synth::objects::Category;
 
-use crate::branch::SemanticBranch;
-use crate::text::TextEncoder;
+use crate::asking::{reweighted, Asking};
 use crate::Result;
 
 /// The training template each category is asked for by ("give me the {label}").
@@ -50,49 +48,26 @@ pub fn unnamed(named: &[Vec<f32>], n_boxes: usize) -> Vec<f32> {
 /// its `unnamed` probability plus [`UNNAMED_FLOOR`], the boxes' total kept (row 0, "none", as it
 /// was).
 pub fn exclusive(p: &[f32], unnamed: &[f32]) -> Vec<f32> {
-    let boxes: f32 = p[1..].iter().sum();
-    let weighted: Vec<f32> = p[1..]
-        .iter()
-        .zip(unnamed)
-        .map(|(q, u)| q * (u + UNNAMED_FLOOR))
-        .collect();
-    let total: f32 = weighted.iter().sum();
-    let mut out = vec![p[0]];
-    if total > 0.0 {
-        out.extend(weighted.iter().map(|w| w / total * boxes));
-    } else {
-        out.extend_from_slice(&p[1..]);
-    }
-    out
+    let weight: Vec<f32> = unnamed.iter().map(|u| u + UNNAMED_FLOOR).collect();
+    reweighted(p, &weight)
 }
 
-/// The rule for `instruction` on a frame's boxes (descriptors `[N_b, OBJECT_FEATURES]`, crop
-/// appearance `[N_b, 1280]`), or None when its target is named familiarly, there are no boxes or
-/// the branch has no object reasoner.
-pub fn resolve(
-    branch: &SemanticBranch,
-    text: &TextEncoder,
-    objects: &Tensor,
-    appearance: &Tensor,
-    instruction: &str,
-) -> Result<Option<Exclusivity>> {
-    let n = objects.dim(0)?;
+/// The rule for `instruction` on a frame's boxes, or None when its target is named familiarly,
+/// there are no boxes or the branch has no object reasoner.
+pub fn resolve(frame: &Asking, instruction: &str) -> Result<Option<Exclusivity>> {
     let Some(word) = mmgrasp_synth::instructions::unfamiliar_name(instruction) else {
         return Ok(None);
     };
+    let n = frame.boxes()?;
     if n == 0 {
         return Ok(None);
     }
     let mut named = Vec::with_capacity(Category::TRAINING.len());
     for c in Category::TRAINING {
-        let tokens = text
-            .encode(&[&format!("{NAME_TEMPLATE} {}", c.label())])?
-            .tokens
-            .squeeze(0)?;
-        let Some(logits) = branch.reasoner_logits(&tokens, objects, appearance)? else {
+        let Some(p) = frame.ask(&format!("{NAME_TEMPLATE} {}", c.label()))? else {
             return Ok(None);
         };
-        named.push(candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?);
+        named.push(p);
     }
     Ok(Some(Exclusivity {
         word,

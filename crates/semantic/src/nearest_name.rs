@@ -8,14 +8,12 @@
 //! embedding of all-MiniLM-L6-v2 was trained for exactly that similarity, so the meaning is used
 //! where it is strong, and the reasoner where it is.
 
-use candle_core::{Tensor, D};
 use mmgrasp_synth::instructions::{name_phrase, training_synonyms};
 use mmgrasp_synth::objects::Category;
 use serde::{Deserialize, Serialize};
 
-use crate::branch::SemanticBranch;
+use crate::asking::Asking;
 use crate::composition::with_own;
-use crate::text::TextEncoder;
 use crate::Result;
 
 /// The template the nearest category is asked by ("give me the plate").
@@ -65,20 +63,17 @@ pub fn nearest(phrase: &[f32], names: &[Vec<f32>]) -> Option<(usize, f32)> {
 /// instruction names its target by a training name or none ([`name_phrase`]), when no training
 /// name is [`MIN_SIMILARITY`] similar, there are no boxes or the branch has no object reasoner.
 pub fn resolve(
-    branch: &SemanticBranch,
-    text: &TextEncoder,
-    objects: &Tensor,
-    appearance: &Tensor,
+    frame: &Asking,
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(NearestName, Vec<f32>)>> {
-    let (Some(phrase), true) = (name_phrase(instruction), objects.dim(0)? > 0) else {
+    let (Some(phrase), true) = (name_phrase(instruction), frame.boxes()? > 0) else {
         return Ok(None);
     };
     let names = training_names();
     let mut texts: Vec<&str> = vec![phrase.as_str()];
     texts.extend(names.iter().map(|(_, n)| *n));
-    let vectors: Vec<Vec<f32>> = text.encode(&texts)?.sentence.to_vec2()?;
+    let vectors: Vec<Vec<f32>> = frame.text.encode(&texts)?.sentence.to_vec2()?;
     let Some((i, similarity)) = nearest(&vectors[0], &vectors[1..]) else {
         return Ok(None);
     };
@@ -86,12 +81,9 @@ pub fn resolve(
         return Ok(None);
     }
     let (category, name) = names[i];
-    let asked = format!("{NAME_TEMPLATE} {}", category.label());
-    let tokens = text.encode(&[asked.as_str()])?.tokens.squeeze(0)?;
-    let Some(logits) = branch.reasoner_logits(&tokens, objects, appearance)? else {
+    let Some(other) = frame.ask(&format!("{NAME_TEMPLATE} {}", category.label()))? else {
         return Ok(None);
     };
-    let other: Vec<f32> = candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?;
     Ok(Some((
         NearestName {
             phrase,

@@ -425,15 +425,15 @@ impl Grounder {
             .as_ref()
             .map(|b| candle_nn::ops::softmax(b, 0)?.to_vec1())
             .transpose()?;
+        let frame = crate::asking::Asking {
+            branch: &self.policy,
+            text: &self.text,
+            objects: &x.descriptors,
+            appearance: &x.appearance,
+        };
         let exclusivity = match (&mut box_probability, self.exclusivity) {
             (Some(p), true) => {
-                let rule = crate::exclusivity::resolve(
-                    &self.policy,
-                    &self.text,
-                    &x.descriptors,
-                    &x.appearance,
-                    instruction,
-                )?;
+                let rule = crate::exclusivity::resolve(&frame, instruction)?;
                 if let Some(e) = &rule {
                     *p = crate::exclusivity::exclusive(p, &e.unnamed);
                 }
@@ -442,33 +442,21 @@ impl Grounder {
             _ => None,
         };
         let relation = match (&mut box_probability, self.relations_by_parts) {
-            (Some(p), true) => crate::composition::resolve(
-                &self.policy,
-                &self.text,
-                &x.descriptors,
-                &x.appearance,
-                instruction,
-                p,
-            )?
-            .map(|(parts, joined)| {
-                *p = joined;
-                parts
-            }),
+            (Some(p), true) => {
+                crate::composition::resolve(&frame, instruction, p)?.map(|(parts, joined)| {
+                    *p = joined;
+                    parts
+                })
+            }
             _ => None,
         };
         let nearest_name = match (&mut box_probability, self.nearest_names, &relation) {
-            (Some(p), true, None) => crate::nearest_name::resolve(
-                &self.policy,
-                &self.text,
-                &x.descriptors,
-                &x.appearance,
-                instruction,
-                p,
-            )?
-            .map(|(name, joined)| {
-                *p = joined;
-                name
-            }),
+            (Some(p), true, None) => {
+                crate::nearest_name::resolve(&frame, instruction, p)?.map(|(name, joined)| {
+                    *p = joined;
+                    name
+                })
+            }
             _ => None,
         };
         let none_probability = match (&box_probability, &cfg.reasoner) {

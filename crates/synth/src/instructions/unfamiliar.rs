@@ -28,10 +28,9 @@ pub fn training_name_heads() -> BTreeSet<&'static str> {
     heads
 }
 
-/// The head noun of the phrase an instruction names its target by, lower case: the last word
-/// after the last determiner, before any spatial side ("grasp the red hammer left of the box" →
-/// "hammer"); None when the instruction has no determiner ("get something to eat").
-pub fn target_head(text: &str) -> Option<String> {
+/// The words of the phrase an instruction names its target by, lower case: those after the last
+/// determiner, before any spatial side; None when there is no determiner or nothing after it.
+fn target_words(text: &str) -> Option<Vec<String>> {
     let lower = text.to_lowercase();
     let target = SIDES
         .iter()
@@ -43,7 +42,15 @@ pub fn target_head(text: &str) -> Option<String> {
         .filter(|w| !w.is_empty())
         .collect();
     let start = words.iter().rposition(|w| DETERMINERS.contains(w))? + 1;
-    words.get(start..)?.last().map(|w| (*w).to_owned())
+    let phrase: Vec<String> = words[start..].iter().map(|w| (*w).to_owned()).collect();
+    (!phrase.is_empty()).then_some(phrase)
+}
+
+/// The head noun of the phrase an instruction names its target by, lower case: the last word
+/// after the last determiner, before any spatial side ("grasp the red hammer left of the box" →
+/// "hammer"); None when the instruction has no determiner ("get something to eat").
+pub fn target_head(text: &str) -> Option<String> {
+    target_words(text)?.pop()
 }
 
 /// The phrase an instruction names its target by, lower case, when it names a kind of object by a
@@ -52,27 +59,17 @@ pub fn target_head(text: &str) -> Option<String> {
 /// is no such phrase, when it is exactly a training label or synonym, or when its head is a
 /// generic noun or a class word ("a red object", "a tool", which name no one kind).
 pub fn name_phrase(text: &str) -> Option<String> {
-    let lower = text.to_lowercase();
-    let target = SIDES
-        .iter()
-        .filter_map(|side| lower.find(&format!(" {side} ")))
-        .min()
-        .map_or(lower.as_str(), |at| &lower[..at]);
-    let words: Vec<&str> = target
-        .split(|c: char| !(c.is_alphanumeric() || c == '-'))
-        .filter(|w| !w.is_empty())
-        .collect();
-    let start = words.iter().rposition(|w| DETERMINERS.contains(w))? + 1;
-    let phrase = words.get(start..)?;
-    let head = *phrase.last()?;
+    let words = target_words(text)?;
+    let head = words.last()?.as_str();
     let class = Category::ALL_NAMED
         .iter()
         .any(|c| class_word(*c) == Some(head));
-    let phrase = phrase.join(" ");
+    let generic = GENERIC_NOUNS.contains(&head);
+    let phrase = words.join(" ");
     let training = Category::TRAINING
         .iter()
         .any(|&c| c.label() == phrase || training_synonyms(c).contains(&phrase.as_str()));
-    (!GENERIC_NOUNS.contains(&head) && !class && !training).then_some(phrase)
+    (!generic && !class && !training).then_some(phrase)
 }
 
 /// The head noun of the instruction's target when it is no training name (see
