@@ -87,6 +87,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         exclusivity: false,
         relations_by_parts: true,
         nearest_names: true,
+        name_vectors: Default::default(),
     })
 }
 

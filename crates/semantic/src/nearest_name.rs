@@ -58,29 +58,50 @@ pub fn nearest(phrase: &[f32], names: &[Vec<f32>]) -> Option<(usize, f32)> {
         .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// The training names' sentence embeddings, computed once (the first unfamiliar name asks for
+/// them) and kept: they depend on the text encoder only.
+#[derive(Default)]
+pub struct NameVectors(std::sync::OnceLock<Vec<Vec<f32>>>);
+
+impl NameVectors {
+    /// One unit vector per [`training_names`] row.
+    pub fn get(&self, text: &crate::text::TextEncoder) -> Result<&[Vec<f32>]> {
+        if let Some(v) = self.0.get() {
+            return Ok(v);
+        }
+        let names: Vec<&str> = training_names().iter().map(|(_, n)| *n).collect();
+        let v = text.encode(&names)?.sentence.to_vec2()?;
+        Ok(self.0.get_or_init(|| v))
+    }
+}
+
 /// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
 /// answer) times its answer for the nearest training category ([`with_own`]); None when the
 /// instruction names its target by a training name or none ([`name_phrase`]), when no training
 /// name is [`MIN_SIMILARITY`] similar, there are no boxes or the branch has no object reasoner.
 pub fn resolve(
     frame: &Asking,
+    names: &NameVectors,
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(NearestName, Vec<f32>)>> {
     let (Some(phrase), true) = (name_phrase(instruction), frame.boxes()? > 0) else {
         return Ok(None);
     };
-    let names = training_names();
-    let mut texts: Vec<&str> = vec![phrase.as_str()];
-    texts.extend(names.iter().map(|(_, n)| *n));
-    let vectors: Vec<Vec<f32>> = frame.text.encode(&texts)?.sentence.to_vec2()?;
-    let Some((i, similarity)) = nearest(&vectors[0], &vectors[1..]) else {
+    let vectors = names.get(frame.text)?;
+    let own_phrase = frame
+        .text
+        .encode(&[phrase.as_str()])?
+        .sentence
+        .squeeze(0)?
+        .to_vec1::<f32>()?;
+    let Some((i, similarity)) = nearest(&own_phrase, vectors) else {
         return Ok(None);
     };
     if similarity < MIN_SIMILARITY {
         return Ok(None);
     }
-    let (category, name) = names[i];
+    let (category, name) = training_names()[i];
     let Some(other) = frame.ask(&format!("{NAME_TEMPLATE} {}", category.label()))? else {
         return Ok(None);
     };

@@ -315,6 +315,8 @@ pub struct Grounder {
     /// Whether a name that is no training name ("saucer") is also asked by the nearest training
     /// category's label ("plate"), the answers multiplied ([`crate::nearest_name`]).
     pub nearest_names: bool,
+    /// The training names' embeddings for [`Self::nearest_names`], computed on first use.
+    pub name_vectors: crate::nearest_name::NameVectors,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -452,10 +454,12 @@ impl Grounder {
         };
         let nearest_name = match (&mut box_probability, self.nearest_names, &relation) {
             (Some(p), true, None) => {
-                crate::nearest_name::resolve(&frame, instruction, p)?.map(|(name, joined)| {
-                    *p = joined;
-                    name
-                })
+                crate::nearest_name::resolve(&frame, &self.name_vectors, instruction, p)?.map(
+                    |(name, joined)| {
+                        *p = joined;
+                        name
+                    },
+                )
             }
             _ => None,
         };
