@@ -541,6 +541,16 @@ fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
     assert!(!actions.is_empty());
     for a in actions {
         assert!(ids.contains(&&a["aimed_id"]), "{a}");
+        // ... with the grasp it tried, in the base frame (z up, the table top at 0): on an
+        // object on the table, a unit approach.
+        let g = &a["grasp"];
+        assert!(g["rank"].as_u64().is_some(), "{a}");
+        let z = g["position_m"][2].as_f64().unwrap();
+        assert!((-0.01..0.3).contains(&z), "{a}");
+        let norm: f64 = (0..3)
+            .map(|i| g["approach"][i].as_f64().unwrap().powi(2))
+            .sum();
+        assert!((norm - 1.0).abs() < 1e-6, "{a}");
     }
     // Same seed, same decisions and outcome.
     let (_, again) = run(&tmp.path().join("b"));

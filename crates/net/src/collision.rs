@@ -4,7 +4,7 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use mmgrasp_geometry::gripper_spec::GripperSpec;
-use mmgrasp_geometry::{GraspGroup, Point3};
+use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use rayon::prelude::*;
 
 /// Points farther than this from a grasp's centre cannot touch its gripper (palm, fingers, 10 cm
@@ -46,31 +46,58 @@ pub fn collision_mask_with(
     cloud: &[Point3<f64>],
     gripper: &GripperSpec,
 ) -> Vec<bool> {
-    let coords: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
-    let reach = REACH_M.max(gripper.reach_m());
+    let checker = CollisionCloud::new(cloud, *gripper);
     grasps
         .grasps
         .par_iter()
-        .map(|g| {
-            if !gripper.can_make(g) {
-                return false;
-            }
-            let t = g.translation;
-            let near: Vec<Point3<f64>> = tree
-                .within_unsorted::<SquaredEuclidean>(&[t.x, t.y, t.z], reach * reach)
-                .iter()
-                .map(|n| cloud[n.item as usize])
-                .collect();
-            !gripper.model_for(g).check(g, &near).failed()
-        })
+        .map(|g| checker.passes(g, &checker.near(&g.translation)))
         .collect()
+}
+
+/// An observed cloud indexed once for checking many grasps against it; grasps that share a centre
+/// (the cells of one seed's row) share its neighbourhood ([`Self::near`]).
+pub struct CollisionCloud<'a> {
+    cloud: &'a [Point3<f64>],
+    tree: ImmutableKdTree<f64, 3>,
+    gripper: GripperSpec,
+    reach_m: f64,
+}
+
+impl<'a> CollisionCloud<'a> {
+    /// `cloud` (the grasps' frame) for `gripper`.
+    pub fn new(cloud: &'a [Point3<f64>], gripper: GripperSpec) -> Self {
+        let coords: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
+        Self {
+            cloud,
+            tree: ImmutableKdTree::new_from_slice(&coords),
+            reach_m: REACH_M.max(gripper.reach_m()),
+            gripper,
+        }
+    }
+
+    /// The points a gripper whose grasp centre is `centre` can touch.
+    pub fn near(&self, centre: &Point3<f64>) -> Vec<Point3<f64>> {
+        self.tree
+            .within_unsorted::<SquaredEuclidean>(
+                &[centre.x, centre.y, centre.z],
+                self.reach_m * self.reach_m,
+            )
+            .iter()
+            .map(|n| self.cloud[n.item as usize])
+            .collect()
+    }
+
+    /// Whether the gripper can make `g` and passes the check against `near` ([`Self::near`] of
+    /// `g`'s centre).
+    pub fn passes(&self, g: &Grasp, near: &[Point3<f64>]) -> bool {
+        self.gripper.can_make(g) && !self.gripper.model_for(g).check(g, near).failed()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mmgrasp_geometry::{Grasp, Matrix3, Vector3};
+    use mmgrasp_geometry::{Matrix3, Vector3};
 
     #[test]
     fn keeps_a_grasp_around_a_block_and_drops_one_through_it() {

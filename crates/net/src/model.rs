@@ -3,12 +3,15 @@
 
 use candle_core::{Device, Result, Tensor};
 use candle_nn::VarBuilder;
+use mmgrasp_geometry::gripper_spec::GripperSpec;
 use mmgrasp_geometry::group::{NMS_ROTATION_DEG, NMS_TRANSLATION_M};
 use mmgrasp_geometry::table_clearance::TableClearance;
 use mmgrasp_geometry::views::{angle_of, approach_to_rotation, ViewGrid, DEPTHS_M, NUM_ANGLES};
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::collision::CollisionCloud;
 use crate::encoder::{EncoderConfig, PointTransformerUNet};
 use crate::generation::{GenerationConfig, PointScores, SceneAwareGeneration, Seeds};
 use crate::grasp_head::{CylinderGroups, GraspHeadConfig, GraspHeads, GraspPrediction};
@@ -96,6 +99,22 @@ impl DecodedCells {
         }
         best.map(|(k, d, _)| (k, d))
     }
+
+    /// Row `m`'s best cell (as [`Self::cell`]) whose grasp `grasp_of(cell)` `passes`, with that
+    /// grasp and true; the best cell's grasp and false when no cell passes.
+    pub fn best_passing(
+        &self,
+        m: usize,
+        grasp_of: impl Fn((usize, usize)) -> Grasp,
+        passes: impl Fn(&Grasp) -> bool,
+    ) -> (Grasp, bool) {
+        let best = grasp_of(self.cell(m));
+        if passes(&best) {
+            return (best, true);
+        }
+        self.cell_where(m, |k, d| passes(&grasp_of((k, d))))
+            .map_or((best, false), |cell| (grasp_of(cell), true))
+    }
 }
 
 /// A caller's own test of a candidate (same frame as the grasps): e.g. a robot's motion planner.
@@ -108,13 +127,25 @@ impl std::fmt::Debug for Feasible<'_> {
     }
 }
 
+/// How a row's (angle, depth) cell is chosen against the gripper's collision check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CellChoice {
+    /// The best cell that clears the table, then checked: a row whose cell collides is dropped.
+    ClearThenCheck,
+    /// The best cell that passes both. For a second look only: on the first pass this swapped
+    /// many good grasps for poorer ones (in the simulation, success in one action 47 → 40 of
+    /// 100, docs/simulation.md).
+    BestPassing,
+}
+
 /// What a candidate must pass besides NMS.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CandidateChecks<'a> {
     /// The gripper check against these points (same frame as the grasps).
     pub collision_cloud: Option<&'a [Point3<f64>]>,
     /// The open fingers clear the table: a row whose best (angle, depth) cell does not takes its
-    /// best cell that does (a shallower depth, another angle); a row with none is dropped.
+    /// best cell that does (a shallower depth, another angle); a row with none is dropped. (A
+    /// second look takes the best cell that passes the collision check too.)
     pub clearance: Option<TableClearance>,
     /// Applied after NMS, best first, so it costs one call per surviving candidate.
     pub feasible: Option<Feasible<'a>>,
@@ -288,16 +319,22 @@ impl GeometricBranch {
     /// Per row of a forward pass its decoded grasp (camera frame): the cell of [`DecodedCells`], its
     /// width and score. No NMS.
     fn decode_rows(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
-        Ok(self.decode_rows_clearing(points, fwd, None)?.0)
+        Ok(self
+            .decode_rows_checked(points, fwd, None, None, CellChoice::ClearThenCheck)?
+            .0)
     }
 
-    /// [`Self::decode_rows`], each row's cell the best whose grasp passes `clearance` (when given);
-    /// beside the rows, whether each has such a cell (a row without keeps its best cell).
-    fn decode_rows_clearing(
+    /// [`Self::decode_rows`], each row's cell the best whose grasp passes `clearance`, and with
+    /// [`CellChoice::BestPassing`] the gripper check against `collision` too (otherwise that
+    /// cell is then checked against it); beside the rows, whether each passes every check given
+    /// (a row with no cell that does keeps its best cell).
+    fn decode_rows_checked(
         &self,
         points: &[Point3<f64>],
         fwd: &Forward,
         clearance: Option<&TableClearance>,
+        collision: Option<&CollisionCloud>,
+        choice: CellChoice,
     ) -> Result<(GraspGroup, Vec<bool>)> {
         let out = DecodedCells::new(fwd)?;
         let grasp = |m: usize, seed: usize, a: &Vector3<f64>, (k, d): (usize, usize)| {
@@ -305,23 +342,31 @@ impl GeometricBranch {
             let w = f64::from(out.width[m][k][d]).clamp(0.0, MAX_WIDTH_M);
             Grasp::new(r, points[seed], w, DEPTHS_M[d]).with_score(f64::from(out.score[m][k][d]))
         };
-        let (grasps, clear) = fwd
+        let (grasps, passing) = fwd
             .seeds
             .indices
-            .iter()
+            .par_iter()
             .zip(&fwd.approaches)
             .enumerate()
             .map(|(m, (&seed, a))| {
-                let best = grasp(m, seed, a, out.cell(m));
-                match clearance {
-                    Some(c) if !c.clears(&best) => out
-                        .cell_where(m, |k, d| c.clears(&grasp(m, seed, a, (k, d))))
-                        .map_or((best, false), |cell| (grasp(m, seed, a, cell), true)),
-                    _ => (best, true),
+                let near = collision.map(|c| c.near(&points[seed]));
+                let clears = |g: &Grasp| clearance.is_none_or(|c| c.clears(g));
+                let free = |g: &Grasp| {
+                    collision.is_none_or(|c| c.passes(g, near.as_deref().unwrap_or(&[])))
+                };
+                let grasp_of = |cell| grasp(m, seed, a, cell);
+                match choice {
+                    CellChoice::BestPassing => {
+                        out.best_passing(m, grasp_of, |g| clears(g) && free(g))
+                    }
+                    CellChoice::ClearThenCheck => {
+                        let (g, ok) = out.best_passing(m, grasp_of, clears);
+                        (g, ok && free(&g))
+                    }
                 }
             })
             .unzip();
-        Ok((GraspGroup::new(grasps), clear))
+        Ok((GraspGroup::new(grasps), passing))
     }
 
     /// Decodes a forward pass into grasps (camera frame): [`Self::decode_rows`], then NMS.
@@ -342,7 +387,8 @@ impl GeometricBranch {
         k: usize,
         checks: &CandidateChecks,
     ) -> Result<Candidates> {
-        let (rows, mut kept) = self.candidate_pool(points, fwd, checks)?;
+        let (rows, mut kept) =
+            self.candidate_pool(points, fwd, checks, CellChoice::ClearThenCheck)?;
         kept.truncate(k);
         self.candidate_rows(fwd, &rows, &kept)
     }
@@ -360,7 +406,7 @@ impl GeometricBranch {
         group_of: impl Fn(&Grasp) -> Option<usize>,
         checks: &CandidateChecks,
     ) -> Result<Candidates> {
-        let (rows, pool) = self.candidate_pool(points, fwd, checks)?;
+        let (rows, pool) = self.candidate_pool(points, fwd, checks, CellChoice::ClearThenCheck)?;
         let mut taken = vec![false; pool.len()];
         let mut per: std::collections::HashMap<usize, usize> = Default::default();
         for (j, &i) in pool.iter().enumerate() {
@@ -388,21 +434,26 @@ impl GeometricBranch {
         self.candidate_rows(fwd, &rows, &kept)
     }
 
-    /// Every decoded row and, best first, the rows that pass `checks` and NMS.
+    /// Every decoded row (cells chosen by `choice`) and, best first, the rows that pass `checks`
+    /// and NMS.
     fn candidate_pool(
         &self,
         points: &[Point3<f64>],
         fwd: &Forward,
         checks: &CandidateChecks,
+        choice: CellChoice,
     ) -> Result<(GraspGroup, Vec<usize>)> {
-        let (rows, clear) = self.decode_rows_clearing(points, fwd, checks.clearance.as_ref())?;
-        let collision_free = match checks.collision_cloud {
-            Some(cloud) => crate::collision::collision_mask(&rows, cloud),
-            None => vec![true; rows.len()],
-        };
-        let free: Vec<usize> = (0..rows.len())
-            .filter(|&i| clear[i] && collision_free[i])
-            .collect();
+        let collision = checks
+            .collision_cloud
+            .map(|c| CollisionCloud::new(c, GripperSpec::default()));
+        let (rows, passing) = self.decode_rows_checked(
+            points,
+            fwd,
+            checks.clearance.as_ref(),
+            collision.as_ref(),
+            choice,
+        )?;
+        let free: Vec<usize> = (0..rows.len()).filter(|&i| passing[i]).collect();
         let passing = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect());
         let kept: Vec<usize> = passing
             .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
@@ -453,6 +504,38 @@ pub struct Candidates {
 mod tests {
     use super::*;
     use candle_nn::VarMap;
+
+    #[test]
+    fn a_row_whose_best_cell_fails_takes_its_best_cell_that_passes() {
+        // One row: every angle equally likely; the deepest cell of angle 3 scores best, then
+        // the shallowest of angle 7, then the rest.
+        let mut score = vec![vec![0.1f32; DEPTHS_M.len()]; NUM_ANGLES];
+        score[3][DEPTHS_M.len() - 1] = 0.9;
+        score[7][0] = 0.6;
+        let cells = DecodedCells {
+            rot: vec![vec![1.0 / NUM_ANGLES as f32; NUM_ANGLES]],
+            score: vec![score],
+            width: vec![vec![vec![0.05; DEPTHS_M.len()]; NUM_ANGLES]],
+        };
+        let grasp_of = |(k, d): (usize, usize)| {
+            Grasp::new(
+                approach_to_rotation(&Vector3::z(), angle_of(k)),
+                Point3::origin(),
+                0.05,
+                DEPTHS_M[d],
+            )
+        };
+        let deepest = DEPTHS_M[DEPTHS_M.len() - 1];
+        let (g, ok) = cells.best_passing(0, grasp_of, |_| true);
+        assert!(ok && g.depth == deepest);
+        // The deep cell collides (say): the next best that passes is angle 7's shallow cell.
+        let (g, ok) = cells.best_passing(0, grasp_of, |g| g.depth < deepest);
+        assert!(ok);
+        assert_eq!(g, grasp_of((7, 0)));
+        // Nothing passes: the best cell, flagged.
+        let (g, ok) = cells.best_passing(0, grasp_of, |_| false);
+        assert!(!ok && g.depth == deepest);
+    }
 
     pub fn tiny_config() -> GeometricConfig {
         GeometricConfig {

@@ -93,6 +93,41 @@ pub struct ActionRecord {
     /// simulation artefact), not counted as a disturbance.
     #[serde(default)]
     pub drift_m: f64,
+    /// The grasp tried (absent in records written before 2026-12-23).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp: Option<TriedGrasp>,
+}
+
+/// The grasp an action tried, in the base frame (z up), so that failures can be read from the
+/// records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TriedGrasp {
+    /// Its place in the policy's list (0 = the policy's first; the ones before it the arm's
+    /// planner rejected).
+    pub rank: usize,
+    /// Grasp centre, m.
+    pub position_m: [f64; 3],
+    /// Approach direction (unit; towards the object).
+    pub approach: [f64; 3],
+    /// Width and depth, m.
+    pub width_m: f64,
+    pub depth_m: f64,
+    /// The policy's score of it.
+    pub score: f64,
+}
+
+impl TriedGrasp {
+    fn new(rank: usize, g: &Grasp) -> Self {
+        let a = g.approach();
+        Self {
+            rank,
+            position_m: g.translation.coords.into(),
+            approach: [a.x, a.y, a.z],
+            width_m: g.width,
+            depth_m: g.depth,
+            score: g.score,
+        }
+    }
 }
 
 /// How a trial ended.
@@ -220,7 +255,7 @@ pub fn run_trial_recorded(
         let mut tried = None;
         let mut aimed_id = None;
         let mut rejected = Vec::new();
-        for g in grasps.iter().take(CANDIDATES_PER_ACTION) {
+        for (rank, g) in grasps.iter().enumerate().take(CANDIDATES_PER_ACTION) {
             let Executed { attempt: a, reach } = attempt(&mut world, &objects, g, &mut arm);
             if let Attempt::Unreachable { reason } = &a {
                 if debug {
@@ -241,7 +276,7 @@ pub fn run_trial_recorded(
                     index: actions.len() + 1,
                     caption: format!("{a:?}"),
                 });
-                tried = Some((a, reach));
+                tried = Some((a, reach, TriedGrasp::new(rank, g)));
                 break;
             }
         }
@@ -254,7 +289,7 @@ pub fn run_trial_recorded(
                 tried.as_ref().map(|t| &t.1.reached)
             );
         }
-        let Some((a, reach)) = tried else {
+        let Some((a, reach, tried_grasp)) = tried else {
             outcome = Outcome::NoGrasp;
             break;
         };
@@ -286,6 +321,7 @@ pub fn run_trial_recorded(
             lifted_id: lifted.map(|i| objects[i].info.id),
             disturbance_m: disturbance,
             drift_m: drift,
+            grasp: Some(tried_grasp),
         });
         if let Attempt::Lifted { object, held } = a {
             if instruction.satisfied_by.contains(&objects[object].info.id) {

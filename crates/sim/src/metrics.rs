@@ -195,6 +195,7 @@ mod tests {
             lifted_id: lifted,
             disturbance_m: 0.0,
             drift_m: 0.0,
+            grasp: None,
         }
     }
 

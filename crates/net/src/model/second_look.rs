@@ -5,19 +5,23 @@
 //! badly can end with none, and then no policy can choose it (in the simulation the grounded
 //! object had no candidate in 23 of 100 first decisions, and 14 of those grasped another object).
 //! The second look seeds the heads on that object's own points, spread by farthest-point
-//! sampling, each along more of its best views, and applies the same checks. The encoder is not
-//! run again.
+//! sampling, each along more of its best views, and applies the same checks; each row takes its
+//! best (angle, depth) cell that passes both the table and the collision check (the first pass
+//! drops a row whose cell collides). The encoder is not run again.
 
 use candle_core::{Result, Tensor};
 use mmgrasp_geometry::sampling::farthest_point_sampling;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 
-use super::{CandidateChecks, Candidates, Forward, GeometricBranch};
+use super::{CandidateChecks, Candidates, CellChoice, Forward, GeometricBranch};
 
 /// Seeds a second look takes on one object.
 pub const SECOND_LOOK_SEEDS: usize = 32;
-/// Views each of those seeds is grouped along (the first pass: `views_per_seed`).
-pub const SECOND_LOOK_VIEWS: usize = 4;
+/// Views each of those seeds is grouped along (the first pass: `views_per_seed`). The arm's
+/// planner rejects most approaches to an object it reaches badly (the elbow cannot reach, a link
+/// touches a neighbour), so the second look tries many: in the simulation 12 left 7 of 12 grounded
+/// objects without a candidate where 4 left 10 (docs/simulation.md).
+pub const SECOND_LOOK_VIEWS: usize = 12;
 
 impl GeometricBranch {
     /// The heads on chosen `seeds` (indices into `points`), each along its `views` best views,
@@ -84,7 +88,7 @@ impl GeometricBranch {
             })
             .collect();
         let again = self.reseeded(points, fwd, &seeds, SECOND_LOOK_VIEWS)?;
-        let (rows, pool) = self.candidate_pool(points, &again, checks)?;
+        let (rows, pool) = self.candidate_pool(points, &again, checks, CellChoice::BestPassing)?;
         let mut taken = vec![0usize; missing.len()];
         let kept: Vec<usize> = pool
             .into_iter()
