@@ -34,11 +34,6 @@ pub fn collision_filter_with(
     )
 }
 
-/// Per grasp of `grasps`, whether it passes the gripper check against `cloud` (same frame).
-pub fn collision_mask(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> Vec<bool> {
-    collision_mask_with(grasps, cloud, &GripperSpec::default())
-}
-
 /// Per grasp, whether `gripper` can make it (stroke, finger length) and its fingers and palm
 /// (sized by `gripper`) pass the check against `cloud`.
 pub fn collision_mask_with(

@@ -454,8 +454,7 @@ impl GeometricBranch {
             choice,
         )?;
         let free: Vec<usize> = (0..rows.len()).filter(|&i| passing[i]).collect();
-        let passing = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect());
-        let kept: Vec<usize> = passing
+        let kept: Vec<usize> = GraspGroup::new(free.iter().map(|&i| rows.grasps[i]).collect())
             .nms_indices(NMS_TRANSLATION_M, NMS_ROTATION_DEG.to_radians())
             .into_iter()
             .map(|j| free[j])

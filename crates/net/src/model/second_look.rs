@@ -19,8 +19,8 @@ use super::{CandidateChecks, Candidates, CellChoice, Forward, GeometricBranch};
 pub const SECOND_LOOK_SEEDS: usize = 32;
 /// Views each of those seeds is grouped along (the first pass: `views_per_seed`). The arm's
 /// planner rejects most approaches to an object it reaches badly (the elbow cannot reach, a link
-/// touches a neighbour), so the second look tries many: in the simulation 12 left 7 of 12 grounded
-/// objects without a candidate where 4 left 10 (docs/simulation.md).
+/// touches a neighbour), so the second look tries many: on 12 simulated decisions whose target
+/// had none, 12 views left 7 without a candidate where 4 left 10 (docs/simulation.md).
 pub const SECOND_LOOK_VIEWS: usize = 12;
 
 impl GeometricBranch {
