@@ -1,5 +1,6 @@
 //! The simulator's ceiling: a policy that knows the target and the scene's ground truth. It plans
 //! like a careful person would with perfect knowledge — a target that nothing leans on first, else
+//! one that comes up alone without moving what leans on it (tried in a copy of the world), else
 //! the objects that lean on one cleared away (not what carries it); the target's dense
 //! force-closure labels (posed by the true pose) ranked by the friction they need, then by how
 //! little they let gravity twist the object, approaches that keep clear of the neighbours first;
@@ -200,10 +201,9 @@ impl Oracle {
             .collect()
     }
 
-    /// The objects to grasp now: the targets that touch nothing, else those that nothing leans
-    /// on; else what leans on the target with the fewest such neighbours. An object that failed
-    /// [`MAX_TRIES`] times is no longer cleared, nor tried while other targets have failed less.
-    fn wanted(&self, d: &Decision) -> Vec<usize> {
+    /// The targets (object indices) that failed fewer than [`MAX_TRIES`] times, all of them when
+    /// none did.
+    fn targets(&self, d: &Decision) -> Vec<usize> {
         let all: Vec<usize> = (0..d.objects.len())
             .filter(|&i| d.instruction.satisfied_by.contains(&d.objects[i].info.id))
             .collect();
@@ -212,7 +212,18 @@ impl Oracle {
             .copied()
             .filter(|&t| self.failures(d.objects[t].info.id) < MAX_TRIES)
             .collect();
-        let targets = if fresh.is_empty() { all } else { fresh };
+        if fresh.is_empty() {
+            all
+        } else {
+            fresh
+        }
+    }
+
+    /// The objects to grasp now: the targets that touch nothing, else those that nothing leans
+    /// on; else what leans on the target with the fewest such neighbours. An object that failed
+    /// [`MAX_TRIES`] times is no longer cleared, nor tried while other targets have failed less.
+    fn wanted(&self, d: &Decision) -> Vec<usize> {
+        let targets = self.targets(d);
         let touches: Vec<Vec<usize>> = targets
             .iter()
             .map(|&t| touching(d.world, d.objects, t))
@@ -347,7 +358,7 @@ pub fn rehearse<T: Copy>(
     arm: &Joints,
     mut candidates: Vec<(Grasp, u32, T)>,
     limit: usize,
-) -> Vec<(Grasp, u32, T)> {
+) -> Rehearsed<T> {
     let mut tried = 0;
     let mut found = None;
     for (i, c) in candidates.iter().enumerate() {
@@ -369,7 +380,16 @@ pub fn rehearse<T: Copy>(
         let c = candidates.remove(i);
         candidates.insert(0, c);
     }
-    candidates
+    Rehearsed {
+        candidates,
+        works: found.is_some(),
+    }
+}
+
+/// What [`rehearse`] found: the candidates, the one that works first, and whether one did.
+pub struct Rehearsed<T> {
+    pub candidates: Vec<(Grasp, u32, T)>,
+    pub works: bool,
 }
 
 /// Whether grasp `g`, tried in a copy of the decision's world, lifts and holds object `id` and
@@ -418,12 +438,51 @@ impl Policy for Oracle {
 
     fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
         self.seed = self.seed.wrapping_add(1);
+        // Antipodal grasps on the objects' points after the labels: for an object whose labels
+        // the arm cannot reach (a flat object's low grasps, too near the table).
+        let all = antipodal_on_cloud(d, self.seed);
         let wanted = self.wanted(d);
+        let targets = self.targets(d);
+        // Something leans on every target: a target that comes up alone without moving its
+        // neighbours (in a copy of the world) is taken first, and they are cleared only if none
+        // does (seeds 0-99: in one action 66 → 83 %, success 94 % either way).
+        let direct = (!wanted.iter().any(|i| targets.contains(i)))
+            .then(|| {
+                rehearse(
+                    d.world,
+                    d.objects,
+                    &d.arm,
+                    self.offer(d, &targets, &all),
+                    REHEARSALS,
+                )
+            })
+            .filter(|r| r.works);
+        let chosen = match direct {
+            Some(r) => r,
+            None => rehearse(
+                d.world,
+                d.objects,
+                &d.arm,
+                self.offer(d, &wanted, &all),
+                REHEARSALS,
+            ),
+        };
+        self.offered = chosen.candidates;
+        self.offered.iter().map(|(g, _, _)| *g).collect()
+    }
+}
+
+impl Oracle {
+    /// The grasps offered on objects `wanted` (indices): their label grasps, those that keep
+    /// clear of the neighbours first, then antipodal grasps from `all` on their points.
+    fn offer(
+        &mut self,
+        d: &Decision,
+        wanted: &[usize],
+        all: &[Grasp],
+    ) -> Vec<(Grasp, u32, Isometry3<f64>)> {
         let mut labelled = Vec::new();
         let mut fallback = Vec::new();
-        // Antipodal grasps on the wanted objects' points after the labels: for an object whose
-        // labels the arm cannot reach (a flat object's low grasps, too near the table).
-        let all = antipodal_on_cloud(d, self.seed);
         // Approaches that keep clear of the neighbours first: how many of the clearances one
         // crowds (a stable sort below: the label order stays within each group).
         let crowding = |g: &Grasp, body| {
@@ -432,7 +491,7 @@ impl Policy for Oracle {
                 .filter(|&&m| gripper_crowds(d.world, g, body, m))
                 .count()
         };
-        for &i in &wanted {
+        for &i in wanted {
             let (object, pose) = (&d.objects[i], d.poses[i]);
             let id = object.info.id;
             labelled.extend(
@@ -441,7 +500,7 @@ impl Policy for Oracle {
                     .map(|g| (crowding(&g, object.body), (g, id, pose))),
             );
             fallback.extend(
-                on_points(all.clone(), &object_points(d.observation, id))
+                on_points(all.to_vec(), &object_points(d.observation, id))
                     .into_iter()
                     .filter(|g| !self.repeats_a_failure(id, &pose, g))
                     .map(|g| (g, id, pose)),
@@ -460,9 +519,7 @@ impl Policy for Oracle {
             );
         }
         labelled.extend(fallback);
-        let labelled = rehearse(d.world, d.objects, &d.arm, labelled, REHEARSALS);
-        self.offered = labelled;
-        self.offered.iter().map(|(g, _, _)| *g).collect()
+        labelled
     }
 }
 
@@ -613,24 +670,26 @@ mod tests {
         let (on_block, beside) = (at(0.0), at(0.15));
         let arm = crate::execute::HOME;
         let before = (world.steps, world.pose(body));
-        let order = |limit| -> Vec<Grasp> {
-            rehearse(
+        let order = |limit| -> (Vec<Grasp>, bool) {
+            let r = rehearse(
                 &world,
                 &objects,
                 &arm,
                 vec![(beside, id, ()), (on_block, id, ())],
                 limit,
-            )
-            .into_iter()
-            .map(|c| c.0)
-            .collect()
+            );
+            (r.candidates.into_iter().map(|c| c.0).collect(), r.works)
         };
         assert_eq!(
             order(4),
-            vec![on_block, beside],
+            (vec![on_block, beside], true),
             "the one that lifts the block first"
         );
-        assert_eq!(order(1), vec![beside, on_block], "only the first was tried");
+        assert_eq!(
+            order(1),
+            (vec![beside, on_block], false),
+            "only the first was tried, and it does not work"
+        );
         assert_eq!(before, (world.steps, world.pose(body)), "tried in copies");
     }
 
@@ -650,6 +709,20 @@ mod tests {
         // Nor is an object the cache lacks.
         other.id = 9999;
         assert!(cached_labels(&cache, &other).is_none());
+    }
+
+    #[test]
+    fn a_target_that_comes_up_alone_is_taken_before_what_leans_on_it_is_cleared() {
+        // Trial 17 of `mmgrasp sim --seed 0` ("get something to play"): something leans on the
+        // target, and the oracle used to clear it first (two actions); the target comes up
+        // alone without moving it.
+        let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
+        let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/label-cache");
+        let mut oracle = Oracle::new(0).with_label_cache(cache);
+        let r = crate::episode::run_trial(&lib, &mut oracle, 17).unwrap();
+        assert_eq!(r.outcome, crate::episode::Outcome::Success);
+        assert_eq!(r.actions.len(), 1, "{:?}", r.actions);
+        assert!(r.satisfied_by.contains(&r.actions[0].aimed_id.unwrap()));
     }
 
     #[test]
