@@ -329,6 +329,10 @@ pub enum CandidateOrder {
     BoxFirst,
     /// By eq. 8's probability alone ([`crate::ranking::by_policy`]).
     Policy,
+    /// Every candidate on a box at least [`crate::ranking::LIKELY_BOX_FRACTION`] as probable as the
+    /// most probable one, best geometric score first, then box first
+    /// ([`crate::ranking::likely_boxes_by_score`]; box first without a grounding head).
+    LikelyBoxesByScore,
 }
 
 impl Grounder {
@@ -478,6 +482,19 @@ impl Grounder {
                 &x.candidate_boxes,
             ),
             CandidateOrder::Policy => crate::ranking::by_policy(&p),
+            CandidateOrder::LikelyBoxesByScore => match box_probability.as_deref() {
+                Some(b) => {
+                    let score: Vec<f64> = x.grasps.grasps.iter().map(|g| g.score).collect();
+                    crate::ranking::likely_boxes_by_score(
+                        &p,
+                        b,
+                        &x.candidate_boxes,
+                        &score,
+                        crate::ranking::LIKELY_BOX_FRACTION,
+                    )
+                }
+                None => crate::ranking::by_policy(&p),
+            },
         };
         let ranked: Vec<RankedGrasp> = order
             .into_iter()

@@ -4,7 +4,9 @@
 //! among the geometric prior and the agreement, so a well-scored grasp on a wrong object can come
 //! first even when the grounding head picked the right box. "Box first" offers every candidate on
 //! the grounding head's most probable object before any on the next, each object's candidates in
-//! the policy's order: a retry after a failed grasp stays on the same object.
+//! the policy's order: a retry after a failed grasp stays on the same object. "Likely boxes by
+//! score" pools the candidates of every box nearly as probable as the first (the pieces of one
+//! object) and offers them best geometric score first.
 
 /// Candidate indices, box first: by the probability of the candidate's box (`box_probability`
 /// `[1 + N_b]`, row 0 "none", the head's softmax; a candidate on no box after every boxed one),
@@ -40,6 +42,41 @@ pub fn box_first_or_policy(
     }
 }
 
+/// The share of the most probable box's probability from which a box counts as likely in
+/// [`likely_boxes_by_score`]: an object cut into several boxes (1.7 an object in the simulation's
+/// frames) gets probabilities of the same order on each piece.
+pub const LIKELY_BOX_FRACTION: f32 = 0.1;
+
+/// Candidate indices, likely boxes by score: every candidate on a box whose probability is at
+/// least `fraction` of the most probable box's (row 0 of `box_probability` is "none") comes
+/// first, the best geometric `score` first, so that the pieces of one object pool their
+/// candidates and the grasp most likely to hold leads; then the others, [`box_first`].
+pub fn likely_boxes_by_score(
+    policy: &[f32],
+    box_probability: &[f32],
+    candidate_boxes: &[Option<usize>],
+    score: &[f64],
+    fraction: f32,
+) -> Vec<usize> {
+    let top = box_probability
+        .iter()
+        .skip(1)
+        .copied()
+        .fold(f32::NEG_INFINITY, f32::max);
+    let likely = |k: usize| {
+        candidate_boxes[k]
+            .and_then(|b| box_probability.get(b + 1))
+            .is_some_and(|&p| p >= fraction * top)
+    };
+    let (mut first, rest): (Vec<usize>, Vec<usize>) =
+        box_first(policy, box_probability, candidate_boxes)
+            .into_iter()
+            .partition(|&k| likely(k));
+    first.sort_by(|&a, &b| score[b].total_cmp(&score[a]));
+    first.extend(rest);
+    first
+}
+
 /// Candidate indices by the policy's probability alone (eq. 8), ties in the geometric order.
 pub fn by_policy(policy: &[f32]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..policy.len()).collect();
@@ -59,6 +96,25 @@ mod tests {
         let on = [Some(0), Some(1), Some(1), None];
         assert_eq!(box_first(&policy, &boxes, &on), vec![2, 1, 0, 3]);
         assert_eq!(by_policy(&policy), vec![0, 2, 1, 3]);
+    }
+
+    #[test]
+    fn likely_boxes_pool_their_candidates_by_score() {
+        // Boxes 0 and 1 are pieces of one object (0.5 and 0.3), box 2 is unlikely (0.02 < 0.05).
+        let policy = [0.1, 0.4, 0.2, 0.3];
+        let boxes = [0.18, 0.5, 0.3, 0.02];
+        let on = [Some(0), Some(0), Some(1), Some(2)];
+        let score = [0.1, 0.05, 0.3, 0.9];
+        assert_eq!(box_first(&policy, &boxes, &on), vec![1, 0, 2, 3]);
+        assert_eq!(
+            likely_boxes_by_score(&policy, &boxes, &on, &score, LIKELY_BOX_FRACTION),
+            vec![2, 0, 1, 3]
+        );
+        // With a fraction of 1 only the top box is likely: its candidates by score, then box first.
+        assert_eq!(
+            likely_boxes_by_score(&policy, &boxes, &on, &score, 1.0),
+            vec![0, 1, 2, 3]
+        );
     }
 
     #[test]

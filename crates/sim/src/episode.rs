@@ -200,7 +200,7 @@ pub fn run_trial(
 
 /// The library id of the object `g` aims at: the label of the observed point nearest its centre,
 /// within [`AIM_M`].
-fn aimed_at(obs: &Observation, g: &Grasp) -> Option<u32> {
+pub fn aimed_at(obs: &Observation, g: &Grasp) -> Option<u32> {
     obs.cloud
         .iter()
         .zip(&obs.labels)

@@ -402,17 +402,47 @@ fn works(
     plan: PlannedGrasp,
     id: u32,
 ) -> bool {
+    let r = rehearsed(world, objects, arm, g, plan);
+    matches!(r.attempt, Attempt::Lifted { held: true, .. })
+        && r.lifted_id == Some(id)
+        && r.disturbance_m <= DISTURBANCE_M
+}
+
+/// How an attempt went in a copy of the world ([`rehearsed`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rehearsal {
+    pub attempt: Attempt,
+    /// Library id of the object lifted, if any.
+    pub lifted_id: Option<u32>,
+    /// Largest displacement of the other objects the attempt reached, m.
+    pub disturbance_m: f64,
+}
+
+/// Grasp `g` (planned as `plan`) tried in a copy of the world, the whole attempt as the executor
+/// runs it; the world itself is left as it was.
+pub fn rehearsed(
+    world: &World,
+    objects: &[SimObject],
+    arm: &Joints,
+    g: &Grasp,
+    plan: PlannedGrasp,
+) -> Rehearsal {
     let mut world = world.fork();
     let mut arm = *arm;
     let before = positions(&world, objects);
-    let Executed { attempt: a, reach } = attempt_planned(&mut world, objects, g, plan, &mut arm);
-    let Attempt::Lifted { object, held: true } = a else {
-        return false;
-    };
+    let Executed { attempt, reach } = attempt_planned(&mut world, objects, g, plan, &mut arm);
     let after = positions(&world, objects);
-    objects[object].info.id == id
-        && largest_displacement(&before, &after, |i| i != object && reach.reached[i])
-            <= DISTURBANCE_M
+    let lifted = match attempt {
+        Attempt::Lifted { object, .. } => Some(object),
+        _ => None,
+    };
+    Rehearsal {
+        lifted_id: lifted.map(|o| objects[o].info.id),
+        disturbance_m: largest_displacement(&before, &after, |i| {
+            Some(i) != lifted && reach.reached[i]
+        }),
+        attempt,
+    }
 }
 
 impl Policy for Oracle {

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
 use mmgrasp_data::image::RgbImage;
-use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_geometry::{Grasp, Isometry3, Point3};
 use mmgrasp_net::model::Feasible;
 use mmgrasp_semantic::boxes::{object_boxes, ObjectBox};
 use mmgrasp_semantic::demonstrations::{
@@ -76,6 +76,9 @@ pub struct MmgraspPolicy {
     /// The trial running (for `MMGRASP_SIM_DEBUG`'s lines; trials run side by side).
     trial: u64,
     debug: bool,
+    /// `MMGRASP_SIM_REHEARSE`: every candidate tried in a copy of the world, one JSON line per
+    /// decision on stderr ([`rehearse_each`]).
+    rehearse: bool,
 }
 
 impl MmgraspPolicy {
@@ -85,6 +88,7 @@ impl MmgraspPolicy {
             planned,
             trial: 0,
             debug: std::env::var("MMGRASP_SIM_DEBUG").is_ok(),
+            rehearse: std::env::var("MMGRASP_SIM_REHEARSE").is_ok(),
         }
     }
 }
@@ -145,6 +149,9 @@ impl Policy for MmgraspPolicy {
                         );
                     }
                 }
+                if self.rehearse {
+                    rehearse_each(d, &g, cam.pose, self.trial);
+                }
                 // "Not found": no grasp to try.
                 if g.not_found {
                     return Vec::new();
@@ -160,6 +167,58 @@ impl Policy for MmgraspPolicy {
             }
         }
     }
+}
+
+/// A diagnostic of the candidates' physical quality, apart from the order the policy gives them:
+/// each candidate (base frame, z up, m) is tried in a copy of the world
+/// ([`mmgrasp_sim::oracle::rehearsed`]) and printed with its box, the policy's numbers and how the
+/// attempt ended, one JSON line per decision (`rehearse {...}` on stderr).
+fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f64>, trial: u64) {
+    let grounded = grounded_box(g, d.observation).map(|x| x.0);
+    let candidates: Vec<serde_json::Value> = g
+        .ranked
+        .iter()
+        .enumerate()
+        .map(|(rank, r)| {
+            let b = r.grasp.transformed(&base_from_camera);
+            let aimed = mmgrasp_sim::episode::aimed_at(d.observation, &b);
+            let centroid = r.object.map(|o| base_from_camera * g.boxes[o].centroid);
+            let lever = centroid.map(|c| mmgrasp_sim::oracle::lever_m(&b, &c));
+            let tried = plan_grasp(d.world, &b, &d.arm)
+                .ok()
+                .map(|plan| mmgrasp_sim::oracle::rehearsed(d.world, d.objects, &d.arm, &b, plan));
+            serde_json::json!({
+                "rank": rank,
+                "object": r.object,
+                "probability": r.probability,
+                "geometric_rank": r.geometric_rank,
+                "score": b.score,
+                "position_m": [b.translation.x, b.translation.y, b.translation.z],
+                "approach": [b.approach().x, b.approach().y, b.approach().z],
+                "closing": [b.rotation[(0, 1)], b.rotation[(1, 1)], b.rotation[(2, 1)]],
+                "width_m": b.width,
+                "depth_m": b.depth,
+                "centroid_m": centroid.map(|c| [c.x, c.y, c.z]),
+                "lever_m": lever,
+                "aimed_id": aimed,
+                "on_target": aimed.is_some_and(|a| d.instruction.satisfied_by.contains(&a)),
+                "attempt": tried.as_ref().map(|t| format!("{:?}", t.attempt)),
+                "lifted_id": tried.as_ref().and_then(|t| t.lifted_id),
+                "disturbance_m": tried.as_ref().map(|t| t.disturbance_m),
+            })
+        })
+        .collect();
+    eprintln!(
+        "rehearse {}",
+        serde_json::json!({
+            "trial": trial,
+            "instruction": d.instruction.text,
+            "satisfied_by": d.instruction.satisfied_by,
+            "grounded_box": grounded,
+            "boxes": g.box_probabilities,
+            "candidates": candidates,
+        })
+    );
 }
 
 /// Colour words and the rule that picks an object box for other keywords.

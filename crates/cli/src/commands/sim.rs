@@ -19,6 +19,9 @@ enum OrderArg {
     BoxFirst,
     /// By the policy's probability alone (eq. 8; the order before 2026-12-18).
     Policy,
+    /// Every candidate on a box at least a tenth as probable as the most probable one (the pieces
+    /// of one object), best geometric score first; then box first.
+    LikelyBoxesByScore,
 }
 
 /// The arguments of `mmgrasp sim`.
@@ -57,8 +60,9 @@ pub struct SimArgs {
     /// strict figures too); strict: one attempt, nothing removed.
     #[arg(long, value_enum, default_value = "seed")]
     protocol: ProtocolArg,
-    /// The order in which --policy mmgrasp tries its candidates.
-    #[arg(long, value_enum, default_value = "box-first")]
+    /// The order in which --policy mmgrasp tries its candidates (likely-boxes-by-score since
+    /// 2026-12-23: in one action 149 -> 161 of seeds 0-299, first choice on a correct object 244 -> 238).
+    #[arg(long, value_enum, default_value = "likely-boxes-by-score")]
     candidate_order: OrderArg,
     /// --policy mmgrasp without the arm's planner choosing among each object's candidates (by
     /// default each object's are its best that the planner accepts; before 2026-12-20 its best
@@ -135,6 +139,9 @@ pub fn run(args: SimArgs) -> Result<()> {
         candidate_order: match candidate_order {
             OrderArg::BoxFirst => mmgrasp_semantic::pipeline::CandidateOrder::BoxFirst,
             OrderArg::Policy => mmgrasp_semantic::pipeline::CandidateOrder::Policy,
+            OrderArg::LikelyBoxesByScore => {
+                mmgrasp_semantic::pipeline::CandidateOrder::LikelyBoxesByScore
+            }
         },
         planned_candidates: !unplanned_candidates,
         label_cache,
