@@ -5,8 +5,10 @@
 //! first even when the grounding head picked the right box. "Box first" offers every candidate on
 //! the grounding head's most probable object before any on the next, each object's candidates in
 //! the policy's order: a retry after a failed grasp stays on the same object. "Likely boxes by
-//! score" pools the candidates of every box nearly as probable as the first (the pieces of one
-//! object) and offers them best geometric score first.
+//! score" pools the candidates of every box at least a tenth as probable as the first (the other
+//! objects an instruction fits, the pieces of one object) and offers them best geometric score
+//! first: the score tells a grasp that holds from one that does not better than any other number
+//! the policy has (docs/simulation.md).
 
 /// Candidate indices, box first: by the probability of the candidate's box (`box_probability`
 /// `[1 + N_b]`, row 0 "none", the head's softmax; a candidate on no box after every boxed one),
@@ -43,14 +45,16 @@ pub fn box_first_or_policy(
 }
 
 /// The share of the most probable box's probability from which a box counts as likely in
-/// [`likely_boxes_by_score`]: an object cut into several boxes (1.7 an object in the simulation's
-/// frames) gets probabilities of the same order on each piece.
+/// [`likely_boxes_by_score`]. Chosen on the simulation's seeds 1000-1099, every candidate tried in a
+/// copy of the world: of 1, 0.5, 0.3, 0.2, 0.1, 0.05, the first that gave the most first
+/// candidates that work (40 of 100 against 34 for the grounded box alone), most of them on
+/// another object the instruction fits ("I need a fruit").
 pub const LIKELY_BOX_FRACTION: f32 = 0.1;
 
 /// Candidate indices, likely boxes by score: every candidate on a box whose probability is at
 /// least `fraction` of the most probable box's (row 0 of `box_probability` is "none") comes
-/// first, the best geometric `score` first, so that the pieces of one object pool their
-/// candidates and the grasp most likely to hold leads; then the others, [`box_first`].
+/// first, the best geometric `score` first, so that among the objects the instruction may mean
+/// the grasp most likely to hold leads; then the others, [`box_first`].
 pub fn likely_boxes_by_score(
     policy: &[f32],
     box_probability: &[f32],

@@ -19,8 +19,9 @@ enum OrderArg {
     BoxFirst,
     /// By the policy's probability alone (eq. 8; the order before 2026-12-18).
     Policy,
-    /// Every candidate on a box at least a tenth as probable as the most probable one (the pieces
-    /// of one object), best geometric score first; then box first.
+    /// Every candidate on a box at least a tenth as probable as the most probable one (other
+    /// objects the instruction may mean, pieces of one object), best geometric score first; then
+    /// box first.
     LikelyBoxesByScore,
 }
 
