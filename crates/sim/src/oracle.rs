@@ -219,11 +219,10 @@ impl Oracle {
         }
     }
 
-    /// The objects to grasp now: the targets that touch nothing, else those that nothing leans
-    /// on; else what leans on the target with the fewest such neighbours. An object that failed
+    /// The objects to grasp now, given the `targets` ([`Self::targets`]): those that touch
+    /// nothing, else those that nothing leans on; else what leans on the target with the fewest such neighbours. An object that failed
     /// [`MAX_TRIES`] times is no longer cleared, nor tried while other targets have failed less.
-    fn wanted(&self, d: &Decision) -> Vec<usize> {
-        let targets = self.targets(d);
+    fn wanted(&self, d: &Decision, targets: &[usize]) -> Vec<usize> {
         let touches: Vec<Vec<usize>> = targets
             .iter()
             .map(|&t| touching(d.world, d.objects, t))
@@ -402,15 +401,15 @@ fn works(
     plan: PlannedGrasp,
     id: u32,
 ) -> bool {
-    let r = rehearsed(world, objects, arm, g, plan);
+    let r = rehearse_attempt(world, objects, arm, g, plan);
     matches!(r.attempt, Attempt::Lifted { held: true, .. })
         && r.lifted_id == Some(id)
         && r.disturbance_m <= DISTURBANCE_M
 }
 
-/// How an attempt went in a copy of the world ([`rehearsed`]).
+/// How an attempt went in a copy of the world ([`rehearse_attempt`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Rehearsal {
+pub struct RehearsedAttempt {
     pub attempt: Attempt,
     /// Library id of the object lifted, if any.
     pub lifted_id: Option<u32>,
@@ -420,13 +419,13 @@ pub struct Rehearsal {
 
 /// Grasp `g` (planned as `plan`) tried in a copy of the world, the whole attempt as the executor
 /// runs it; the world itself is left as it was.
-pub fn rehearsed(
+pub fn rehearse_attempt(
     world: &World,
     objects: &[SimObject],
     arm: &Joints,
     g: &Grasp,
     plan: PlannedGrasp,
-) -> Rehearsal {
+) -> RehearsedAttempt {
     let mut world = world.fork();
     let mut arm = *arm;
     let before = positions(&world, objects);
@@ -436,7 +435,7 @@ pub fn rehearsed(
         Attempt::Lifted { object, .. } => Some(object),
         _ => None,
     };
-    Rehearsal {
+    RehearsedAttempt {
         lifted_id: lifted.map(|o| objects[o].info.id),
         disturbance_m: largest_displacement(&before, &after, |i| {
             Some(i) != lifted && reach.reached[i]
@@ -471,8 +470,8 @@ impl Policy for Oracle {
         // Antipodal grasps on the objects' points after the labels: for an object whose labels
         // the arm cannot reach (a flat object's low grasps, too near the table).
         let all = antipodal_on_cloud(d, self.seed);
-        let wanted = self.wanted(d);
         let targets = self.targets(d);
+        let wanted = self.wanted(d, &targets);
         // Something leans on every target: a target that comes up alone without moving its
         // neighbours (in a copy of the world) is taken first, and they are cleared only if none
         // does (seeds 0-99: in one action 66 → 83 %, success 94 % either way).

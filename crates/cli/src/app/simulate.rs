@@ -171,7 +171,7 @@ impl Policy for MmgraspPolicy {
 
 /// A diagnostic of the candidates' physical quality, apart from the order the policy gives them:
 /// each candidate (base frame, z up, m) is tried in a copy of the world
-/// ([`mmgrasp_sim::oracle::rehearsed`]) and printed with its box, the policy's numbers and how the
+/// ([`mmgrasp_sim::oracle::rehearse_attempt`]) and printed with its box, the policy's numbers and how the
 /// attempt ended, one JSON line per decision (`rehearse {...}` on stderr).
 fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f64>, trial: u64) {
     let grounded = grounded_box(g, d.observation).map(|x| x.0);
@@ -184,9 +184,9 @@ fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f
             let aimed = mmgrasp_sim::episode::aimed_at(d.observation, &b);
             let centroid = r.object.map(|o| base_from_camera * g.boxes[o].centroid);
             let lever = centroid.map(|c| mmgrasp_sim::oracle::lever_m(&b, &c));
-            let tried = plan_grasp(d.world, &b, &d.arm)
-                .ok()
-                .map(|plan| mmgrasp_sim::oracle::rehearsed(d.world, d.objects, &d.arm, &b, plan));
+            let tried = plan_grasp(d.world, &b, &d.arm).ok().map(|plan| {
+                mmgrasp_sim::oracle::rehearse_attempt(d.world, d.objects, &d.arm, &b, plan)
+            });
             serde_json::json!({
                 "rank": rank,
                 "object": r.object,
