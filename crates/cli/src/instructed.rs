@@ -77,6 +77,9 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
             image_size: mmgrasp_semantic::samples::IMAGE_INPUT,
             seed: 0,
             colour_split: cfg.model.reasoner.as_ref().and_then(|r| r.colour_split),
+            // Measured in the simulation only (`mmgrasp sim` turns it on): predict and serve
+            // return the geometric branch's grasps as they are.
+            square_up: false,
         },
         text: TextEncoder::load(&home.text_model(), &device)?,
         image: ImageEncoder::load(&home.image_model(), &device)?,

@@ -32,6 +32,7 @@ pub mod local_geometry;
 pub mod manifold;
 pub mod npy_guard;
 pub mod reference_sort;
+pub mod refine;
 pub mod sampling;
 pub mod sdf;
 pub mod table;

@@ -30,6 +30,7 @@ pub mod reasoner;
 pub mod reference;
 pub mod relations;
 pub mod samples;
+pub mod square_up;
 pub mod stage2;
 pub mod text;
 pub mod torch_legacy;

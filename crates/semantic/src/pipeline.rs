@@ -44,6 +44,9 @@ pub struct FrameSettings {
     pub seed: u64,
     /// Touching objects split by colour (the reasoner's [`crate::reasoner::ReasonerConfig`]).
     pub colour_split: Option<f64>,
+    /// Each candidate squared up to its object's points before it is offered
+    /// ([`crate::square_up`]); the policy's inputs stay the geometric branch's grasps.
+    pub square_up: bool,
 }
 
 /// The frozen inputs of one frame.
@@ -59,7 +62,8 @@ pub struct SceneInputs {
     /// reasoner's inputs, [`crate::objects`]).
     pub descriptors: Tensor,
     pub appearance: Tensor,
-    /// The K candidates (camera frame), best-scored first, and their features `[K, C]`.
+    /// The K candidates (camera frame), best-scored first (squared up to their objects with
+    /// [`FrameSettings::square_up`]), and their features `[K, C]` (the unrefined grasps').
     pub grasps: GraspGroup,
     pub candidates: Tensor,
     /// Candidate descriptors `[K, CANDIDATE_GEOMETRY]`.
@@ -209,6 +213,18 @@ pub fn scene_inputs(
         candidate_boxes.push(b);
     }
     let n = cands.grasps.len();
+    let mut grasps = cands.grasps;
+    if settings.square_up {
+        crate::square_up::square_up_candidates(
+            &mut grasps,
+            &candidate_boxes,
+            &boxes,
+            &workspace,
+            cloud,
+            frame.table,
+            feasible,
+        );
+    }
     let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features(size)).collect();
     let x = image.input_resized(rgb, settings.image_size.0, settings.image_size.1)?;
     let f = image.features(&x)?;
@@ -219,7 +235,7 @@ pub fn scene_inputs(
         appearance: objects.appearance,
         boxes,
         workspace,
-        grasps: cands.grasps,
+        grasps,
         candidates: cands.features,
         geometry: Tensor::from_vec(geometry, (n, CANDIDATE_GEOMETRY), device)?,
         candidate_boxes,

@@ -330,6 +330,8 @@ fn frame_features(
         image_size: spec.image_size,
         seed: frame_seed,
         colour_split: spec.colour_split,
+        // Stage 2 learns from the geometric branch's own grasps (their labels, their features).
+        square_up: false,
     };
     let reference = crate::grounding_set::table_from_camera(ds, cam, scene, frame)?;
     let x = scene_inputs(

@@ -515,6 +515,8 @@ pub struct SimRequest {
     pub candidate_order: CandidateOrder,
     /// mmgrasp's candidates filtered by the arm's planner ([`MmgraspPolicy`]).
     pub planned_candidates: bool,
+    /// mmgrasp's candidates squared up to their objects ([`mmgrasp_semantic::pipeline::FrameSettings::square_up`]).
+    pub squared_candidates: bool,
     /// The oracle's labels from this label cache ([`Oracle::with_label_cache`]).
     pub label_cache: Option<PathBuf>,
     /// mmgrasp's grounder resolving unfamiliar target nouns by mutual exclusivity
@@ -536,6 +538,8 @@ pub struct SimSummary {
     pub candidate_order: CandidateOrder,
     /// mmgrasp's candidates filtered by the arm's planner (other policies ignore it).
     pub planned_candidates: bool,
+    /// mmgrasp's candidates squared up to their objects (other policies ignore it).
+    pub squared_candidates: bool,
     /// The oracle's label cache, if it read one (other policies ignore it).
     pub label_cache: Option<PathBuf>,
     /// mmgrasp's grounder with mutual exclusivity (other policies ignore it).
@@ -583,6 +587,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         let mut g =
             mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref())?;
         g.order = req.candidate_order;
+        g.settings.square_up = req.squared_candidates;
         g.exclusivity = req.exclusivity;
         g.relations_by_parts = req.relations_by_parts;
         g.nearest_names = req.nearest_names;
@@ -670,6 +675,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         protocol: req.protocol,
         candidate_order: req.candidate_order,
         planned_candidates: req.planned_candidates,
+        squared_candidates: req.squared_candidates,
         label_cache: req.label_cache.clone(),
         exclusivity: req.exclusivity,
         relations_by_parts: req.relations_by_parts,

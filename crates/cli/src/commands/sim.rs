@@ -70,6 +70,11 @@ pub struct SimArgs {
     /// alone, and the executor then rejected the ones the arm could not follow).
     #[arg(long)]
     unplanned_candidates: bool,
+    /// --policy mmgrasp offering the geometric branch's candidates as they are, instead of each
+    /// squared up to its object's points (`mmgrasp_geometry::refine`; the default since
+    /// 2026-12-24).
+    #[arg(long)]
+    unsquared_candidates: bool,
     /// With --policy oracle: read the objects' labels from this label cache (`data/label-cache`
     /// in the repository holds the library's, 96 points an object) instead of labelling 24
     /// points an object on the fly; an object the cache lacks is labelled as before.
@@ -107,6 +112,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         protocol,
         candidate_order,
         unplanned_candidates,
+        unsquared_candidates,
         label_cache,
         exclusivity,
         whole_relations,
@@ -145,6 +151,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             }
         },
         planned_candidates: !unplanned_candidates,
+        squared_candidates: !unsquared_candidates,
         label_cache,
         exclusivity,
         relations_by_parts: !whole_relations,

@@ -1,0 +1,166 @@
+//! Each object's candidates squared up to its observed points
+//! ([`mmgrasp_geometry::refine::square_up`]) before they are offered: the refined grasp replaces a
+//! candidate only when it passes the same checks (the gripper against the whole cloud, the
+//! fingers above the table, the caller's own test). The candidates' features, and so the policy's
+//! choice, stay those of the grasps the geometric branch proposed.
+
+use mmgrasp_geometry::gripper::GripperModel;
+use mmgrasp_geometry::gripper_spec::GripperSpec;
+use mmgrasp_geometry::refine::{square_ups, Refinement};
+use mmgrasp_geometry::table_clearance::TableClearance;
+use mmgrasp_geometry::workspace::Plane;
+use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
+use mmgrasp_net::collision::CollisionCloud;
+use mmgrasp_net::model::Feasible;
+
+use crate::boxes::ObjectBox;
+
+/// Replaces each grasp of `grasps` whose box (`boxes_of`, indices into `boxes`, whose points index
+/// `workspace`) is known by its squared-up version where that passes: no collision with `cloud`,
+/// clear of `table`, and `feasible`. Returns how many were replaced.
+pub fn square_up_candidates(
+    grasps: &mut GraspGroup,
+    boxes_of: &[Option<usize>],
+    boxes: &[ObjectBox],
+    workspace: &[Point3<f64>],
+    cloud: &[Point3<f64>],
+    table: Option<Plane>,
+    feasible: Option<Feasible>,
+) -> usize {
+    let spec = GripperSpec::default();
+    let checker = CollisionCloud::new(cloud, spec);
+    let clearance = table.map(TableClearance::new);
+    let refinement = Refinement {
+        down: table.map(|t| -t.normal.into_inner()),
+        max_width_m: spec.max_width_m,
+        gripper: GripperModel::default(),
+    };
+    let mut replaced = 0;
+    for (g, b) in grasps.grasps.iter_mut().zip(boxes_of) {
+        let Some(b) = b else { continue };
+        let object: Vec<Point3<f64>> = boxes[*b].points.iter().map(|&j| workspace[j]).collect();
+        let passes = |s: &Grasp| {
+            checker.passes(s, &checker.near(&s.translation))
+                && clearance.is_none_or(|c| c.clears(s))
+                && feasible.is_none_or(|f| (f.0)(s))
+        };
+        if let Some(s) = square_ups(g, &object, &refinement).into_iter().find(passes) {
+            *g = s;
+            replaced += 1;
+        }
+    }
+    replaced
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mmgrasp_geometry::{Matrix3, Vector3};
+
+    /// A 4 cm cube on the table (z up, the table at z = 0), its top and sides on a 2 mm grid.
+    fn cube(at: [f64; 2]) -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (x, y) = (
+                    at[0] + f64::from(i) * 0.002 - 0.02,
+                    at[1] + f64::from(j) * 0.002 - 0.02,
+                );
+                pts.push(Point3::new(x, y, 0.04));
+                if i == 0 || j == 0 || i == 20 || j == 20 {
+                    pts.extend((0..20).map(|k| Point3::new(x, y, f64::from(k) * 0.002)));
+                }
+            }
+        }
+        pts
+    }
+
+    fn the_box(n: usize) -> ObjectBox {
+        ObjectBox {
+            points: (0..n).collect(),
+            image: [0.0; 4],
+            centroid: Point3::origin(),
+            extent: Vector3::zeros(),
+            colour: [0.0; 3],
+        }
+    }
+
+    /// A grasp from straight down (-z) at the cube's corner, closing on its diagonal.
+    fn corner_grasp() -> Grasp {
+        let x = -Vector3::z();
+        let y = Vector3::new(1.0, 1.0, 0.0).normalize();
+        Grasp::new(
+            Matrix3::from_columns(&[x, y, x.cross(&y)]),
+            Point3::new(0.012, 0.012, 0.04),
+            0.07,
+            0.02,
+        )
+    }
+
+    fn table() -> Option<Plane> {
+        Some(Plane {
+            normal: nalgebra::Unit::new_normalize(Vector3::z()),
+            offset: 0.0,
+        })
+    }
+
+    #[test]
+    fn a_corner_grasp_is_squared_up_where_it_passes_and_kept_where_not() {
+        let object = cube([0.0, 0.0]);
+        let boxes = [the_box(object.len())];
+        let mut grasps = GraspGroup::new(vec![corner_grasp(), corner_grasp()]);
+        let n = square_up_candidates(
+            &mut grasps,
+            &[Some(0), None],
+            &boxes,
+            &object,
+            &object,
+            table(),
+            None,
+        );
+        assert_eq!(n, 1);
+        let s = grasps.grasps[0];
+        // Across a face, over the middle, the width the cube's and a little.
+        let c = s.closing_axis();
+        assert!(c.x.abs() > 0.999 || c.y.abs() > 0.999, "closing {c:?}");
+        assert!((s.translation.x.powi(2) + s.translation.y.powi(2)).sqrt() < 0.011);
+        assert!(s.width > 0.04 && s.width < 0.05, "width {}", s.width);
+        assert_eq!(
+            grasps.grasps[1],
+            corner_grasp(),
+            "a grasp in no box is kept"
+        );
+
+        // The caller's test rejects every squared-up grasp: the candidate stays.
+        let mut kept = GraspGroup::new(vec![corner_grasp()]);
+        let never = |_: &Grasp| false;
+        let n = square_up_candidates(
+            &mut kept,
+            &[Some(0)],
+            &boxes,
+            &object,
+            &object,
+            table(),
+            Some(Feasible(&never)),
+        );
+        assert_eq!((n, kept.grasps[0]), (0, corner_grasp()));
+
+        // A neighbour against the cube's sides fills where the fingers would go: kept too.
+        let mut cloud = object.clone();
+        for side in [-1.0, 1.0] {
+            cloud.extend(cube([side * 0.046, 0.0]));
+            cloud.extend(cube([0.0, side * 0.046]));
+        }
+        let mut blocked = GraspGroup::new(vec![corner_grasp()]);
+        let n = square_up_candidates(
+            &mut blocked,
+            &[Some(0)],
+            &boxes,
+            &object,
+            &cloud,
+            table(),
+            None,
+        );
+        assert_eq!(n, 0);
+    }
+}
