@@ -80,55 +80,50 @@ fn square_about_approach(
         return vec![None; depths.len()];
     };
     let (a, b) = axes(best);
+    let (ea, eb) = (along(&a), along(&b));
     // Close across the rectangle's narrower side (more room in the opening, a shorter lever), or
     // the one nearer the grasp's own closing axis where the two are about as wide (a round or
     // square object), if the gripper spans it; else across the other.
-    let width_of = |axis: &Vector3<f64>| {
-        let (lo, hi) = along(axis);
-        hi - lo
-    };
-    let mut sides = [(a, b), (b, a)];
-    if (width_of(&a) - width_of(&b)).abs() < SAME_WIDTH_M {
+    let mut sides = [(a, b, ea, eb), (b, a, eb, ea)];
+    let width = |e: (f64, f64)| e.1 - e.0;
+    if (width(ea) - width(eb)).abs() < SAME_WIDTH_M {
         sides.sort_by(|p, q| q.0.dot(&u).abs().total_cmp(&p.0.dot(&u).abs()));
     } else {
-        sides.sort_by(|p, q| width_of(&p.0).total_cmp(&width_of(&q.0)));
+        sides.sort_by(|p, q| width(p.2).total_cmp(&width(q.2)));
     }
     let h = r.gripper.height / 2.0;
-    let at_depth = |depth: f64| {
-        sides.iter().find_map(|&(closing, third)| {
-            let (c0, c1) = along(&closing);
-            if c1 - c0 + WIDTH_PAD_M > r.max_width_m {
-                return None;
-            }
-            // Along the fingers' height the grasp stays where it was, inside the object; along the
-            // approach its point moves to the nearest object point across the rectangle there.
-            let (t0, t1) = along(&third);
+    // What does not depend on the depth, per side the gripper spans: the closing and third axes,
+    // the place along the fingers' height (where the grasp was, inside the object) and along the
+    // approach (the nearest object point across the rectangle there).
+    let placed: Vec<(Vector3<f64>, Vector3<f64>, f64, f64)> = sides
+        .iter()
+        .filter(|(_, _, ec, _)| width(*ec) + WIDTH_PAD_M <= r.max_width_m)
+        .filter_map(|&(closing, third, (c0, c1), (t0, t1))| {
             let w = if t1 - t0 > 2.0 * h {
                 0f64.clamp(t0 + h, t1 - h)
             } else {
                 (t0 + t1) / 2.0
             };
-            let in_band = |d: &&Vector3<f64>| (d.dot(&third) - w).abs() < h;
-            let across = |d: &&Vector3<f64>| d.dot(&closing) >= c0 && d.dot(&closing) <= c1;
             let top = rel
                 .iter()
-                .filter(in_band)
-                .filter(across)
+                .filter(|d| (d.dot(&third) - w).abs() < h)
+                .filter(|d| d.dot(&closing) >= c0 && d.dot(&closing) <= c1)
                 .map(|d| d.dot(&x))
                 .fold(f64::INFINITY, f64::min);
-            if !top.is_finite() {
-                return None;
-            }
+            top.is_finite().then_some((closing, third, w, top))
+        })
+        .collect();
+    let at_depth = |depth: f64| {
+        placed.iter().find_map(|&(closing, third, w, top)| {
             // The fingers must clear every object point between them along their length, strays
             // included: the width is their whole extent across (not the trimmed rectangle's).
-            let reach = |d: &&Vector3<f64>| {
-                let a = d.dot(&x) - top;
-                a > -r.gripper.depth_base && a < depth
-            };
             let (lo, hi) = rel
                 .iter()
-                .filter(in_band)
-                .filter(reach)
+                .filter(|d| (d.dot(&third) - w).abs() < h)
+                .filter(|d| {
+                    let a = d.dot(&x) - top;
+                    a > -r.gripper.depth_base && a < depth
+                })
                 .map(|d| d.dot(&closing))
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
                     (lo.min(c), hi.max(c))
@@ -152,9 +147,9 @@ fn square_about_approach(
 
 /// `g` (the frame of `object`, m) squared up to `object`'s points: turned about its approach to
 /// close across a side of their tightest rectangle seen along it (the narrower the gripper spans;
-/// of two about as wide, the one nearer its own closing axis), centred across it, kept where it was along the fingers' height,
-/// its grasp point moved along the approach to the nearest object point between the fingers, and
-/// its width the object's extent plus [`WIDTH_PAD_M`]. With `refinement.down` set and the approach
+/// of two about as wide, the one nearer its own closing axis), kept where it was along the
+/// fingers' height, its grasp point moved along the approach to the nearest object point between
+/// the fingers, centred on and as wide as the object points between them plus [`WIDTH_PAD_M`]. With `refinement.down` set and the approach
 /// within [`TOP_DOWN_WITHIN_RAD`] of it, the straight-down grasp at the same point is preferred.
 /// None when `object` has fewer than [`MIN_POINTS`] points or is too wide for the gripper either
 /// way. The depth is the deepest of [`DEPTHS_M`] (see [`square_ups`] for the others); the score is

@@ -35,16 +35,19 @@ pub fn square_up_candidates(
         max_width_m: spec.max_width_m,
         gripper: GripperModel::default(),
     };
+    let passes = |s: &Grasp| {
+        checker.passes(s, &checker.near(&s.translation))
+            && clearance.is_none_or(|c| c.clears(s))
+            && feasible.is_none_or(|f| (f.0)(s))
+    };
+    // Several candidates share a box: its points are gathered once.
+    let mut objects: Vec<Option<Vec<Point3<f64>>>> = vec![None; boxes.len()];
     let mut replaced = 0;
     for (g, b) in grasps.grasps.iter_mut().zip(boxes_of) {
-        let Some(b) = b else { continue };
-        let object: Vec<Point3<f64>> = boxes[*b].points.iter().map(|&j| workspace[j]).collect();
-        let passes = |s: &Grasp| {
-            checker.passes(s, &checker.near(&s.translation))
-                && clearance.is_none_or(|c| c.clears(s))
-                && feasible.is_none_or(|f| (f.0)(s))
-        };
-        if let Some(s) = square_ups(g, &object, &refinement).into_iter().find(passes) {
+        let Some(b) = *b else { continue };
+        let object = objects[b]
+            .get_or_insert_with(|| boxes[b].points.iter().map(|&j| workspace[j]).collect());
+        if let Some(s) = square_ups(g, object, &refinement).into_iter().find(passes) {
             *g = s;
             replaced += 1;
         }
@@ -104,46 +107,45 @@ mod tests {
         })
     }
 
+    /// [`square_up_candidates`] of corner grasps in `boxes_of` on the cube at the origin, against
+    /// `cloud`: how many were replaced and the grasps.
+    fn squared(
+        boxes_of: &[Option<usize>],
+        cloud: &[Point3<f64>],
+        feasible: Option<Feasible>,
+    ) -> (usize, Vec<Grasp>) {
+        let object = cube([0.0, 0.0]);
+        let boxes = [the_box(object.len())];
+        let mut grasps = GraspGroup::new(vec![corner_grasp(); boxes_of.len()]);
+        let n = square_up_candidates(
+            &mut grasps,
+            boxes_of,
+            &boxes,
+            &object,
+            cloud,
+            table(),
+            feasible,
+        );
+        (n, grasps.grasps)
+    }
+
     #[test]
     fn a_corner_grasp_is_squared_up_where_it_passes_and_kept_where_not() {
         let object = cube([0.0, 0.0]);
-        let boxes = [the_box(object.len())];
-        let mut grasps = GraspGroup::new(vec![corner_grasp(), corner_grasp()]);
-        let n = square_up_candidates(
-            &mut grasps,
-            &[Some(0), None],
-            &boxes,
-            &object,
-            &object,
-            table(),
-            None,
-        );
+        let (n, grasps) = squared(&[Some(0), None], &object, None);
         assert_eq!(n, 1);
-        let s = grasps.grasps[0];
+        let s = grasps[0];
         // Across a face, over the middle, the width the cube's and a little.
         let c = s.closing_axis();
         assert!(c.x.abs() > 0.999 || c.y.abs() > 0.999, "closing {c:?}");
         assert!((s.translation.x.powi(2) + s.translation.y.powi(2)).sqrt() < 0.011);
         assert!(s.width > 0.04 && s.width < 0.05, "width {}", s.width);
-        assert_eq!(
-            grasps.grasps[1],
-            corner_grasp(),
-            "a grasp in no box is kept"
-        );
+        assert_eq!(grasps[1], corner_grasp(), "a grasp in no box is kept");
 
         // The caller's test rejects every squared-up grasp: the candidate stays.
-        let mut kept = GraspGroup::new(vec![corner_grasp()]);
         let never = |_: &Grasp| false;
-        let n = square_up_candidates(
-            &mut kept,
-            &[Some(0)],
-            &boxes,
-            &object,
-            &object,
-            table(),
-            Some(Feasible(&never)),
-        );
-        assert_eq!((n, kept.grasps[0]), (0, corner_grasp()));
+        let (n, kept) = squared(&[Some(0)], &object, Some(Feasible(&never)));
+        assert_eq!((n, kept[0]), (0, corner_grasp()));
 
         // A neighbour against the cube's sides fills where the fingers would go: kept too.
         let mut cloud = object.clone();
@@ -151,16 +153,7 @@ mod tests {
             cloud.extend(cube([side * 0.046, 0.0]));
             cloud.extend(cube([0.0, side * 0.046]));
         }
-        let mut blocked = GraspGroup::new(vec![corner_grasp()]);
-        let n = square_up_candidates(
-            &mut blocked,
-            &[Some(0)],
-            &boxes,
-            &object,
-            &cloud,
-            table(),
-            None,
-        );
-        assert_eq!(n, 0);
+        let (n, blocked) = squared(&[Some(0)], &cloud, None);
+        assert_eq!((n, blocked[0]), (0, corner_grasp()));
     }
 }
