@@ -374,7 +374,11 @@ fn bad_input_is_a_clear_error() {
         0,
         "nothing written"
     );
-    for (flag, value) in [("--seen-per-category", "0"), ("--label-points", "0")] {
+    for (flag, value) in [
+        ("--seen-per-category", "0"),
+        ("--seen-unknown-per-category", "0"),
+        ("--label-points", "0"),
+    ] {
         let out = tmp.path().join("g");
         let o = mmgrasp(&[
             "data",

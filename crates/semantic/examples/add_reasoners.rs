@@ -4,10 +4,11 @@
 //! depend on the box probabilities (their log is one constant per object in eq. 8's logits), so
 //! only which object is meant changes.
 //!
-//! `cargo run --release -p mmgrasp-semantic --example add_reasoners -- SEMANTIC_DIR OUT_DIR [--replace] W1 [W2...]`
+//! `cargo run --release -p mmgrasp-semantic --example add_reasoners -- SEMANTIC_DIR OUT_DIR [--replace] [--unknown-names] W1 [W2...]`
 //! (SEMANTIC_DIR: a folder with `config.json` and `model.safetensors` whose configuration has the
 //! reasoner; the members' configuration must be its reasoner's; `--replace`: the given reasoners
-//! become the whole ensemble, the branch's own members are dropped)
+//! become the whole ensemble, the branch's own members are dropped; `--unknown-names`: the members
+//! also read the Unknown split's category names, `SemanticConfig::unknown_names`)
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -23,9 +24,10 @@ fn main() -> anyhow::Result<()> {
     let out = PathBuf::from(args.next().context("OUT_DIR")?);
     let rest: Vec<String> = args.collect();
     let replace = rest.iter().any(|a| a == "--replace");
+    let unknown_names = rest.iter().any(|a| a == "--unknown-names");
     let members: Vec<PathBuf> = rest
         .iter()
-        .filter(|a| *a != "--replace")
+        .filter(|a| *a != "--replace" && *a != "--unknown-names")
         .map(PathBuf::from)
         .collect();
     if members.is_empty() {
@@ -68,6 +70,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     cfg.model.reasoners += members.len();
+    cfg.model.unknown_names = unknown_names;
     if let Some(t) = cfg.model.not_found_threshold.take() {
         // It was chosen for the old members' probabilities, not the new mean's.
         println!("\"not found\" threshold {t} dropped: choose one for the ensemble");

@@ -19,7 +19,9 @@
 //! `ensemble=W1,W2,...` (no training: reasoners of the sets' configuration with the weights of
 //! each file, their probabilities averaged). A `+exclusivity` suffix (e.g.
 //! `ensemble=W1,W2+exclusivity`) answers with mutual exclusivity for unfamiliar target nouns
-//! ([`mmgrasp_semantic::exclusivity`]), as `mmgrasp predict --exclusivity` does.
+//! ([`mmgrasp_semantic::exclusivity`]), as `mmgrasp predict --exclusivity` does. `+unknown-names`
+//! takes the Unknown split's category names as known to the rules (reasoners trained with a root
+//! of `data generate --seen-unknown-per-category`).
 
 use std::path::PathBuf;
 
@@ -50,6 +52,13 @@ fn main() -> anyhow::Result<()> {
         flags.map(str::to_owned).collect(),
     );
     let exclusivity = flags.iter().any(|f| f == "exclusivity");
+    // The reasoners also read the Unknown split's names (a root with their instances): the
+    // answer-time rules take those names as known.
+    let known: &[Category] = if flags.iter().any(|f| f == "unknown-names") {
+        &Category::ALL_NAMED
+    } else {
+        &Category::TRAINING
+    };
     // Relations by their parts ([`mmgrasp_semantic::composition`]); "parts-own" also multiplies
     // in the reasoner's own answer to the whole relation.
     let parts = flags.iter().any(|f| f.starts_with("parts"));
@@ -186,7 +195,7 @@ fn main() -> anyhow::Result<()> {
     // With exclusivity: each training category asked for by its label, as the pipeline does.
     let named_tokens = if exclusivity {
         let text = encoder.as_ref().expect("an encoder");
-        Category::TRAINING
+        known
             .iter()
             .map(|c| {
                 let ins = format!("{} {}", exclusivity::NAME_TEMPLATE, c.label());
@@ -216,7 +225,7 @@ fn main() -> anyhow::Result<()> {
             .squeeze(0)?
             .to_vec1()?)
     };
-    let training_names = nearest_name::training_names();
+    let training_names = nearest_name::training_names(known);
     let name_vectors: Vec<Vec<f32>> = if nearest.is_some() {
         training_names
             .iter()
@@ -239,7 +248,9 @@ fn main() -> anyhow::Result<()> {
         let relation = composition::parts(&s.instruction.text).is_some();
         if let (Some(tau), false, true) = (nearest, relation && parts, n > 0) {
             // As the pipeline does ([`mmgrasp_semantic::nearest_name::resolve`]).
-            if let Some(phrase) = mmgrasp_synth::instructions::name_phrase(&s.instruction.text) {
+            if let Some(phrase) =
+                mmgrasp_synth::instructions::name_phrase(&s.instruction.text, known)
+            {
                 let (i, sim) =
                     nearest_name::nearest(&sentence(&phrase)?, &name_vectors).expect("names");
                 let c = training_names[i].0;
@@ -275,7 +286,7 @@ fn main() -> anyhow::Result<()> {
         }
         if named_tokens.is_empty()
             || n == 0
-            || mmgrasp_synth::instructions::unfamiliar_name(&s.instruction.text).is_none()
+            || mmgrasp_synth::instructions::unfamiliar_name(&s.instruction.text, known).is_none()
         {
             return Ok(p);
         }

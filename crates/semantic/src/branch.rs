@@ -18,6 +18,7 @@
 
 use candle_core::{Module, Result, Tensor, D};
 use candle_nn::{linear, Linear, VarBuilder};
+use mmgrasp_synth::objects::Category;
 use serde::{Deserialize, Serialize};
 
 use crate::boxes::BOX_FEATURES;
@@ -71,6 +72,12 @@ pub struct SemanticConfig {
     /// validation scenes).
     #[serde(default)]
     pub not_found_threshold: Option<f64>,
+    /// With the reasoner: whether its members also read the Unknown split's category names
+    /// (trained with a root that holds instances of them, `data generate
+    /// --seen-unknown-per-category`), so that the answer-time rules take "hammer" for a name they
+    /// know ([`Self::named_categories`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unknown_names: bool,
 }
 
 fn one() -> usize {
@@ -90,6 +97,17 @@ impl SemanticConfig {
             reasoner: None,
             reasoners: 1,
             not_found_threshold: None,
+            unknown_names: false,
+        }
+    }
+
+    /// The categories whose names the reasoner read in training: the training categories, and the
+    /// Unknown split's with [`Self::unknown_names`].
+    pub fn named_categories(&self) -> &'static [Category] {
+        if self.unknown_names {
+            &Category::ALL_NAMED
+        } else {
+            &Category::TRAINING
         }
     }
 }
@@ -470,6 +488,20 @@ mod tests {
                 .map(|k| (boxes > 0 && k % 2 == 0).then_some(k % boxes.max(1)))
                 .collect(),
         }
+    }
+
+    #[test]
+    fn configs_before_unknown_names_read_the_training_categories_only() {
+        let mut cfg = SemanticConfig::new(20);
+        let json = serde_json::to_string(&cfg).unwrap();
+        assert!(!json.contains("unknown_names"), "{json}");
+        let read: SemanticConfig = serde_json::from_str(&json).unwrap();
+        assert_eq!(read.named_categories(), &Category::TRAINING[..]);
+        cfg.unknown_names = true;
+        let read: SemanticConfig =
+            serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+        assert_eq!(read.named_categories(), &Category::ALL_NAMED[..]);
+        assert!(read.named_categories().contains(&Category::Hammer));
     }
 
     #[test]

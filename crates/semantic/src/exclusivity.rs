@@ -9,8 +9,6 @@
 //! every training category by its label ("give me the bowl", ...), and each box's probability is
 //! weighted by how little any of them claims it.
 
-use mmgrasp_synth::objects::Category;
-
 use crate::asking::{reweighted, Asking};
 use crate::Result;
 
@@ -28,8 +26,8 @@ pub struct Exclusivity {
     pub word: String,
     /// Per box, the probability that no training name fits it ([`unnamed`]).
     pub unnamed: Vec<f32>,
-    /// The reasoner's answer for each training category's label, in [`Category::TRAINING`]'s
-    /// order, over "none" and the boxes `[1 + N_b]` (to judge the rule offline).
+    /// The reasoner's answer for each known category's label, in
+    /// [`crate::branch::SemanticConfig::named_categories`]'s order, over "none" and the boxes `[1 + N_b]` (to judge the rule offline).
     pub named: Vec<Vec<f32>>,
 }
 
@@ -55,15 +53,16 @@ pub fn exclusive(p: &[f32], unnamed: &[f32]) -> Vec<f32> {
 /// The rule for `instruction` on a frame's boxes, or None when its target is named familiarly,
 /// there are no boxes or the branch has no object reasoner.
 pub fn resolve(frame: &Asking, instruction: &str) -> Result<Option<Exclusivity>> {
-    let Some(word) = mmgrasp_synth::instructions::unfamiliar_name(instruction) else {
+    let known = frame.branch.config().named_categories();
+    let Some(word) = mmgrasp_synth::instructions::unfamiliar_name(instruction, known) else {
         return Ok(None);
     };
     let n = frame.boxes()?;
     if n == 0 {
         return Ok(None);
     }
-    let mut named = Vec::with_capacity(Category::TRAINING.len());
-    for c in Category::TRAINING {
+    let mut named = Vec::with_capacity(known.len());
+    for c in known {
         let Some(p) = frame.ask(&format!("{NAME_TEMPLATE} {}", c.label()))? else {
             return Ok(None);
         };

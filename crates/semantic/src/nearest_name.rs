@@ -38,9 +38,10 @@ pub struct NearestName {
     pub similarity: f32,
 }
 
-/// Every training name: each training category's label and training synonyms.
-pub fn training_names() -> Vec<(Category, &'static str)> {
-    Category::TRAINING
+/// Every training name: each `known` category's label and training synonyms (`known`: the
+/// categories the reasoner read, [`crate::branch::SemanticConfig::named_categories`]).
+pub fn training_names(known: &[Category]) -> Vec<(Category, &'static str)> {
+    known
         .iter()
         .flat_map(|&c| {
             std::iter::once((c, c.label())).chain(training_synonyms(c).iter().map(move |s| (c, *s)))
@@ -59,17 +60,26 @@ pub fn nearest(phrase: &[f32], names: &[Vec<f32>]) -> Option<(usize, f32)> {
 }
 
 /// The training names' sentence embeddings, computed once (the first unfamiliar name asks for
-/// them) and kept: they depend on the text encoder only.
-#[derive(Default)]
-pub struct NameVectors(std::sync::OnceLock<Vec<Vec<f32>>>);
+/// them) and kept: they depend on the text encoder and the known categories only.
+pub struct NameVectors(std::sync::OnceLock<Vec<Vec<f32>>>, &'static [Category]);
 
 impl NameVectors {
+    /// The names of the `known` categories ([`training_names`]), not yet embedded.
+    pub fn new(known: &'static [Category]) -> Self {
+        Self(std::sync::OnceLock::new(), known)
+    }
+
+    /// The categories whose names these are.
+    pub fn known(&self) -> &'static [Category] {
+        self.1
+    }
+
     /// One unit vector per [`training_names`] row.
     pub fn get(&self, text: &crate::text::TextEncoder) -> Result<&[Vec<f32>]> {
         if let Some(v) = self.0.get() {
             return Ok(v);
         }
-        let names: Vec<&str> = training_names().iter().map(|(_, n)| *n).collect();
+        let names: Vec<&str> = training_names(self.1).iter().map(|(_, n)| *n).collect();
         let v = text.encode(&names)?.sentence.to_vec2()?;
         Ok(self.0.get_or_init(|| v))
     }
@@ -85,7 +95,8 @@ pub fn resolve(
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(NearestName, Vec<f32>)>> {
-    let (Some(phrase), true) = (name_phrase(instruction), frame.boxes()? > 0) else {
+    let known = names.known();
+    let (Some(phrase), true) = (name_phrase(instruction, known), frame.boxes()? > 0) else {
         return Ok(None);
     };
     let vectors = names.get(frame.text)?;
@@ -101,7 +112,7 @@ pub fn resolve(
     if similarity < MIN_SIMILARITY {
         return Ok(None);
     }
-    let (category, name) = training_names()[i];
+    let (category, name) = training_names(known)[i];
     let Some(other) = frame.ask(&format!("{NAME_TEMPLATE} {}", category.label()))? else {
         return Ok(None);
     };
@@ -126,9 +137,10 @@ mod tests {
         assert_eq!(nearest(&[0.8, 0.6], &names).map(|x| x.0), Some(1));
         assert_eq!(nearest(&[0.0, 1.0], &names).map(|x| x.0), Some(2));
         assert_eq!(nearest(&[1.0, 0.0], &[]), None);
-        let all = training_names();
+        let all = training_names(&Category::TRAINING);
         assert!(all.contains(&(Category::Plate, "platter")));
         assert!(all.contains(&(Category::Box, "box")));
         assert!(all.iter().all(|(c, _)| Category::TRAINING.contains(c)));
+        assert!(training_names(&Category::ALL_NAMED).contains(&(Category::Hammer, "hammer")));
     }
 }

@@ -42,6 +42,12 @@ pub enum DataCommand {
         /// `train --stage 2 --grounding-data`); their ids differ from the benchmark's.
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
         seen_per_category: Option<u32>,
+        /// Seen instances of each Unknown-split category (banana, hammer, drill, donut, spray
+        /// bottle; default 0). For a set only the object reasoner reads, so that it learns their
+        /// names too (`train --stage 2 --grounding-data`): such a root is no benchmark, its
+        /// training scenes hold categories the benchmark keeps for its Unknown split.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        seen_unknown_per_category: Option<u32>,
         /// At most this many label points per object (default 96). Labelling is most of the time;
         /// a set only the object reasoner reads needs few.
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -77,6 +83,7 @@ pub fn run(command: DataCommand) -> Result<()> {
             extra_unknown,
             label_cache,
             seen_per_category,
+            seen_unknown_per_category,
             label_points,
         } => {
             let mut cfg = if quick {
@@ -97,6 +104,9 @@ pub fn run(command: DataCommand) -> Result<()> {
             cfg.label_cache = label_cache;
             if let Some(n) = seen_per_category {
                 cfg.library.seen_per_category = n as usize;
+            }
+            if let Some(n) = seen_unknown_per_category {
+                cfg.library.seen_unknown_per_category = n as usize;
             }
             if let Some(n) = label_points {
                 cfg.labels.max_points = n as usize;

@@ -15,12 +15,13 @@ const GENERIC_NOUNS: [&str; 6] = ["object", "objects", "thing", "things", "one",
 /// Determiners after which an instruction's noun phrase starts ("give me the", "I need a").
 const DETERMINERS: [&str; 4] = ["the", "a", "an", "some"];
 
-/// The last word of every name a training instruction may use: the training categories' labels
-/// and [`training_synonyms`], their class words, and the generic nouns.
-pub fn training_name_heads() -> BTreeSet<&'static str> {
+/// The last word of every name a training instruction may use: the `known` categories' labels
+/// (the reasoner's training categories, [`Category::TRAINING`] unless it also read the Unknown
+/// split's) and [`training_synonyms`], their class words, and the generic nouns.
+pub fn training_name_heads(known: &[Category]) -> BTreeSet<&'static str> {
     let last = |s: &'static str| s.rsplit(' ').next().unwrap_or(s);
     let mut heads: BTreeSet<&'static str> = GENERIC_NOUNS.into_iter().collect();
-    for c in Category::TRAINING {
+    for &c in known {
         heads.insert(last(c.label()));
         heads.extend(training_synonyms(c).iter().map(|s| last(s)));
         heads.extend(class_word(c));
@@ -56,9 +57,10 @@ pub fn target_head(text: &str) -> Option<String> {
 /// The phrase an instruction names its target by, lower case, when it names a kind of object by a
 /// word that is no training name: the words after the last determiner, before any spatial side
 /// ("hand me the saucer" → "saucer", "could you fetch the tin can" → "tin can"); None when there
-/// is no such phrase, when it is exactly a training label or synonym, or when its head is a
+/// is no such phrase, when it is exactly a label or training synonym of a `known` category, or
+/// when its head is a
 /// generic noun or a class word ("a red object", "a tool", which name no one kind).
-pub fn name_phrase(text: &str) -> Option<String> {
+pub fn name_phrase(text: &str, known: &[Category]) -> Option<String> {
     let words = target_words(text)?;
     let head = words.last()?.as_str();
     let class = Category::ALL_NAMED
@@ -66,7 +68,7 @@ pub fn name_phrase(text: &str) -> Option<String> {
         .any(|c| class_word(*c) == Some(head));
     let generic = GENERIC_NOUNS.contains(&head);
     let phrase = words.join(" ");
-    let training = Category::TRAINING
+    let training = known
         .iter()
         .any(|&c| c.label() == phrase || training_synonyms(c).contains(&phrase.as_str()));
     (!generic && !class && !training).then_some(phrase)
@@ -75,15 +77,18 @@ pub fn name_phrase(text: &str) -> Option<String> {
 /// The head noun of the instruction's target when it is no training name (see
 /// [`training_name_heads`]): "give me the hammer" → Some("hammer"), "give me the coffee mug" →
 /// None.
-pub fn unfamiliar_name(text: &str) -> Option<String> {
+pub fn unfamiliar_name(text: &str, known: &[Category]) -> Option<String> {
     let head = target_head(text)?;
-    (!training_name_heads().contains(head.as_str())).then_some(head)
+    (!training_name_heads(known).contains(head.as_str())).then_some(head)
 }
 
 #[cfg(test)]
 mod tests {
     use super::super::{instructions_for, ObjectFacts, Phrasing};
     use super::*;
+
+    /// The training categories: the names a reasoner of the benchmark alone reads.
+    const T: &[Category] = &Category::TRAINING;
 
     #[test]
     fn the_target_head_is_the_last_word_after_the_last_determiner_before_a_side() {
@@ -103,12 +108,25 @@ mod tests {
 
     #[test]
     fn a_name_phrase_is_a_kind_named_by_no_training_name() {
-        assert_eq!(name_phrase("hand me the saucer").as_deref(), Some("saucer"));
         assert_eq!(
-            name_phrase("could you fetch the Tin Can left of the box").as_deref(),
+            name_phrase("hand me the saucer", T).as_deref(),
+            Some("saucer")
+        );
+        assert_eq!(
+            name_phrase("could you fetch the Tin Can left of the box", T).as_deref(),
             Some("tin can")
         );
-        assert_eq!(name_phrase("give me the hammer").as_deref(), Some("hammer"));
+        assert_eq!(
+            name_phrase("give me the hammer", T).as_deref(),
+            Some("hammer")
+        );
+        // A reasoner that read the Unknown split's names knows the hammer.
+        let all = &Category::ALL_NAMED[..];
+        assert_eq!(name_phrase("give me the hammer", all), None);
+        assert_eq!(
+            name_phrase("hand me the saucer", all).as_deref(),
+            Some("saucer")
+        );
         for familiar in [
             "give me the plate",
             "grab the cardboard box",
@@ -117,7 +135,7 @@ mod tests {
             "I am looking for a container",
             "get something to eat",
         ] {
-            assert_eq!(name_phrase(familiar), None, "{familiar}");
+            assert_eq!(name_phrase(familiar, T), None, "{familiar}");
         }
     }
 
@@ -140,7 +158,8 @@ mod tests {
             .collect();
         let mut flagged = BTreeSet::new();
         for ins in instructions_for(&facts, Phrasing::Seen, 3) {
-            let name = unfamiliar_name(&ins.text);
+            let name = unfamiliar_name(&ins.text, T);
+            assert_eq!(unfamiliar_name(&ins.text, &Category::ALL_NAMED), None);
             let by_name = matches!(
                 ins.kind,
                 super::super::InstructionKind::Name | super::super::InstructionKind::Spatial
@@ -162,10 +181,10 @@ mod tests {
                 .into(),
         );
         // A word before a training label does not make it unfamiliar; a held-out synonym does.
-        assert_eq!(unfamiliar_name("hand me the coffee mug"), None);
-        assert_eq!(unfamiliar_name("give me the spray bottle"), None);
+        assert_eq!(unfamiliar_name("hand me the coffee mug", T), None);
+        assert_eq!(unfamiliar_name("give me the spray bottle", T), None);
         assert_eq!(
-            unfamiliar_name("could you fetch the saucer").as_deref(),
+            unfamiliar_name("could you fetch the saucer", T).as_deref(),
             Some("saucer")
         );
     }

@@ -20,6 +20,12 @@ pub struct LibraryConfig {
     pub similar_per_category: usize,
     /// Unknown instances per unknown category.
     pub unknown_per_category: usize,
+    /// Seen-split instances of each Unknown-split category (0 in the benchmark): a root whose
+    /// training scenes also hold bananas, hammers, drills, donuts and spray bottles, for the object
+    /// reasoner to read their names (`train --stage 2 --grounding-data`); drawn in the Seen size
+    /// range and placed in the Seen split, so such a root is no benchmark.
+    #[serde(default)]
+    pub seen_unknown_per_category: usize,
 }
 
 impl Default for LibraryConfig {
@@ -29,6 +35,7 @@ impl Default for LibraryConfig {
             seen_per_category: 3,
             similar_per_category: 2,
             unknown_per_category: 4,
+            seen_unknown_per_category: 0,
         }
     }
 }
@@ -40,6 +47,7 @@ impl LibraryConfig {
             seen_per_category: 1,
             similar_per_category: 1,
             unknown_per_category: 1,
+            seen_unknown_per_category: 0,
         }
     }
 }
@@ -101,7 +109,8 @@ fn draw(split: ObjectSplit, rng: &mut impl Rng) -> f64 {
 }
 
 impl ObjectLibrary {
-    /// Generates the library: Seen, then Similar, then Unknown instances, category by category.
+    /// Generates the library: Seen (the training categories', then any of the Unknown categories'),
+    /// Similar, then Unknown instances, category by category.
     pub fn generate(config: &LibraryConfig, seed: u64) -> Self {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut plan: Vec<(Category, ObjectSplit)> = Vec::new();
@@ -110,6 +119,11 @@ impl ObjectLibrary {
                 ObjectSplit::Seen,
                 config.seen_per_category,
                 &Category::TRAINING[..],
+            ),
+            (
+                ObjectSplit::Seen,
+                config.seen_unknown_per_category,
+                &Category::UNKNOWN[..],
             ),
             (
                 ObjectSplit::Similar,
@@ -229,6 +243,37 @@ mod tests {
                 }
                 ObjectSplit::Unknown => assert!(Category::UNKNOWN.contains(&o.category)),
             }
+        }
+    }
+
+    #[test]
+    fn seen_instances_of_unknown_categories_come_after_the_training_ones() {
+        let plain = ObjectLibrary::generate(&LibraryConfig::default(), 7);
+        let cfg = LibraryConfig {
+            seen_unknown_per_category: 2,
+            ..LibraryConfig::default()
+        };
+        let lib = ObjectLibrary::generate(&cfg, 7);
+        assert_eq!(lib.objects.len(), 90);
+        let seen = lib.ids(ObjectSplit::Seen);
+        assert_eq!(seen.len(), 36 + 10);
+        // The training categories' Seen instances are drawn first, as in the benchmark's library.
+        for (a, b) in plain.objects.iter().zip(&lib.objects).take(36) {
+            assert_eq!(
+                serde_json::to_string(a).unwrap(),
+                serde_json::to_string(b).unwrap()
+            );
+        }
+        for c in Category::UNKNOWN {
+            let n = lib
+                .objects
+                .iter()
+                .filter(|o| o.split == ObjectSplit::Seen && o.category == c)
+                .count();
+            assert_eq!(n, 2, "{c:?}");
+        }
+        for o in lib.objects.iter().filter(|o| o.split == ObjectSplit::Seen) {
+            assert!((SEEN_RANGE.0..SEEN_RANGE.1).contains(&o.scale));
         }
     }
 
