@@ -976,17 +976,17 @@ fn predict_writes_only_what_was_asked() {
 /// segmentation in label.png): an instruction for an object in view grounds on it (grasp 0's
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
-/// other objects. Not met yet (issue 16): with the pair shipped on 2026-12-22 (seventeenth
-/// session, reasoners trained with synonyms) 4 of the 8 pass (the pink can, the orange mug, the
-/// white can, the drill; before it 3, the white can getting the pink can); the blue plate (under
-/// the pink can) still gets the pink can: it is grounded (its box has probability 0.98, the
-/// answer's `instruction.objects`) but neither pass finds a grasp on it that clears the table,
-/// and a warning says so. With "not found" off the three instructions for nothing in view get a
-/// grasp.
+/// other objects. Not met yet (issue 16): with the reasoners shipped on 2026-12-24 (twenty-fourth
+/// session, which also read the Unknown split's names) 2 of the 8 pass (the orange mug, the
+/// drill); with the pair of 2026-12-22 4 did (also the pink can and the white can). Now "the pink
+/// cylinder" (asked again as "give me the bottle", its nearest training name) goes to the grey
+/// spray bottle, and "the white can" to the pink can. The blue plate (under the pink can) is
+/// grounded but neither pass finds a grasp on it that clears the table, and a warning says so.
+/// With "not found" off the three instructions for nothing in view get a grasp.
 /// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 4 of 8 sample instructions right with the shipped pair"]
+#[ignore = "issue 16: 2 of 8 sample instructions right with the shipped pair"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =
