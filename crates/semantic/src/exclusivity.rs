@@ -27,7 +27,8 @@ pub struct Exclusivity {
     /// Per box, the probability that no training name fits it ([`unnamed`]).
     pub unnamed: Vec<f32>,
     /// The reasoner's answer for each known category's label, in
-    /// [`crate::branch::SemanticConfig::named_categories`]'s order, over "none" and the boxes `[1 + N_b]` (to judge the rule offline).
+    /// [`crate::branch::SemanticConfig::named_categories`]'s order, over "none" and the boxes
+    /// `[1 + N_b]` (to judge the rule offline).
     pub named: Vec<Vec<f32>>,
 }
 
