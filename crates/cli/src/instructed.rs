@@ -90,9 +90,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         exclusivity: false,
         relations_by_parts: true,
         nearest_names: true,
-        name_vectors: mmgrasp_semantic::nearest_name::NameVectors::new(
-            cfg.model.named_categories(),
-        ),
+        name_vectors: Default::default(),
     })
 }
 

@@ -54,11 +54,8 @@ fn main() -> anyhow::Result<()> {
     let exclusivity = flags.iter().any(|f| f == "exclusivity");
     // The reasoners also read the Unknown split's names (a root with their instances): the
     // answer-time rules take those names as known.
-    let known: &[Category] = if flags.iter().any(|f| f == "unknown-names") {
-        &Category::ALL_NAMED
-    } else {
-        &Category::TRAINING
-    };
+    let known =
+        mmgrasp_semantic::branch::named_categories(flags.iter().any(|f| f == "unknown-names"));
     // Relations by their parts ([`mmgrasp_semantic::composition`]); "parts-own" also multiplies
     // in the reasoner's own answer to the whole relation.
     let parts = flags.iter().any(|f| f.starts_with("parts"));

@@ -101,14 +101,21 @@ impl SemanticConfig {
         }
     }
 
-    /// The categories whose names the reasoner read in training: the training categories, and the
-    /// Unknown split's with [`Self::unknown_names`].
+    /// The categories whose names the reasoner read in training ([`named_categories`] of
+    /// [`Self::unknown_names`]).
     pub fn named_categories(&self) -> &'static [Category] {
-        if self.unknown_names {
-            &Category::ALL_NAMED
-        } else {
-            &Category::TRAINING
-        }
+        named_categories(self.unknown_names)
+    }
+}
+
+/// The categories whose names a reasoner read in training: the training categories, and the
+/// Unknown split's too when it was trained with `unknown_names` (a root of `data generate
+/// --seen-unknown-per-category`).
+pub fn named_categories(unknown_names: bool) -> &'static [Category] {
+    if unknown_names {
+        &Category::ALL_NAMED
+    } else {
+        &Category::TRAINING
     }
 }
 

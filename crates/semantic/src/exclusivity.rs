@@ -6,8 +6,9 @@
 //! one in failed (`train --stage 2 --novel-words`, docs/semantic-branch.md). Here the rule is
 //! applied to the trained reasoner's own answers: when the instruction's target noun is no
 //! training name ([`mmgrasp_synth::instructions::unfamiliar_name`]), the reasoner is asked for
-//! every training category by its label ("give me the bowl", ...), and each box's probability is
-//! weighted by how little any of them claims it.
+//! every category it read the name of by its label ("give me the bowl", ...;
+//! [`crate::branch::SemanticConfig::named_categories`]), and each box's probability is weighted by
+//! how little any of them claims it.
 
 use crate::asking::{reweighted, Asking};
 use crate::Result;

@@ -60,26 +60,18 @@ pub fn nearest(phrase: &[f32], names: &[Vec<f32>]) -> Option<(usize, f32)> {
 }
 
 /// The training names' sentence embeddings, computed once (the first unfamiliar name asks for
-/// them) and kept: they depend on the text encoder and the known categories only.
-pub struct NameVectors(std::sync::OnceLock<Vec<Vec<f32>>>, &'static [Category]);
+/// them) and kept: they depend on the text encoder and the branch's known categories only, so one
+/// is kept per grounder (one branch).
+#[derive(Default)]
+pub struct NameVectors(std::sync::OnceLock<Vec<Vec<f32>>>);
 
 impl NameVectors {
-    /// The names of the `known` categories ([`training_names`]), not yet embedded.
-    pub fn new(known: &'static [Category]) -> Self {
-        Self(std::sync::OnceLock::new(), known)
-    }
-
-    /// The categories whose names these are.
-    pub fn known(&self) -> &'static [Category] {
-        self.1
-    }
-
-    /// One unit vector per [`training_names`] row.
-    pub fn get(&self, text: &crate::text::TextEncoder) -> Result<&[Vec<f32>]> {
+    /// One unit vector per [`training_names`] row of `known`.
+    pub fn get(&self, text: &crate::text::TextEncoder, known: &[Category]) -> Result<&[Vec<f32>]> {
         if let Some(v) = self.0.get() {
             return Ok(v);
         }
-        let names: Vec<&str> = training_names(self.1).iter().map(|(_, n)| *n).collect();
+        let names: Vec<&str> = training_names(known).iter().map(|(_, n)| *n).collect();
         let v = text.encode(&names)?.sentence.to_vec2()?;
         Ok(self.0.get_or_init(|| v))
     }
@@ -95,11 +87,11 @@ pub fn resolve(
     instruction: &str,
     own: &[f32],
 ) -> Result<Option<(NearestName, Vec<f32>)>> {
-    let known = names.known();
+    let known = frame.branch.config().named_categories();
     let (Some(phrase), true) = (name_phrase(instruction, known), frame.boxes()? > 0) else {
         return Ok(None);
     };
-    let vectors = names.get(frame.text)?;
+    let vectors = names.get(frame.text, known)?;
     let own_phrase = frame
         .text
         .encode(&[phrase.as_str()])?

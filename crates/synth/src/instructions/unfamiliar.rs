@@ -58,8 +58,8 @@ pub fn target_head(text: &str) -> Option<String> {
 /// word that is no training name: the words after the last determiner, before any spatial side
 /// ("hand me the saucer" → "saucer", "could you fetch the tin can" → "tin can"); None when there
 /// is no such phrase, when it is exactly a label or training synonym of a `known` category, or
-/// when its head is a
-/// generic noun or a class word ("a red object", "a tool", which name no one kind).
+/// when its head is a generic noun or a class word ("a red object", "a tool", which name no one
+/// kind).
 pub fn name_phrase(text: &str, known: &[Category]) -> Option<String> {
     let words = target_words(text)?;
     let head = words.last()?.as_str();
