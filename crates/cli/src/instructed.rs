@@ -77,9 +77,10 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
             image_size: mmgrasp_semantic::samples::IMAGE_INPUT,
             seed: 0,
             colour_split: cfg.model.reasoner.as_ref().and_then(|r| r.colour_split),
-            // Measured in the simulation only (`mmgrasp sim` turns it on): predict and serve
-            // return the geometric branch's grasps as they are.
+            // Both measured in the simulation only (`mmgrasp sim` turns them on): predict and
+            // serve return the geometric branch's grasps as they are, in the order's own ranking.
             square_up: false,
+            execution_risks: false,
         },
         text: TextEncoder::load(&home.text_model(), &device)?,
         image: ImageEncoder::load(&home.image_model(), &device)?,

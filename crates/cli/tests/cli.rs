@@ -977,8 +977,9 @@ fn predict_writes_only_what_was_asked() {
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
 /// other objects. Not met yet (issue 16): with the reasoners shipped on 2026-12-24 (twenty-fourth
-/// session, which also read the Unknown split's names) 2 of the 8 pass (the orange mug, the
-/// drill); with the pair of 2026-12-22 4 did (also the pink can and the white can). Now "the pink
+/// session, which also read the Unknown split's names; the third member of the twenty-fifth
+/// changed nothing here) 2 of the 8 pass (the orange mug, the drill); with the pair of 2026-12-22
+/// 4 did (also the pink can and the white can). Now "the pink
 /// cylinder" (asked again as "give me the bottle", its nearest training name) goes to the grey
 /// spray bottle, and "the white can" to the pink can. The blue plate (under the pink can) is
 /// grounded but neither pass finds a grasp on it that clears the table, and a warning says so.
@@ -986,7 +987,7 @@ fn predict_writes_only_what_was_asked() {
 /// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 2 of 8 sample instructions right with the shipped pair"]
+#[ignore = "issue 16: 2 of 8 sample instructions right with the shipped reasoners"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =

@@ -30,6 +30,7 @@ pub mod gripper_spec;
 pub mod group;
 pub mod local_geometry;
 pub mod manifold;
+pub mod neighbour_clearance;
 pub mod npy_guard;
 pub mod reference_sort;
 pub mod refine;

@@ -18,6 +18,7 @@ mod depthwise;
 pub mod ensemble;
 pub mod error;
 pub mod exclusivity;
+pub mod execution;
 pub mod feature_file;
 pub mod grounding;
 pub mod grounding_set;

@@ -16,6 +16,7 @@ use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
 use crate::composition::RelationParts;
 use crate::error::{Error, Result};
 use crate::exclusivity::Exclusivity;
+use crate::execution::ExecutionRisk;
 use crate::image_encoder::ImageEncoder;
 use crate::nearest_name::NearestName;
 use crate::objects::object_inputs;
@@ -47,6 +48,9 @@ pub struct FrameSettings {
     /// Each candidate squared up to its object's points before it is offered
     /// ([`crate::square_up`]); the policy's inputs stay the geometric branch's grasps.
     pub square_up: bool,
+    /// Within each group of the order, the candidates whose gripper would not come down on another
+    /// object's points on its way in first ([`crate::execution`]).
+    pub execution_risks: bool,
 }
 
 /// The frozen inputs of one frame.
@@ -70,6 +74,9 @@ pub struct SceneInputs {
     pub geometry: Tensor,
     /// The box each candidate lies in.
     pub candidate_boxes: Vec<Option<usize>>,
+    /// With [`FrameSettings::execution_risks`], each candidate's ([`crate::execution`]); else
+    /// empty.
+    pub risks: Vec<ExecutionRisk>,
     /// Image tokens `[h·w, 1280]` and the map's (rows, columns).
     pub image: Tensor,
     pub grid: (usize, usize),
@@ -225,6 +232,11 @@ pub fn scene_inputs(
             feasible,
         );
     }
+    let risks = if settings.execution_risks {
+        crate::execution::execution_risks(&grasps, &candidate_boxes, &boxes, &workspace)
+    } else {
+        Vec::new()
+    };
     let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features(size)).collect();
     let x = image.input_resized(rgb, settings.image_size.0, settings.image_size.1)?;
     let f = image.features(&x)?;
@@ -239,6 +251,7 @@ pub fn scene_inputs(
         candidates: cands.features,
         geometry: Tensor::from_vec(geometry, (n, CANDIDATE_GEOMETRY), device)?,
         candidate_boxes,
+        risks,
         image: f.tokens.squeeze(0)?,
         grid: (gh, gw),
     })
@@ -496,6 +509,7 @@ impl Grounder {
                 &p,
                 box_probability.as_deref(),
                 &x.candidate_boxes,
+                &x.risks,
             ),
             CandidateOrder::Policy => crate::ranking::by_policy(&p),
             CandidateOrder::LikelyBoxesByScore => match box_probability.as_deref() {
@@ -506,6 +520,7 @@ impl Grounder {
                         b,
                         &x.candidate_boxes,
                         &score,
+                        &x.risks,
                         crate::ranking::LIKELY_BOX_FRACTION,
                     )
                 }

@@ -332,6 +332,7 @@ fn frame_features(
         colour_split: spec.colour_split,
         // Stage 2 learns from the geometric branch's own grasps (their labels, their features).
         square_up: false,
+        execution_risks: false,
     };
     let reference = crate::grounding_set::table_from_camera(ds, cam, scene, frame)?;
     let x = scene_inputs(

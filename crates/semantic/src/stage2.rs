@@ -318,6 +318,7 @@ impl Chooser<'_> {
                     &policy,
                     boxes.as_deref(),
                     &f.candidate_boxes,
+                    &[],
                 );
                 order.first().map(|&k| candidate(k))
             }

@@ -517,6 +517,9 @@ pub struct SimRequest {
     pub planned_candidates: bool,
     /// mmgrasp's candidates squared up to their objects ([`mmgrasp_semantic::pipeline::FrameSettings::square_up`]).
     pub squared_candidates: bool,
+    /// mmgrasp's candidates ranked by their execution risks
+    /// ([`mmgrasp_semantic::pipeline::FrameSettings::execution_risks`]).
+    pub execution_risks: bool,
     /// The oracle's labels from this label cache ([`Oracle::with_label_cache`]).
     pub label_cache: Option<PathBuf>,
     /// mmgrasp's grounder resolving unfamiliar target nouns by mutual exclusivity
@@ -540,6 +543,9 @@ pub struct SimSummary {
     pub planned_candidates: bool,
     /// mmgrasp's candidates squared up to their objects (other policies ignore it).
     pub squared_candidates: bool,
+    /// mmgrasp's candidates ranked by their execution risks (other policies ignore it).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub execution_risks: bool,
     /// The oracle's label cache, if it read one (other policies ignore it).
     pub label_cache: Option<PathBuf>,
     /// mmgrasp's grounder with mutual exclusivity (other policies ignore it).
@@ -588,6 +594,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
             mmgrasp::instructed::load_grounder(req.model.as_deref(), req.semantic.as_deref())?;
         g.order = req.candidate_order;
         g.settings.square_up = req.squared_candidates;
+        g.settings.execution_risks = req.execution_risks;
         g.exclusivity = req.exclusivity;
         g.relations_by_parts = req.relations_by_parts;
         g.nearest_names = req.nearest_names;
@@ -676,6 +683,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         candidate_order: req.candidate_order,
         planned_candidates: req.planned_candidates,
         squared_candidates: req.squared_candidates,
+        execution_risks: req.execution_risks,
         label_cache: req.label_cache.clone(),
         exclusivity: req.exclusivity,
         relations_by_parts: req.relations_by_parts,

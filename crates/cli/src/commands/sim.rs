@@ -75,6 +75,13 @@ pub struct SimArgs {
     /// 2026-12-24).
     #[arg(long)]
     unsquared_candidates: bool,
+    /// --policy mmgrasp offering its candidates without looking at their sweep: by default, among
+    /// the candidates its order puts together, those whose open gripper would come down on another
+    /// object's points are offered last (`mmgrasp_semantic::execution`; the default since
+    /// 2026-12-24: in one action 172 -> 176 of seeds 0-299 with the two reasoners shipped then,
+    /// within noise).
+    #[arg(long)]
+    ignore_neighbours: bool,
     /// With --policy oracle: read the objects' labels from this label cache (`data/label-cache`
     /// in the repository holds the library's, 96 points an object) instead of labelling 24
     /// points an object on the fly; an object the cache lacks is labelled as before.
@@ -113,6 +120,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         candidate_order,
         unplanned_candidates,
         unsquared_candidates,
+        ignore_neighbours,
         label_cache,
         exclusivity,
         whole_relations,
@@ -152,6 +160,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         },
         planned_candidates: !unplanned_candidates,
         squared_candidates: !unsquared_candidates,
+        execution_risks: !ignore_neighbours,
         label_cache,
         exclusivity,
         relations_by_parts: !whole_relations,
