@@ -88,15 +88,6 @@ impl ApproachSweep {
             (finger_z && (closing || finger)) || in_palm
         })
     }
-
-    /// How many of `margins_m` the gripper of `g` comes within of `points` (0: clear of them by the
-    /// widest): a rank, lower first.
-    pub fn crowding(&self, g: &Grasp, points: &[Point3<f64>], margins_m: &[f64]) -> usize {
-        margins_m
-            .iter()
-            .filter(|&&m| self.crowds(g, points, m))
-            .count()
-    }
 }
 
 #[cfg(test)]
@@ -125,10 +116,8 @@ mod tests {
         assert!(s.crowds(&g, &at(0.035, 0.04), 0.0), "inside the finger");
         assert!(!s.crowds(&g, &at(0.043, 0.04), 0.0));
         assert!(s.crowds(&g, &at(0.043, 0.04), 0.005), "3 mm off the finger");
-        let margins = [0.005, 0.02];
-        assert_eq!(s.crowding(&g, &at(0.043, 0.04), &margins), 2);
-        assert_eq!(s.crowding(&g, &at(0.05, 0.04), &margins), 1);
-        assert_eq!(s.crowding(&g, &at(0.07, 0.04), &margins), 0);
+        assert!(!s.crowds(&g, &at(0.05, 0.04), 0.005) && s.crowds(&g, &at(0.05, 0.04), 0.02));
+        assert!(!s.crowds(&g, &at(0.07, 0.04), 0.02));
         // The evaluator's model stops 2 cm behind the grasp point; the swept finger goes on up.
         assert!(s.crowds(&g, &at(0.035, 0.2), 0.0), "a tall neighbour");
         // Along the height axis (y here) beyond the finger's 1 cm but within the margin.

@@ -14,22 +14,18 @@ use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 
 use crate::boxes::ObjectBox;
 
-/// The margins, m, a candidate's gripper is ranked by: how many it comes within of a neighbour.
-pub const RANKING_MARGINS_M: [f64; 1] = [0.0];
-
 /// A candidate's risk of failing in execution, lower first.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
 pub struct ExecutionRisk {
-    /// How many of [`RANKING_MARGINS_M`] the gripper comes within of another object's points on
-    /// its way in (0: clear).
-    pub crowding: usize,
+    /// The gripper comes down on another object's points on its way in.
+    pub crowds_a_neighbour: bool,
 }
 
 impl ExecutionRisk {
     /// The risk of `g` against `neighbours` (other objects' points, the grasp's frame).
     pub fn of(g: &Grasp, neighbours: &[Point3<f64>], sweep: &ApproachSweep) -> Self {
         Self {
-            crowding: sweep.crowding(g, neighbours, &RANKING_MARGINS_M),
+            crowds_a_neighbour: sweep.crowds(g, neighbours, 0.0),
         }
     }
 }
@@ -108,12 +104,12 @@ mod tests {
         // grasp point (7 cm), 1 cm below the neighbour's top; closing along y the neighbour is
         // 4 cm off the fingers' side and the palm's.
         let grasps = GraspGroup::new(vec![grasp(Vector3::x()), grasp(Vector3::y())]);
-        let risk = |crowding| ExecutionRisk { crowding };
+        let risk = |crowds_a_neighbour| ExecutionRisk { crowds_a_neighbour };
         let r = execution_risks(&grasps, &[Some(0), Some(0)], &boxes, &workspace);
-        assert_eq!(r, vec![risk(1), risk(0)]);
+        assert_eq!(r, vec![risk(true), risk(false)]);
         // Counted as grasps on the neighbour, the neighbour is theirs and the post between the
         // fingers is the other object.
         let own = execution_risks(&grasps, &[Some(1), Some(1)], &boxes, &workspace);
-        assert_eq!(own, vec![risk(1), risk(1)]);
+        assert_eq!(own, vec![risk(true), risk(true)]);
     }
 }

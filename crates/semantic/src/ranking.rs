@@ -156,23 +156,25 @@ mod tests {
         let boxes = [0.18, 0.5, 0.3, 0.02];
         let on = [Some(0), Some(0), Some(1), Some(2)];
         let score = [0.1, 0.05, 0.3, 0.9];
-        let crowded = |c: [usize; 4]| c.map(|crowding| ExecutionRisk { crowding });
-        // Candidate 1 keeps clear, 0 and 2 crowd a neighbour: 1 leads its box and the pool.
-        let crowding = crowded([1, 0, 2, 0]);
+        let crowded =
+            |c: [bool; 4]| c.map(|crowds_a_neighbour| ExecutionRisk { crowds_a_neighbour });
+        // Candidate 1 keeps clear, 0 and 2 crowd a neighbour: 1 leads its box and the pool, the
+        // crowded ones follow by score.
+        let crowding = crowded([true, false, true, false]);
         assert_eq!(box_first(&policy, &boxes, &on, &crowding), vec![1, 0, 2, 3]);
         assert_eq!(
             likely_boxes_by_score(&policy, &boxes, &on, &score, &crowding, LIKELY_BOX_FRACTION),
-            vec![1, 0, 2, 3]
+            vec![1, 2, 0, 3]
         );
         // A clear candidate on an unlikely box stays behind the likely ones.
-        let crowding = crowded([1, 1, 1, 0]);
+        let crowding = crowded([true, true, true, false]);
         assert_eq!(
             likely_boxes_by_score(&policy, &boxes, &on, &score, &crowding, LIKELY_BOX_FRACTION),
             vec![2, 0, 1, 3]
         );
         // Within box 0 candidate 0 now leads although the policy prefers 1.
         assert_eq!(
-            box_first(&policy, &boxes, &on, &crowded([0, 1, 0, 0])),
+            box_first(&policy, &boxes, &on, &crowded([false, true, false, false])),
             vec![0, 1, 2, 3]
         );
     }
