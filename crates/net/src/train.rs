@@ -79,6 +79,25 @@ pub struct TrainConfig {
     /// itself does not depend on it.
     #[serde(default)]
     pub average_decay: Option<f64>,
+    /// Other dataset roots whose scenes join the training frames (e.g. a root of other objects and
+    /// meshes for shape variety, `mmgrasp data generate --training-meshes`). Validation stays on
+    /// `data`. Configurations written before it existed: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_data: Vec<ExtraData>,
+    /// Parameters a fresh run starts from instead of the seed's initialisation (e.g. the shipped
+    /// model, to continue it on more data with a fresh optimiser); a resumed run takes its
+    /// checkpoint's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
+}
+
+/// A dataset root whose scenes join a run's training frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtraData {
+    /// Dataset root (GraspNet layout with labels).
+    pub root: PathBuf,
+    /// Its training scenes.
+    pub scenes: Vec<u32>,
 }
 
 /// Training-split scenes of the default benchmark held out for validation.
@@ -120,6 +139,8 @@ impl TrainConfig {
             }),
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
             average_decay: Some(crate::ema::DEFAULT_EMA_DECAY),
+            extra_data: Vec::new(),
+            init: None,
         }
     }
 
@@ -357,26 +378,38 @@ impl TrainHooks<'_> {
     }
 }
 
-/// The frames of `scenes` in `root`, in order.
-fn scene_frames(root: &Path, scenes: &[u32]) -> Result<Vec<(u32, usize)>> {
-    let root = mmgrasp_data::GraspNetRoot::new(root);
+/// A training frame: (which root of the run, 0 being `data`; scene; frame).
+type FrameRef = (usize, u32, usize);
+
+/// The run's dataset roots with their training scenes: `data` first, then `extra_data`.
+fn training_roots(cfg: &TrainConfig) -> Vec<(&Path, &[u32])> {
+    std::iter::once((cfg.data.as_path(), cfg.scenes.as_slice()))
+        .chain(
+            cfg.extra_data
+                .iter()
+                .map(|e| (e.root.as_path(), e.scenes.as_slice())),
+        )
+        .collect()
+}
+
+/// The frames of every root's scenes, in order.
+fn scene_frames(roots: &[(&Path, &[u32])]) -> Result<Vec<FrameRef>> {
     let mut frames = Vec::new();
-    for &s in scenes {
-        let n = root
-            .frame_count(s, Camera::Realsense)
-            .map_err(candle_core::Error::wrap)?;
-        frames.extend((0..n).map(|f| (s, f)));
+    for (r, &(root, scenes)) in roots.iter().enumerate() {
+        let root = mmgrasp_data::GraspNetRoot::new(root);
+        for &s in scenes {
+            let n = root
+                .frame_count(s, Camera::Realsense)
+                .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", root.root().display())))?;
+            frames.extend((0..n).map(|f| (r, s, f)));
+        }
     }
     Ok(frames)
 }
 
 /// An epoch's frame order and per-frame seeds: a function of (run seed, epoch) alone, so a resumed
 /// run replays it.
-fn epoch_plan(
-    cfg: &TrainConfig,
-    frames: &[(u32, usize)],
-    epoch: usize,
-) -> Vec<((u32, usize), u64)> {
+fn epoch_plan(cfg: &TrainConfig, frames: &[FrameRef], epoch: usize) -> Vec<(FrameRef, u64)> {
     let mut rng =
         rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
     let mut order = frames.to_vec();
@@ -398,8 +431,14 @@ pub fn train(
 ) -> Result<TrainReport> {
     let device = compute_device();
     std::fs::create_dir_all(out).map_err(candle_core::Error::wrap)?;
-    let map = VarMap::new();
+    let mut map = VarMap::new();
     let net = GeometricBranch::load(seeded_var_builder(&map, cfg.seed, &device), &cfg.model)?;
+    if let Some(init) = &cfg.init {
+        // A checkpoint below overwrites these when the run resumes.
+        map.load(init).map_err(|e| {
+            candle_core::Error::Msg(format!("init parameters {}: {e}", init.display()))
+        })?;
+    }
     let mut opt = Adam::new(&map, cfg.lr)?;
     let checkpoint = Checkpoint::new(out);
     let mut state = match resume
@@ -445,8 +484,12 @@ pub fn train(
     };
     std::fs::write(out.join("config.json"), &config_json).map_err(candle_core::Error::wrap)?;
     let mut logs = RunLogs::open(out, &state)?;
-    let reader = SampleReader::new(&cfg.data, Camera::Realsense);
-    let frames = scene_frames(&cfg.data, &cfg.scenes)?;
+    let roots = training_roots(cfg);
+    let readers: Vec<SampleReader> = roots
+        .iter()
+        .map(|&(root, _)| SampleReader::new(root, Camera::Realsense))
+        .collect();
+    let frames = scene_frames(&roots)?;
     if frames.is_empty() {
         candle_core::bail!(
             "no training frames in scenes {:?} of {}",
@@ -517,10 +560,10 @@ pub fn train(
         // Reading a frame's targets (~0.3 s, single-threaded) overlaps the previous frame's step.
         std::thread::scope(|scope| -> Result<()> {
             let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_FRAMES);
-            let reader = &reader;
+            let readers = &readers;
             scope.spawn(move || {
-                for &((s, f), seed) in todo {
-                    let sample = reader.read(s, f, cfg.points, seed).map(|mut sample| {
+                for &((r, s, f), seed) in todo {
+                    let sample = readers[r].read(s, f, cfg.points, seed).map(|mut sample| {
                         if cfg.augment {
                             let mut rng =
                                 rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ AUGMENT_STREAM);
@@ -533,7 +576,7 @@ pub fn train(
                     }
                 }
             });
-            for &(_, seed) in todo {
+            for &((r, _, _), seed) in todo {
                 let sample = rx
                     .recv()
                     .map_err(candle_core::Error::wrap)?
@@ -542,7 +585,7 @@ pub fn train(
                     &net,
                     &mut opt,
                     &sample,
-                    reader,
+                    &readers[r],
                     &cfg.loss,
                     cfg.supervision,
                     seed,

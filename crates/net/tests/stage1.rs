@@ -13,7 +13,7 @@ use mmgrasp_net::loss::{stage1_loss, LossWeights, Supervision};
 use mmgrasp_net::model::{GeometricBranch, GeometricConfig};
 use mmgrasp_net::targets::SampleReader;
 use mmgrasp_net::train::{
-    load_model, predict, read_step_log, read_validation_log, teacher, train, train_step,
+    load_model, predict, read_step_log, read_validation_log, teacher, train, train_step, ExtraData,
     TrainConfig, TrainHooks,
 };
 use mmgrasp_net::validation::ValidationConfig;
@@ -150,6 +150,8 @@ fn stage1_trains_on_a_tiny_benchmark() {
         }),
         checkpoint_every: 1,
         average_decay: Some(0.5),
+        extra_data: Vec::new(),
+        init: None,
     };
     let straight = tmp.path().join("straight");
     let report = train(&cfg, &straight, false, &TrainHooks::silent()).unwrap();
@@ -222,6 +224,42 @@ fn stage1_trains_on_a_tiny_benchmark() {
     other.lr = 5e-4;
     let err = train(&other, &stopped, true, &TrainHooks::silent()).unwrap_err();
     assert!(err.to_string().contains("another configuration"), "{err}");
+
+    // A fresh run from a trained model's parameters starts from exactly them; another root's
+    // scenes join every epoch's frames (here the same files under a second path).
+    let init = TrainConfig {
+        init: Some(straight.join("model.safetensors")),
+        epochs: 0,
+        ..cfg.clone()
+    };
+    let from_init = tmp.path().join("from_init");
+    train(&init, &from_init, false, &TrainHooks::silent()).unwrap();
+    assert!(bytes(&from_init) == bytes(&straight), "starts from init");
+    let other_root = tmp.path().join("other_root");
+    std::os::unix::fs::symlink(&data, &other_root).unwrap();
+    let more = TrainConfig {
+        extra_data: vec![ExtraData {
+            root: other_root,
+            scenes: vec![0],
+        }],
+        epochs: 1,
+        validation: None,
+        ..init
+    };
+    let with_more = tmp.path().join("with_more");
+    train(&more, &with_more, false, &TrainHooks::silent()).unwrap();
+    assert_eq!(read_step_log(&with_more).unwrap().len(), 2 + 2);
+    let mut missing = more.clone();
+    missing.extra_data[0].scenes = vec![7];
+    let err = train(
+        &missing,
+        &tmp.path().join("missing"),
+        false,
+        &TrainHooks::silent(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("other_root"), "{err}");
 
     let net = load_model(&straight.join("model.safetensors"), &cfg.model, &dev).unwrap();
     let g = predict(&net, &sample.points, &dev).unwrap();

@@ -57,6 +57,9 @@ pub struct GenerateConfig {
     pub shard: (usize, usize),
     /// Mesh files added to the library as Unknown objects.
     pub extra_meshes: Vec<PathBuf>,
+    /// Mesh files added to the library as Seen objects, dropped into the training scenes (a root
+    /// for Stage 1's shape variety; never the meshes of a benchmark's Unknown split).
+    pub training_meshes: Vec<PathBuf>,
     /// Show progress on stderr.
     pub progress: bool,
     /// A folder of object labels made before (`NNN_labels.npz` and the `NNN.key` of the object and
@@ -78,6 +81,7 @@ impl GenerateConfig {
             seed,
             shard: (0, 1),
             extra_meshes: Vec::new(),
+            training_meshes: Vec::new(),
             progress: true,
             label_cache: None,
         }
@@ -427,7 +431,8 @@ pub fn generate(config: &GenerateConfig) -> Result<GenerateReport, DataError> {
     let root = GraspNetRoot::new(&config.out);
     std::fs::create_dir_all(&config.out).map_err(|e| DataError::io(&config.out, e))?;
     let mut library = ObjectLibrary::generate(&config.library, config.seed);
-    library.add_meshes(&config.extra_meshes, config.seed)?;
+    library.add_meshes(&config.extra_meshes, ObjectSplit::Unknown, config.seed)?;
+    library.add_meshes(&config.training_meshes, ObjectSplit::Seen, config.seed)?;
     let lib_path = config.out.join("library.json");
     crate::atomic::write_with(&lib_path, |w| {
         Ok(serde_json::to_writer_pretty(w, &library)?)

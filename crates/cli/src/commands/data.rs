@@ -32,6 +32,12 @@ pub enum DataCommand {
         /// (e.g. the meshes `bash scripts/fetch-random-urdfs.sh` unpacks).
         #[arg(long)]
         extra_unknown: Option<PathBuf>,
+        /// Add every .obj / .ply / .stl below this folder as a Seen object, dropped into the
+        /// training scenes beside the procedural ones: a root for the geometric branch's shape
+        /// variety (`train --extra-data`). Keep these meshes apart from any `--extra-unknown` ones
+        /// (docs/synthetic-benchmark.md says how the random_urdfs meshes are split).
+        #[arg(long)]
+        training_meshes: Option<PathBuf>,
         /// Reuse object labels made before from this folder (and keep new ones there): labelling
         /// is most of the time; `data/label-cache` in the repository holds the default
         /// benchmark's.
@@ -81,6 +87,7 @@ pub fn run(command: DataCommand) -> Result<()> {
             shard,
             quick,
             extra_unknown,
+            training_meshes,
             label_cache,
             seen_per_category,
             seen_unknown_per_category,
@@ -116,6 +123,24 @@ pub fn run(command: DataCommand) -> Result<()> {
                 println!(
                     "adding {} meshes from {} as Unknown objects",
                     cfg.extra_meshes.len(),
+                    dir.display()
+                );
+            }
+            if let Some(dir) = training_meshes {
+                cfg.training_meshes = mesh_files(&dir)?;
+                if let Some(shared) = cfg
+                    .training_meshes
+                    .iter()
+                    .find(|p| cfg.extra_meshes.contains(p))
+                {
+                    bail!(
+                        "{} is both a training mesh and an Unknown one: the Unknown split must hold shapes never trained on",
+                        shared.display()
+                    );
+                }
+                println!(
+                    "adding {} meshes from {} as training objects",
+                    cfg.training_meshes.len(),
                     dir.display()
                 );
             }

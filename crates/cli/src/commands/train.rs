@@ -145,6 +145,15 @@ pub struct TrainArgs {
     /// test stay on --data.
     #[arg(long)]
     grounding_data: Vec<PathBuf>,
+    /// Stage 1: another dataset root whose scenes join the training frames, ROOT or ROOT:SCENES
+    /// (default scenes 0-99; repeatable), e.g. one made with `mmgrasp data generate --seed 2
+    /// --seen-per-category 4 --training-meshes DIR --scenes 0-99`. Validation stays on --data.
+    #[arg(long)]
+    extra_data: Vec<String>,
+    /// Stage 1: start a fresh run from these parameters (e.g. models/default/model.safetensors)
+    /// instead of the seed's initialisation, with a fresh optimiser.
+    #[arg(long)]
+    init: Option<PathBuf>,
 }
 
 impl TrainArgs {
@@ -192,8 +201,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
         reasoners,
         size_jitter,
         grounding_data,
+        extra_data,
+        init,
     } = args;
     if stage == 2 {
+        if !extra_data.is_empty() || init.is_some() {
+            bail!("--extra-data and --init are Stage 1's (the geometric branch); Stage 2 reads more scenes with --grounding-data and its geometric branch with --model");
+        }
         if !(size_jitter.is_finite() && (0.0..=1.0).contains(&size_jitter)) {
             bail!("--size-jitter is a log factor in [0, 1] (0.3: sizes x 0.74-1.35), not {size_jitter}");
         }
@@ -295,6 +309,11 @@ pub fn run(args: TrainArgs) -> Result<()> {
             .transpose()?,
         no_validation,
         average_decay,
+        extra_data: extra_data
+            .iter()
+            .map(|s| parse_extra_data(s))
+            .collect::<Result<_>>()?,
+        init,
     };
     run_train(
         config,
@@ -319,7 +338,32 @@ struct TrainOverrides {
     validation_scenes: Option<Vec<u32>>,
     no_validation: bool,
     average_decay: Option<f64>,
+    extra_data: Vec<mmgrasp::net::train::ExtraData>,
+    init: Option<PathBuf>,
 }
+
+/// `ROOT` or `ROOT:SCENES` (default scenes [`EXTRA_DATA_SCENES`]).
+fn parse_extra_data(s: &str) -> Result<mmgrasp::net::train::ExtraData> {
+    let (root, scenes) = match s.rsplit_once(':') {
+        Some((root, scenes)) if !root.is_empty() => (
+            root,
+            parse_scene_list(scenes)
+                .map_err(|e| anyhow::anyhow!("--extra-data {s:?}: {e} (ROOT or ROOT:SCENES)"))?,
+        ),
+        _ => (s, EXTRA_DATA_SCENES.collect()),
+    };
+    let root = PathBuf::from(root);
+    if !root.join("library.json").exists() {
+        bail!(
+            "--extra-data {}: not a generated dataset root (no library.json; make one with `mmgrasp data generate`)",
+            root.display()
+        );
+    }
+    Ok(mmgrasp::net::train::ExtraData { root, scenes })
+}
+
+/// The scenes of an `--extra-data` root when none are given: a generated root's training range.
+const EXTRA_DATA_SCENES: std::ops::Range<u32> = 0..100;
 
 impl TrainOverrides {
     fn apply(&self, cfg: &mut mmgrasp::net::train::TrainConfig) {
@@ -346,6 +390,12 @@ impl TrainOverrides {
         }
         if let Some(d) = self.average_decay {
             cfg.average_decay = (d > 0.0).then_some(d);
+        }
+        if !self.extra_data.is_empty() {
+            cfg.extra_data = self.extra_data.clone();
+        }
+        if let Some(p) = &self.init {
+            cfg.init = Some(p.clone());
         }
         if let (Some(s), Some(v)) = (&self.validation_scenes, cfg.validation.as_mut()) {
             v.scenes = s.clone();

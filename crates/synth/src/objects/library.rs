@@ -100,6 +100,10 @@ pub struct ObjectLibrary {
     pub objects: Vec<ObjectInfo>,
 }
 
+/// The streams of mesh objects' sizes and colours: Unknown (held-out) meshes, training meshes.
+const MESH_SALT: u64 = 0x6d65_7368;
+const TRAINING_MESH_SALT: u64 = 0x7472_6e6d_6573_6801;
+
 fn draw(split: ObjectSplit, rng: &mut impl Rng) -> f64 {
     let (lo, hi) = match split {
         ObjectSplit::Similar => SIMILAR_RANGES[rng.random_range(0..2)],
@@ -177,16 +181,24 @@ impl ObjectLibrary {
         Self { objects }
     }
 
-    /// Appends mesh files as Unknown objects (sorted by path for determinism), each scaled so its
+    /// Appends mesh files as objects of `split` (sorted by path for determinism), each scaled so its
     /// longest extent is drawn in 8-20 cm. Files that fail to load are an error naming the file.
+    /// Unknown meshes are the held-out shapes of a benchmark's Unknown scenes; Seen ones join the
+    /// training scenes of a root that only Stage 1 reads (their category is [`Category::Other`]).
     pub fn add_meshes(
         &mut self,
         files: &[std::path::PathBuf],
+        split: ObjectSplit,
         seed: u64,
     ) -> Result<(), mmgrasp_data::DataError> {
         let mut files = files.to_vec();
         files.sort();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6d65_7368);
+        // Unknown keeps the stream it always had, so roots made before draw the same sizes.
+        let salt = match split {
+            ObjectSplit::Unknown => MESH_SALT,
+            _ => TRAINING_MESH_SALT,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ salt);
         for path in files {
             let longest = rng.random_range(0.08..0.2);
             let solid = super::mesh_solid::MeshSolid::from_file(&path, longest)?;
@@ -198,7 +210,7 @@ impl ObjectLibrary {
             self.objects.push(ObjectInfo {
                 id: self.objects.len() as u32,
                 category: Category::Other,
-                split: ObjectSplit::Unknown,
+                split,
                 colour: colour.0.into(),
                 rgb: colour.1,
                 scale: 1.0,
@@ -275,6 +287,54 @@ mod tests {
         for o in lib.objects.iter().filter(|o| o.split == ObjectSplit::Seen) {
             assert!((SEEN_RANGE.0..SEEN_RANGE.1).contains(&o.scale));
         }
+    }
+
+    #[test]
+    fn training_meshes_join_the_seen_pool_and_leave_the_unknown_draws_alone() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cube = tmp.path().join("cube.obj");
+        let mut obj = String::new();
+        for v in 0..8 {
+            obj += &format!("v {} {} {}\n", v & 1, (v >> 1) & 1, (v >> 2) & 1);
+        }
+        for f in [
+            [1, 3, 4, 2],
+            [5, 6, 8, 7],
+            [1, 2, 6, 5],
+            [3, 7, 8, 4],
+            [1, 5, 7, 3],
+            [2, 4, 8, 6],
+        ] {
+            obj += &format!(
+                "f {} {} {}\nf {} {} {}\n",
+                f[0], f[1], f[2], f[0], f[2], f[3]
+            );
+        }
+        std::fs::write(&cube, obj).unwrap();
+        let files = vec![cube];
+        let mut unknown_only = ObjectLibrary::generate(&LibraryConfig::quick(), 3);
+        unknown_only
+            .add_meshes(&files, ObjectSplit::Unknown, 3)
+            .unwrap();
+        let mut both = unknown_only.clone();
+        both.add_meshes(&files, ObjectSplit::Seen, 3).unwrap();
+        let (held_out, trained) = (
+            &both.objects[both.objects.len() - 2],
+            both.objects.last().unwrap(),
+        );
+        assert_eq!(
+            serde_json::to_string(held_out).unwrap(),
+            serde_json::to_string(unknown_only.objects.last().unwrap()).unwrap()
+        );
+        assert_eq!(
+            (trained.split, trained.category),
+            (ObjectSplit::Seen, Category::Other)
+        );
+        assert!(both.ids(ObjectSplit::Seen).contains(&trained.id));
+        assert!(!both.ids(ObjectSplit::Unknown).contains(&trained.id));
+        // Its own stream: not the held-out copy's size.
+        assert_ne!(held_out.mesh_file, trained.mesh_file);
+        assert!(trained.object().unwrap().volume() > 0.0);
     }
 
     #[test]
