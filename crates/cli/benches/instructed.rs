@@ -48,7 +48,13 @@ fn instructed(c: &mut Criterion) {
     g.bench_function("geometric branch alone (predict)", |b| {
         b.iter(|| {
             geometric
-                .predict(&cloud, None, 0, true, None)
+                .predict(
+                    &cloud,
+                    None,
+                    0,
+                    Some(mmgrasp::net::collision::WIDTH_MARGIN_M),
+                    None,
+                )
                 .expect("predict")
         })
     });

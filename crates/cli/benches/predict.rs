@@ -114,7 +114,7 @@ fn main() {
     rows.push((
         "geometric branch (crop, sampling, network, decoding)",
         median_ms(|| {
-            grasps = model.predict(&points, None, 0, false, None).unwrap();
+            grasps = model.predict(&points, None, 0, None, None).unwrap();
         }),
     ));
     let gripper = GripperSpec::default();

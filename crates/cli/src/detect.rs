@@ -16,7 +16,7 @@ pub const CLOUD_VOXEL_M: f64 = 0.004;
 pub const ORACLE_PER_OBJECT: usize = 10;
 
 /// Which detector.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Detector {
     /// The antipodal sampler on the frame's depth image.
     Antipodal,
@@ -28,6 +28,9 @@ pub enum Detector {
         model: Option<std::path::PathBuf>,
         /// Drop grasps that collide with the observed cloud or close on nothing.
         collision_filter: bool,
+        /// With the filter: open the jaws this much wider than predicted where the cloud
+        /// leaves room, m.
+        width_margin_m: f64,
     },
 }
 
@@ -78,6 +81,7 @@ pub fn run_detector(
             Detector::Net {
                 model: dir,
                 collision_filter,
+                width_margin_m,
             } => {
                 let (depth, k) = frame_depth(&ds, s, camera, f)?;
                 let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
@@ -94,7 +98,7 @@ pub fn run_detector(
                         &pts,
                         None,
                         seed ^ (u64::from(s) << 16) ^ f as u64,
-                        *collision_filter,
+                        collision_filter.then_some(*width_margin_m),
                         Some(mmgrasp_geometry::approach_cone::DEFAULT_MAX_APPROACH_DEG),
                     )
                     .map_err(|e| {

@@ -11,6 +11,14 @@ use rayon::prelude::*;
 /// opening), m.
 const REACH_M: f64 = 0.15;
 
+/// How much wider than predicted the jaws open where the observed cloud leaves room, m. The width
+/// head regresses the label width (contact distance + 1 cm) and errs either way; a jaw that opens
+/// too narrow closes into the object's unseen back and fails the evaluator's collision check, one
+/// that opens wider costs only where a neighbour stands, and there the predicted width is kept.
+/// Chosen on the validation frames (scenes 95-99, the shipped model): AP 55.5 as predicted; 63.1,
+/// 64.4, 65.2, 65.5, 64.8, 63.7, 62.5 at 5, 7.5, 10, 12.5, 15, 20, 30 mm (docs/geometric-branch.md).
+pub const WIDTH_MARGIN_M: f64 = 0.0125;
+
 /// The grasps of `grasps` that pass the gripper check against `cloud` (same frame), in their order.
 pub fn collision_filter(grasps: &GraspGroup, cloud: &[Point3<f64>]) -> GraspGroup {
     collision_filter_with(grasps, cloud, &GripperSpec::default())
@@ -47,6 +55,30 @@ pub fn collision_mask_with(
         .par_iter()
         .map(|g| checker.passes(g, &checker.near(&g.translation)))
         .collect()
+}
+
+/// [`collision_filter`] with the jaws opened `margin_m` wider than each grasp's width (up to the
+/// gripper's widest) where that passes, else as predicted: a grasp that passes neither is dropped.
+pub fn widened_collision_filter(
+    grasps: &GraspGroup,
+    cloud: &[Point3<f64>],
+    margin_m: f64,
+) -> GraspGroup {
+    let gripper = GripperSpec::default();
+    let checker = CollisionCloud::new(cloud, gripper);
+    let kept: Vec<Option<Grasp>> = grasps
+        .grasps
+        .par_iter()
+        .map(|g| {
+            let near = checker.near(&g.translation);
+            let wider = Grasp {
+                width: (g.width + margin_m).min(gripper.max_width_m).max(g.width),
+                ..*g
+            };
+            [wider, *g].into_iter().find(|x| checker.passes(x, &near))
+        })
+        .collect();
+    GraspGroup::new(kept.into_iter().flatten().collect())
 }
 
 /// An observed cloud indexed once for checking many grasps against it; grasps that share a centre
@@ -111,6 +143,20 @@ mod tests {
         let around = Grasp::new(r, Point3::new(0.0, 0.0, -0.01), 0.06, 0.02);
         let through = Grasp::new(r, Point3::new(0.0, 0.0, -0.01), 0.01, 0.02);
         let kept = collision_filter(&GraspGroup::new(vec![through, around]), &cloud);
+        assert_eq!(kept.grasps, vec![around]);
+        // Widened: the jaws open 1 cm wider where nothing stands in the way.
+        let wider = widened_collision_filter(&GraspGroup::new(vec![through, around]), &cloud, 0.01);
+        assert_eq!(wider.grasps.len(), 1);
+        assert!((wider.grasps[0].width - 0.07).abs() < 1e-12);
+        // With a neighbour's wall just outside the predicted jaws, the predicted width is kept.
+        let mut walled = cloud.clone();
+        for i in 0..16 {
+            for k in 0..16 {
+                let c = |n: i32| f64::from(n) * 0.002 - 0.015;
+                walled.push(Point3::new(c(i), 0.042, c(k) - 0.01));
+            }
+        }
+        let kept = widened_collision_filter(&GraspGroup::new(vec![around]), &walled, 0.01);
         assert_eq!(kept.grasps, vec![around]);
     }
 }

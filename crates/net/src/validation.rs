@@ -38,8 +38,12 @@ pub struct FrameOptions {
     pub points: usize,
     /// Seed of the point draw and of the table fit.
     pub seed: u64,
-    /// Drop grasps whose gripper meets the workspace cloud.
+    /// Drop grasps whose gripper meets the workspace cloud, opening the jaws `width_margin_m`
+    /// wider than predicted where the cloud leaves room
+    /// ([`crate::collision::widened_collision_filter`]).
     pub collision_filter: bool,
+    /// See `collision_filter`, m (0: as predicted).
+    pub width_margin_m: f64,
     /// Drop grasps approaching more than this from straight down into the table found in the
     /// cloud, degrees (`None`: no cone).
     pub max_approach_deg: Option<f64>,
@@ -52,6 +56,7 @@ impl FrameOptions {
             points,
             seed,
             collision_filter: true,
+            width_margin_m: crate::collision::WIDTH_MARGIN_M,
             max_approach_deg: Some(DEFAULT_MAX_APPROACH_DEG),
         }
     }
@@ -70,7 +75,11 @@ pub fn predict_frame(
     let frame = workspace_and_input(cloud, options.points, options.seed);
     let mut g = crate::train::predict(net, &frame.input, device)?;
     if options.collision_filter {
-        g = crate::collision::collision_filter(&g, &frame.workspace);
+        g = crate::collision::widened_collision_filter(
+            &g,
+            &frame.workspace,
+            options.width_margin_m,
+        );
     }
     if let (Some(max), Some(table)) = (options.max_approach_deg, frame.table) {
         g = GraspGroup::new(

@@ -77,6 +77,7 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
         mmgrasp::detect::Detector::Net {
             model,
             collision_filter: true,
+            width_margin_m: mmgrasp::net::collision::WIDTH_MARGIN_M,
         },
         seed,
     )?;

@@ -45,6 +45,11 @@ pub struct DetectArgs {
     /// With --method net: keep grasps that collide with the observed cloud.
     #[arg(long)]
     no_collision_filter: bool,
+    /// With --method net: open the jaws this much wider than predicted where the observed cloud
+    /// leaves room, mm (0: as predicted; the default was chosen on the validation frames,
+    /// docs/geometric-branch.md).
+    #[arg(long, default_value_t = mmgrasp::net::collision::WIDTH_MARGIN_M * 1e3)]
+    width_margin_mm: f64,
 }
 
 /// Runs `mmgrasp detect`.
@@ -58,7 +63,11 @@ pub fn run(args: DetectArgs) -> Result<()> {
         seed,
         model,
         no_collision_filter,
+        width_margin_mm,
     } = args;
+    if !(width_margin_mm.is_finite() && (0.0..=100.0).contains(&width_margin_mm)) {
+        anyhow::bail!("--width-margin-mm is 0-100 mm, not {width_margin_mm}");
+    }
     let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
     let detector = match method {
         MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
@@ -66,6 +75,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         MethodArg::Net => mmgrasp::detect::Detector::Net {
             model,
             collision_filter: !no_collision_filter,
+            width_margin_m: width_margin_mm * 1e-3,
         },
     };
     let start = std::time::Instant::now();

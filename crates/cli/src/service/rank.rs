@@ -44,7 +44,7 @@ impl Predictor {
         let Some(text) = &req.instruction else {
             let g = self
                 .model
-                .predict(&cloud.points, req.points, req.seed, false, None)
+                .predict(&cloud.points, req.points, req.seed, None, None)
                 .map_err(|e| ServiceError::Internal(format!("{e:#}")))?;
             return Ok(Ranked {
                 candidates: g
