@@ -233,8 +233,8 @@ impl ValidationSet {
         self.frames.is_empty()
     }
 
-    /// AP of `net` over the frames (input of `points` points, collision filter on, as `detect`),
-    /// and its widths against the labels.
+    /// AP of `net` over the frames (input of `points` points, collision filter on as in `detect`
+    /// but with the predicted widths), and its widths against the labels.
     pub fn evaluate(
         &self,
         net: &GeometricBranch,
@@ -244,12 +244,12 @@ impl ValidationSet {
         let mut precision = Vec::with_capacity(self.frames.len());
         let mut matched = Vec::new();
         for (i, f) in self.frames.iter().enumerate() {
-            let g = predict_frame(
-                net,
-                &f.cloud,
-                &FrameOptions::detect(points, VALIDATION_SEED ^ i as u64),
-                device,
-            )?;
+            // The network's own widths (no margin), so that every run's curve reads alike.
+            let options = FrameOptions {
+                width_margin_m: 0.0,
+                ..FrameOptions::detect(points, VALIDATION_SEED ^ i as u64)
+            };
+            let g = predict_frame(net, &f.cloud, &options, device)?;
             precision.push(evaluate_frame(&g, &f.scene, &self.options).precision);
             for x in &g.grasps {
                 if let Some((w, _)) = self.reader.matched_label(&f.objects, x) {

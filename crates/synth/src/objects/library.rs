@@ -293,24 +293,8 @@ mod tests {
     fn training_meshes_join_the_seen_pool_and_leave_the_unknown_draws_alone() {
         let tmp = tempfile::tempdir().unwrap();
         let cube = tmp.path().join("cube.obj");
-        let mut obj = String::new();
-        for v in 0..8 {
-            obj += &format!("v {} {} {}\n", v & 1, (v >> 1) & 1, (v >> 2) & 1);
-        }
-        for f in [
-            [1, 3, 4, 2],
-            [5, 6, 8, 7],
-            [1, 2, 6, 5],
-            [3, 7, 8, 4],
-            [1, 5, 7, 3],
-            [2, 4, 8, 6],
-        ] {
-            obj += &format!(
-                "f {} {} {}\nf {} {} {}\n",
-                f[0], f[1], f[2], f[0], f[2], f[3]
-            );
-        }
-        std::fs::write(&cube, obj).unwrap();
+        let half = mmgrasp_geometry::Vector3::new(0.5, 0.4, 0.3);
+        mmgrasp_data::mesh::write_obj(&cube, &mmgrasp_data::mesh::TriMesh::cuboid(half)).unwrap();
         let files = vec![cube];
         let mut unknown_only = ObjectLibrary::generate(&LibraryConfig::quick(), 3);
         unknown_only
