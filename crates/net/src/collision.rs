@@ -75,7 +75,12 @@ pub fn widened_collision_filter(
                 width: (g.width + margin_m).min(gripper.max_width_m).max(g.width),
                 ..*g
             };
-            [wider, *g].into_iter().find(|x| checker.passes(x, &near))
+            // No margin (or no room below the widest): one check, as `collision_filter`.
+            let widened = (wider.width > g.width).then_some(wider);
+            widened
+                .into_iter()
+                .chain([*g])
+                .find(|x| checker.passes(x, &near))
         })
         .collect();
     GraspGroup::new(kept.into_iter().flatten().collect())
@@ -158,5 +163,8 @@ mod tests {
         }
         let kept = widened_collision_filter(&GraspGroup::new(vec![around]), &walled, 0.01);
         assert_eq!(kept.grasps, vec![around]);
+        // No margin: the plain filter.
+        let plain = widened_collision_filter(&GraspGroup::new(vec![through, around]), &cloud, 0.0);
+        assert_eq!(plain.grasps, vec![around]);
     }
 }
