@@ -48,13 +48,7 @@ fn instructed(c: &mut Criterion) {
     g.bench_function("geometric branch alone (predict)", |b| {
         b.iter(|| {
             geometric
-                .predict(
-                    &cloud,
-                    None,
-                    0,
-                    Some(mmgrasp::net::collision::WIDTH_MARGIN_M),
-                    None,
-                )
+                .predict(&cloud, &geometric.options(None, 0))
                 .expect("predict")
         })
     });

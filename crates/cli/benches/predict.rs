@@ -16,6 +16,7 @@ use mmgrasp::data::image::read_depth;
 use mmgrasp::data::{Camera, GraspNetRoot};
 use mmgrasp::geometry::gripper_spec::GripperSpec;
 use mmgrasp::geometry::{GraspGroup, Point3};
+use mmgrasp::net::validation::FrameOptions;
 use mmgrasp::sensor::cloud::read_cloud;
 use mmgrasp::sensor::NonFinite;
 use mmgrasp::service::{PredictRequest, Predictor, Scene};
@@ -114,7 +115,13 @@ fn main() {
     rows.push((
         "geometric branch (crop, sampling, network, decoding)",
         median_ms(|| {
-            grasps = model.predict(&points, None, 0, None, None).unwrap();
+            let options = FrameOptions {
+                collision_filter: false,
+                table_clearance_m: None,
+                max_approach_deg: None,
+                ..model.options(None, 0)
+            };
+            grasps = model.predict(&points, &options).unwrap();
         }),
     ));
     let gripper = GripperSpec::default();

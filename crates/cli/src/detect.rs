@@ -9,6 +9,8 @@ use mmgrasp_baseline::oracle::oracle_grasps;
 use mmgrasp_data::image::read_depth;
 use mmgrasp_data::layout::dump_path;
 use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
+use mmgrasp_geometry::workspace::workspace_and_table;
+use mmgrasp_net::validation::{filter_frame_grasps, FrameOptions};
 
 /// Voxel size of the observed cloud the antipodal sampler works on, m.
 pub const CLOUD_VOXEL_M: f64 = 0.004;
@@ -18,8 +20,14 @@ pub const ORACLE_PER_OBJECT: usize = 10;
 /// Which detector.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Detector {
-    /// The antipodal sampler on the frame's depth image.
-    Antipodal,
+    /// The antipodal sampler on the frame's depth image; with `net_filters` (a width margin), its grasps then pass
+    /// the network's filters of `detect` ([`filter_frame_grasps`] with [`FrameOptions::detect`]:
+    /// the evaluator gripper clear of the table, the widened collision filter against the whole
+    /// cloud, the approach cone), so that the two compare on the same post-processing.
+    Antipodal {
+        /// Apply the network's filters, with this width margin, m.
+        net_filters: Option<f64>,
+    },
     /// The ground-truth labels.
     Oracle,
     /// A trained geometric branch.
@@ -31,6 +39,12 @@ pub enum Detector {
         /// With the filter: open the jaws this much wider than predicted where the cloud
         /// leaves room, m.
         width_margin_m: f64,
+        /// Seeds per frame ([`FrameOptions::seeds`]; `None`: the model's own).
+        seeds: Option<usize>,
+        /// The filters as training's validation runs them ([`FrameOptions::validation`]: NMS
+        /// first, the workspace crop only, no table clearance), to reproduce figures measured
+        /// before 2026-12-24's later session.
+        validation_filters: bool,
     },
 }
 
@@ -82,6 +96,8 @@ pub fn run_detector(
                 model: dir,
                 collision_filter,
                 width_margin_m,
+                seeds,
+                validation_filters,
             } => {
                 let (depth, k) = frame_depth(&ds, s, camera, f)?;
                 let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
@@ -92,31 +108,54 @@ pub fn run_detector(
                 .into_iter()
                 .map(|(_, p)| p)
                 .collect();
-                net.as_ref()
-                    .expect("loaded above")
-                    .predict(
-                        &pts,
-                        None,
-                        seed ^ (u64::from(s) << 16) ^ f as u64,
-                        collision_filter.then_some(*width_margin_m),
-                        Some(mmgrasp_geometry::approach_cone::DEFAULT_MAX_APPROACH_DEG),
-                    )
-                    .map_err(|e| {
-                        DataError::format(dir.clone().unwrap_or_default(), format!("{e:#}"))
-                    })?
+                let model = net.as_ref().expect("loaded above");
+                let frame_seed = seed ^ (u64::from(s) << 16) ^ f as u64;
+                let base = if *validation_filters {
+                    FrameOptions::validation(model.points, frame_seed)
+                } else {
+                    FrameOptions::detect(model.points, frame_seed)
+                };
+                let options = FrameOptions {
+                    collision_filter: *collision_filter,
+                    width_margin_m: *width_margin_m,
+                    seeds: *seeds,
+                    ..base
+                };
+                model.predict(&pts, &options).map_err(|e| {
+                    DataError::format(dir.clone().unwrap_or_default(), format!("{e:#}"))
+                })?
             }
             Detector::Oracle => oracle_grasps(&ds, s, camera, f, ORACLE_PER_OBJECT)?,
-            Detector::Antipodal => {
+            Detector::Antipodal { net_filters } => {
                 let (depth, k) = frame_depth(&ds, s, camera, f)?;
                 let frame_seed = seed ^ (u64::from(s) << 16) ^ f as u64;
                 let cloud = Cloud::from_depth(&depth, &k, CLOUD_VOXEL_M, frame_seed);
-                antipodal_grasps(
+                let g = antipodal_grasps(
                     &cloud,
                     &AntipodalConfig {
                         seed: frame_seed,
                         ..AntipodalConfig::default()
                     },
-                )
+                );
+                if let Some(margin) = net_filters {
+                    let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
+                        &depth,
+                        &k,
+                        mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
+                    )
+                    .into_iter()
+                    .map(|(_, p)| p)
+                    .collect();
+                    let (ws, table) = workspace_and_table(&pts, frame_seed);
+                    let workspace: Vec<_> = ws.iter().map(|&i| pts[i]).collect();
+                    let options = FrameOptions {
+                        width_margin_m: *margin,
+                        ..FrameOptions::detect(0, frame_seed)
+                    };
+                    filter_frame_grasps(g, &pts, &workspace, table, &options)
+                } else {
+                    g
+                }
             }
         };
         let p = dump_path(dump, s, camera, f);

@@ -66,30 +66,14 @@ impl TrainedModel {
         }
     }
 
-    /// Ranked grasps (camera frame) for a full cloud: the network's input is its workspace, at most
-    /// `points` (default: the training budget) drawn with `seed`; with `collision_filter` (a width
-    /// margin, m), grasps whose gripper meets the workspace cloud or closes on nothing are dropped,
-    /// each opened that much wider where the cloud leaves room; with `max_approach_deg`, grasps
-    /// approaching from below the table found in the cloud.
-    pub fn predict(
-        &self,
-        cloud: &[Point3<f64>],
-        points: Option<usize>,
-        seed: u64,
-        collision_filter: Option<f64>,
-        max_approach_deg: Option<f64>,
-    ) -> Result<GraspGroup> {
-        Ok(predict_frame(
-            &self.net,
-            cloud,
-            &FrameOptions {
-                points: points.unwrap_or(self.points),
-                seed,
-                collision_filter: collision_filter.is_some(),
-                width_margin_m: collision_filter.unwrap_or(0.0),
-                max_approach_deg,
-            },
-            &compute_device(),
-        )?)
+    /// `predict`'s [`FrameOptions::predict`] for this model: at most `points` (default: the
+    /// training budget) drawn with `seed`.
+    pub fn options(&self, points: Option<usize>, seed: u64) -> FrameOptions {
+        FrameOptions::predict(points.unwrap_or(self.points), seed)
+    }
+
+    /// Ranked grasps (camera frame) for a full cloud, as `options` say ([`predict_frame`]).
+    pub fn predict(&self, cloud: &[Point3<f64>], options: &FrameOptions) -> Result<GraspGroup> {
+        Ok(predict_frame(&self.net, cloud, options, &compute_device())?)
     }
 }

@@ -14,8 +14,14 @@ fn oracle_clears_the_antipodal_baseline() {
     generate(&cfg).unwrap();
     let mut ap = Vec::new();
     for (name, det) in [
-        ("antipodal", Detector::Antipodal),
+        ("antipodal", Detector::Antipodal { net_filters: None }),
         ("oracle", Detector::Oracle),
+        (
+            "antipodal-filtered",
+            Detector::Antipodal {
+                net_filters: Some(mmgrasp::net::collision::WIDTH_MARGIN_M),
+            },
+        ),
     ] {
         let dump = tmp.path().join(name);
         assert_eq!(
@@ -35,6 +41,20 @@ fn oracle_clears_the_antipodal_baseline() {
         ap.push(evaluate_dataset(&req).unwrap().splits["seen"].ap);
     }
     let (baseline, oracle) = (ap[0], ap[1]);
+    // The network's filters only drop grasps (and open jaws wider): never more than unfiltered.
+    for f in 0..2 {
+        let n = |name: &str| {
+            let p =
+                mmgrasp::data::layout::dump_path(&tmp.path().join(name), 100, Camera::Realsense, f);
+            mmgrasp::geometry::GraspGroup::read_npy(&p).unwrap().len()
+        };
+        assert!(n("antipodal-filtered") <= n("antipodal"));
+    }
+    assert!(
+        oracle > ap[2] + 10.0,
+        "oracle {oracle} vs filtered baseline {}",
+        ap[2]
+    );
     assert!(oracle > 40.0, "oracle AP {oracle}");
     assert!(
         oracle > baseline + 10.0,

@@ -9,6 +9,7 @@
 use nalgebra::{Matrix3, Point3};
 
 use crate::grasp::Grasp;
+use crate::workspace::Plane;
 
 /// The evaluator's gripper geometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,6 +53,20 @@ impl GraspCheck {
 }
 
 impl GripperModel {
+    /// Height above `table` of the lowest point of this model's fingers and palm at `grasp`, m
+    /// (negative: below the table). The evaluator checks the model against its table too, where the
+    /// camera often saw no table under the fingers; and every corner of the fingers' and palm's
+    /// bounding box belongs to one of them, so the lowest corner of that box is the lowest point.
+    pub fn lowest_height(&self, grasp: &Grasp, table: &Plane) -> f64 {
+        let n = table.normal.into_inner();
+        let [ax, ay, az] = [0, 1, 2].map(|c| grasp.rotation.column(c).dot(&n));
+        let palm_back = -(self.depth_base + self.finger_width);
+        let y_out = grasp.width / 2.0 + self.finger_width;
+        table.height(&grasp.translation) + (palm_back * ax).min(grasp.depth * ax)
+            - y_out * ay.abs()
+            - self.height / 2.0 * az.abs()
+    }
+
     /// Checks one grasp against scene points (same frame as the grasp).
     pub fn check(&self, grasp: &Grasp, points: &[Point3<f64>]) -> GraspCheck {
         let r: Matrix3<f64> = grasp.rotation;
@@ -92,7 +107,49 @@ impl GripperModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Matrix3, Vector3};
+    use nalgebra::{Matrix3, Unit, Vector3};
+
+    #[test]
+    fn lowest_height_is_the_lowest_point_of_the_fingers_and_palm() {
+        // Table z = 0 (normal +z); a top-down grasp (approach -z) 5 cm above it, 3 cm deep: the
+        // fingertips 2 cm above the table, the finger's 1 cm thickness and 2 cm height horizontal.
+        let table = Plane {
+            normal: Unit::new_normalize(Vector3::z()),
+            offset: 0.0,
+        };
+        let r = Matrix3::from_columns(&[-Vector3::z(), Vector3::y(), Vector3::x()]);
+        let g = Grasp::new(r, Point3::new(0.0, 0.0, 0.05), 0.06, 0.03);
+        let m = GripperModel::default();
+        assert!((m.lowest_height(&g, &table) - 0.02).abs() < 1e-12);
+        // Level approach, closing axis vertical: the lower finger's outer face at 5 - 3 - 1 cm, and
+        // the grasp's depth does not matter.
+        let side = Matrix3::from_columns(&[Vector3::x(), Vector3::z(), Vector3::y()]);
+        for depth in [0.01, 0.04] {
+            let g = Grasp::new(side, Point3::new(0.0, 0.0, 0.05), 0.06, depth);
+            assert!((m.lowest_height(&g, &table) - 0.01).abs() < 1e-12);
+        }
+        // Brute force over points of the boxes' surfaces for a tilted grasp.
+        let tilted = crate::views::approach_to_rotation(&Vector3::new(0.3, -0.2, -1.0), 0.7);
+        let g = Grasp::new(tilted, Point3::new(0.0, 0.0, 0.08), 0.05, 0.02);
+        let mut lowest = f64::INFINITY;
+        let y_out = 0.025 + m.finger_width;
+        for i in 0..=20 {
+            for j in 0..=20 {
+                for k in [-1.0, 1.0] {
+                    let x = -(m.depth_base + m.finger_width)
+                        + (0.02 + m.depth_base + m.finger_width) * i as f64 / 20.0;
+                    let y = -y_out + 2.0 * y_out * j as f64 / 20.0;
+                    let in_finger = y.abs() >= 0.025 || x <= -m.depth_base;
+                    if !in_finger {
+                        continue;
+                    }
+                    let p = g.translation + g.rotation * Vector3::new(x, y, k * m.height / 2.0);
+                    lowest = lowest.min(table.height(&p));
+                }
+            }
+        }
+        assert!((m.lowest_height(&g, &table) - lowest).abs() < 1e-9);
+    }
 
     /// A top-down grasp at the origin: approach +z, closing along +y.
     fn top_down(width: f64, depth: f64) -> Grasp {

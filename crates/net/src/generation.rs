@@ -128,6 +128,14 @@ impl SceneAwareGeneration {
         })
     }
 
+    /// The same module choosing `seeds` seeds per scene (an inference setting: no parameter
+    /// depends on M).
+    pub fn with_seeds(&self, seeds: usize) -> Self {
+        let mut g = self.clone();
+        g.cfg.seeds = seeds;
+        g
+    }
+
     /// Chooses M seeds: eq. 10 with σ_o = P(object) and σ_g = graspness clamped to [0, 1], among the
     /// points the objectness head calls foreground (GSNet's masking; eq. 10's weight alone, at most
     /// e² ≈ 7.4, still lets far table points win); plain FPS over the cloud in the ablation.

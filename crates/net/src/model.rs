@@ -117,6 +117,9 @@ impl DecodedCells {
     }
 }
 
+/// A test a grasp's cell must pass to be chosen for its row (e.g. the fingers clear the table).
+pub type Clears<'a> = &'a (dyn Fn(&Grasp) -> bool + Sync);
+
 /// A caller's own test of a candidate (same frame as the grasps): e.g. a robot's motion planner.
 #[derive(Clone, Copy)]
 pub struct Feasible<'a>(pub &'a dyn Fn(&Grasp) -> bool);
@@ -200,6 +203,14 @@ pub struct GeometricBranch {
 }
 
 impl GeometricBranch {
+    /// The same branch (shared parameters) choosing `seeds` seeds per scene at inference.
+    pub fn with_seeds(&self, seeds: usize) -> Self {
+        let mut b = self.clone();
+        b.cfg.generation.seeds = seeds;
+        b.generation = self.generation.with_seeds(seeds);
+        b
+    }
+
     /// Creates (or loads, with a checkpoint-backed `vb`) the parameters.
     pub fn load(vb: VarBuilder, cfg: &GeometricConfig) -> Result<Self> {
         Ok(Self {
@@ -318,7 +329,7 @@ impl GeometricBranch {
 
     /// Per row of a forward pass its decoded grasp (camera frame): the cell of [`DecodedCells`], its
     /// width and score. No NMS.
-    fn decode_rows(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
+    pub fn decode_rows(&self, points: &[Point3<f64>], fwd: &Forward) -> Result<GraspGroup> {
         Ok(self
             .decode_rows_checked(points, fwd, None, None, CellChoice::ClearThenCheck)?
             .0)
@@ -332,7 +343,7 @@ impl GeometricBranch {
         &self,
         points: &[Point3<f64>],
         fwd: &Forward,
-        clearance: Option<&TableClearance>,
+        clearance: Option<Clears>,
         collision: Option<&CollisionCloud>,
         choice: CellChoice,
     ) -> Result<(GraspGroup, Vec<bool>)> {
@@ -350,7 +361,7 @@ impl GeometricBranch {
             .enumerate()
             .map(|(m, (&seed, a))| {
                 let near = collision.map(|c| c.near(&points[seed]));
-                let clears = |g: &Grasp| clearance.is_none_or(|c| c.clears(g));
+                let clears = |g: &Grasp| clearance.is_none_or(|c| c(g));
                 let free = |g: &Grasp| {
                     collision.is_none_or(|c| c.passes(g, near.as_deref().unwrap_or(&[])))
                 };
@@ -367,6 +378,25 @@ impl GeometricBranch {
             })
             .unzip();
         Ok((GraspGroup::new(grasps), passing))
+    }
+
+    /// [`Self::decode_rows`], each row's cell the best whose grasp `clears` (e.g. the table); rows
+    /// with no such cell are dropped. No NMS.
+    pub fn decode_rows_clearing(
+        &self,
+        points: &[Point3<f64>],
+        fwd: &Forward,
+        clears: Clears,
+    ) -> Result<GraspGroup> {
+        let (rows, passing) =
+            self.decode_rows_checked(points, fwd, Some(clears), None, CellChoice::ClearThenCheck)?;
+        Ok(GraspGroup::new(
+            rows.grasps
+                .into_iter()
+                .zip(passing)
+                .filter_map(|(g, p)| p.then_some(g))
+                .collect(),
+        ))
     }
 
     /// Decodes a forward pass into grasps (camera frame): [`Self::decode_rows`], then NMS.
@@ -446,10 +476,11 @@ impl GeometricBranch {
         let collision = checks
             .collision_cloud
             .map(|c| CollisionCloud::new(c, GripperSpec::default()));
+        let table = checks.clearance.map(|c| move |g: &Grasp| c.clears(g));
         let (rows, passing) = self.decode_rows_checked(
             points,
             fwd,
-            checks.clearance.as_ref(),
+            table.as_ref().map(|c| c as Clears),
             collision.as_ref(),
             choice,
         )?;
@@ -500,7 +531,7 @@ pub struct Candidates {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use candle_nn::VarMap;
 
@@ -561,6 +592,45 @@ mod tests {
             },
             ..GeometricConfig::default()
         }
+    }
+
+    #[test]
+    fn more_seeds_at_inference_and_rows_that_clear() {
+        let dev = Device::Cpu;
+        let map = VarMap::new();
+        let net = GeometricBranch::load(
+            crate::seeded::seeded_var_builder(&map, 0, &dev),
+            &tiny_config(),
+        )
+        .unwrap();
+        let pts: Vec<Point3<f64>> = (0..400)
+            .map(|i| Point3::new((i % 20) as f64 * 0.003, (i / 20) as f64 * 0.003, 0.5))
+            .collect();
+        let rows = |n: &GeometricBranch| n.forward(&pts, None, &dev).unwrap().seeds.indices.len();
+        let wide = net.with_seeds(48);
+        assert_eq!(wide.cfg.generation.seeds, 48);
+        assert!(
+            rows(&wide) > rows(&net),
+            "{} vs {}",
+            rows(&wide),
+            rows(&net)
+        );
+        // The same parameters: the same rows for the same seed count.
+        assert_eq!(rows(&net.with_seeds(16)), rows(&net));
+        // Rows that clear a test keep their cell or take their best cell that passes; the others
+        // are dropped. Passing everything is plain decoding.
+        let fwd = net.forward(&pts, None, &dev).unwrap();
+        let all = net.decode_rows(&pts, &fwd).unwrap();
+        let every = net.decode_rows_clearing(&pts, &fwd, &|_| true).unwrap();
+        assert_eq!(every.grasps, all.grasps);
+        let shallow = |g: &Grasp| g.depth < 0.025;
+        let cleared = net.decode_rows_clearing(&pts, &fwd, &shallow).unwrap();
+        assert!(cleared.grasps.iter().all(shallow));
+        assert_eq!(cleared.len(), all.len(), "every row has a shallow cell");
+        assert!(net
+            .decode_rows_clearing(&pts, &fwd, &|_| false)
+            .unwrap()
+            .is_empty());
     }
 
     #[test]

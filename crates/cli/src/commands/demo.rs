@@ -78,6 +78,8 @@ fn run_demo(out: &std::path::Path, frames: usize, seed: u64, model: Option<PathB
             model,
             collision_filter: true,
             width_margin_m: mmgrasp::net::collision::WIDTH_MARGIN_M,
+            seeds: Some(mmgrasp::net::validation::DETECT_SEEDS),
+            validation_filters: false,
         },
         seed,
     )?;

@@ -50,6 +50,22 @@ pub struct DetectArgs {
     /// docs/geometric-branch.md).
     #[arg(long, default_value_t = mmgrasp::net::collision::WIDTH_MARGIN_M * 1e3)]
     width_margin_mm: f64,
+    /// With --method net: grasp centres (seeds) per frame; more than the training's 256 find more
+    /// grasps that pass the filters (the default was chosen on the validation frames,
+    /// docs/geometric-branch.md). 0: the model's own.
+    #[arg(long, default_value_t = mmgrasp::net::validation::DETECT_SEEDS)]
+    seeds: usize,
+    /// With --method net: filter as training's validation does (NMS first, the collision check
+    /// against the workspace crop only, no table clearance), to reproduce figures measured before
+    /// these filters (docs/model-history.md).
+    #[arg(long)]
+    validation_filters: bool,
+    /// With --method antipodal: pass its grasps through the network's filters (the evaluator
+    /// gripper clear of the table, the collision filter against the whole cloud with the jaws
+    /// widened by --width-margin-mm, the approach cone), so that both detectors compare on the
+    /// same post-processing.
+    #[arg(long)]
+    net_filters: bool,
 }
 
 /// Runs `mmgrasp detect`.
@@ -64,18 +80,25 @@ pub fn run(args: DetectArgs) -> Result<()> {
         model,
         no_collision_filter,
         width_margin_mm,
+        seeds,
+        validation_filters,
+        net_filters,
     } = args;
     if !(width_margin_mm.is_finite() && (0.0..=100.0).contains(&width_margin_mm)) {
         anyhow::bail!("--width-margin-mm is 0-100 mm, not {width_margin_mm}");
     }
     let scenes = parse_scene_list(&scenes).map_err(anyhow::Error::msg)?;
     let detector = match method {
-        MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal,
+        MethodArg::Antipodal => mmgrasp::detect::Detector::Antipodal {
+            net_filters: net_filters.then_some(width_margin_mm * 1e-3),
+        },
         MethodArg::Oracle => mmgrasp::detect::Detector::Oracle,
         MethodArg::Net => mmgrasp::detect::Detector::Net {
             model,
             collision_filter: !no_collision_filter,
             width_margin_m: width_margin_mm * 1e-3,
+            seeds: (seeds > 0).then_some(seeds),
+            validation_filters,
         },
     };
     let start = std::time::Instant::now();

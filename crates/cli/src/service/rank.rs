@@ -4,6 +4,7 @@
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_net::validation::FrameOptions;
 use mmgrasp_sensor::{BaseFromCamera, Frame, PointCloud, SensorError};
 
 use super::{PredictRequest, Predictor, ServiceError};
@@ -44,7 +45,16 @@ impl Predictor {
         let Some(text) = &req.instruction else {
             let g = self
                 .model
-                .predict(&cloud.points, req.points, req.seed, None, None)
+                .predict(
+                    &cloud.points,
+                    &FrameOptions {
+                        // The service runs its own check with the request's gripper.
+                        collision_filter: false,
+                        table_clearance_m: None,
+                        max_approach_deg: None,
+                        ..self.model.options(req.points, req.seed)
+                    },
+                )
                 .map_err(|e| ServiceError::Internal(format!("{e:#}")))?;
             return Ok(Ranked {
                 candidates: g
