@@ -38,12 +38,17 @@ pub struct Adam {
 impl Adam {
     /// Adam over `map`'s parameters with learning rate `lr`, moments zero.
     pub fn new(map: &VarMap, lr: f64) -> Result<Self> {
+        Self::new_filtered(map, lr, |_| true)
+    }
+
+    /// Adam over the parameters of `map` whose names pass `trains`; the others never change.
+    pub fn new_filtered(map: &VarMap, lr: f64, trains: impl Fn(&str) -> bool) -> Result<Self> {
         let mut named: Vec<(String, Var)> = map
             .data()
             .lock()
             .expect("var map poisoned")
             .iter()
-            .filter(|(_, v)| v.dtype().is_float())
+            .filter(|(n, v)| v.dtype().is_float() && trains(n))
             .map(|(n, v)| (n.clone(), v.clone()))
             .collect();
         named.sort_by(|a, b| a.0.cmp(&b.0));

@@ -31,6 +31,12 @@ pub struct GraspHeadConfig {
     pub manifold_dim: usize,
     /// Curvature c of the ball and the sphere.
     pub curvature: f64,
+    /// Jaw width from its own two-layer head (`width.{0,2}`) on the same per-angle features, not
+    /// from the operation head, whose width outputs are then unused (kept so that a checkpoint
+    /// without this head initialises one with it). Sharing the operation head's hidden layer,
+    /// the widths followed the score (correlation 0.98 on the validation's matched grasps).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub width_head: bool,
 }
 
 impl Default for GraspHeadConfig {
@@ -43,6 +49,7 @@ impl Default for GraspHeadConfig {
             samples: 16,
             manifold_dim: 16,
             curvature: 1.0,
+            width_head: false,
         }
     }
 }
@@ -191,6 +198,7 @@ pub struct GraspHeads {
     tol_b: Linear,
     hyperbolic: Linear,
     spherical: Linear,
+    width: Option<(Linear, Linear)>,
 }
 
 /// Operation-head outputs per angle bin: the rotation logit, then score and width per depth.
@@ -217,6 +225,15 @@ impl GraspHeads {
             tol_b: linear(g, DEPTHS_M.len(), vb.pp("tolerance.2"))?,
             hyperbolic: linear(g, cfg.manifold_dim, vb.pp("hyperbolic"))?,
             spherical: linear(g, cfg.manifold_dim, vb.pp("spherical"))?,
+            width: cfg
+                .width_head
+                .then(|| {
+                    Ok::<_, candle_core::Error>((
+                        linear(g * k + c, g, vb.pp("width.0"))?,
+                        linear(g, DEPTHS_M.len(), vb.pp("width.2"))?,
+                    ))
+                })
+                .transpose()?,
         })
     }
 
@@ -248,7 +265,10 @@ impl GraspHeads {
         let ops = self.op_b.forward(&self.op_a.forward(&all)?.relu()?)?; // [M, A, 1 + 2D]
         let angle_logits = ops.narrow(2, 0, 1)?.squeeze(2)?.contiguous()?;
         let score = ops.narrow(2, 1, d)?.contiguous()?;
-        let width = ops.narrow(2, 1 + d, d)?.contiguous()?;
+        let width = match &self.width {
+            Some((a, b)) => b.forward(&a.forward(&all)?.relu()?)?,
+            None => ops.narrow(2, 1 + d, d)?.contiguous()?,
+        };
         let tolerance = self
             .tol_b
             .forward(&self.tol_a.forward(&all)?.relu()?)?

@@ -89,6 +89,30 @@ pub struct TrainConfig {
     /// checkpoint's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<PathBuf>,
+    /// Only the parameters whose names start with one of these train (empty: all); the others keep
+    /// their (e.g. `init`'s) values, so that a new head learns on a frozen branch.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trainable: Vec<String>,
+}
+
+/// Sets every parameter of `map` that `path` holds (of the same shape: else an error) and returns
+/// the names of those it does not hold, which keep their initialisation (a head the file's model
+/// did not have).
+pub fn load_init(map: &VarMap, path: &Path, device: &Device) -> Result<Vec<String>> {
+    let tensors = candle_core::safetensors::load(path, device)?;
+    let mut fresh = Vec::new();
+    let data = map.data().lock().expect("var map poisoned");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        match tensors.get(name) {
+            Some(t) => data[name]
+                .set(t)
+                .map_err(|e| candle_core::Error::Msg(format!("{name}: {e}")))?,
+            None => fresh.push(name.clone()),
+        }
+    }
+    Ok(fresh)
 }
 
 /// A dataset root whose scenes join a run's training frames.
@@ -141,6 +165,7 @@ impl TrainConfig {
             average_decay: Some(crate::ema::DEFAULT_EMA_DECAY),
             extra_data: Vec::new(),
             init: None,
+            trainable: Vec::new(),
         }
     }
 
@@ -431,15 +456,24 @@ pub fn train(
 ) -> Result<TrainReport> {
     let device = compute_device();
     std::fs::create_dir_all(out).map_err(candle_core::Error::wrap)?;
-    let mut map = VarMap::new();
+    let map = VarMap::new();
     let net = GeometricBranch::load(seeded_var_builder(&map, cfg.seed, &device), &cfg.model)?;
     if let Some(init) = &cfg.init {
         // A checkpoint below overwrites these when the run resumes.
-        map.load(init).map_err(|e| {
+        let fresh = load_init(&map, init, &device).map_err(|e| {
             candle_core::Error::Msg(format!("init parameters {}: {e}", init.display()))
         })?;
+        if !fresh.is_empty() {
+            eprintln!(
+                "init {}: not in the file, initialised: {fresh:?}",
+                init.display()
+            );
+        }
     }
-    let mut opt = Adam::new(&map, cfg.lr)?;
+    let trains = |name: &str| {
+        cfg.trainable.is_empty() || cfg.trainable.iter().any(|p| name.starts_with(p.as_str()))
+    };
+    let mut opt = Adam::new_filtered(&map, cfg.lr, trains)?;
     let checkpoint = Checkpoint::new(out);
     let mut state = match resume
         .then(|| checkpoint.load(&map, &mut opt, &device))

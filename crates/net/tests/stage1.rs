@@ -64,17 +64,17 @@ fn stage1_trains_on_a_tiny_benchmark() {
     );
 
     // Every trainable parameter of every configuration gets a finite, non-zero gradient.
-    for (scene_aware, shared, sup) in [
-        (true, 4, Supervision::Graspness),
-        (true, 4, Supervision::Quality),
-        (false, 0, Supervision::Graspness),
+    for (scene_aware, shared, sup, width_head) in [
+        (true, 4, Supervision::Graspness, false),
+        (true, 4, Supervision::Quality, false),
+        (false, 0, Supervision::Graspness, false),
+        (true, 4, Supervision::Quality, true),
     ] {
         let map = VarMap::new();
-        let net = GeometricBranch::load(
-            VarBuilder::from_varmap(&map, DType::F32, &dev),
-            &tiny_model(scene_aware, shared),
-        )
-        .unwrap();
+        let mut model = tiny_model(scene_aware, shared);
+        model.heads.width_head = width_head;
+        let net =
+            GeometricBranch::load(VarBuilder::from_varmap(&map, DType::F32, &dev), &model).unwrap();
         let t = teacher(&reader, &sample, net.cfg.generation.seeds, sup, 7);
         if sup == Supervision::Graspness {
             assert!(t.own_view.iter().any(|&o| o) && t.own_view.iter().any(|&o| !o));
@@ -152,6 +152,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
         average_decay: Some(0.5),
         extra_data: Vec::new(),
         init: None,
+        trainable: Vec::new(),
     };
     let straight = tmp.path().join("straight");
     let report = train(&cfg, &straight, false, &TrainHooks::silent()).unwrap();
@@ -235,6 +236,51 @@ fn stage1_trains_on_a_tiny_benchmark() {
     let from_init = tmp.path().join("from_init");
     train(&init, &from_init, false, &TrainHooks::silent()).unwrap();
     assert!(bytes(&from_init) == bytes(&straight), "starts from init");
+    // A width head added to those parameters, trained alone: it starts from its own
+    // initialisation, moves, and every other parameter stays as it was.
+    let mut widened = tiny_model(true, 4);
+    widened.heads.width_head = true;
+    let head_only = TrainConfig {
+        model: widened,
+        trainable: vec!["heads.width".into()],
+        epochs: 1,
+        validation: None,
+        ..init.clone()
+    };
+    let params = |d: &std::path::Path| {
+        candle_core::safetensors::load(d.join("model.safetensors"), &dev).unwrap()
+    };
+    let (untrained, trained) = (tmp.path().join("head0"), tmp.path().join("head1"));
+    let at_start = TrainConfig {
+        epochs: 0,
+        ..head_only.clone()
+    };
+    train(&at_start, &untrained, false, &TrainHooks::silent()).unwrap();
+    train(&head_only, &trained, false, &TrainHooks::silent()).unwrap();
+    let (base, start, end) = (params(&straight), params(&untrained), params(&trained));
+    let same = |a: &candle_core::Tensor, b: &candle_core::Tensor| {
+        let d: f32 = (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        d == 0.0
+    };
+    let mut heads = 0;
+    for (name, t) in &end {
+        match base.get(name) {
+            Some(b) => assert!(same(t, b), "{name} changed"),
+            None => {
+                assert!(name.starts_with("heads.width."), "{name}");
+                assert!(!same(t, &start[name]), "{name} did not train");
+                heads += 1;
+            }
+        }
+    }
+    assert_eq!(heads, 4, "two layers, weight and bias");
     let other_root = tmp.path().join("other_root");
     std::os::unix::fs::symlink(&data, &other_root).unwrap();
     let more = TrainConfig {
