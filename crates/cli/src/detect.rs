@@ -10,6 +10,7 @@ use mmgrasp_data::image::read_depth;
 use mmgrasp_data::layout::dump_path;
 use mmgrasp_data::{Camera, DataError, GraspNetRoot, Intrinsics};
 use mmgrasp_geometry::workspace::workspace_and_table;
+use mmgrasp_geometry::Point3;
 use mmgrasp_net::validation::{filter_frame_grasps, FrameOptions};
 
 /// Voxel size of the observed cloud the antipodal sampler works on, m.
@@ -46,6 +47,14 @@ pub enum Detector {
         /// before 2026-12-24's later session.
         validation_filters: bool,
     },
+}
+
+/// Every valid pixel of a depth image as a point (camera frame, m).
+fn frame_points(depth: &mmgrasp_data::image::DepthImage, k: &Intrinsics) -> Vec<Point3<f64>> {
+    mmgrasp_data::camera::depth_to_cloud(depth, k, mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect()
 }
 
 /// A frame's depth image and its camera's intrinsics.
@@ -100,14 +109,7 @@ pub fn run_detector(
                 validation_filters,
             } => {
                 let (depth, k) = frame_depth(&ds, s, camera, f)?;
-                let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
-                    &depth,
-                    &k,
-                    mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
-                )
-                .into_iter()
-                .map(|(_, p)| p)
-                .collect();
+                let pts = frame_points(&depth, &k);
                 let model = net.as_ref().expect("loaded above");
                 let frame_seed = seed ^ (u64::from(s) << 16) ^ f as u64;
                 let base = if *validation_filters {
@@ -138,14 +140,7 @@ pub fn run_detector(
                     },
                 );
                 if let Some(margin) = net_filters {
-                    let pts: Vec<_> = mmgrasp_data::camera::depth_to_cloud(
-                        &depth,
-                        &k,
-                        mmgrasp_data::camera::GRASPNET_FACTOR_DEPTH,
-                    )
-                    .into_iter()
-                    .map(|(_, p)| p)
-                    .collect();
+                    let pts = frame_points(&depth, &k);
                     let (ws, table) = workspace_and_table(&pts, frame_seed);
                     let workspace: Vec<_> = ws.iter().map(|&i| pts[i]).collect();
                     let options = FrameOptions {

@@ -594,18 +594,28 @@ pub(crate) mod tests {
         }
     }
 
+    /// An untrained [`tiny_config`] branch, seed 0.
+    pub fn tiny_branch(map: &VarMap, dev: &Device) -> GeometricBranch {
+        GeometricBranch::load(
+            crate::seeded::seeded_var_builder(map, 0, dev),
+            &tiny_config(),
+        )
+        .unwrap()
+    }
+
+    /// A 6 cm square patch of 400 points 0.5 m in front of the camera.
+    fn flat_patch() -> Vec<Point3<f64>> {
+        (0..400)
+            .map(|i| Point3::new((i % 20) as f64 * 0.003, (i / 20) as f64 * 0.003, 0.5))
+            .collect()
+    }
+
     #[test]
     fn more_seeds_at_inference_and_rows_that_clear() {
         let dev = Device::Cpu;
         let map = VarMap::new();
-        let net = GeometricBranch::load(
-            crate::seeded::seeded_var_builder(&map, 0, &dev),
-            &tiny_config(),
-        )
-        .unwrap();
-        let pts: Vec<Point3<f64>> = (0..400)
-            .map(|i| Point3::new((i % 20) as f64 * 0.003, (i / 20) as f64 * 0.003, 0.5))
-            .collect();
+        let net = tiny_branch(&map, &dev);
+        let pts = flat_patch();
         let rows = |n: &GeometricBranch| n.forward(&pts, None, &dev).unwrap().seeds.indices.len();
         let wide = net.with_seeds(48);
         assert_eq!(wide.cfg.generation.seeds, 48);
@@ -637,14 +647,8 @@ pub(crate) mod tests {
     fn untrained_branch_runs_end_to_end_to_grasps() {
         let dev = Device::Cpu;
         let map = VarMap::new();
-        let net = GeometricBranch::load(
-            crate::seeded::seeded_var_builder(&map, 0, &dev),
-            &tiny_config(),
-        )
-        .unwrap();
-        let pts: Vec<Point3<f64>> = (0..400)
-            .map(|i| Point3::new((i % 20) as f64 * 0.003, (i / 20) as f64 * 0.003, 0.5))
-            .collect();
+        let net = tiny_branch(&map, &dev);
+        let pts = flat_patch();
         let fwd = net.forward(&pts, None, &dev).unwrap();
         // At most M seeds (each along views_per_seed views), all among the points the objectness head calls foreground (if any is).
         let m = fwd.seeds.indices.len();

@@ -398,11 +398,7 @@ mod tests {
         }
         let dev = Device::Cpu;
         let map = candle_nn::VarMap::new();
-        let net = GeometricBranch::load(
-            crate::seeded::seeded_var_builder(&map, 0, &dev),
-            &crate::model::tests::tiny_config(),
-        )
-        .unwrap();
+        let net = crate::model::tests::tiny_branch(&map, &dev);
         let options = FrameOptions {
             seeds: Some(64),
             collision_filter: false,
