@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use candle_core::{DType, Device, Result};
+use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use mmgrasp_data::Camera;
 use mmgrasp_geometry::{Point3, Rotation3, Vector3};
@@ -113,6 +113,37 @@ pub fn load_init(map: &VarMap, path: &Path, device: &Device) -> Result<Vec<Strin
         }
     }
     Ok(fresh)
+}
+
+/// Checkpoint prefix of the width head ([`crate::grasp_head::GraspHeadConfig::width_head`]).
+const WIDTH_HEAD: &str = "heads.width.";
+
+/// Sets the width head of `map` to the operation head's hidden layer and width outputs, so that a
+/// model given its own width head starts from the widths it had. False when `map` has no width
+/// head.
+fn width_head_from_operation(map: &VarMap) -> Result<bool> {
+    let data = map.data().lock().expect("var map poisoned");
+    let op = |n: &str| {
+        data.get(n)
+            .map(|v| v.as_tensor().clone())
+            .ok_or_else(|| candle_core::Error::Msg(format!("no {n}")))
+    };
+    let (Some(w0), Some(b0), Some(w2), Some(b2)) = (
+        data.get("heads.width.0.weight"),
+        data.get("heads.width.0.bias"),
+        data.get("heads.width.2.weight"),
+        data.get("heads.width.2.bias"),
+    ) else {
+        return Ok(false);
+    };
+    let d = mmgrasp_geometry::views::DEPTHS_M.len();
+    // The operation head's outputs per angle: the rotation logit, D scores, D widths.
+    let widths = |t: Tensor| t.narrow(0, 1 + d, d)?.contiguous();
+    w0.set(&op("heads.operation.0.weight")?)?;
+    b0.set(&op("heads.operation.0.bias")?)?;
+    w2.set(&widths(op("heads.operation.2.weight")?)?)?;
+    b2.set(&widths(op("heads.operation.2.bias")?)?)?;
+    Ok(true)
 }
 
 /// A dataset root whose scenes join a run's training frames.
@@ -463,11 +494,16 @@ pub fn train(
         let fresh = load_init(&map, init, &device).map_err(|e| {
             candle_core::Error::Msg(format!("init parameters {}: {e}", init.display()))
         })?;
+        let copied = !fresh.is_empty()
+            && fresh.iter().all(|n| n.starts_with(WIDTH_HEAD))
+            && width_head_from_operation(&map)?;
         if !fresh.is_empty() {
-            eprintln!(
-                "init {}: not in the file, initialised: {fresh:?}",
-                init.display()
-            );
+            let how = if copied {
+                "copied from the operation head's hidden layer and width outputs"
+            } else {
+                "initialised"
+            };
+            eprintln!("init {}: not in the file, {how}: {fresh:?}", init.display());
         }
     }
     let trains = |name: &str| {

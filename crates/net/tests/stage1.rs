@@ -236,8 +236,8 @@ fn stage1_trains_on_a_tiny_benchmark() {
     let from_init = tmp.path().join("from_init");
     train(&init, &from_init, false, &TrainHooks::silent()).unwrap();
     assert!(bytes(&from_init) == bytes(&straight), "starts from init");
-    // A width head added to those parameters, trained alone: it starts from its own
-    // initialisation, moves, and every other parameter stays as it was.
+    // A width head added to those parameters, trained alone: it starts from the widths they
+    // gave, moves, and every other parameter stays as it was.
     let mut widened = tiny_model(true, 4);
     widened.heads.width_head = true;
     let head_only = TrainConfig {
@@ -269,6 +269,14 @@ fn stage1_trains_on_a_tiny_benchmark() {
             .unwrap();
         d == 0.0
     };
+    // The new head starts as the operation head's hidden layer and width outputs.
+    assert!(same(
+        &start["heads.width.0.weight"],
+        &base["heads.operation.0.weight"]
+    ));
+    let d = mmgrasp_geometry::views::DEPTHS_M.len();
+    let op_widths = base["heads.operation.2.bias"].narrow(0, 1 + d, d).unwrap();
+    assert!(same(&start["heads.width.2.bias"], &op_widths));
     let mut heads = 0;
     for (name, t) in &end {
         match base.get(name) {
