@@ -101,9 +101,9 @@ impl FrameOptions {
         }
     }
 
-    /// What training's validation runs, unchanged since the first learning curves so that every
-    /// run's curve reads alike: the training's seeds, the jaws as predicted, the filter against
-    /// the workspace crop, no table clearance, NMS first.
+    /// What training's validation runs, as before 2026-12-24's twenty-seventh session, so that
+    /// every run's curve reads alike: the training's seeds, the jaws as predicted, the filter
+    /// against the workspace crop, no table clearance, NMS first.
     pub fn validation(points: usize, seed: u64) -> Self {
         Self {
             width_margin_m: 0.0,
