@@ -21,10 +21,11 @@ pub const ORACLE_PER_OBJECT: usize = 10;
 /// Which detector.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Detector {
-    /// The antipodal sampler on the frame's depth image; with `net_filters` (a width margin), its grasps then pass
-    /// the network's filters of `detect` ([`filter_frame_grasps`] with [`FrameOptions::detect`]:
-    /// the evaluator gripper clear of the table, the widened collision filter against the whole
-    /// cloud, the approach cone), so that the two compare on the same post-processing.
+    /// The antipodal sampler on the frame's depth image; with `net_filters` (a width margin), its
+    /// grasps then pass the network's filters of `detect` ([`filter_frame_grasps`] with
+    /// [`FrameOptions::detect`]: the evaluator gripper clear of the table, the widened collision
+    /// filter against the whole cloud, the approach cone), so that the two compare on the same
+    /// post-processing.
     Antipodal {
         /// Apply the network's filters, with this width margin, m.
         net_filters: Option<f64>,

@@ -96,8 +96,7 @@ pub struct TrainConfig {
 }
 
 /// Sets every parameter of `map` that `path` holds (of the same shape: else an error) and returns
-/// the names of those it does not hold, which keep their initialisation (a head the file's model
-/// did not have).
+/// the names of those it does not hold, which keep their initialisation.
 pub fn load_init(map: &VarMap, path: &Path, device: &Device) -> Result<Vec<String>> {
     let tensors = candle_core::safetensors::load(path, device)?;
     let mut fresh = Vec::new();
@@ -119,31 +118,29 @@ pub fn load_init(map: &VarMap, path: &Path, device: &Device) -> Result<Vec<Strin
 const WIDTH_HEAD: &str = "heads.width.";
 
 /// Sets the width head of `map` to the operation head's hidden layer and width outputs, so that a
-/// model given its own width head starts from the widths it had. False when `map` has no width
-/// head.
-fn width_head_from_operation(map: &VarMap) -> Result<bool> {
+/// model given its own width head starts from the widths it had.
+fn width_head_from_operation(map: &VarMap) -> Result<()> {
     let data = map.data().lock().expect("var map poisoned");
-    let op = |n: &str| {
+    let var = |n: &str| {
         data.get(n)
-            .map(|v| v.as_tensor().clone())
-            .ok_or_else(|| candle_core::Error::Msg(format!("no {n}")))
-    };
-    let (Some(w0), Some(b0), Some(w2), Some(b2)) = (
-        data.get("heads.width.0.weight"),
-        data.get("heads.width.0.bias"),
-        data.get("heads.width.2.weight"),
-        data.get("heads.width.2.bias"),
-    ) else {
-        return Ok(false);
+            .ok_or_else(|| candle_core::Error::Msg(format!("no parameter {n}")))
     };
     let d = mmgrasp_geometry::views::DEPTHS_M.len();
     // The operation head's outputs per angle: the rotation logit, D scores, D widths.
-    let widths = |t: Tensor| t.narrow(0, 1 + d, d)?.contiguous();
-    w0.set(&op("heads.operation.0.weight")?)?;
-    b0.set(&op("heads.operation.0.bias")?)?;
-    w2.set(&widths(op("heads.operation.2.weight")?)?)?;
-    b2.set(&widths(op("heads.operation.2.bias")?)?)?;
-    Ok(true)
+    let widths = |t: &Tensor| t.narrow(0, 1 + d, d)?.contiguous();
+    for part in ["weight", "bias"] {
+        let (from, to) = (
+            format!("heads.operation.0.{part}"),
+            format!("{WIDTH_HEAD}0.{part}"),
+        );
+        var(&to)?.set(var(&from)?.as_tensor())?;
+        let (from, to) = (
+            format!("heads.operation.2.{part}"),
+            format!("{WIDTH_HEAD}2.{part}"),
+        );
+        var(&to)?.set(&widths(var(&from)?.as_tensor())?)?;
+    }
+    Ok(())
 }
 
 /// A dataset root whose scenes join a run's training frames.
@@ -494,16 +491,20 @@ pub fn train(
         let fresh = load_init(&map, init, &device).map_err(|e| {
             candle_core::Error::Msg(format!("init parameters {}: {e}", init.display()))
         })?;
-        let copied = !fresh.is_empty()
-            && fresh.iter().all(|n| n.starts_with(WIDTH_HEAD))
-            && width_head_from_operation(&map)?;
+        // Only a width head the file's model did not have may be missing: it starts from the
+        // widths that model gave. Anything else missing is the wrong file.
+        if fresh.iter().any(|n| !n.starts_with(WIDTH_HEAD)) {
+            return Err(candle_core::Error::Msg(format!(
+                "init parameters {}: it lacks {fresh:?}",
+                init.display()
+            )));
+        }
         if !fresh.is_empty() {
-            let how = if copied {
-                "copied from the operation head's hidden layer and width outputs"
-            } else {
-                "initialised"
-            };
-            eprintln!("init {}: not in the file, {how}: {fresh:?}", init.display());
+            width_head_from_operation(&map)?;
+            eprintln!(
+                "init {}: the width head copied from the operation head's hidden layer and width outputs",
+                init.display()
+            );
         }
     }
     let trains = |name: &str| {

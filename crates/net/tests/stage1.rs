@@ -289,6 +289,27 @@ fn stage1_trains_on_a_tiny_benchmark() {
         }
     }
     assert_eq!(heads, 4, "two layers, weight and bias");
+    // A file that lacks anything else is the wrong file.
+    let partial = tmp.path().join("partial.safetensors");
+    let one: std::collections::HashMap<String, candle_core::Tensor> = base
+        .iter()
+        .filter(|(n, _)| n.starts_with("heads.operation."))
+        .map(|(n, t)| (n.clone(), t.clone()))
+        .collect();
+    candle_core::safetensors::save(&one, &partial).unwrap();
+    let wrong = TrainConfig {
+        init: Some(partial),
+        ..at_start.clone()
+    };
+    let err = train(
+        &wrong,
+        &tmp.path().join("wrong"),
+        false,
+        &TrainHooks::silent(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("lacks"), "{err}");
     let other_root = tmp.path().join("other_root");
     std::os::unix::fs::symlink(&data, &other_root).unwrap();
     let more = TrainConfig {
