@@ -74,6 +74,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         settings: FrameSettings {
             candidates: cfg.model.candidates,
             points: geometric.points,
+            seeds: None,
             image_size: mmgrasp_semantic::samples::IMAGE_INPUT,
             seed: 0,
             colour_split: cfg.model.reasoner.as_ref().and_then(|r| r.colour_split),

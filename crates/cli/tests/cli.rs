@@ -418,6 +418,9 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
         rec.to_str().unwrap(),
         "--demonstrations",
         demos.to_str().unwrap(),
+        // The demonstrations' candidates from 64 seeds, not the model's 256.
+        "--seeds",
+        "64",
     ]);
     let o = mmgrasp(&a);
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -429,7 +432,10 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     assert!(stdout.contains("trials succeeded"), "{stdout}");
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["trials"], 1);
+    assert_eq!(
+        (&summary["trials"], &summary["seeds"]),
+        (&1.into(), &64.into())
+    );
     // Rates with their intervals, all trials and by ambiguity; typed attempt endings.
     let m = &summary["metrics"];
     assert_eq!(m["all"]["success_in_one_action"]["n"], 1);

@@ -39,6 +39,9 @@ pub struct FrameSettings {
     pub candidates: usize,
     /// Points of the geometric branch's input.
     pub points: usize,
+    /// Seeds the geometric branch chooses per frame (`None`: its own, the training's); an
+    /// inference setting, no parameter depends on it ([`GeometricBranch::with_seeds`]).
+    pub seeds: Option<usize>,
     /// Image size the encoder sees (width, height), multiples of 32.
     pub image_size: (usize, usize),
     /// Seed of the point sampling and the table-plane fit.
@@ -157,6 +160,8 @@ pub fn scene_inputs(
     check_cloud(cloud)?;
     let frame = workspace_and_input(cloud, settings.points, settings.seed);
     let (workspace, input) = (frame.workspace, frame.input);
+    let reseeded = settings.seeds.map(|m| geometric.with_seeds(m));
+    let geometric = reseeded.as_ref().unwrap_or(geometric);
     let fwd = geometric.forward(&input, None, device)?;
     let size = (rgb.width, rgb.height);
     let objects = object_inputs(

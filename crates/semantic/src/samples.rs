@@ -327,6 +327,8 @@ fn frame_features(
     let settings = FrameSettings {
         candidates: spec.candidates,
         points: spec.points,
+        // The training's seeds: the features Stage 2 learns from are those it was validated on.
+        seeds: None,
         image_size: spec.image_size,
         seed: frame_seed,
         colour_split: spec.colour_split,

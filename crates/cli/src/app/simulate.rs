@@ -530,6 +530,9 @@ pub struct SimRequest {
     /// mmgrasp's grounder asking unfamiliar names by the nearest training name
     /// ([`Grounder::nearest_names`]).
     pub nearest_names: bool,
+    /// Seeds mmgrasp's geometric branch chooses per frame
+    /// ([`mmgrasp_semantic::pipeline::FrameSettings::seeds`]).
+    pub seeds: Option<usize>,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -555,6 +558,9 @@ pub struct SimSummary {
     pub relations_by_parts: bool,
     /// mmgrasp's unfamiliar names also asked by the nearest training name (others ignore it).
     pub nearest_names: bool,
+    /// mmgrasp's geometric seeds per frame, if not the model's own (others ignore it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<usize>,
     pub trials: u64,
     pub first_seed: u64,
     pub successes: u64,
@@ -595,6 +601,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         g.order = req.candidate_order;
         g.settings.square_up = req.squared_candidates;
         g.settings.execution_risks = req.execution_risks;
+        g.settings.seeds = req.seeds;
         g.exclusivity = req.exclusivity;
         g.relations_by_parts = req.relations_by_parts;
         g.nearest_names = req.nearest_names;
@@ -688,6 +695,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         exclusivity: req.exclusivity,
         relations_by_parts: req.relations_by_parts,
         nearest_names: req.nearest_names,
+        seeds: req.seeds,
         trials: req.trials,
         first_seed: req.seed,
         successes,

@@ -102,6 +102,11 @@ pub struct SimArgs {
     /// (`mmgrasp_semantic::nearest_name`; the default since 2026-12-23).
     #[arg(long)]
     exact_names: bool,
+    /// Seeds the geometric branch chooses per frame for --policy mmgrasp and the demonstrations
+    /// (0: the model's own, the training's 256). `detect` takes 1024 for AP; here 1024 gave the
+    /// same 58 of 100 in one action on seeds 0-99 with the strict protocol (2026-12-24).
+    #[arg(long, default_value_t = 0)]
+    seeds: usize,
 }
 
 /// Runs `mmgrasp sim`.
@@ -125,6 +130,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         exclusivity,
         whole_relations,
         exact_names,
+        seeds,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -165,6 +171,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         exclusivity,
         relations_by_parts: !whole_relations,
         nearest_names: !exact_names,
+        seeds: (seeds > 0).then_some(seeds),
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());
