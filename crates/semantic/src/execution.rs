@@ -4,21 +4,30 @@
 //! first: the evaluator's gripper check sees the closed grasp with 2 cm of finger only, and a
 //! finger or palm that comes down on a neighbour moves it, and the simulation's trial fails.
 //!
-//! Only a sweep into the neighbours' points ranks a candidate behind. Ranking by margins of 5 mm
-//! and 2 cm as well, and by deeper fingers next, moved about as many first attempts from a
-//! success to a miss as it saved from a disturbance (docs/simulation.md, 2026-12-24,
-//! twenty-fifth session).
+//! Next after the sweep comes whether squaring up ([`crate::square_up`]) replaced a candidate on an
+//! object: one that none of its squared-up versions could replace closes where the rotation
+//! head's bins put it, across an edge or a corner (strict protocol, seeds 0-299: in one action
+//! 173 → 176 of 300, 4 trials gained and 1 lost, within noise; docs/simulation.md,
+//! twenty-eighth session).
+//!
+//! Ranking by margins of 5 mm and 2 cm as well, and by deeper fingers next, moved about as many
+//! first attempts from a success to a miss as it saved from a disturbance (docs/simulation.md,
+//! 2026-12-24, twenty-fifth session).
 
 use mmgrasp_geometry::neighbour_clearance::ApproachSweep;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 
 use crate::boxes::ObjectBox;
 
-/// A candidate's risk of failing in execution, lower first.
+/// A candidate's risk of failing in execution, lower first (compared field by field, in order).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
 pub struct ExecutionRisk {
     /// The gripper comes down on another object's points on its way in.
     pub crowds_a_neighbour: bool,
+    /// On an object, but none of its squared-up versions passed the checks
+    /// ([`crate::square_up`]): it closes as the rotation head's 15° bins put it, often across an
+    /// edge or a corner.
+    pub not_squared_up: bool,
 }
 
 impl ExecutionRisk {
@@ -26,17 +35,20 @@ impl ExecutionRisk {
     pub fn of(g: &Grasp, neighbours: &[Point3<f64>], sweep: &ApproachSweep) -> Self {
         Self {
             crowds_a_neighbour: sweep.crowds(g, neighbours, 0.0),
+            not_squared_up: false,
         }
     }
 }
 
 /// For each grasp of `grasps` (in the box `boxes_of` names, whose points index `workspace`), its
-/// risks against the other boxes' points.
+/// risks against the other boxes' points; `squared_up` (empty: not squared up at all) says which
+/// grasps were replaced by a squared-up version.
 pub fn execution_risks(
     grasps: &GraspGroup,
     boxes_of: &[Option<usize>],
     boxes: &[ObjectBox],
     workspace: &[Point3<f64>],
+    squared_up: &[bool],
 ) -> Vec<ExecutionRisk> {
     let sweep = ApproachSweep::default();
     let others = |own: Option<usize>| -> Vec<Point3<f64>> {
@@ -53,10 +65,14 @@ pub fn execution_risks(
         .grasps
         .iter()
         .zip(boxes_of)
-        .map(|(g, &own)| {
+        .enumerate()
+        .map(|(k, (g, &own))| {
             let slot = own.unwrap_or(boxes.len());
             let points = neighbours[slot].get_or_insert_with(|| others(own));
-            ExecutionRisk::of(g, points, &sweep)
+            ExecutionRisk {
+                not_squared_up: own.is_some() && squared_up.get(k) == Some(&false),
+                ..ExecutionRisk::of(g, points, &sweep)
+            }
         })
         .collect()
 }
@@ -104,12 +120,43 @@ mod tests {
         // grasp point (7 cm), 1 cm below the neighbour's top; closing along y the neighbour is
         // 4 cm off the fingers' side and the palm's.
         let grasps = GraspGroup::new(vec![grasp(Vector3::x()), grasp(Vector3::y())]);
-        let risk = |crowds_a_neighbour| ExecutionRisk { crowds_a_neighbour };
-        let r = execution_risks(&grasps, &[Some(0), Some(0)], &boxes, &workspace);
+        let risk = |crowds_a_neighbour| ExecutionRisk {
+            crowds_a_neighbour,
+            not_squared_up: false,
+        };
+        let r = execution_risks(&grasps, &[Some(0), Some(0)], &boxes, &workspace, &[]);
         assert_eq!(r, vec![risk(true), risk(false)]);
         // Counted as grasps on the neighbour, the neighbour is theirs and the post between the
         // fingers is the other object.
-        let own = execution_risks(&grasps, &[Some(1), Some(1)], &boxes, &workspace);
+        let own = execution_risks(&grasps, &[Some(1), Some(1)], &boxes, &workspace, &[]);
         assert_eq!(own, vec![risk(true), risk(true)]);
+    }
+
+    #[test]
+    fn a_grasp_on_an_object_that_no_squared_up_version_replaced_ranks_behind() {
+        let workspace = column([0.0, 0.0], 0.06);
+        let boxes = [the_box(0..workspace.len())];
+        let g = grasp(Vector3::y());
+        let grasps = GraspGroup::new(vec![g, g, g]);
+        // The first was squared up, the second not; the third lies in no box.
+        let r = execution_risks(
+            &grasps,
+            &[Some(0), Some(0), None],
+            &boxes,
+            &workspace,
+            &[true, false, false],
+        );
+        let flags: Vec<bool> = r.iter().map(|r| r.not_squared_up).collect();
+        assert_eq!(flags, vec![false, true, false]);
+        assert!(r[0] < r[1]);
+        // Without squaring up at all, nothing is flagged.
+        let none = execution_risks(&grasps, &[Some(0), Some(0), None], &boxes, &workspace, &[]);
+        assert!(none.iter().all(|r| !r.not_squared_up));
+        // Crowding a neighbour still weighs more than not being squared up.
+        let crowds = ExecutionRisk {
+            crowds_a_neighbour: true,
+            not_squared_up: false,
+        };
+        assert!(r[1] < crowds);
     }
 }

@@ -52,7 +52,7 @@ pub struct FrameSettings {
     /// ([`crate::square_up`]); the policy's inputs stay the geometric branch's grasps.
     pub square_up: bool,
     /// Within each group of the order, the candidates whose gripper would not come down on another
-    /// object's points on its way in first ([`crate::execution`]).
+    /// object's points on its way in first, then those squared up ([`crate::execution`]).
     pub execution_risks: bool,
 }
 
@@ -226,7 +226,7 @@ pub fn scene_inputs(
     }
     let n = cands.grasps.len();
     let mut grasps = cands.grasps;
-    if settings.square_up {
+    let squared_up = if settings.square_up {
         crate::square_up::square_up_candidates(
             &mut grasps,
             &candidate_boxes,
@@ -235,10 +235,18 @@ pub fn scene_inputs(
             cloud,
             frame.table,
             feasible,
-        );
-    }
+        )
+    } else {
+        Vec::new()
+    };
     let risks = if settings.execution_risks {
-        crate::execution::execution_risks(&grasps, &candidate_boxes, &boxes, &workspace)
+        crate::execution::execution_risks(
+            &grasps,
+            &candidate_boxes,
+            &boxes,
+            &workspace,
+            &squared_up,
+        )
     } else {
         Vec::new()
     };

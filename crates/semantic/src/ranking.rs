@@ -156,8 +156,12 @@ mod tests {
         let boxes = [0.18, 0.5, 0.3, 0.02];
         let on = [Some(0), Some(0), Some(1), Some(2)];
         let score = [0.1, 0.05, 0.3, 0.9];
-        let crowded =
-            |c: [bool; 4]| c.map(|crowds_a_neighbour| ExecutionRisk { crowds_a_neighbour });
+        let crowded = |c: [bool; 4]| {
+            c.map(|crowds_a_neighbour| ExecutionRisk {
+                crowds_a_neighbour,
+                not_squared_up: false,
+            })
+        };
         // Candidate 1 keeps clear, 0 and 2 crowd a neighbour: 1 leads its box and the pool, the
         // crowded ones follow by score.
         let crowding = crowded([true, false, true, false]);

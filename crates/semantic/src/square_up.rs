@@ -17,7 +17,7 @@ use crate::boxes::ObjectBox;
 
 /// Replaces each grasp of `grasps` whose box (`boxes_of`, indices into `boxes`, whose points index
 /// `workspace`) is known by its squared-up version where that passes: no collision with `cloud`,
-/// clear of `table`, and `feasible`. Returns how many were replaced.
+/// clear of `table`, and `feasible`. Returns, per grasp, whether it was replaced.
 pub fn square_up_candidates(
     grasps: &mut GraspGroup,
     boxes_of: &[Option<usize>],
@@ -26,7 +26,7 @@ pub fn square_up_candidates(
     cloud: &[Point3<f64>],
     table: Option<Plane>,
     feasible: Option<Feasible>,
-) -> usize {
+) -> Vec<bool> {
     let spec = GripperSpec::default();
     let checker = CollisionCloud::new(cloud, spec);
     let clearance = table.map(TableClearance::new);
@@ -42,14 +42,14 @@ pub fn square_up_candidates(
     };
     // Several candidates share a box: its points are gathered once.
     let mut objects: Vec<Option<Vec<Point3<f64>>>> = vec![None; boxes.len()];
-    let mut replaced = 0;
-    for (g, b) in grasps.grasps.iter_mut().zip(boxes_of) {
+    let mut replaced = vec![false; grasps.len()];
+    for ((g, b), r) in grasps.grasps.iter_mut().zip(boxes_of).zip(&mut replaced) {
         let Some(b) = *b else { continue };
         let object = objects[b]
             .get_or_insert_with(|| boxes[b].points.iter().map(|&j| workspace[j]).collect());
         if let Some(s) = square_ups(g, object, &refinement).into_iter().find(passes) {
             *g = s;
-            replaced += 1;
+            *r = true;
         }
     }
     replaced
@@ -117,7 +117,7 @@ mod tests {
         let object = cube([0.0, 0.0]);
         let boxes = [the_box(object.len())];
         let mut grasps = GraspGroup::new(vec![corner_grasp(); boxes_of.len()]);
-        let n = square_up_candidates(
+        let replaced = square_up_candidates(
             &mut grasps,
             boxes_of,
             &boxes,
@@ -126,7 +126,7 @@ mod tests {
             table(),
             feasible,
         );
-        (n, grasps.grasps)
+        (replaced.iter().filter(|r| **r).count(), grasps.grasps)
     }
 
     #[test]

@@ -77,9 +77,10 @@ pub struct SimArgs {
     unsquared_candidates: bool,
     /// --policy mmgrasp offering its candidates without looking at their sweep: by default, among
     /// the candidates its order puts together, those whose open gripper would come down on another
-    /// object's points are offered last (`mmgrasp_semantic::execution`; the default since
-    /// 2026-12-24: in one action 172 -> 176 of seeds 0-299 with the two reasoners shipped then,
-    /// within noise).
+    /// object's points are offered last, and after them those that squaring up could not replace
+    /// (`mmgrasp_semantic::execution`; the default since 2026-12-24: in one action 172 -> 176 of
+    /// seeds 0-299 with the two reasoners shipped then, within noise; the squared-up ones first
+    /// since the twenty-eighth session).
     #[arg(long)]
     ignore_neighbours: bool,
     /// With --policy oracle: read the objects' labels from this label cache (`data/label-cache`
