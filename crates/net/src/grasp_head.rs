@@ -34,7 +34,7 @@ pub struct GraspHeadConfig {
     /// Jaw width from its own two-layer head (`width.{0,2}`) on the same per-angle features, not
     /// from the operation head, whose width outputs are then unused (kept so that a checkpoint
     /// without this head initialises one with it). Sharing the operation head's hidden layer,
-    /// the widths followed the score (correlation 0.98 on the validation's matched grasps).
+    /// the widths followed the score (correlation 0.999 on the validation's matched grasps).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub width_head: bool,
 }

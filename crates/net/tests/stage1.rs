@@ -301,14 +301,13 @@ fn stage1_trains_on_a_tiny_benchmark() {
         init: Some(partial),
         ..at_start.clone()
     };
-    let err = train(
-        &wrong,
-        &tmp.path().join("wrong"),
-        false,
-        &TrainHooks::silent(),
-    )
-    .unwrap_err()
-    .to_string();
+    // The error of a run that must fail, in its own folder.
+    let failure = |c: &TrainConfig, dir: &str| {
+        train(c, &tmp.path().join(dir), false, &TrainHooks::silent())
+            .unwrap_err()
+            .to_string()
+    };
+    let err = failure(&wrong, "wrong");
     assert!(err.contains("lacks"), "{err}");
     let other_root = tmp.path().join("other_root");
     std::os::unix::fs::symlink(&data, &other_root).unwrap();
@@ -326,14 +325,7 @@ fn stage1_trains_on_a_tiny_benchmark() {
     assert_eq!(read_step_log(&with_more).unwrap().len(), 2 + 2);
     let mut missing = more.clone();
     missing.extra_data[0].scenes = vec![7];
-    let err = train(
-        &missing,
-        &tmp.path().join("missing"),
-        false,
-        &TrainHooks::silent(),
-    )
-    .unwrap_err()
-    .to_string();
+    let err = failure(&missing, "missing");
     assert!(err.contains("other_root"), "{err}");
 
     let net = load_model(&straight.join("model.safetensors"), &cfg.model, &dev).unwrap();

@@ -31,11 +31,17 @@ pub struct ExecutionRisk {
 }
 
 impl ExecutionRisk {
-    /// The risk of `g` against `neighbours` (other objects' points, the grasp's frame).
-    pub fn of(g: &Grasp, neighbours: &[Point3<f64>], sweep: &ApproachSweep) -> Self {
+    /// The risk of `g` against `neighbours` (other objects' points, the grasp's frame), on an
+    /// object where squaring up did not replace it when `not_squared_up`.
+    pub fn of(
+        g: &Grasp,
+        neighbours: &[Point3<f64>],
+        not_squared_up: bool,
+        sweep: &ApproachSweep,
+    ) -> Self {
         Self {
             crowds_a_neighbour: sweep.crowds(g, neighbours, 0.0),
-            not_squared_up: false,
+            not_squared_up,
         }
     }
 }
@@ -69,10 +75,8 @@ pub fn execution_risks(
         .map(|(k, (g, &own))| {
             let slot = own.unwrap_or(boxes.len());
             let points = neighbours[slot].get_or_insert_with(|| others(own));
-            ExecutionRisk {
-                not_squared_up: own.is_some() && squared_up.get(k) == Some(&false),
-                ..ExecutionRisk::of(g, points, &sweep)
-            }
+            let not_squared_up = own.is_some() && squared_up.get(k) == Some(&false);
+            ExecutionRisk::of(g, points, not_squared_up, &sweep)
         })
         .collect()
 }
