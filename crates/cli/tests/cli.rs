@@ -543,7 +543,7 @@ fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
     let (summary, trial) = run(&tmp.path().join("a"));
     assert_eq!(summary["policy"], "mmgrasp");
     assert_eq!(summary["planned_candidates"], true);
-    assert_eq!(summary["candidate_order"], "likely-boxes-by-score");
+    assert_eq!(summary["candidate_order"], "likely-boxes-by-hold");
     assert_eq!(summary["trials"], 1);
     // Every action aimed at an object of the scene.
     let ids: Vec<&serde_json::Value> = trial["object_ids"].as_array().unwrap().iter().collect();

@@ -24,6 +24,7 @@ pub mod contact;
 pub mod error;
 pub mod force_closure;
 pub mod grasp;
+pub mod grip;
 pub mod gripper;
 pub mod gripper_mesh;
 pub mod gripper_spec;

@@ -14,7 +14,9 @@
 //! first attempts from a success to a miss as it saved from a disturbance (docs/simulation.md,
 //! 2026-12-24, twenty-fifth session).
 
+use mmgrasp_geometry::grip::GripFeatures;
 use mmgrasp_geometry::neighbour_clearance::ApproachSweep;
+use mmgrasp_geometry::workspace::Plane;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 
 use crate::boxes::ObjectBox;
@@ -77,6 +79,37 @@ pub fn execution_risks(
             let points = neighbours[slot].get_or_insert_with(|| others(own));
             let not_squared_up = own.is_some() && squared_up.get(k) == Some(&false);
             ExecutionRisk::of(g, points, not_squared_up, &sweep)
+        })
+        .collect()
+}
+
+/// Object points farther than this from a grasp point lie outside its opened gripper, m (6 cm of
+/// finger back along the approach, 6 cm of half opening, 1 cm of finger height: 8.6 cm).
+const GRIP_REACH_M: f64 = 0.09;
+
+/// For each grasp of `grasps`, what the camera shows between its fingers
+/// ([`GripFeatures::of`]) among the boxes' points (objects, the table removed; they index
+/// `workspace`).
+pub fn grip_features(
+    grasps: &GraspGroup,
+    boxes: &[ObjectBox],
+    workspace: &[Point3<f64>],
+    table: &Plane,
+) -> Vec<GripFeatures> {
+    let objects: Vec<Point3<f64>> = boxes
+        .iter()
+        .flat_map(|b| b.points.iter().map(|&j| workspace[j]))
+        .collect();
+    grasps
+        .grasps
+        .iter()
+        .map(|g| {
+            let near: Vec<Point3<f64>> = objects
+                .iter()
+                .copied()
+                .filter(|p| (p - g.translation).norm() < GRIP_REACH_M)
+                .collect();
+            GripFeatures::of(g, &near, table)
         })
         .collect()
 }

@@ -22,6 +22,7 @@ pub mod execution;
 pub mod feature_file;
 pub mod grounding;
 pub mod grounding_set;
+pub mod hold;
 pub mod image_encoder;
 pub mod nearest_name;
 pub mod objects;

@@ -22,6 +22,7 @@ use crate::nearest_name::NearestName;
 use crate::objects::object_inputs;
 use crate::reference::ReferenceFrame;
 use crate::text::TextEncoder;
+use mmgrasp_geometry::grip::GripFeatures;
 
 /// Half-size (pixels) of the square patch whose mean colour describes a candidate.
 pub const PATCH_RADIUS_PX: i64 = 6;
@@ -80,6 +81,9 @@ pub struct SceneInputs {
     /// With [`FrameSettings::execution_risks`], each candidate's ([`crate::execution`]); else
     /// empty.
     pub risks: Vec<ExecutionRisk>,
+    /// With [`FrameSettings::execution_risks`] and a table found, what the camera shows between
+    /// each candidate's fingers ([`mmgrasp_geometry::grip`]); else empty.
+    pub grips: Vec<GripFeatures>,
     /// Image tokens `[h·w, 1280]` and the map's (rows, columns).
     pub image: Tensor,
     pub grid: (usize, usize),
@@ -250,6 +254,12 @@ pub fn scene_inputs(
     } else {
         Vec::new()
     };
+    let grips = match frame.table {
+        Some(table) if settings.execution_risks => {
+            crate::execution::grip_features(&grasps, &boxes, &workspace, &table)
+        }
+        _ => Vec::new(),
+    };
     let box_rows: Vec<f32> = boxes.iter().flat_map(|b| b.features(size)).collect();
     let x = image.input_resized(rgb, settings.image_size.0, settings.image_size.1)?;
     let f = image.features(&x)?;
@@ -265,6 +275,7 @@ pub fn scene_inputs(
         geometry: Tensor::from_vec(geometry, (n, CANDIDATE_GEOMETRY), device)?,
         candidate_boxes,
         risks,
+        grips,
         image: f.tokens.squeeze(0)?,
         grid: (gh, gw),
     })
@@ -281,6 +292,10 @@ pub struct RankedGrasp {
     pub geometric_rank: usize,
     /// The object box it lies in.
     pub object: Option<usize>,
+    /// With [`FrameSettings::execution_risks`], its risk in execution ([`crate::execution`]).
+    pub risk: Option<ExecutionRisk>,
+    /// With [`SceneInputs::grips`], what the camera shows between its fingers.
+    pub grip: Option<GripFeatures>,
 }
 
 /// What an instruction-conditioned prediction returns.
@@ -375,6 +390,10 @@ pub enum CandidateOrder {
     /// most probable one, best geometric score first, then box first
     /// ([`crate::ranking::likely_boxes_by_score`]; box first without a grounding head).
     LikelyBoxesByScore,
+    /// As [`Self::LikelyBoxesByScore`], the likely boxes' candidates by the hold model's
+    /// probability ([`crate::hold`]) instead of the geometric score, when the frame has their
+    /// grip measures ([`SceneInputs::grips`]).
+    LikelyBoxesByHold,
 }
 
 impl Grounder {
@@ -525,20 +544,31 @@ impl Grounder {
                 &x.risks,
             ),
             CandidateOrder::Policy => crate::ranking::by_policy(&p),
-            CandidateOrder::LikelyBoxesByScore => match box_probability.as_deref() {
-                Some(b) => {
-                    let score: Vec<f64> = x.grasps.grasps.iter().map(|g| g.score).collect();
-                    crate::ranking::likely_boxes_by_score(
-                        &p,
-                        b,
-                        &x.candidate_boxes,
-                        &score,
-                        &x.risks,
-                        crate::ranking::LIKELY_BOX_FRACTION,
-                    )
+            CandidateOrder::LikelyBoxesByScore | CandidateOrder::LikelyBoxesByHold => {
+                match box_probability.as_deref() {
+                    Some(b) => {
+                        let by_hold = self.order == CandidateOrder::LikelyBoxesByHold
+                            && x.grips.len() == x.grasps.grasps.len();
+                        let score: Vec<f64> = if by_hold {
+                            x.grips
+                                .iter()
+                                .map(|f| crate::hold::FITTED.logit(f))
+                                .collect()
+                        } else {
+                            x.grasps.grasps.iter().map(|g| g.score).collect()
+                        };
+                        crate::ranking::likely_boxes_by_score(
+                            &p,
+                            b,
+                            &x.candidate_boxes,
+                            &score,
+                            &x.risks,
+                            crate::ranking::LIKELY_BOX_FRACTION,
+                        )
+                    }
+                    None => crate::ranking::by_policy(&p),
                 }
-                None => crate::ranking::by_policy(&p),
-            },
+            }
         };
         let ranked: Vec<RankedGrasp> = order
             .into_iter()
@@ -547,6 +577,8 @@ impl Grounder {
                 probability: f64::from(p[i]),
                 geometric_rank: i,
                 object: x.candidate_boxes[i],
+                risk: x.risks.get(i).copied(),
+                grip: x.grips.get(i).copied(),
             })
             .collect();
         // Row 0 of the head's softmax is "none"; the boxes follow.

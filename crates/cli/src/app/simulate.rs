@@ -151,6 +151,9 @@ impl Policy for MmgraspPolicy {
                 }
                 if self.rehearse {
                     rehearse_each(d, &g, cam.pose, self.trial);
+                    if let Ok(dir) = std::env::var("MMGRASP_SIM_REHEARSE_CLOUDS") {
+                        dump_cloud_near(d, &g, cam.pose, self.trial, Path::new(&dir));
+                    }
                 }
                 // "Not found": no grasp to try.
                 if g.not_found {
@@ -190,6 +193,9 @@ fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f
             serde_json::json!({
                 "rank": rank,
                 "object": r.object,
+                "crowds_a_neighbour": r.risk.map(|k| k.crowds_a_neighbour),
+                "not_squared_up": r.risk.map(|k| k.not_squared_up),
+                "grip": r.grip.map(|f| f.as_array()),
                 "probability": r.probability,
                 "geometric_rank": r.geometric_rank,
                 "score": b.score,
@@ -219,6 +225,42 @@ fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f
             "candidates": candidates,
         })
     );
+}
+
+/// `MMGRASP_SIM_REHEARSE_CLOUDS=DIR`: the front camera's points within 15 cm of a candidate
+/// (base frame, m) and the object each shows (label image, 0 = none), `[N, 4]` f32, written to
+/// `DIR/trial_NNNN.npy` beside the rehearsal lines, so that the candidates' geometry can be read
+/// offline against how they ended.
+fn dump_cloud_near(
+    d: &Decision,
+    g: &GroundedGrasps,
+    base_from_camera: Isometry3<f64>,
+    trial: u64,
+    dir: &Path,
+) {
+    const NEAR_M: f64 = 0.15;
+    let (_, frame) = d.observation.front();
+    let centres: Vec<Point3<f64>> = g
+        .ranked
+        .iter()
+        .map(|r| r.grasp.transformed(&base_from_camera).translation)
+        .collect();
+    let rows: Vec<[f32; 4]> = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
+        .into_iter()
+        .map(|(i, p)| (base_from_camera * p, frame.label.data[i]))
+        .filter(|(p, _)| centres.iter().any(|c| (p - c).norm() < NEAR_M))
+        .map(|(p, l)| [p.x as f32, p.y as f32, p.z as f32, f32::from(l)])
+        .collect();
+    let array =
+        ndarray::Array2::from_shape_vec((rows.len(), 4), rows.into_iter().flatten().collect())
+            .expect("rows of four");
+    let path = dir.join(format!("trial_{trial:04}.npy"));
+    if let Err(e) = std::fs::create_dir_all(dir)
+        .map_err(anyhow::Error::from)
+        .and_then(|()| ndarray_npy::write_npy(&path, &array).map_err(anyhow::Error::from))
+    {
+        tracing::warn!("{}: {e:#}", path.display());
+    }
 }
 
 /// Colour words and the rule that picks an object box for other keywords.

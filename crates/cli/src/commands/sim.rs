@@ -23,6 +23,9 @@ enum OrderArg {
     /// objects the instruction may mean, pieces of one object), best geometric score first; then
     /// box first.
     LikelyBoxesByScore,
+    /// As likely-boxes-by-score, the likely boxes' candidates by the hold model's probability
+    /// (what the camera shows between the fingers, fitted to rehearsals on seeds 1000-1499).
+    LikelyBoxesByHold,
 }
 
 /// The arguments of `mmgrasp sim`.
@@ -61,9 +64,11 @@ pub struct SimArgs {
     /// strict figures too); strict: one attempt, nothing removed.
     #[arg(long, value_enum, default_value = "seed")]
     protocol: ProtocolArg,
-    /// The order in which --policy mmgrasp tries its candidates (likely-boxes-by-score since
-    /// 2026-12-23: in one action 149 -> 161 of seeds 0-299, first choice on a correct object 244 -> 238).
-    #[arg(long, value_enum, default_value = "likely-boxes-by-score")]
+    /// The order in which --policy mmgrasp tries its candidates (likely-boxes-by-hold since
+    /// 2026-12-24, twenty-ninth session: in one action on fresh seeds 2000-2199 97 -> 105 of 200,
+    /// 10 trials gained and 2 lost; level on seeds 0-299, 176 and 176; likely-boxes-by-score since
+    /// 2026-12-23).
+    #[arg(long, value_enum, default_value = "likely-boxes-by-hold")]
     candidate_order: OrderArg,
     /// --policy mmgrasp without the arm's planner choosing among each object's candidates (by
     /// default each object's are its best that the planner accepts; before 2026-12-20 its best
@@ -163,6 +168,9 @@ pub fn run(args: SimArgs) -> Result<()> {
             OrderArg::Policy => mmgrasp_semantic::pipeline::CandidateOrder::Policy,
             OrderArg::LikelyBoxesByScore => {
                 mmgrasp_semantic::pipeline::CandidateOrder::LikelyBoxesByScore
+            }
+            OrderArg::LikelyBoxesByHold => {
+                mmgrasp_semantic::pipeline::CandidateOrder::LikelyBoxesByHold
             }
         },
         planned_candidates: !unplanned_candidates,
