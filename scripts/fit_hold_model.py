@@ -14,13 +14,24 @@ success in one action, read from the rehearsals (the rehearsal of the first cand
 plan is that trial's attempt).
 
     python3 scripts/fit_hold_model.py RUN/reh-1000.log RUN/reh-1100.log ...
+    python3 scripts/fit_hold_model.py data/rehearsals/strict-seeds-1*.log.gz   # the shipped fit
+
+(a log may be gzipped; data/rehearsals holds the rehearsal lines of seeds 1000-1499 that FITTED
+was fitted to).
 
 Needs numpy only.
 """
+import gzip
 import json
 import sys
+from collections import namedtuple
 
 import numpy as np
+
+# One candidate: its grip measures, whether it held, whether the arm could plan it, whether it
+# aims at a correct object, whether it lies on a likely box, its rank as run, its decision, and its
+# execution risks (crowds a neighbour, not squared up).
+Row = namedtuple("Row", "grip holds planned on_target likely rank decision risk")
 
 L2_CHOICES = (1.0, 10.0, 100.0, 1000.0)
 LIKELY_BOX_FRACTION = 0.1  # crate::ranking::LIKELY_BOX_FRACTION
@@ -40,13 +51,12 @@ def holds(c):
 
 
 def decisions(path):
-    for line in open(path):
-        if line.startswith("rehearse "):
-            yield json.loads(line[len("rehearse "):])
+    with (gzip.open(path, "rt") if path.endswith(".gz") else open(path)) as lines:
+        yield from (json.loads(line[len("rehearse "):]) for line in lines if line.startswith("rehearse "))
 
 
 def rows_of(paths):
-    """(features, holds, planned, on_target, likely, rank, decision index, risk) per candidate."""
+    """A `Row` per candidate with grip measures."""
     out, d = [], 0
     for path in paths:
         for r in decisions(path):
@@ -57,15 +67,15 @@ def rows_of(paths):
                     continue
                 likely = c["object"] is not None and p[c["object"]] >= LIKELY_BOX_FRACTION * top
                 risk = (bool(c["crowds_a_neighbour"]), bool(c["not_squared_up"]))
-                out.append((c["grip"], holds(c), c["attempt"] is not None, c["on_target"], likely, c["rank"], d, risk))
+                out.append(Row(c["grip"], holds(c), c["attempt"] is not None, c["on_target"], likely, c["rank"], d, risk))
             d += 1
     return out
 
 
 def fit(rows, l2):
-    planned = [r for r in rows if r[2]]
-    x = np.array([r[0] for r in planned], float)
-    y = np.array([r[1] for r in planned], float)
+    planned = [r for r in rows if r.planned]
+    x = np.array([r.grip for r in planned], float)
+    y = np.array([r.holds for r in planned], float)
     mean, scale = x.mean(0), x.std(0)
     scale[scale < 1e-9] = 1.0
     z = np.c_[(x - mean) / scale, np.ones(len(x))]
@@ -91,21 +101,21 @@ def first_that_works(rows, model):
     """Decisions whose first plannable candidate holds on a correct object: (as run, by the model)."""
     by = {}
     for r in rows:
-        by.setdefault(r[6], []).append(r)
+        by.setdefault(r.decision, []).append(r)
+
+    def works(order):
+        first = next((r for r in order if r.planned), None)
+        return first is not None and first.holds and first.on_target
+
     run = ordered = 0
     for cs in by.values():
-        cs.sort(key=lambda r: r[5])
-        pool = [r for r in cs if r[4]]
-        rest = [r for r in cs if not r[4]]
+        cs.sort(key=lambda r: r.rank)
+        pool = [r for r in cs if r.likely]
+        rest = [r for r in cs if not r.likely]
         # crate::ranking::likely_boxes_by_score: the execution risks first, then the model.
-        pool_by_model = sorted(pool, key=lambda r: (r[7], -logit(model, r[0])))
-        for order, count in ((cs, "run"), (pool_by_model + rest, "model")):
-            first = next((r for r in order if r[2]), None)
-            if first is not None and first[1] and first[3]:
-                if count == "run":
-                    run += 1
-                else:
-                    ordered += 1
+        pool_by_model = sorted(pool, key=lambda r: (r.risk, -logit(model, r.grip)))
+        run += works(cs)
+        ordered += works(pool_by_model + rest)
     return run, ordered, len(by)
 
 

@@ -33,11 +33,12 @@ impl HoldModel {
     }
 }
 
-/// Fitted by `python3 scripts/fit_hold_model.py` on the rehearsals of seeds 1000-1499 (strict
-/// protocol, the shipped branch; 500 decisions, 11 761 candidates, 5 985 of which held), with the
-/// regularisation (L2 1000 on the standardised weights) that put the most first candidates that
-/// work first when each block of 100 seeds was left out of the fit: 280 of 500, against 255 in
-/// the order by geometric score (docs/simulation.md, twenty-ninth session).
+/// Fitted by `python3 scripts/fit_hold_model.py data/rehearsals/strict-seeds-1*.log.gz`, the
+/// rehearsal lines of seeds 1000-1499 (strict protocol, the shipped branch; 500 decisions, 11 761
+/// candidates, 5 985 of which held), with the regularisation (L2 1000 on the standardised
+/// weights) that put the most first candidates that work first when each block of 100 seeds was
+/// left out of the fit: 280 of 500, against 255 in the order by geometric score
+/// (docs/simulation.md, twenty-ninth session).
 pub const FITTED: HoldModel = HoldModel {
     mean: [
         1.519257e-01,
