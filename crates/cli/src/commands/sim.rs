@@ -65,8 +65,8 @@ pub struct SimArgs {
     #[arg(long, value_enum, default_value = "seed")]
     protocol: ProtocolArg,
     /// The order in which --policy mmgrasp tries its candidates (likely-boxes-by-hold since
-    /// 2026-12-24, twenty-ninth session: in one action on fresh seeds 2000-2199 97 -> 105 of 200,
-    /// 10 trials gained and 2 lost; level on seeds 0-299, 176 and 176; likely-boxes-by-score since
+    /// 2026-12-24, twenty-ninth session: in one action on fresh seeds 2000-2299 150 -> 160 of 300,
+    /// 14 trials gained and 4 lost; level on seeds 0-299, 176 and 176; likely-boxes-by-score since
     /// 2026-12-23).
     #[arg(long, value_enum, default_value = "likely-boxes-by-hold")]
     candidate_order: OrderArg,
