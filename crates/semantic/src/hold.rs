@@ -1,9 +1,9 @@
 //! The hold model: how likely a candidate is to lift its object, keep it and move nothing else,
 //! from what the camera shows between its fingers ([`GripFeatures`]) and the geometric branch's
 //! score. A logistic regression on the standardised measures, fitted to the simulation's
-//! rehearsals (every candidate of a decision tried in a copy of the world) on seeds that no
-//! reported figure uses, by `scripts/fit_hold_model.py` (docs/simulation.md, twenty-ninth
-//! session). The order [`crate::pipeline::CandidateOrder::LikelyBoxesByHold`] offers the likely
+//! rehearsals (every candidate of a decision tried in a copy of the world) on seeds 1000-1499,
+//! apart from the trials it is judged on (0-299, 2000-2299), by `scripts/fit_hold_model.py`
+//! (docs/simulation.md, twenty-ninth session). The order [`crate::pipeline::CandidateOrder::LikelyBoxesByHold`] offers the likely
 //! boxes' candidates by it.
 
 use mmgrasp_geometry::grip::{GripFeatures, GRIP_FEATURES};
