@@ -85,7 +85,8 @@ pub struct SimArgs {
     /// object's points are offered last, and after them those that squaring up could not replace
     /// (`mmgrasp_semantic::execution`; the default since 2026-12-24: in one action 172 -> 176 of
     /// seeds 0-299 with the two reasoners shipped then, within noise; the squared-up ones first
-    /// since the twenty-eighth session).
+    /// since the twenty-eighth session). The grip measures are taken with the risks, so with this
+    /// flag the hold order ranks by the geometric score.
     #[arg(long)]
     ignore_neighbours: bool,
     /// With --policy oracle: read the objects' labels from this label cache (`data/label-cache`
