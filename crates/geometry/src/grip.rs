@@ -8,12 +8,11 @@
 
 use nalgebra::{Point3, Vector3};
 
+use crate::gripper_spec::GripperSpec;
 use crate::table_clearance::{FINGER_LENGTH_M, OPENING_MARGIN_M};
 use crate::workspace::Plane;
 use crate::Grasp;
 
-/// Finger extent along the gripper's height axis (z), m (the simulator's fingers).
-pub const FINGER_HEIGHT_M: f64 = 0.02;
 /// Points within this distance of the outermost point on a side, along the closing axis, are where
 /// that side's pad lands, m.
 pub const PAD_BAND_M: f64 = 0.006;
@@ -56,8 +55,10 @@ pub struct GripFeatures {
 
 impl GripFeatures {
     /// The measures of `g` among `points` (object points, the table removed; the grasp's frame),
-    /// `table` giving "up" (its normal) and heights.
+    /// `table` giving "up" (its normal) and heights; the fingers are the default gripper's
+    /// ([`GripperSpec`], the simulator's: 2 cm along the height axis).
     pub fn of(g: &Grasp, points: &[Point3<f64>], table: &Plane) -> Self {
+        let finger_height = GripperSpec::default().finger_height_m;
         let up: Vector3<f64> = table.normal.into_inner();
         let (approach, closing) = (g.approach(), g.closing_axis());
         let height_axis = approach.cross(&closing);
@@ -69,7 +70,7 @@ impl GripFeatures {
                 [r.dot(&approach), r.dot(&closing), r.dot(&height_axis)]
             })
             .filter(|[x, y, z]| {
-                z.abs() < FINGER_HEIGHT_M / 2.0
+                z.abs() < finger_height / 2.0
                     && *x > g.depth - FINGER_LENGTH_M
                     && *x < g.depth
                     && y.abs() < half_open
@@ -209,7 +210,7 @@ mod tests {
         assert!((square.span - 0.04).abs() < 1e-9, "{square:?}");
         assert!((square.fill - 0.8).abs() < 1e-6);
         assert!(
-            (square.pad_z - FINGER_HEIGHT_M).abs() < 0.0041,
+            (square.pad_z - GripperSpec::default().finger_height_m).abs() < 0.0041,
             "{square:?}"
         );
         assert!(square.pad_x > 0.015, "{square:?}");

@@ -397,6 +397,20 @@ pub enum CandidateOrder {
 }
 
 impl Grounder {
+    /// What the likely boxes' pool is ranked by: the hold model's log-odds with
+    /// [`CandidateOrder::LikelyBoxesByHold`] when the frame has every candidate's grip measures,
+    /// else the geometric score.
+    fn pool_scores(&self, x: &SceneInputs) -> Vec<f64> {
+        if self.order == CandidateOrder::LikelyBoxesByHold && x.grips.len() == x.grasps.len() {
+            x.grips
+                .iter()
+                .map(|f| crate::hold::FITTED.logit(f))
+                .collect()
+        } else {
+            x.grasps.grasps.iter().map(|g| g.score).collect()
+        }
+    }
+
     /// Grasps for `instruction` on a cloud (camera frame, m) and its RGB image; `reference` is the
     /// robot's base frame that "left of" refers to (None: the camera's view).
     pub fn predict(
@@ -546,26 +560,14 @@ impl Grounder {
             CandidateOrder::Policy => crate::ranking::by_policy(&p),
             CandidateOrder::LikelyBoxesByScore | CandidateOrder::LikelyBoxesByHold => {
                 match box_probability.as_deref() {
-                    Some(b) => {
-                        let by_hold = self.order == CandidateOrder::LikelyBoxesByHold
-                            && x.grips.len() == x.grasps.grasps.len();
-                        let score: Vec<f64> = if by_hold {
-                            x.grips
-                                .iter()
-                                .map(|f| crate::hold::FITTED.logit(f))
-                                .collect()
-                        } else {
-                            x.grasps.grasps.iter().map(|g| g.score).collect()
-                        };
-                        crate::ranking::likely_boxes_by_score(
-                            &p,
-                            b,
-                            &x.candidate_boxes,
-                            &score,
-                            &x.risks,
-                            crate::ranking::LIKELY_BOX_FRACTION,
-                        )
-                    }
+                    Some(b) => crate::ranking::likely_boxes_by_score(
+                        &p,
+                        b,
+                        &x.candidate_boxes,
+                        &self.pool_scores(x),
+                        &x.risks,
+                        crate::ranking::LIKELY_BOX_FRACTION,
+                    ),
                     None => crate::ranking::by_policy(&p),
                 }
             }
