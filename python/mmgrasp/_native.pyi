@@ -56,6 +56,9 @@ class GraspResult:
     def not_found(self) -> Optional[bool]:
         """With an instruction: True when no object in view fits it (then no grasp is returned)."""
     @property
+    def ungraspable(self) -> Optional[bool]:
+        """With an instruction: True when the object it most likely means has no candidate grasp (then no grasp is returned)."""
+    @property
     def found(self) -> Optional[bool]:
         """With an instruction: whether its object was found and grasped; else None."""
     @property

@@ -192,6 +192,18 @@ impl GraspResult {
             .map(|i| i.not_found)
     }
 
+    /// With an instruction: whether the object it most likely means has no candidate grasp (a
+    /// plate lying flat): then no grasp is returned and `chosen_object` is that object. None
+    /// without one.
+    #[getter]
+    fn ungraspable(&self) -> Option<bool> {
+        self.prediction
+            .report
+            .instruction
+            .as_ref()
+            .map(|i| i.ungraspable)
+    }
+
     /// With an instruction: its words the text encoder's vocabulary does not know.
     #[getter]
     fn unknown_words(&self) -> Vec<String> {

@@ -147,6 +147,12 @@ def test_not_found_is_an_answer_without_grasps(predictor, sample, tmp_path):
     shipped = ask(predictor, "give me the banana")
     assert shipped.not_found is False and len(shipped) > 0
     assert shipped.none_probability == pytest.approx(absent.none_probability)
+    # The blue plate lies flat under the pink can: found, but no grasp on it, and none elsewhere.
+    plate = ask(predictor, "give me the blue plate")
+    assert plate.ungraspable is True and len(plate) == 0 and plate.found is False
+    assert plate.chosen_object is not None
+    assert any("no grasp returned" in w for w in plate.warnings)
+    assert present.ungraspable is False
     # Without an instruction there is nothing to find.
     plain = ask(predictor, None)
-    assert plain.not_found is None and plain.none_probability is None
+    assert plain.not_found is None and plain.none_probability is None and plain.ungraspable is None

@@ -93,6 +93,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         relations_by_parts: true,
         nearest_names: true,
         name_vectors: Default::default(),
+        colours: true,
     })
 }
 
@@ -111,6 +112,12 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
             "warning: the text encoder does not know {:?} (split into word pieces)",
             g.unknown_words
         );
+    }
+    if g.nothing_to_ground {
+        println!(
+            "{instruction:?} → not found: it names no object, class, use, colour or shape the instruction models know; no grasp chosen"
+        );
+        return;
     }
     if g.not_found {
         println!(

@@ -286,6 +286,23 @@ fn summary(
         r.elapsed_ms,
         r.frame
     )?;
+    if let Some((i, Some(c))) = r
+        .instruction
+        .as_ref()
+        .filter(|i| i.ungraspable)
+        .map(|i| (i, i.object_centroid_m))
+    {
+        writeln!(
+            out,
+            "{:?} → object {} at ({:.3}, {:.3}, {:.3}) m, of {} found: no grasp on it",
+            i.text,
+            i.object_index.unwrap_or_default(),
+            c[0],
+            c[1],
+            c[2],
+            i.objects_found
+        )?;
+    }
     if let (Some(i), Some(best)) = (&r.instruction, r.grasps.first()) {
         let [x, y, z] = best.position_m;
         writeln!(

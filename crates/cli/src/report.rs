@@ -60,6 +60,17 @@ pub struct InstructionOut {
     /// of none reached the model's threshold), so no grasp is returned.
     #[serde(default)]
     pub not_found: bool,
+    /// The object the instruction most likely means (probability at least
+    /// `UNGRASPABLE_MIN_PROBABILITY`, 0.5) has no candidate grasp, a plate lying flat for one: no
+    /// grasp is returned, since one on another object is not what was asked. `object_index` is
+    /// that object.
+    #[serde(default)]
+    pub ungraspable: bool,
+    /// "Not found" because the instruction names nothing the instruction models could ground:
+    /// no noun phrase and no word of a name, class, affordance, colour or shape ("xyzzy
+    /// frobnicate"), whatever the threshold.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub nothing_to_ground: bool,
     /// The object reasoner's probability that no object fits (absent with the first design's head).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub none_probability: Option<f64>,
@@ -74,6 +85,10 @@ pub struct InstructionOut {
     /// `phrase`, the `name` it is nearest, the `label` asked and their `similarity`.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub nearest_name: Option<mmgrasp_semantic::nearest_name::NearestName>,
+    /// The target's colour word, also asked by itself: the `colour` and the instruction `asked`
+    /// ("grasp a white object"), whose answer weighted the objects' probabilities.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub colour: Option<mmgrasp_semantic::colours::ColourPart>,
 }
 
 /// One object box found in the frame, as the grounding saw it.
@@ -89,6 +104,9 @@ pub struct FoundObjectOut {
     pub probability: Option<f64>,
     /// Candidate grasps the geometric branch offered on it (before the gripper's checks).
     pub candidates: usize,
+    /// With a segmentation map: the label most of its points lie on (none: background).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub segment: Option<u8>,
 }
 
 /// What was read.

@@ -978,22 +978,76 @@ fn predict_writes_only_what_was_asked() {
         .is_empty());
 }
 
+/// docs/sample's answers that are no grasp: the blue plate lies flat under the pink can, so it is
+/// found with no grasp on it (and none on another object is returned); nonsense names nothing
+/// to ground and is "not found" although the shipped threshold is off. With the segmentation
+/// every object reports the label it lies on.
+#[test]
+fn sample_answers_without_a_grasp_name_why() {
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let ask = |text: &str| -> serde_json::Value {
+        let o = mmgrasp(&[
+            "predict",
+            "--rgbd",
+            sample.to_str().unwrap(),
+            "--segmentation",
+            sample.join("label.png").to_str().unwrap(),
+            "--text",
+            text,
+            "--json",
+            "-",
+        ]);
+        assert!(
+            o.status.success(),
+            "{text}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let warned = |r: &serde_json::Value, what: &str| {
+        r["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str().unwrap().contains(what))
+    };
+    // docs/sample/objects.json: the blue plate is label 34.
+    let plate = ask("give me the blue plate");
+    let i = &plate["instruction"];
+    assert_eq!(i["ungraspable"], true, "{i}");
+    assert_eq!(i["not_found"], false);
+    assert!(plate["grasps"].as_array().unwrap().is_empty());
+    let chosen = i["object_index"].as_u64().unwrap() as usize;
+    assert_eq!(i["objects"][chosen]["segment"], 34);
+    assert_eq!(i["objects"][chosen]["candidates"], 0);
+    assert!(warned(&plate, "no grasp returned"), "{plate}");
+    let nonsense = ask("xyzzy frobnicate");
+    let i = &nonsense["instruction"];
+    assert_eq!(i["not_found"], true, "{i}");
+    assert_eq!(i["nothing_to_ground"], true);
+    assert!(nonsense["grasps"].as_array().unwrap().is_empty());
+    assert!(warned(&nonsense, "names no object"), "{nonsense}");
+    // An answer with a grasp says neither.
+    let mug = ask("grasp the orange mug");
+    assert_eq!(mug["instruction"]["ungraspable"], false);
+    assert!(mug["instruction"].get("nothing_to_ground").is_none());
+    assert!(!mug["grasps"].as_array().unwrap().is_empty());
+}
+
 /// docs/sample (the simulation's front camera; its objects in docs/sample/objects.json, its
 /// segmentation in label.png): an instruction for an object in view grounds on it (grasp 0's
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
-/// other objects. Not met yet (issue 16): with the reasoners shipped on 2026-12-24 (twenty-fourth
-/// session, which also read the Unknown split's names; the third member of the twenty-fifth
-/// changed nothing here) 2 of the 8 pass (the orange mug, the drill); with the pair of 2026-12-22
-/// 4 did (also the pink can and the white can). Now "the pink
-/// cylinder" (asked again as "give me the bottle", its nearest training name) goes to the grey
-/// spray bottle, and "the white can" to the pink can. The blue plate (under the pink can) is
-/// grounded but neither pass finds a grasp on it that clears the table, and a warning says so.
-/// With "not found" off the three instructions for nothing in view get a grasp.
+/// other objects; a found object without any grasp on it (the blue plate, flat under the pink
+/// can) is right when it is answered as ungraspable. Not met yet (issue 16): with the colour rule
+/// and "nothing to ground" of 2026-12-24 (thirtieth session) 5 of the 8 pass (the orange mug, the
+/// drill, the white can, the plate, the nonsense); before them 2 did. "The pink cylinder" is
+/// asked again as "give me the bottle" (its nearest training name) and goes to the grey spray
+/// bottle, and with "not found" off the banana and the yellow object get a grasp.
 /// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 2 of 8 sample instructions right with the shipped reasoners"]
+#[ignore = "issue 16: 5 of 8 sample instructions right with the shipped reasoners"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =
@@ -1036,7 +1090,15 @@ fn sample_instructions_go_to_their_object_or_are_not_found() {
         );
         let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         let not_found = r["instruction"]["not_found"].as_bool().unwrap();
-        let got = r["grasps"][0]["segment"].as_u64();
+        // An object found without any grasp on it is answered as that object, with no grasp.
+        let got = match r["instruction"]["ungraspable"].as_bool().unwrap() {
+            true => {
+                assert!(r["grasps"].as_array().unwrap().is_empty(), "{text}");
+                let i = r["instruction"]["object_index"].as_u64().unwrap() as usize;
+                r["instruction"]["objects"][i]["segment"].as_u64()
+            }
+            false => r["grasps"][0]["segment"].as_u64(),
+        };
         match want {
             Some(l) if not_found || got != Some(*l) => wrong.push(format!(
                 "{text:?}: grasp on {got:?} (not found: {not_found}), want {l}"

@@ -519,10 +519,11 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
     }
     let addr = server();
     let mut parts = sample_parts(r#"{"top_k": 15}"#);
-    parts.push(("instruction", b"I need a container"));
+    parts.push(("instruction", b"I need a tool"));
     let (status, r) = post_parts(addr, &parts);
     assert_eq!(status, 200, "{r}");
-    assert_eq!(r["instruction"]["text"], "I need a container");
+    assert_eq!(r["instruction"]["text"], "I need a tool");
+    assert_eq!(r["instruction"]["ungraspable"], false);
     let p: Vec<f64> = r["grasps"]
         .as_array()
         .unwrap()
@@ -533,6 +534,16 @@ fn an_instruction_on_the_sample_frame_is_grounded() {
     ranking::assert_box_first(r["grasps"].as_array().unwrap());
     assert_eq!(r["instruction"]["object_index"], r["grasps"][0]["object"]);
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
+    // The sample's one container is the blue plate, flat on the table under the pink can: found,
+    // with no grasp on it, and none on another object returned.
+    let mut parts = sample_parts("{}");
+    parts.push(("instruction", b"I need a container"));
+    let (status, r) = post_parts(addr, &parts);
+    assert_eq!(status, 200, "{r}");
+    assert_eq!(r["instruction"]["ungraspable"], true, "{r}");
+    assert!(r["grasps"].as_array().unwrap().is_empty());
+    let i = r["instruction"]["object_index"].as_u64().unwrap() as usize;
+    assert_eq!(r["instruction"]["objects"][i]["candidates"], 0);
     // Odd but valid instructions are served, their unknown words reported.
     for odd in [
         "🍎 pick up the apple",

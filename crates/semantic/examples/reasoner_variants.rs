@@ -27,7 +27,7 @@ use std::path::PathBuf;
 
 use candle_core::{DType, Device, D};
 use mmgrasp_semantic::grounding::{
-    choose_threshold, init_reasoner, load_trained, on_scenes, score, score_by, summarise, train,
+    choose_threshold, init_reasoner, load_trained, score, score_by, summarise, train,
     MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
 };
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
@@ -60,6 +60,16 @@ fn main() -> anyhow::Result<()> {
     // in the reasoner's own answer to the whole relation.
     let parts = flags.iter().any(|f| f.starts_with("parts"));
     let parts_own = flags.iter().any(|f| f == "parts-own");
+    // Colours named with a target or an anchor also asked by themselves
+    // ([`mmgrasp_semantic::colours`]).
+    // `colours=F`: with F instead of the rule's floor.
+    let colours: Option<f32> = match flags.iter().find(|f| f.starts_with("colours")) {
+        Some(f) => Some(match f.strip_prefix("colours=") {
+            Some(v) => v.parse()?,
+            None => mmgrasp_semantic::colours::OFF_COLOUR_FLOOR,
+        }),
+        None => None,
+    };
     // Names whose phrase is no training name asked again by the nearest training category's
     // label (by the text encoder's sentence similarity), when at least this similar.
     let nearest: Option<f32> = match flags.iter().find(|f| f.starts_with("nearest")) {
@@ -166,7 +176,7 @@ fn main() -> anyhow::Result<()> {
         vec![net]
     };
     let home = mmgrasp_semantic::assets::ModelHome::from_env();
-    let encoder = if exclusivity || parts || nearest.is_some() {
+    let encoder = if exclusivity || parts || colours.is_some() || nearest.is_some() {
         Some(mmgrasp_semantic::text::TextEncoder::load(
             &home.text_model(),
             &dev,
@@ -259,13 +269,25 @@ fn main() -> anyhow::Result<()> {
                 }
             }
         }
+        // As [`mmgrasp_semantic::colours::resolve`] does.
+        let with_colour = |text: &str, p: Vec<f32>| -> mmgrasp_semantic::Result<Vec<f32>> {
+            match (colours, mmgrasp_semantic::colours::question(text)) {
+                (Some(floor), Some(q)) if n > 0 => {
+                    let t = encode(&q.asked)?;
+                    let c = mean(&ReasonerInput { text: &t, ..x })?;
+                    let weight: Vec<f32> = c[1..].iter().map(|c| c + floor).collect();
+                    Ok(mmgrasp_semantic::asking::reweighted(&p, &weight))
+                }
+                _ => Ok(p),
+            }
+        };
         if parts && n > 0 {
             if let Some(parts) = composition::parts(&s.instruction.text) {
                 let sign = composition::side_sign(&parts.side).expect("a side");
                 let tt = encode(&parts.target)?;
                 let at = encode(&parts.anchor)?;
-                let target = mean(&ReasonerInput { text: &tt, ..x })?;
-                let anchor = mean(&ReasonerInput { text: &at, ..x })?;
+                let target = with_colour(&parts.target, mean(&ReasonerInput { text: &tt, ..x })?)?;
+                let anchor = with_colour(&parts.anchor, mean(&ReasonerInput { text: &at, ..x })?)?;
                 let lateral: Vec<f32> = f
                     .descriptors
                     .narrow(1, mmgrasp_semantic::objects::CENTROID_COLUMN + 1, 1)?
@@ -281,6 +303,7 @@ fn main() -> anyhow::Result<()> {
                 return Ok(composition::by_parts(&target, &anchor, &lateral, sign));
             }
         }
+        let p = with_colour(&s.instruction.text, p)?;
         if named_tokens.is_empty()
             || n == 0
             || mmgrasp_synth::instructions::unfamiliar_name(&s.instruction.text, known).is_none()
@@ -293,12 +316,27 @@ fn main() -> anyhow::Result<()> {
             .collect::<mmgrasp_semantic::Result<Vec<_>>>()?;
         Ok(exclusivity::exclusive(&p, &exclusivity::unnamed(&named, n)))
     };
+    // Every test sample answered once per phrasing, for the reports below.
+    let scored_test = [Phrasing::Seen, Phrasing::Unseen]
+        .into_iter()
+        .map(|phrasing| Ok((phrasing, score_by(&test, phrasing, |x| answer(&test, x))?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    // The samples each score belongs to (score_by keeps the set's order within a phrasing).
+    let samples_of = |phrasing: Phrasing| {
+        test.samples
+            .iter()
+            .filter(move |s| s.instruction.phrasing == phrasing)
+    };
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");
     for (name, scenes) in TEST_SPLITS {
-        let subset = on_scenes(&test, &scenes);
-        for phrasing in [Phrasing::Seen, Phrasing::Unseen] {
-            let s = summarise(&score_by(&subset, phrasing, |x| answer(&subset, x))?, 1.0);
+        for (phrasing, scored) in &scored_test {
+            let on_split: Vec<_> = samples_of(*phrasing)
+                .zip(scored)
+                .filter(|(s, _)| scenes.contains(&test.frames[s.frame].scene))
+                .map(|(_, r)| *r)
+                .collect();
+            let s = summarise(&on_split, 1.0);
             let kinds: Vec<String> = s
                 .by_kind
                 .iter()
@@ -312,11 +350,28 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    // Every test sample answered once per phrasing, for the two reports below.
-    let scored_test = [Phrasing::Seen, Phrasing::Unseen]
-        .into_iter()
-        .map(|phrasing| Ok((phrasing, score_by(&test, phrasing, |x| answer(&test, x))?)))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    // Every test answer, one JSON line each, for offline analysis ("not found" thresholds).
+    if let Ok(path) = std::env::var("MMGRASP_VARIANTS_DUMP") {
+        let mut lines = String::new();
+        for (phrasing, scored) in &scored_test {
+            for (s, r) in samples_of(*phrasing).zip(scored) {
+                let row = serde_json::json!({
+                    "scene": test.frames[s.frame].scene,
+                    "phrasing": phrasing,
+                    "kind": s.instruction.kind,
+                    "text": s.instruction.text,
+                    "absent": r.absent,
+                    "reachable": r.reachable,
+                    "hit": r.hit,
+                    "none": r.none,
+                });
+                lines.push_str(&row.to_string());
+                lines.push('\n');
+            }
+        }
+        std::fs::write(&path, lines)?;
+        println!("wrote {path}");
+    }
     // Names by the label they use (the text after the verb): which words the reasoner misreads.
     for (phrasing, scored) in &scored_test {
         let phrasing = *phrasing;

@@ -81,12 +81,15 @@ pub fn parts(instruction: &str) -> Option<RelationParts> {
 
 /// The answer over "none" and the boxes `[1 + N_b]` for a relation `instruction` on a frame's
 /// boxes by its parts ([`by_parts`]), `own` (the reasoner's answer to the whole instruction)
-/// multiplied in; None when the instruction is no "… left of / right of the …" relation, there
-/// are no boxes or the branch has no object reasoner.
+/// multiplied in; with `colours`, each part weighted by the answer to its colour
+/// ([`crate::colours`]: "the cup left of the red box" → "grasp a red object" for the anchor). None
+/// when the instruction is no "… left of / right of the …" relation, there are no boxes or the
+/// branch has no object reasoner.
 pub fn resolve(
     frame: &Asking,
     instruction: &str,
     own: &[f32],
+    colours: bool,
 ) -> Result<Option<(RelationParts, Vec<f32>)>> {
     let (Some(parts), true) = (parts(instruction), frame.boxes()? > 0) else {
         return Ok(None);
@@ -94,10 +97,18 @@ pub fn resolve(
     let Some(sign) = side_sign(&parts.side) else {
         return Ok(None);
     };
-    let (Some(target), Some(anchor)) = (frame.ask(&parts.target)?, frame.ask(&parts.anchor)?)
+    let (Some(mut target), Some(mut anchor)) =
+        (frame.ask(&parts.target)?, frame.ask(&parts.anchor)?)
     else {
         return Ok(None);
     };
+    if colours {
+        for (text, answer) in [(&parts.target, &mut target), (&parts.anchor, &mut anchor)] {
+            if let Some((_, joined)) = crate::colours::resolve(frame, text, answer)? {
+                *answer = joined;
+            }
+        }
+    }
     let lateral: Vec<f32> = frame
         .objects
         .narrow(1, CENTROID_COLUMN + 1, 1)?

@@ -11,6 +11,7 @@ pub mod assets;
 pub mod boxes;
 pub mod branch;
 pub mod cascade;
+pub mod colours;
 pub mod composition;
 pub mod cross_attention;
 pub mod demonstrations;

@@ -13,6 +13,7 @@ use mmgrasp_net::model::{CandidateChecks, Feasible, GeometricBranch};
 
 use crate::boxes::{patch_colour, ObjectBox, BOX_FEATURES};
 use crate::branch::{SemanticBranch, SemanticInput, CANDIDATE_GEOMETRY};
+use crate::colours::ColourPart;
 use crate::composition::RelationParts;
 use crate::error::{Error, Result};
 use crate::exclusivity::Exclusivity;
@@ -306,6 +307,8 @@ pub struct GroundedGrasps {
     pub ranked: Vec<RankedGrasp>,
     /// The object boxes found in the cloud (camera frame, pixels).
     pub boxes: Vec<ObjectBox>,
+    /// The workspace the boxes' point indices refer to (camera frame, m).
+    pub workspace: Vec<Point3<f64>>,
     /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
     pub unknown_words: Vec<String>,
     /// With a grounding head: its probability per box of [`Self::boxes`] (without "none"),
@@ -313,9 +316,14 @@ pub struct GroundedGrasps {
     pub box_probabilities: Option<Vec<f64>>,
     /// With the object reasoner: its probability that no object fits the instruction.
     pub none_probability: Option<f64>,
-    /// "Not found": the probability of none reached the model's threshold; the ranking is kept
-    /// for inspection, but no grasp should be executed.
+    /// "Not found": the probability of none reached the model's threshold, or the instruction
+    /// gives nothing to ground ([`Self::nothing_to_ground`]); the ranking is kept for
+    /// inspection, but no grasp should be executed.
     pub not_found: bool,
+    /// No noun phrase and no word of any property the instruction models read ("xyzzy
+    /// frobnicate"; [`mmgrasp_synth::instructions::nothing_to_ground`]): "not found" whatever
+    /// the threshold, since no object can be meant.
+    pub nothing_to_ground: bool,
     /// With [`Grounder::exclusivity`]: the rule as applied, when the target's noun is no training
     /// name ([`crate::exclusivity`]); [`Self::box_probabilities`] are then the weighted ones.
     pub exclusivity: Option<Exclusivity>,
@@ -325,6 +333,9 @@ pub struct GroundedGrasps {
     /// With [`Grounder::nearest_names`]: the training name an unfamiliar name was asked again by
     /// ([`crate::nearest_name`]); [`Self::box_probabilities`] are then the joined ones.
     pub nearest_name: Option<NearestName>,
+    /// With [`Grounder::colours`]: the target's colour as asked by itself ([`crate::colours`]; a
+    /// relation's parts are weighted by their colours without it being reported here).
+    pub colour: Option<ColourPart>,
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
@@ -374,6 +385,10 @@ pub struct Grounder {
     pub nearest_names: bool,
     /// The training names' embeddings for [`Self::nearest_names`], computed on first use.
     pub name_vectors: crate::nearest_name::NameVectors,
+    /// Whether a colour named with the target or a relation's anchor ("the white can") is also
+    /// asked by itself ("grasp a white object"), the boxes weighted by that answer
+    /// ([`crate::colours`]).
+    pub colours: bool,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -480,13 +495,16 @@ impl Grounder {
             return Ok(GroundedGrasps {
                 ranked: Vec::new(),
                 boxes: x.boxes.clone(),
+                workspace: x.workspace.clone(),
                 unknown_words,
                 box_probabilities: None,
                 none_probability: None,
                 not_found: false,
+                nothing_to_ground: false,
                 exclusivity: None,
                 relation: None,
                 nearest_name: None,
+                colour: None,
             });
         }
         let out = self.policy.forward_all(&SemanticInput {
@@ -523,12 +541,11 @@ impl Grounder {
             _ => None,
         };
         let relation = match (&mut box_probability, self.relations_by_parts) {
-            (Some(p), true) => {
-                crate::composition::resolve(&frame, instruction, p)?.map(|(parts, joined)| {
+            (Some(p), true) => crate::composition::resolve(&frame, instruction, p, self.colours)?
+                .map(|(parts, joined)| {
                     *p = joined;
                     parts
-                })
-            }
+                }),
             _ => None,
         };
         let nearest_name = match (&mut box_probability, self.nearest_names, &relation) {
@@ -542,13 +559,25 @@ impl Grounder {
             }
             _ => None,
         };
+        let colour = match (&mut box_probability, self.colours, &relation) {
+            (Some(p), true, None) => {
+                crate::colours::resolve(&frame, instruction, p)?.map(|(part, joined)| {
+                    *p = joined;
+                    part
+                })
+            }
+            _ => None,
+        };
         let none_probability = match (&box_probability, &cfg.reasoner) {
             (Some(p), Some(_)) => Some(f64::from(p[0])),
             _ => None,
         };
-        let not_found = none_probability
-            .zip(cfg.not_found_threshold)
-            .is_some_and(|(p, t)| p >= t);
+        let nothing_to_ground = cfg.reasoner.is_some()
+            && mmgrasp_synth::instructions::nothing_to_ground(instruction, cfg.named_categories());
+        let not_found = nothing_to_ground
+            || none_probability
+                .zip(cfg.not_found_threshold)
+                .is_some_and(|(p, t)| p >= t);
         let p: Vec<f32> = candle_nn::ops::softmax(&out.logits, 0)?.to_vec1()?;
         let order = match self.order {
             CandidateOrder::BoxFirst => crate::ranking::box_first_or_policy(
@@ -590,13 +619,16 @@ impl Grounder {
         Ok(GroundedGrasps {
             ranked,
             boxes: x.boxes.clone(),
+            workspace: x.workspace.clone(),
             unknown_words,
             box_probabilities,
             none_probability,
             not_found,
+            nothing_to_ground,
             exclusivity,
             relation,
             nearest_name,
+            colour,
         })
     }
 }
@@ -610,13 +642,16 @@ mod tests {
         let answer = |none: Option<f64>, not_found: bool| GroundedGrasps {
             ranked: Vec::new(),
             boxes: Vec::new(),
+            workspace: Vec::new(),
             unknown_words: Vec::new(),
             box_probabilities: None,
             none_probability: none,
             not_found,
+            nothing_to_ground: false,
             exclusivity: None,
             relation: None,
             nearest_name: None,
+            colour: None,
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

@@ -15,7 +15,10 @@ use crate::scene::SettledScene;
 mod novel_words;
 mod unfamiliar;
 pub use novel_words::{held_categories, with_novel_words, NOVEL_WORDS};
-pub use unfamiliar::{name_phrase, target_head, training_name_heads, unfamiliar_name};
+pub use unfamiliar::{
+    name_phrase, nothing_to_ground, target_colour, target_head, training_name_heads,
+    unfamiliar_name,
+};
 
 /// How an instruction names its target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -61,6 +61,11 @@ pub struct GroundingRun {
     /// Training categories each member never reads the names of, named instead by nouns of no
     /// category ([`mmgrasp_synth::instructions::held_categories`], different per member; 0: none).
     pub novel_words: usize,
+    /// The training sets' absent-object instructions also name the Unknown split's categories
+    /// ("give me the drill" where no drill is): for members trained with a root that holds their
+    /// instances (`data generate --seen-unknown-per-category`), which teaches those names as
+    /// objects too. Without it a member never learns that such a name can mean nothing.
+    pub absent_unknown_names: bool,
 }
 
 /// What `reasoner.json` holds: enough to load and use the reasoner.
@@ -90,6 +95,9 @@ pub struct ReasonerFile {
     /// none in files before it).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub held_categories: Vec<Category>,
+    /// [`GroundingRun::absent_unknown_names`] (false in files before it).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub absent_unknown_names: bool,
 }
 
 /// The set of `frames` (a dataset root, its scenes, every n-th frame), cached as `dir/stem`.
@@ -159,12 +167,16 @@ pub fn run_grounding_with(
     // Training and validation scenes hold training categories only, and their absent-object
     // instructions name only those (a word is never taught as "none" alone); the test's name any.
     let known = (&seen[..], &Category::TRAINING[..]);
+    let absent_in_training = match run.absent_unknown_names {
+        true => (&seen[..], &Category::ALL_NAMED[..]),
+        false => known,
+    };
     let mut train_set = set(
         run,
         (&run.data, &run.train_scenes, 1),
         &dir,
         "train",
-        known,
+        absent_in_training,
         enc,
     )?;
     for (i, root) in run.extra_data.iter().enumerate() {
@@ -177,7 +189,14 @@ pub fn run_grounding_with(
             },
         );
         let stem = format!("train-extra{i}-{name}");
-        let extra = set(run, (root, &run.train_scenes, 1), &dir, &stem, known, enc)?;
+        let extra = set(
+            run,
+            (root, &run.train_scenes, 1),
+            &dir,
+            &stem,
+            absent_in_training,
+            enc,
+        )?;
         println!(
             "{}: {} frames, {} instructions joined to the training set",
             root.display(),
@@ -317,6 +336,7 @@ fn train_member(
         size_jitter: run.size_jitter,
         extra_data: run.extra_data.clone(),
         held_categories: held.to_vec(),
+        absent_unknown_names: run.absent_unknown_names,
     };
     let mut start = 0;
     if run.resume && weights.is_file() && info.is_file() {

@@ -572,6 +572,8 @@ pub struct SimRequest {
     /// mmgrasp's grounder asking unfamiliar names by the nearest training name
     /// ([`Grounder::nearest_names`]).
     pub nearest_names: bool,
+    /// mmgrasp's grounder also asking a named colour by itself ([`Grounder::colours`]).
+    pub colours: bool,
     /// Seeds mmgrasp's geometric branch chooses per frame
     /// ([`mmgrasp_semantic::pipeline::FrameSettings::seeds`]).
     pub seeds: Option<usize>,
@@ -600,6 +602,8 @@ pub struct SimSummary {
     pub relations_by_parts: bool,
     /// mmgrasp's unfamiliar names also asked by the nearest training name (others ignore it).
     pub nearest_names: bool,
+    /// mmgrasp's named colours also asked by themselves (others ignore it).
+    pub colours: bool,
     /// mmgrasp's geometric seeds per frame, if not the model's own (others ignore it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seeds: Option<usize>,
@@ -647,6 +651,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         g.exclusivity = req.exclusivity;
         g.relations_by_parts = req.relations_by_parts;
         g.nearest_names = req.nearest_names;
+        g.colours = req.colours;
         Ok(g)
     };
     let oracle = || match &req.label_cache {
@@ -737,6 +742,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         exclusivity: req.exclusivity,
         relations_by_parts: req.relations_by_parts,
         nearest_names: req.nearest_names,
+        colours: req.colours,
         seeds: req.seeds,
         trials: req.trials,
         first_seed: req.seed,

@@ -109,6 +109,11 @@ pub struct SimArgs {
     /// (`mmgrasp_semantic::nearest_name`; the default since 2026-12-23).
     #[arg(long)]
     exact_names: bool,
+    /// --policy mmgrasp reading a colour named with the target or a relation's anchor ("the white
+    /// can", "left of the red box") only within the name, instead of also asking it by itself
+    /// ("grasp a white object", `mmgrasp_semantic::colours`).
+    #[arg(long)]
+    colours_in_names: bool,
     /// Seeds the geometric branch chooses per frame for --policy mmgrasp and the demonstrations
     /// (0: the model's own, the training's 256). `detect` takes 1024 for AP; here 1024 gave the
     /// same 58 of 100 in one action on seeds 0-99 with the strict protocol (2026-12-24).
@@ -137,6 +142,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         exclusivity,
         whole_relations,
         exact_names,
+        colours_in_names,
         seeds,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
@@ -181,6 +187,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         exclusivity,
         relations_by_parts: !whole_relations,
         nearest_names: !exact_names,
+        colours: !colours_in_names,
         seeds: (seeds > 0).then_some(seeds),
     })?;
     crate::app::simulate::print_summary(&summary);

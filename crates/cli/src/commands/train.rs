@@ -145,6 +145,14 @@ pub struct TrainArgs {
     /// test stay on --data.
     #[arg(long)]
     grounding_data: Vec<PathBuf>,
+    /// Stage 2: the object reasoner's training sets also hold absent-object instructions that name
+    /// the Unknown split's categories ("give me the drill" where none is), so that a member that
+    /// reads their names (with a --grounding-data root of `data generate
+    /// --seen-unknown-per-category`) learns that they can mean nothing. Off: the training sets'
+    /// absent names are training categories only (absent Unknown names then go unrefused:
+    /// docs/semantic-branch.md, 2026-12-24).
+    #[arg(long)]
+    absent_unknown_names: bool,
     /// Stage 1: another dataset root whose scenes join the training frames, ROOT or ROOT:SCENES
     /// (default scenes 0-99; repeatable), e.g. one made with `mmgrasp data generate --seed 2
     /// --seen-per-category 4 --training-meshes DIR --scenes 0-99`. Validation stays on --data.
@@ -201,6 +209,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         reasoners,
         size_jitter,
         grounding_data,
+        absent_unknown_names,
         extra_data,
         init,
     } = args;
@@ -262,6 +271,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             size_jitter,
             extra_data: grounding_data,
             novel_words,
+            absent_unknown_names,
         };
         if reasoner_only {
             crate::app::grounding::run_grounding(&reasoner)?;

@@ -282,7 +282,7 @@ impl Predictor {
             candidates,
             mut instruction,
             found,
-        } = self.rank(req, &cloud, image.as_ref(), base, &mut warnings)?;
+        } = self.rank(req, &cloud, image.as_ref(), base, segments, &mut warnings)?;
         // The gripper: grasps it cannot make, or whose fingers / palm meet the cloud, go.
         let group = GraspGroup::new(candidates.iter().map(|c| c.grasp).collect());
         let keep = if req.collision_filter {
@@ -342,7 +342,7 @@ impl Predictor {
         // dropped by the checks above).
         let chosen_object = kept.first().and_then(|(c, _)| c.object);
         let object_box = chosen_object.map(|o| found[o].1);
-        if let Some(i) = instruction.as_mut() {
+        if let Some(i) = instruction.as_mut().filter(|i| !i.ungraspable) {
             i.object_index = chosen_object;
             i.object_centroid_m = chosen_object.map(|o| found[o].0);
             i.object_box_px = object_box;
@@ -376,7 +376,8 @@ impl Predictor {
                 o
             })
             .collect();
-        if kept.is_empty() {
+        // An answer without a grasp ("not found", an ungraspable object) has its own warning.
+        if kept.is_empty() && !candidates.is_empty() {
             warnings.push("no grasp survived the gripper and collision checks".into());
         }
         let report = GraspReport {

@@ -1,14 +1,20 @@
 //! The ranking step of a prediction: the geometric branch's scored grasps, or, with an
 //! instruction, the semantic branch's choice among its K candidates (eq. 8).
 
-use mmgrasp_data::image::RgbImage;
+use mmgrasp_data::image::{LabelImage, RgbImage};
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::{Grasp, Point3};
 use mmgrasp_net::validation::FrameOptions;
+use mmgrasp_sensor::segmentation::segment_at;
 use mmgrasp_sensor::{BaseFromCamera, Frame, PointCloud, SensorError};
 
 use super::{PredictRequest, Predictor, ServiceError};
 use crate::report::{FoundObjectOut, InstructionOut};
+
+/// At or above this probability, an object the instruction means that has no candidate grasp
+/// gets no grasp on another object instead ([`InstructionOut::ungraspable`]); below it, a warning
+/// only (the probability may be split between boxes of one object).
+pub const UNGRASPABLE_MIN_PROBABILITY: f64 = 0.5;
 
 /// One ranked grasp and what the instruction said of it.
 #[derive(Debug, Clone, Copy)]
@@ -40,6 +46,7 @@ impl Predictor {
         cloud: &PointCloud,
         image: Option<&(RgbImage, Intrinsics)>,
         base: Option<BaseFromCamera>,
+        segments: Option<(&LabelImage, Intrinsics)>,
         warnings: &mut Vec<String>,
     ) -> Result<Ranked, ServiceError> {
         let Some(text) = &req.instruction else {
@@ -101,7 +108,15 @@ impl Predictor {
             (Frame::Base, Some(t)) => t.0 * p,
             _ => p,
         };
-        let instruction = InstructionOut {
+        let segment = |b: &mmgrasp_semantic::boxes::ObjectBox| {
+            let (labels, k) = segments?;
+            let on = b
+                .points
+                .iter()
+                .map(|&i| segment_at(labels, &k, &g.workspace[i]).map(u32::from));
+            mmgrasp_semantic::samples::majority(on).and_then(|s| u8::try_from(s).ok())
+        };
+        let mut instruction = InstructionOut {
             text: text.to_string(),
             unknown_words: g.unknown_words.clone(),
             object_index: None,
@@ -109,6 +124,8 @@ impl Predictor {
             object_box_px: None,
             objects_found: g.boxes.len(),
             not_found: g.not_found,
+            ungraspable: false,
+            nothing_to_ground: g.nothing_to_ground,
             none_probability: g.none_probability,
             objects: g
                 .boxes
@@ -119,29 +136,48 @@ impl Predictor {
                     box_px: b.image,
                     probability: g.box_probabilities.as_ref().map(|p| p[i]),
                     candidates: g.ranked.iter().filter(|r| r.object == Some(i)).count(),
+                    segment: segment(b),
                 })
                 .collect(),
             relation: g.relation.clone(),
             nearest_name: g.nearest_name.clone(),
+            colour: g.colour.clone(),
         };
-        if let Some(w) = ungraspable_grounded_object(&instruction) {
-            warnings.push(w);
+        if let Some((index, p)) = ungraspable_grounded_object(&instruction) {
+            let o = &instruction.objects[index];
+            let what = format!(
+                "the object the instruction most likely means (object {index}, probability {p:.2}, box {:?} px) has no candidate grasp",
+                o.box_px
+            );
+            if p >= UNGRASPABLE_MIN_PROBABILITY && !g.not_found {
+                instruction.ungraspable = true;
+                instruction.object_index = Some(index);
+                instruction.object_centroid_m = Some(o.centroid_m);
+                instruction.object_box_px = Some(o.box_px);
+                warnings.push(format!("{what}; no grasp returned"));
+            } else {
+                warnings.push(format!("{what}; the grasps returned are on other objects"));
+            }
         }
         if g.doubtful() {
             warnings.push(crate::instructed::doubt(&g, text));
         }
-        if g.not_found {
+        if g.nothing_to_ground {
+            warnings.push(format!(
+                "not found: {text:?} names no object, class, use, colour or shape the instruction models know; no grasp returned"
+            ));
+        } else if g.not_found {
             warnings.push(format!(
                 "not found: no object in view fits {text:?} (probability of none {:.2}); no grasp returned",
                 g.none_probability.unwrap_or(1.0)
             ));
         }
         Ok(Ranked {
-            // "Not found" is an answer, not a grasp: nothing to execute.
+            // "Not found" and an ungraspable object are answers, not grasps: nothing to execute.
             candidates: g
                 .ranked
                 .iter()
-                .filter(|_| !g.not_found)
+                .filter(|_| !g.not_found && !instruction.ungraspable)
                 .map(|r| Candidate {
                     grasp: r.grasp,
                     probability: Some(r.probability),
@@ -158,21 +194,16 @@ impl Predictor {
     }
 }
 
-/// A warning when the object the grounding head finds most probable has no candidate grasp (a
-/// plate lying flat, or out of the gripper's reach), so that grasp 0 lies on another object.
-fn ungraspable_grounded_object(i: &InstructionOut) -> Option<String> {
+/// The object the grounding head finds most probable and its probability, when it has no
+/// candidate grasp (a plate lying flat, or out of the gripper's reach).
+fn ungraspable_grounded_object(i: &InstructionOut) -> Option<(usize, f64)> {
     let (index, o, p) = i
         .objects
         .iter()
         .enumerate()
         .filter_map(|(k, o)| Some((k, o, o.probability?)))
         .max_by(|a, b| a.2.total_cmp(&b.2))?;
-    (o.candidates == 0).then(|| {
-        format!(
-            "the object the instruction most likely means (object {index}, probability {p:.2}, box {:?} px) has no candidate grasp; the grasps returned are on other objects",
-            o.box_px
-        )
-    })
+    (o.candidates == 0).then_some((index, p))
 }
 
 #[cfg(test)]
@@ -186,6 +217,7 @@ mod tests {
             box_px: [1.0, 2.0, 3.0, 4.0],
             probability: Some(probability),
             candidates,
+            segment: None,
         };
         let mut i = InstructionOut {
             text: "give me the blue plate".into(),
@@ -195,13 +227,15 @@ mod tests {
             object_box_px: None,
             objects_found: 2,
             not_found: false,
+            ungraspable: false,
+            nothing_to_ground: false,
             none_probability: Some(0.01),
             objects: vec![object(0.01, 4), object(0.98, 0)],
             relation: None,
             nearest_name: None,
+            colour: None,
         };
-        let w = ungraspable_grounded_object(&i).expect("a warning");
-        assert!(w.contains("object 1") && w.contains("0.98"), "{w}");
+        assert_eq!(ungraspable_grounded_object(&i), Some((1, 0.98)));
         i.objects[1].candidates = 2;
         assert_eq!(ungraspable_grounded_object(&i), None);
         i.objects.iter_mut().for_each(|o| o.probability = None);

@@ -6,8 +6,8 @@
 
 use std::collections::BTreeSet;
 
-use super::{class_word, training_synonyms, SIDES};
-use crate::objects::Category;
+use super::{affordance_words, class_word, training_synonyms, SIDES};
+use crate::objects::{Affordance, Category, PALETTE};
 
 /// Nouns that name no kind of object: attribute instructions ("grasp a red object") use them.
 const GENERIC_NOUNS: [&str; 6] = ["object", "objects", "thing", "things", "one", "something"];
@@ -74,6 +74,56 @@ pub fn name_phrase(text: &str, known: &[Category]) -> Option<String> {
     (!generic && !class && !training).then_some(phrase)
 }
 
+/// The palette colour an instruction names its target with, when a noun that is no generic noun
+/// follows it ("pick up the white can" → "white", "give me the red box" → "red"); None for "grasp
+/// a white object", which asks for the colour alone, and for names without a colour.
+pub fn target_colour(text: &str) -> Option<&'static str> {
+    let words = target_words(text)?;
+    let (head, before) = words.split_last()?;
+    if GENERIC_NOUNS.contains(&head.as_str()) {
+        return None;
+    }
+    PALETTE
+        .iter()
+        .map(|(c, _)| *c)
+        .find(|c| before.iter().any(|w| w == c))
+}
+
+/// Whether `text` gives the instruction models nothing to ground: no noun phrase after a
+/// determiner ("give me the …") and not one word that names a property any instruction template
+/// asks for: a `known` category's label or training synonym, a class word, an affordance, a
+/// colour or "round" ("xyzzy frobnicate"; "get something to eat" has "eat").
+pub fn nothing_to_ground(text: &str, known: &[Category]) -> bool {
+    if target_words(text).is_some() {
+        return false;
+    }
+    let lower = text.to_lowercase();
+    let words: BTreeSet<&str> = lower
+        .split(|c: char| !(c.is_alphanumeric() || c == '-'))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let names = known.iter().flat_map(|&c| {
+        std::iter::once(c.label())
+            .chain(training_synonyms(c).iter().copied())
+            .chain(class_word(c))
+    });
+    let affordances = [
+        Affordance::Eat,
+        Affordance::Drink,
+        Affordance::Play,
+        Affordance::HoldOtherThings,
+        Affordance::Tool,
+    ]
+    .map(affordance_words);
+    let colours = PALETTE.iter().map(|(c, _)| *c);
+    let mut properties = names
+        .chain(affordances)
+        .chain(colours)
+        .chain(std::iter::once("round"));
+    // Every word of a property is needed ("hold other things", "spray bottle").
+    !properties.any(|p| p.split(' ').all(|w| words.contains(w)))
+}
+
 /// The head noun of the instruction's target when it is no training name (see
 /// [`training_name_heads`]): "give me the hammer" → Some("hammer"), "give me the coffee mug" →
 /// None.
@@ -104,6 +154,54 @@ mod tests {
             target_head("hand me the felt-tip.").as_deref(),
             Some("felt-tip")
         );
+    }
+
+    #[test]
+    fn nonsense_is_nothing_to_ground_and_every_template_is_something() {
+        assert!(nothing_to_ground("xyzzy frobnicate", T));
+        assert!(nothing_to_ground("", T));
+        assert!(!nothing_to_ground("get something to eat", T));
+        assert!(!nothing_to_ground(
+            "I would like something to hold other things",
+            T
+        ));
+        assert!(
+            nothing_to_ground("something to hold", T),
+            "part of a property"
+        );
+        assert!(
+            !nothing_to_ground("give me the xyzzy", T),
+            "a noun phrase to resolve"
+        );
+        assert!(!nothing_to_ground("mug", T));
+        let objs = [
+            super::super::tests::fact(1, Category::Mug, "red", 0.1),
+            super::super::tests::fact(2, Category::Box, "blue", -0.1),
+        ];
+        for p in [Phrasing::Seen, Phrasing::Unseen] {
+            for i in instructions_for(&objs, p, 3) {
+                assert!(!nothing_to_ground(&i.text, T), "{}", i.text);
+            }
+        }
+    }
+
+    #[test]
+    fn the_target_colour_is_a_palette_word_before_a_noun() {
+        assert_eq!(target_colour("pick up the white can"), Some("white"));
+        assert_eq!(target_colour("give me the Pink cylinder"), Some("pink"));
+        assert_eq!(
+            target_colour("grasp the cup left of the red box"),
+            None,
+            "the anchor's colour is not the target's"
+        );
+        assert_eq!(target_colour("give me the red box"), Some("red"));
+        assert_eq!(
+            target_colour("grasp a white object"),
+            None,
+            "the colour alone"
+        );
+        assert_eq!(target_colour("give me the mug"), None);
+        assert_eq!(target_colour("get something to eat"), None);
     }
 
     #[test]
