@@ -978,32 +978,35 @@ fn predict_writes_only_what_was_asked() {
         .is_empty());
 }
 
+/// `mmgrasp predict --json -` on docs/sample with its segmentation, for `text`.
+fn ask_sample(text: &str) -> serde_json::Value {
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
+    let o = mmgrasp(&[
+        "predict",
+        "--rgbd",
+        sample.to_str().unwrap(),
+        "--segmentation",
+        sample.join("label.png").to_str().unwrap(),
+        "--text",
+        text,
+        "--json",
+        "-",
+    ]);
+    assert!(
+        o.status.success(),
+        "{text}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
 /// docs/sample's answers that are no grasp: the blue plate lies flat under the pink can, so it is
 /// found with no grasp on it (and none on another object is returned); nonsense names nothing
 /// to ground and is "not found" although the shipped threshold is off. With the segmentation
 /// every object reports the label it lies on.
 #[test]
 fn sample_answers_without_a_grasp_name_why() {
-    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
-    let ask = |text: &str| -> serde_json::Value {
-        let o = mmgrasp(&[
-            "predict",
-            "--rgbd",
-            sample.to_str().unwrap(),
-            "--segmentation",
-            sample.join("label.png").to_str().unwrap(),
-            "--text",
-            text,
-            "--json",
-            "-",
-        ]);
-        assert!(
-            o.status.success(),
-            "{text}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        serde_json::from_slice(&o.stdout).unwrap()
-    };
+    let ask = ask_sample;
     let warned = |r: &serde_json::Value, what: &str| {
         r["warnings"]
             .as_array()
@@ -1072,23 +1075,7 @@ fn sample_instructions_go_to_their_object_or_are_not_found() {
     ];
     let mut wrong = Vec::new();
     for (text, want) in &cases {
-        let o = mmgrasp(&[
-            "predict",
-            "--rgbd",
-            sample.to_str().unwrap(),
-            "--segmentation",
-            sample.join("label.png").to_str().unwrap(),
-            "--text",
-            text,
-            "--json",
-            "-",
-        ]);
-        assert!(
-            o.status.success(),
-            "{text}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let r = ask_sample(text);
         let not_found = r["instruction"]["not_found"].as_bool().unwrap();
         // An object found without any grasp on it is answered as that object, with no grasp.
         let got = match r["instruction"]["ungraspable"].as_bool().unwrap() {
