@@ -148,9 +148,10 @@ pub struct TrainArgs {
     /// Stage 2: the object reasoner's training sets also hold absent-object instructions that name
     /// the Unknown split's categories ("give me the drill" where none is), so that a member that
     /// reads their names (with a --grounding-data root of `data generate
-    /// --seen-unknown-per-category`) learns that they can mean nothing. Off: the training sets'
-    /// absent names are training categories only (absent Unknown names then go unrefused:
-    /// docs/semantic-branch.md, 2026-12-24).
+    /// --seen-unknown-per-category`) learns that they can mean nothing. Off: one member so trained
+    /// (2026-12-24) refused 77 % of absent Unknown names against 9 %, but answerable instructions
+    /// more often too, so that at 5 % of them refused it refused fewer absent ones (61 against
+    /// 74 %; docs/semantic-branch.md).
     #[arg(long)]
     absent_unknown_names: bool,
     /// Stage 1: another dataset root whose scenes join the training frames, ROOT or ROOT:SCENES
