@@ -3,6 +3,8 @@
 //! and its policy ranks them (eq. 8). [`scene_inputs`] is also what the Stage-2 samples are made of,
 //! so training and prediction see the same inputs.
 
+use std::sync::Arc;
+
 use candle_core::{Device, Tensor};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
@@ -61,8 +63,9 @@ pub struct FrameSettings {
 /// The frozen inputs of one frame.
 #[derive(Debug, Clone)]
 pub struct SceneInputs {
-    /// The cloud's workspace (table-plane crop), camera frame, m.
-    pub workspace: Vec<Point3<f64>>,
+    /// The cloud's workspace (table-plane crop), camera frame, m; shared with each
+    /// [`GroundedGrasps`] ranked from it, so ranking copies no points.
+    pub workspace: Arc<Vec<Point3<f64>>>,
     /// Object boxes from the cloud, largest first.
     pub boxes: Vec<ObjectBox>,
     /// Their features `[N_b, BOX_FEATURES]`.
@@ -270,7 +273,7 @@ pub fn scene_inputs(
         descriptors: objects.descriptors,
         appearance: objects.appearance,
         boxes,
-        workspace,
+        workspace: Arc::new(workspace),
         grasps,
         candidates: cands.features,
         geometry: Tensor::from_vec(geometry, (n, CANDIDATE_GEOMETRY), device)?,
@@ -308,7 +311,7 @@ pub struct GroundedGrasps {
     /// The object boxes found in the cloud (camera frame, pixels).
     pub boxes: Vec<ObjectBox>,
     /// The workspace the boxes' point indices refer to (camera frame, m).
-    pub workspace: Vec<Point3<f64>>,
+    pub workspace: Arc<Vec<Point3<f64>>>,
     /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
     pub unknown_words: Vec<String>,
     /// With a grounding head: its probability per box of [`Self::boxes`] (without "none"),
@@ -495,7 +498,7 @@ impl Grounder {
             return Ok(GroundedGrasps {
                 ranked: Vec::new(),
                 boxes: x.boxes.clone(),
-                workspace: x.workspace.clone(),
+                workspace: Arc::clone(&x.workspace),
                 unknown_words,
                 box_probabilities: None,
                 none_probability: None,
@@ -619,7 +622,7 @@ impl Grounder {
         Ok(GroundedGrasps {
             ranked,
             boxes: x.boxes.clone(),
-            workspace: x.workspace.clone(),
+            workspace: Arc::clone(&x.workspace),
             unknown_words,
             box_probabilities,
             none_probability,
@@ -642,7 +645,7 @@ mod tests {
         let answer = |none: Option<f64>, not_found: bool| GroundedGrasps {
             ranked: Vec::new(),
             boxes: Vec::new(),
-            workspace: Vec::new(),
+            workspace: Arc::default(),
             unknown_words: Vec::new(),
             box_probabilities: None,
             none_probability: none,
