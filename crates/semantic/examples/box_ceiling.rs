@@ -5,7 +5,7 @@
 //! Per limit: reachable instructions, boxes per frame, and objects visible per frame.
 
 use mmgrasp_data::{Camera, GraspNetRoot};
-use mmgrasp_geometry::workspace::{fit_table_plane, workspace_indices};
+use mmgrasp_geometry::workspace::workspace_and_table;
 use mmgrasp_geometry::Point3;
 use mmgrasp_semantic::boxes::object_boxes_split;
 use mmgrasp_semantic::samples::{
@@ -44,11 +44,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             cloud,
         } = read_frame(&ds, cam, scene, frame)?;
         let seed = (u64::from(scene) << 16) ^ frame as u64;
-        let workspace: Vec<Point3<f64>> = workspace_indices(&cloud, seed)
-            .into_iter()
-            .map(|i| cloud[i])
-            .collect();
-        let table = fit_table_plane(&workspace, seed);
+        // The plane the workspace was cropped by, as the pipeline takes it.
+        let (indices, table) = workspace_and_table(&cloud, seed);
+        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
         let facts = frame_facts(&ds, &library, cam, scene, frame)?;
         let instructions = instructions_for(&facts, Phrasing::Seen, seed);
         let visible: std::collections::BTreeSet<u32> = workspace

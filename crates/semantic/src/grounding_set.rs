@@ -233,11 +233,8 @@ pub fn build(
             cloud,
         } = read_frame(&ds, cam, scene, frame)?;
         let seed = spec.seed ^ (u64::from(scene) << 16) ^ frame as u64;
-        let workspace: Vec<Point3<f64>> =
-            mmgrasp_geometry::workspace::workspace_indices(&cloud, seed)
-                .into_iter()
-                .map(|i| cloud[i])
-                .collect();
+        let (indices, table) = mmgrasp_geometry::workspace::workspace_and_table(&cloud, seed);
+        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
         let reference = table_from_camera(&ds, cam, scene, frame)?;
         let x = object_inputs(
             &workspace,
@@ -245,7 +242,7 @@ pub fn build(
             &k,
             Some(reference),
             image,
-            seed,
+            table.as_ref(),
             spec.colour_split,
             device,
         )?;

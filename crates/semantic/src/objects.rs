@@ -11,6 +11,7 @@
 use candle_core::{Device, Tensor, D};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
+use mmgrasp_geometry::workspace::Plane;
 use mmgrasp_geometry::{Point3, Vector3};
 
 use crate::boxes::{pixel_colour, ObjectBox, BOX_FEATURES, EXTENT_COLUMN};
@@ -62,9 +63,10 @@ pub struct ObjectInputs {
 }
 
 /// Boxes, descriptors and appearance of a workspace cloud (camera frame, m) and its RGB image;
-/// `reference` None takes the camera's view of the table ([`ReferenceFrame::from_view`]). `seed`
-/// drives the table-plane fits; `colour_split` splits touching objects by colour
-/// ([`crate::boxes::object_boxes_split`]).
+/// `table` is the plane the workspace was cropped by (fitted on the whole cloud:
+/// [`mmgrasp_geometry::workspace::workspace_and_table`]; None clusters the workspace whole);
+/// `reference` None takes the camera's view of that table ([`ReferenceFrame::from_view`]);
+/// `colour_split` splits touching objects by colour ([`crate::boxes::object_boxes_split`]).
 #[allow(clippy::too_many_arguments)]
 pub fn object_inputs(
     workspace: &[Point3<f64>],
@@ -72,15 +74,17 @@ pub fn object_inputs(
     k: &Intrinsics,
     reference: Option<ReferenceFrame>,
     encoder: &ImageEncoder,
-    seed: u64,
+    table: Option<&Plane>,
     colour_split: Option<f64>,
     device: &Device,
 ) -> Result<ObjectInputs> {
-    // One plane fit serves the boxes and, without a base frame, the view's "up".
-    let table = mmgrasp_geometry::workspace::fit_table_plane(workspace, seed);
-    let boxes =
-        crate::boxes::object_boxes_split(workspace, table.as_ref(), k, Some(rgb), colour_split);
-    let reference = reference.unwrap_or_else(|| ReferenceFrame::from_view(table.as_ref()));
+    // The whole cloud's plane, not one refitted on the workspace: the workspace keeps only a few
+    // centimetres of table around the objects, so there a large face or a stack of tops can hold
+    // more inliers than the table. Refitted, the plane was over 5° or 1 cm off the dataset's table
+    // in 9 of the 80 frames of scenes 100-109 (0 of 80 on the whole cloud), and the objects below
+    // it had no box (`examples/unreachable.rs`).
+    let boxes = crate::boxes::object_boxes_split(workspace, table, k, Some(rgb), colour_split);
+    let reference = reference.unwrap_or_else(|| ReferenceFrame::from_view(table));
     Ok(ObjectInputs {
         descriptors: descriptors(&boxes, workspace, rgb, k, &reference, device)?,
         appearance: appearance(encoder, rgb, &boxes, device)?,

@@ -178,7 +178,7 @@ pub fn scene_inputs(
         k,
         reference,
         image,
-        settings.seed,
+        frame.table.as_ref(),
         settings.colour_split,
         device,
     )?;

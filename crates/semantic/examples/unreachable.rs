@@ -1,0 +1,181 @@
+//! Why an instruction's correct object has no box of its own (the grounding's ceiling):
+//! `cargo run --release -p mmgrasp-semantic --example unreachable -- BENCH [SCENES] [LIMIT]`
+//! (scenes `100-189` by default, the test scenes; colour split `0.2`, the shipped one; the table
+//! plane fitted on the whole cloud, as the pipeline takes it, and the one refitted on the workspace
+//! compared with the dataset's). Each
+//! correct object of an unreachable instruction (Seen phrasing) is put in one class: not in view
+//! (no workspace point shows it), low (its points lie at most `OBJECT_HEIGHT_M` above the table),
+//! dropped (in no box: a cluster under `MIN_CLUSTER_POINTS` or past `MAX_BOXES`) or merged (most
+//! of its points in a box another object has the most points of), with its points in view.
+
+use std::collections::BTreeMap;
+
+use mmgrasp_data::{Camera, GraspNetRoot};
+use mmgrasp_geometry::workspace::{fit_table_plane, workspace_and_table, OBJECT_HEIGHT_M};
+use mmgrasp_geometry::Point3;
+use mmgrasp_semantic::boxes::object_boxes_split;
+use mmgrasp_semantic::samples::{
+    frame_facts, frame_jobs, label_object_at, majority, read_frame, read_library, FrameFiles,
+};
+use mmgrasp_synth::instructions::{instructions_for, Phrasing};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let root = std::path::PathBuf::from(args.first().ok_or("usage: unreachable BENCH")?);
+    let (lo, hi) = args
+        .get(1)
+        .and_then(|r| r.split_once('-'))
+        .map(|(a, b)| (a.parse::<u32>(), b.parse::<u32>()))
+        .map_or(Ok((100, 189)), |(a, b)| a.and_then(|a| b.map(|b| (a, b))))?;
+    let limit: f64 = args.get(2).map_or(Ok(0.2), |s| s.parse())?;
+    let scenes: Vec<u32> = (lo..=hi).collect();
+    let ds = GraspNetRoot::new(&root);
+    let library = read_library(&root)?;
+    let cam = Camera::Realsense;
+    let jobs = frame_jobs(&ds, cam, &scenes, 1)?;
+    let (mut instructions, mut unreachable, mut wrong_tables) = (0usize, 0usize, 0usize);
+    let mut wrong_full = 0usize;
+    // Class -> (objects, their points in view), and merged objects by (own, host) category.
+    let mut classes: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    let mut merged_with: BTreeMap<(String, String), usize> = BTreeMap::new();
+    let mut low_by: BTreeMap<String, usize> = BTreeMap::new();
+    for &(scene, frame) in &jobs {
+        let FrameFiles {
+            k,
+            label,
+            rgb,
+            cloud,
+        } = read_frame(&ds, cam, scene, frame)?;
+        let seed = (u64::from(scene) << 16) ^ frame as u64;
+        // The boxes take the plane the workspace was cropped by, as the pipeline does; the
+        // workspace's own plane is reported beside it.
+        let (indices, table) = workspace_and_table(&cloud, seed);
+        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
+        let refitted = fit_table_plane(&workspace, seed);
+        // The fitted plane against the dataset's table (its z = 0, z up).
+        let m = mmgrasp_semantic::grounding_set::table_from_camera_matrix(&ds, cam, scene, frame)?;
+        let true_normal = mmgrasp_geometry::Vector3::new(m[(2, 0)], m[(2, 1)], m[(2, 2)]);
+        for (t, name) in [(&refitted, "workspace"), (&table, "full cloud")] {
+            let Some(t) = t else { continue };
+            let angle = t
+                .normal
+                .dot(&true_normal)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            let on_table = Point3::from(-true_normal * m[(2, 3)]);
+            let off = t.height(&on_table).abs();
+            if angle > 5.0 || off > 0.01 {
+                if name == "workspace" {
+                    wrong_tables += 1;
+                } else {
+                    wrong_full += 1;
+                }
+                eprintln!("table ({name}): scene {scene} frame {frame} angle {angle:.1} deg, off {off:.3} m");
+            }
+        }
+        let facts = frame_facts(&ds, &library, cam, scene, frame)?;
+        let category = |id: u32| {
+            facts
+                .iter()
+                .find(|f| f.id == id)
+                .map_or("?".to_string(), |f| format!("{:?}", f.category))
+        };
+        let labels: Vec<Option<u32>> = workspace
+            .iter()
+            .map(|p| label_object_at(&label, &k, p))
+            .collect();
+        let boxes = object_boxes_split(&workspace, table.as_ref(), &k, Some(&rgb), Some(limit));
+        let mut box_of = vec![None; workspace.len()];
+        for (b, x) in boxes.iter().enumerate() {
+            for &i in &x.points {
+                box_of[i] = Some(b);
+            }
+        }
+        let shown: Vec<Option<u32>> = boxes
+            .iter()
+            .map(|b| majority(b.points.iter().map(|&i| labels[i])))
+            .collect();
+        for ins in instructions_for(&facts, Phrasing::Seen, seed) {
+            if ins.satisfied_by.is_empty() {
+                continue;
+            }
+            instructions += 1;
+            if shown
+                .iter()
+                .any(|s| s.is_some_and(|o| ins.satisfied_by.contains(&o)))
+            {
+                continue;
+            }
+            unreachable += 1;
+            for &o in &ins.satisfied_by {
+                let mine: Vec<usize> = (0..workspace.len())
+                    .filter(|&i| labels[i] == Some(o))
+                    .collect();
+                let high = mine
+                    .iter()
+                    .filter(|&&i| {
+                        table
+                            .as_ref()
+                            .is_none_or(|t| t.height(&workspace[i]) > OBJECT_HEIGHT_M)
+                    })
+                    .count();
+                let mut in_box: BTreeMap<usize, usize> = BTreeMap::new();
+                for &i in &mine {
+                    if let Some(b) = box_of[i] {
+                        *in_box.entry(b).or_default() += 1;
+                    }
+                }
+                let boxed: usize = in_box.values().sum();
+                if !mine.is_empty() && high * 2 < mine.len() {
+                    *low_by.entry(category(o)).or_default() += 1;
+                    if std::env::var("UNREACHABLE_DEBUG").is_ok() {
+                        let h: Vec<f64> = mine
+                            .iter()
+                            .filter_map(|&i| table.as_ref().map(|t| t.height(&workspace[i])))
+                            .collect();
+                        let mx = h.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        let mn = h.iter().copied().fold(f64::INFINITY, f64::min);
+                        eprintln!("low: scene {scene} frame {frame} {} {:?} n {} height {mn:.3}..{mx:.3} table {:?}", category(o), ins.text, mine.len(), table);
+                    }
+                }
+                let class = if mine.is_empty() {
+                    "not in view"
+                } else if high * 2 < mine.len() {
+                    "low"
+                } else if boxed * 2 < high {
+                    "dropped"
+                } else {
+                    let host = in_box.iter().max_by_key(|e| e.1).map(|e| *e.0);
+                    if let Some(h) = host.and_then(|b| shown[b]) {
+                        *merged_with.entry((category(o), category(h))).or_default() += 1;
+                    }
+                    "merged"
+                };
+                let e = classes.entry(class).or_default();
+                e.0 += 1;
+                e.1 += mine.len();
+            }
+        }
+    }
+    println!(
+        "{} frames of scenes {lo}-{hi}, colour split {limit}: {unreachable} of {instructions} instructions unreachable ({:.1} %)",
+        jobs.len(),
+        100.0 * unreachable as f64 / instructions.max(1) as f64
+    );
+    println!("frames whose fitted table is over 5 deg or 1 cm off the dataset's: {wrong_tables} fitted on the workspace, {wrong_full} on the whole cloud");
+    for (c, (n, pts)) in &classes {
+        println!(
+            "{c:<12} {n:>6} objects, {:>7.1} points in view each",
+            *pts as f64 / (*n).max(1) as f64
+        );
+    }
+    let mut pairs: Vec<_> = merged_with.into_iter().collect();
+    pairs.sort_by(|a, b| b.1.cmp(&a.1));
+    println!("low, by category: {low_by:?}");
+    println!("merged (own category, the box's):");
+    for ((a, b), n) in pairs.iter().take(15) {
+        println!("  {a:<12} into {b:<12} {n}");
+    }
+    Ok(())
+}
