@@ -123,30 +123,30 @@ def test_not_found_is_an_answer_without_grasps(predictor, sample, tmp_path):
     if predictor.instruction_models == "missing":
         pytest.fail("the encoders are missing: run bash scripts/setup.sh")
     import shutil
-    # The shipped model reports p(none) but refuses nothing (its threshold is null: on the
-    # simulation's frames the calibrated 0.446 refused half the trials); with the threshold set,
-    # "not found" is the answer.
+    # The shipped model refuses at its calibrated threshold (chosen on the validation scenes);
+    # with the threshold null it reports p(none) and refuses nothing.
     models = SAMPLE.parent.parent / "models" / "semantic"
     config = json.loads((models / "config.json").read_text())
-    assert config["model"]["not_found_threshold"] is None
-    config["model"]["not_found_threshold"] = 0.446
+    threshold = config["model"]["not_found_threshold"]
+    assert 0.0 < threshold < 1.0
+    config["model"]["not_found_threshold"] = None
     (tmp_path / "config.json").write_text(json.dumps(config))
     shutil.copy(models / "model.safetensors", tmp_path / "model.safetensors")
-    refusing = mmgrasp.Predictor(policy=str(tmp_path))
+    answering = mmgrasp.Predictor(policy=str(tmp_path))
     c = sample["camera"]
     ask = lambda p, text: p.predict_rgbd(sample["depth"], c["K"], sample["rgb"], depth_scale=c["depth_scale"],
                                          base_from_camera=c["base_from_camera"], instruction=text)
     # docs/sample holds no banana (docs/sample/objects.json) and an orange mug.
-    absent = ask(refusing, "give me the banana")
+    absent = ask(predictor, "give me the banana")
     assert absent.not_found is True and len(absent) == 0 and absent.found is False
-    assert absent.none_probability > 0.446
+    assert absent.none_probability >= threshold
     assert any("not found" in w for w in absent.warnings)
-    present = ask(refusing, "grasp the orange mug")
+    present = ask(predictor, "grasp the orange mug")
     assert present.not_found is False and len(present) > 0
-    assert present.none_probability < absent.none_probability
-    shipped = ask(predictor, "give me the banana")
-    assert shipped.not_found is False and len(shipped) > 0
-    assert shipped.none_probability == pytest.approx(absent.none_probability)
+    assert present.none_probability < threshold
+    unrefused = ask(answering, "give me the banana")
+    assert unrefused.not_found is False and len(unrefused) > 0
+    assert unrefused.none_probability == pytest.approx(absent.none_probability)
     # The blue plate lies flat under the pink can: found, but no grasp on it, and none elsewhere.
     plate = ask(predictor, "give me the blue plate")
     assert plate.ungraspable is True and len(plate) == 0 and plate.found is False

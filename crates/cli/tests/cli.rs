@@ -1002,8 +1002,8 @@ fn ask_sample(text: &str) -> serde_json::Value {
 
 /// docs/sample's answers that are no grasp: the blue plate lies flat under the pink can, so it is
 /// found with no grasp on it (and none on another object is returned); nonsense names nothing
-/// to ground and is "not found" although the shipped threshold is off. With the segmentation
-/// every object reports the label it lies on.
+/// to ground and is "not found" whatever the threshold; the banana is not there and is "not found"
+/// at the shipped threshold. With the segmentation every object reports the label it lies on.
 #[test]
 fn sample_answers_without_a_grasp_name_why() {
     let ask = ask_sample;
@@ -1030,6 +1030,13 @@ fn sample_answers_without_a_grasp_name_why() {
     assert_eq!(i["nothing_to_ground"], true);
     assert!(nonsense["grasps"].as_array().unwrap().is_empty());
     assert!(warned(&nonsense, "names no object"), "{nonsense}");
+    let banana = ask("give me the banana");
+    let i = &banana["instruction"];
+    assert_eq!(i["not_found"], true, "{i}");
+    assert!(i.get("nothing_to_ground").is_none());
+    assert!(i["none_probability"].as_f64().unwrap() > 0.9, "{i}");
+    assert!(banana["grasps"].as_array().unwrap().is_empty());
+    assert!(warned(&banana, "no object in view fits"), "{banana}");
     // An answer with a grasp says neither.
     let mug = ask("grasp the orange mug");
     assert_eq!(mug["instruction"]["ungraspable"], false);
@@ -1042,15 +1049,15 @@ fn sample_answers_without_a_grasp_name_why() {
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
 /// other objects; a found object without any grasp on it (the blue plate, flat under the pink
-/// can) is right when it is answered as ungraspable. Not met yet (issue 16): with the colour rule
-/// and "nothing to ground" of 2026-12-24 (thirtieth session) 5 of the 8 pass (the orange mug, the
-/// drill, the white can, the plate, the nonsense); before them 2 did. "The pink cylinder" is
-/// asked again as "give me the bottle" (its nearest training name) and goes to the grey spray
-/// bottle, and with "not found" off the banana and the yellow object get a grasp.
+/// can) is right when it is answered as ungraspable. Not met yet (issue 16): with "not found" on
+/// at the shipped threshold (2026-12-25, thirty-first session) 7 of the 8 pass (the orange mug,
+/// the drill, the white can, the plate, the banana, the yellow object, the nonsense); 5 did on
+/// 2026-12-24 and 2 before. "The pink cylinder" is asked again as "give me the bottle" (its
+/// nearest training name) and goes to the grey spray bottle.
 /// Run it with
 /// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
 #[test]
-#[ignore = "issue 16: 5 of 8 sample instructions right with the shipped reasoners"]
+#[ignore = "issue 16: 7 of 8 sample instructions right with the shipped reasoners"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =

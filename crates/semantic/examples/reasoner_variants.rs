@@ -411,7 +411,7 @@ fn main() -> anyhow::Result<()> {
         let s = summarise(scored, 1.0);
         let t = summarise(scored, threshold);
         println!(
-            "all test, {phrasing:?}: {:.1} % ignoring none; not found at p(none) >= {threshold:.4}: \
+            "all test, {phrasing:?}: {:.1} % ignoring none; not found at p(none) >= {threshold:.6}: \
              {:.1} % of absent refused, {:.1} % of answerable ({:.1} % of reachable)",
             100.0 * s.grounded_ignoring_none,
             100.0 * t.absent_refused,

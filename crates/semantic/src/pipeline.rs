@@ -342,9 +342,8 @@ pub struct GroundedGrasps {
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
-/// reasoner doubts that any object fits. Shipped models refuse nothing (their threshold is off):
-/// on categories never trained on (a quarter of the simulator's targets) p(none) is near 1 even
-/// when the chosen object is right (docs/semantic-branch.md, 2026-12-20, eleventh session).
+/// reasoner doubts that any object fits. It speaks for models whose threshold is off or above it;
+/// the shipped model's (0.2368 since 2026-12-25) refuses every answer it would mark.
 pub const DOUBTFUL_NONE_PROBABILITY: f64 = 0.5;
 
 impl GroundedGrasps {
