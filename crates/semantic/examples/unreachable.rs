@@ -171,7 +171,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     let mut pairs: Vec<_> = merged_with.into_iter().collect();
-    pairs.sort_by(|a, b| b.1.cmp(&a.1));
+    pairs.sort_by_key(|p| std::cmp::Reverse(p.1));
     println!("low, by category: {low_by:?}");
     println!("merged (own category, the box's):");
     for ((a, b), n) in pairs.iter().take(15) {

@@ -244,4 +244,66 @@ mod tests {
             assert!((b.colour[0] - 200.0 / 255.0).abs() < 1e-9 && b.colour[2] < 0.05);
         }
     }
+
+    /// Why the boxes take the plane the workspace was cropped by: the workspace keeps only a rim of
+    /// table around the objects, so there a large flat top holds more inliers than the table, and a
+    /// plane refitted on it leaves the small object beside it below the cut (the test frames'
+    /// refitted plane was wrong in 102 of 720: `examples/unreachable.rs`).
+    #[test]
+    fn the_whole_clouds_table_keeps_an_object_a_large_top_would_hide() {
+        use mmgrasp_geometry::workspace::workspace_and_table;
+        let k = Intrinsics {
+            fx: 600.0,
+            fy: 600.0,
+            cx: 320.0,
+            cy: 240.0,
+        };
+        // A table 0.6 m from the camera (1 cm grid, 1 m square); a 16 cm square top 5 cm above
+        // it (2 mm grid); beside it a 3 cm cube's top, 3 cm above the table.
+        let mut cloud = Vec::new();
+        for i in 0..100 {
+            for j in 0..100 {
+                cloud.push(Point3::new(
+                    -0.5 + i as f64 * 0.01,
+                    -0.5 + j as f64 * 0.01,
+                    0.6,
+                ));
+            }
+        }
+        for i in 0..80 {
+            for j in 0..80 {
+                cloud.push(Point3::new(
+                    -0.2 + i as f64 * 0.002,
+                    -0.08 + j as f64 * 0.002,
+                    0.55,
+                ));
+            }
+        }
+        for i in 0..15 {
+            for j in 0..15 {
+                cloud.push(Point3::new(
+                    0.05 + i as f64 * 0.002,
+                    0.0 + j as f64 * 0.002,
+                    0.57,
+                ));
+            }
+        }
+        let (indices, table) = workspace_and_table(&cloud, 0);
+        let table = table.expect("a table");
+        assert!(
+            (table.height(&Point3::new(0.0, 0.0, 0.6))).abs() < 1e-6,
+            "{table:?}"
+        );
+        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
+        let refitted = fit_table_plane(&workspace, 0).expect("a plane");
+        assert!(
+            refitted.height(&Point3::new(0.0, 0.0, 0.55)).abs() < 1e-6,
+            "the workspace's own plane is the large top: {refitted:?}"
+        );
+        let cut = |p: &Plane| object_boxes_above(&workspace, Some(p), &k, None);
+        let boxes = cut(&table);
+        assert_eq!(boxes.len(), 2, "{boxes:?}");
+        assert_eq!(boxes[1].points.len(), 225);
+        assert!(cut(&refitted).iter().all(|b| b.points.len() != 225));
+    }
 }

@@ -81,8 +81,8 @@ pub fn object_inputs(
     // The whole cloud's plane, not one refitted on the workspace: the workspace keeps only a few
     // centimetres of table around the objects, so there a large face or a stack of tops can hold
     // more inliers than the table. Refitted, the plane was over 5° or 1 cm off the dataset's table
-    // in 9 of the 80 frames of scenes 100-109 (0 of 80 on the whole cloud), and the objects below
-    // it had no box (`examples/unreachable.rs`).
+    // in 102 of the 720 test frames (0 on the whole cloud), and the objects below it had no box
+    // (`examples/unreachable.rs`, 2026-12-25).
     let boxes = crate::boxes::object_boxes_split(workspace, table, k, Some(rgb), colour_split);
     let reference = reference.unwrap_or_else(|| ReferenceFrame::from_view(table));
     Ok(ObjectInputs {
