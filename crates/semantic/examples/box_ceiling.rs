@@ -4,23 +4,17 @@
 //! (scenes `95-99` by default, the validation scenes; colour limits in RGB [0, 1], `0.15,0.25,0.35`).
 //! Per limit: reachable instructions, boxes per frame, and objects visible per frame.
 
-use mmgrasp_data::{Camera, GraspNetRoot};
-use mmgrasp_geometry::workspace::workspace_and_table;
-use mmgrasp_geometry::Point3;
 use mmgrasp_semantic::boxes::object_boxes_split;
-use mmgrasp_semantic::samples::{
-    frame_facts, frame_jobs, label_object_at, majority, read_frame, read_library, FrameFiles,
-};
+use mmgrasp_semantic::samples::{label_object_at, majority};
 use mmgrasp_synth::instructions::{instructions_for, Phrasing};
+
+#[path = "common/bench_args.rs"]
+mod bench_args;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let root = std::path::PathBuf::from(args.first().ok_or("usage: box_ceiling BENCH")?);
-    let (lo, hi) = args
-        .get(1)
-        .and_then(|r| r.split_once('-'))
-        .map(|(a, b)| (a.parse::<u32>(), b.parse::<u32>()))
-        .map_or(Ok((95, 99)), |(a, b)| a.and_then(|a| b.map(|b| (a, b))))?;
+    let bench = bench_args::Bench::from_args(&args, "usage: box_ceiling BENCH", (95, 99))?;
+    let (lo, hi) = bench.scenes;
     let limits: Vec<Option<f64>> = std::iter::once(None)
         .chain(
             args.get(2)
@@ -29,25 +23,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .map(|x| x.parse().ok()),
         )
         .collect();
-    let scenes: Vec<u32> = (lo..=hi).collect();
-    let ds = GraspNetRoot::new(&root);
-    let library = read_library(&root)?;
-    let cam = Camera::Realsense;
-    let jobs = frame_jobs(&ds, cam, &scenes, 1)?;
     // Per limit: (reachable, instructions, boxes, visible objects).
     let mut tally = vec![(0usize, 0usize, 0usize, 0usize); limits.len()];
-    for &(scene, frame) in &jobs {
-        let FrameFiles {
-            k,
-            label,
-            rgb,
-            cloud,
-        } = read_frame(&ds, cam, scene, frame)?;
-        let seed = (u64::from(scene) << 16) ^ frame as u64;
+    for &(scene, frame) in &bench.jobs {
         // The plane the workspace was cropped by, as the pipeline takes it.
-        let (indices, table) = workspace_and_table(&cloud, seed);
-        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
-        let facts = frame_facts(&ds, &library, cam, scene, frame)?;
+        let f = bench.read(scene, frame)?;
+        let (k, label, rgb) = (&f.files.k, &f.files.label, &f.files.rgb);
+        let (seed, workspace, table, facts) = (f.seed, &f.workspace, f.table, &f.facts);
         let instructions = instructions_for(&facts, Phrasing::Seen, seed);
         let visible: std::collections::BTreeSet<u32> = workspace
             .iter()
@@ -78,15 +60,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t.3 += visible.len();
         }
     }
-    println!("{} frames of scenes {lo}-{hi}", jobs.len());
+    println!("{} frames of scenes {lo}-{hi}", bench.jobs.len());
     println!("colour split    reachable             boxes/frame  objects/frame");
     for (&limit, &(r, n, b, v)) in limits.iter().zip(&tally) {
         let name = limit.map_or("none (distance)".to_string(), |l| format!("{l:.2}"));
         println!(
             "{name:<15} {r:>5} / {n:<5} {:>5.1} %  {:>10.2}  {:>12.2}",
             100.0 * r as f64 / n.max(1) as f64,
-            b as f64 / jobs.len().max(1) as f64,
-            v as f64 / jobs.len().max(1) as f64
+            b as f64 / bench.jobs.len().max(1) as f64,
+            v as f64 / bench.jobs.len().max(1) as f64
         );
     }
     Ok(())

@@ -10,50 +10,37 @@
 
 use std::collections::BTreeMap;
 
-use mmgrasp_data::{Camera, GraspNetRoot};
-use mmgrasp_geometry::workspace::{fit_table_plane, workspace_and_table, OBJECT_HEIGHT_M};
+use mmgrasp_geometry::workspace::{fit_table_plane, OBJECT_HEIGHT_M};
 use mmgrasp_geometry::Point3;
 use mmgrasp_semantic::boxes::object_boxes_split;
-use mmgrasp_semantic::samples::{
-    frame_facts, frame_jobs, label_object_at, majority, read_frame, read_library, FrameFiles,
-};
+use mmgrasp_semantic::samples::{label_object_at, majority};
 use mmgrasp_synth::instructions::{instructions_for, Phrasing};
+
+#[path = "common/bench_args.rs"]
+mod bench_args;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let root = std::path::PathBuf::from(args.first().ok_or("usage: unreachable BENCH")?);
-    let (lo, hi) = args
-        .get(1)
-        .and_then(|r| r.split_once('-'))
-        .map(|(a, b)| (a.parse::<u32>(), b.parse::<u32>()))
-        .map_or(Ok((100, 189)), |(a, b)| a.and_then(|a| b.map(|b| (a, b))))?;
+    let bench = bench_args::Bench::from_args(&args, "usage: unreachable BENCH", (100, 189))?;
+    let (lo, hi) = bench.scenes;
     let limit: f64 = args.get(2).map_or(Ok(0.2), |s| s.parse())?;
-    let scenes: Vec<u32> = (lo..=hi).collect();
-    let ds = GraspNetRoot::new(&root);
-    let library = read_library(&root)?;
-    let cam = Camera::Realsense;
-    let jobs = frame_jobs(&ds, cam, &scenes, 1)?;
     let (mut instructions, mut unreachable, mut wrong_tables) = (0usize, 0usize, 0usize);
     let mut wrong_full = 0usize;
     // Class -> (objects, their points in view), and merged objects by (own, host) category.
     let mut classes: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     let mut merged_with: BTreeMap<(String, String), usize> = BTreeMap::new();
     let mut low_by: BTreeMap<String, usize> = BTreeMap::new();
-    for &(scene, frame) in &jobs {
-        let FrameFiles {
-            k,
-            label,
-            rgb,
-            cloud,
-        } = read_frame(&ds, cam, scene, frame)?;
-        let seed = (u64::from(scene) << 16) ^ frame as u64;
+    for &(scene, frame) in &bench.jobs {
         // The boxes take the plane the workspace was cropped by, as the pipeline does; the
         // workspace's own plane is reported beside it.
-        let (indices, table) = workspace_and_table(&cloud, seed);
-        let workspace: Vec<Point3<f64>> = indices.into_iter().map(|i| cloud[i]).collect();
+        let f = bench.read(scene, frame)?;
+        let (k, label, rgb) = (&f.files.k, &f.files.label, &f.files.rgb);
+        let (seed, workspace, table, facts) = (f.seed, &f.workspace, f.table, &f.facts);
         let refitted = fit_table_plane(&workspace, seed);
         // The fitted plane against the dataset's table (its z = 0, z up).
-        let m = mmgrasp_semantic::grounding_set::table_from_camera_matrix(&ds, cam, scene, frame)?;
+        let m = mmgrasp_semantic::grounding_set::table_from_camera_matrix(
+            &bench.ds, bench.cam, scene, frame,
+        )?;
         let true_normal = mmgrasp_geometry::Vector3::new(m[(2, 0)], m[(2, 1)], m[(2, 2)]);
         for (t, name) in [(&refitted, "workspace"), (&table, "full cloud")] {
             let Some(t) = t else { continue };
@@ -74,7 +61,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 eprintln!("table ({name}): scene {scene} frame {frame} angle {angle:.1} deg, off {off:.3} m");
             }
         }
-        let facts = frame_facts(&ds, &library, cam, scene, frame)?;
         let category = |id: u32| {
             facts
                 .iter()
@@ -160,7 +146,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     println!(
         "{} frames of scenes {lo}-{hi}, colour split {limit}: {unreachable} of {instructions} instructions unreachable ({:.1} %)",
-        jobs.len(),
+        bench.jobs.len(),
         100.0 * unreachable as f64 / instructions.max(1) as f64
     );
     println!("frames whose fitted table is over 5 deg or 1 cm off the dataset's: {wrong_tables} fitted on the workspace, {wrong_full} on the whole cloud");

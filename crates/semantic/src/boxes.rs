@@ -197,35 +197,31 @@ pub fn patch_colour(rgb: &RgbImage, u: f64, v: f64, radius: i64) -> Option<[f64;
 mod tests {
     use super::*;
 
-    #[test]
-    fn two_objects_on_a_table_give_two_boxes() {
-        let k = Intrinsics {
+    /// A 640 x 480 camera.
+    fn camera() -> Intrinsics {
+        Intrinsics {
             fx: 600.0,
             fy: 600.0,
             cx: 320.0,
             cy: 240.0,
-        };
-        // A table 0.6 m in front of the camera, facing it; two 4 cm cubes' front faces 3 cm above it.
-        let mut cloud = Vec::new();
-        for i in 0..60 {
-            for j in 0..60 {
-                cloud.push(Point3::new(
-                    -0.15 + i as f64 * 0.005,
-                    -0.15 + j as f64 * 0.005,
-                    0.6,
-                ));
-            }
         }
+    }
+
+    /// An `n` x `n` square grid of points `step` apart at depth `z` (facing the camera), its
+    /// corner at (`x`, `y`).
+    fn grid(x: f64, y: f64, n: usize, step: f64, z: f64) -> Vec<Point3<f64>> {
+        (0..n * n)
+            .map(|c| Point3::new(x + (c / n) as f64 * step, y + (c % n) as f64 * step, z))
+            .collect()
+    }
+
+    #[test]
+    fn two_objects_on_a_table_give_two_boxes() {
+        let k = camera();
+        // A table 0.6 m in front of the camera, facing it; two 4 cm cubes' front faces 3 cm above it.
+        let mut cloud = grid(-0.15, -0.15, 60, 0.005, 0.6);
         for (cx, cy) in [(-0.08, 0.0), (0.07, 0.02)] {
-            for i in 0..10 {
-                for j in 0..10 {
-                    cloud.push(Point3::new(
-                        cx + i as f64 * 0.004,
-                        cy + j as f64 * 0.004,
-                        0.57,
-                    ));
-                }
-            }
+            cloud.extend(grid(cx, cy, 10, 0.004, 0.57));
         }
         // A red image: every box is red.
         let rgb = RgbImage {
@@ -252,42 +248,12 @@ mod tests {
     #[test]
     fn the_whole_clouds_table_keeps_an_object_a_large_top_would_hide() {
         use mmgrasp_geometry::workspace::workspace_and_table;
-        let k = Intrinsics {
-            fx: 600.0,
-            fy: 600.0,
-            cx: 320.0,
-            cy: 240.0,
-        };
+        let k = camera();
         // A table 0.6 m from the camera (1 cm grid, 1 m square); a 16 cm square top 5 cm above
         // it (2 mm grid); beside it a 3 cm cube's top, 3 cm above the table.
-        let mut cloud = Vec::new();
-        for i in 0..100 {
-            for j in 0..100 {
-                cloud.push(Point3::new(
-                    -0.5 + i as f64 * 0.01,
-                    -0.5 + j as f64 * 0.01,
-                    0.6,
-                ));
-            }
-        }
-        for i in 0..80 {
-            for j in 0..80 {
-                cloud.push(Point3::new(
-                    -0.2 + i as f64 * 0.002,
-                    -0.08 + j as f64 * 0.002,
-                    0.55,
-                ));
-            }
-        }
-        for i in 0..15 {
-            for j in 0..15 {
-                cloud.push(Point3::new(
-                    0.05 + i as f64 * 0.002,
-                    0.0 + j as f64 * 0.002,
-                    0.57,
-                ));
-            }
-        }
+        let mut cloud = grid(-0.5, -0.5, 100, 0.01, 0.6);
+        cloud.extend(grid(-0.2, -0.08, 80, 0.002, 0.55));
+        cloud.extend(grid(0.05, 0.0, 15, 0.002, 0.57));
         let (indices, table) = workspace_and_table(&cloud, 0);
         let table = table.expect("a table");
         assert!(
