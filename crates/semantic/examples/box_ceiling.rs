@@ -30,20 +30,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let f = bench.read(scene, frame)?;
         let (k, label, rgb) = (&f.files.k, &f.files.label, &f.files.rgb);
         let (seed, workspace, table, facts) = (f.seed, &f.workspace, f.table, &f.facts);
-        let instructions = instructions_for(&facts, Phrasing::Seen, seed);
+        let instructions = instructions_for(facts, Phrasing::Seen, seed);
         let visible: std::collections::BTreeSet<u32> = workspace
             .iter()
-            .filter_map(|p| label_object_at(&label, &k, p))
+            .filter_map(|p| label_object_at(label, k, p))
             .collect();
         for (t, &limit) in tally.iter_mut().zip(&limits) {
-            let boxes = object_boxes_split(&workspace, table.as_ref(), &k, Some(&rgb), limit);
+            let boxes = object_boxes_split(workspace, table.as_ref(), k, Some(rgb), limit);
             let shown: Vec<Option<u32>> = boxes
                 .iter()
                 .map(|b| {
                     majority(
                         b.points
                             .iter()
-                            .map(|&i| label_object_at(&label, &k, &workspace[i])),
+                            .map(|&i| label_object_at(label, k, &workspace[i])),
                     )
                 })
                 .collect();

@@ -60,6 +60,11 @@ fn main() -> anyhow::Result<()> {
     // in the reasoner's own answer to the whole relation.
     let parts = flags.iter().any(|f| f.starts_with("parts"));
     let parts_own = flags.iter().any(|f| f == "parts-own");
+    // `nearest-parts`: a relation's target and anchor also asked by their nearest training names
+    // (with `nearest`).
+    let nearest_parts = flags.iter().any(|f| f == "nearest-parts");
+    // `nearest-uncoloured`: the phrase's colour words left out of its nearest-name lookup.
+    let uncoloured = flags.iter().any(|f| f == "nearest-uncoloured");
     // Colours named with a target or an anchor also asked by themselves
     // ([`mmgrasp_semantic::colours`]).
     // `colours=F`: with F instead of the rule's floor.
@@ -253,21 +258,33 @@ fn main() -> anyhow::Result<()> {
         let mut p = mean(&x)?;
         let n = f.descriptors.dim(0)?;
         let relation = composition::parts(&s.instruction.text).is_some();
-        if let (Some(tau), false, true) = (nearest, relation && parts, n > 0) {
-            // As the pipeline does ([`mmgrasp_semantic::nearest_name::resolve`]).
-            if let Some(phrase) =
-                mmgrasp_synth::instructions::name_phrase(&s.instruction.text, known)
-            {
-                let (i, sim) =
-                    nearest_name::nearest(&sentence(&phrase)?, &name_vectors).expect("names");
-                let c = training_names[i].0;
-                mapped.borrow_mut().insert(phrase.clone(), (c.label(), sim));
-                if sim >= tau {
-                    let q = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, c.label()))?;
-                    let other = mean(&ReasonerInput { text: &q, ..x })?;
-                    p = composition::with_own(&other, &p);
-                }
+        // As the pipeline does ([`mmgrasp_semantic::nearest_name::resolve`]).
+        let with_nearest = |text: &str, p: Vec<f32>| -> mmgrasp_semantic::Result<Vec<f32>> {
+            let (Some(tau), Some(phrase)) = (
+                nearest,
+                mmgrasp_synth::instructions::name_phrase(text, known).and_then(|p| {
+                    if uncoloured {
+                        nearest_name::uncoloured(&p)
+                    } else {
+                        Some(p)
+                    }
+                }),
+            ) else {
+                return Ok(p);
+            };
+            let (i, sim) =
+                nearest_name::nearest(&sentence(&phrase)?, &name_vectors).expect("names");
+            let c = training_names[i].0;
+            mapped.borrow_mut().insert(phrase.clone(), (c.label(), sim));
+            if sim < tau {
+                return Ok(p);
             }
+            let q = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, c.label()))?;
+            let other = mean(&ReasonerInput { text: &q, ..x })?;
+            Ok(composition::with_own(&other, &p))
+        };
+        if !(relation && parts) && n > 0 {
+            p = with_nearest(&s.instruction.text, p)?;
         }
         // As [`mmgrasp_semantic::colours::resolve`] does.
         let with_colour = |text: &str, p: Vec<f32>| -> mmgrasp_semantic::Result<Vec<f32>> {
@@ -286,8 +303,16 @@ fn main() -> anyhow::Result<()> {
                 let sign = composition::side_sign(&parts.side).expect("a side");
                 let tt = encode(&parts.target)?;
                 let at = encode(&parts.anchor)?;
-                let target = with_colour(&parts.target, mean(&ReasonerInput { text: &tt, ..x })?)?;
-                let anchor = with_colour(&parts.anchor, mean(&ReasonerInput { text: &at, ..x })?)?;
+                let (mut target, mut anchor) = (
+                    mean(&ReasonerInput { text: &tt, ..x })?,
+                    mean(&ReasonerInput { text: &at, ..x })?,
+                );
+                if nearest_parts {
+                    target = with_nearest(&parts.target, target)?;
+                    anchor = with_nearest(&parts.anchor, anchor)?;
+                }
+                let target = with_colour(&parts.target, target)?;
+                let anchor = with_colour(&parts.anchor, anchor)?;
                 let lateral: Vec<f32> = f
                     .descriptors
                     .narrow(1, mmgrasp_semantic::objects::CENTROID_COLUMN + 1, 1)?

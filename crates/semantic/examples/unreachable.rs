@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let f = bench.read(scene, frame)?;
         let (k, label, rgb) = (&f.files.k, &f.files.label, &f.files.rgb);
         let (seed, workspace, table, facts) = (f.seed, &f.workspace, f.table, &f.facts);
-        let refitted = fit_table_plane(&workspace, seed);
+        let refitted = fit_table_plane(workspace, seed);
         // The fitted plane against the dataset's table (its z = 0, z up).
         let m = mmgrasp_semantic::grounding_set::table_from_camera_matrix(
             &bench.ds, bench.cam, scene, frame,
@@ -69,9 +69,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let labels: Vec<Option<u32>> = workspace
             .iter()
-            .map(|p| label_object_at(&label, &k, p))
+            .map(|p| label_object_at(label, k, p))
             .collect();
-        let boxes = object_boxes_split(&workspace, table.as_ref(), &k, Some(&rgb), Some(limit));
+        let boxes = object_boxes_split(workspace, table.as_ref(), k, Some(rgb), Some(limit));
         let mut box_of = vec![None; workspace.len()];
         for (b, x) in boxes.iter().enumerate() {
             for &i in &x.points {
@@ -82,7 +82,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .map(|b| majority(b.points.iter().map(|&i| labels[i])))
             .collect();
-        for ins in instructions_for(&facts, Phrasing::Seen, seed) {
+        for ins in instructions_for(facts, Phrasing::Seen, seed) {
             if ins.satisfied_by.is_empty() {
                 continue;
             }

@@ -10,6 +10,7 @@ use mmgrasp_synth::instructions::{split_relation, SIDES, SPATIAL_MARGIN_M};
 use serde::{Deserialize, Serialize};
 
 use crate::asking::{reweighted, Asking};
+use crate::nearest_name::{self, NameVectors, NearestName};
 use crate::objects::{CENTROID_COLUMN, SHAPE_UNITS_PER_M};
 use crate::Result;
 
@@ -60,6 +61,12 @@ pub struct RelationParts {
     pub side: String,
     /// The anchor's part as asked for ("give me the red box").
     pub anchor: String,
+    /// With nearest names ([`crate::nearest_name`]): the training name an unfamiliar target or
+    /// anchor name was also asked by.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_name: Option<NearestName>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_name: Option<NearestName>,
 }
 
 /// Words people put between a relation's target and its side ("the cup to the left of the box").
@@ -76,12 +83,16 @@ pub fn parts(instruction: &str) -> Option<RelationParts> {
         target: target.to_owned(),
         side: side.to_owned(),
         anchor: format!("{ANCHOR_TEMPLATE} {anchor}"),
+        target_name: None,
+        anchor_name: None,
     })
 }
 
 /// The answer over "none" and the boxes `[1 + N_b]` for a relation `instruction` on a frame's
 /// boxes by its parts ([`by_parts`]), `own` (the reasoner's answer to the whole instruction)
-/// multiplied in; with `colours`, each part weighted by the answer to its colour
+/// multiplied in; with `names`, each part's unfamiliar name also asked by its nearest training
+/// name ([`crate::nearest_name`]: "the saucer left of the tin can" → "give me the plate" and "give
+/// me the can"); with `colours`, each part weighted by the answer to its colour
 /// ([`crate::colours`]: "the cup left of the red box" → "grasp a red object" for the anchor). None
 /// when the instruction is no "… left of / right of the …" relation, there are no boxes or the
 /// branch has no object reasoner.
@@ -89,9 +100,10 @@ pub fn resolve(
     frame: &Asking,
     instruction: &str,
     own: &[f32],
+    names: Option<&NameVectors>,
     colours: bool,
 ) -> Result<Option<(RelationParts, Vec<f32>)>> {
-    let (Some(parts), true) = (parts(instruction), frame.boxes()? > 0) else {
+    let (Some(mut parts), true) = (parts(instruction), frame.boxes()? > 0) else {
         return Ok(None);
     };
     let Some(sign) = side_sign(&parts.side) else {
@@ -102,6 +114,14 @@ pub fn resolve(
     else {
         return Ok(None);
     };
+    if let Some(names) = names {
+        if let Some((name, joined)) = nearest_name::resolve(frame, names, &parts.target, &target)? {
+            (parts.target_name, target) = (Some(name), joined);
+        }
+        if let Some((name, joined)) = nearest_name::resolve(frame, names, &parts.anchor, &anchor)? {
+            (parts.anchor_name, anchor) = (Some(name), joined);
+        }
+    }
     if colours {
         for (text, answer) in [(&parts.target, &mut target), (&parts.anchor, &mut anchor)] {
             if let Some((_, joined)) = crate::colours::resolve(frame, text, answer)? {

@@ -9,7 +9,7 @@
 //! where it is strong, and the reasoner where it is.
 
 use mmgrasp_synth::instructions::{name_phrase, training_synonyms};
-use mmgrasp_synth::objects::Category;
+use mmgrasp_synth::objects::{Category, PALETTE};
 use serde::{Deserialize, Serialize};
 
 use crate::asking::Asking;
@@ -29,7 +29,7 @@ pub const MIN_SIMILARITY: f32 = 0.39;
 /// The rule as applied to one answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NearestName {
-    /// The instruction's phrase ("saucer").
+    /// The instruction's phrase without its colour words ("saucer"; [`uncoloured`]).
     pub phrase: String,
     /// The training name nearest it ("platter") and its category's label, asked ("plate").
     pub name: String,
@@ -47,6 +47,17 @@ pub fn training_names(known: &[Category]) -> Vec<(Category, &'static str)> {
             std::iter::once((c, c.label())).chain(training_synonyms(c).iter().map(move |s| (c, *s)))
         })
         .collect()
+}
+
+/// `phrase` without its palette colour words ("orange pen" → "pen"): the colour is asked by
+/// itself ([`crate::colours`]), and left in it pulls the sentence embedding towards things of
+/// that colour ("orange pen" is nearest "lemon"). None when nothing else is left.
+pub fn uncoloured(phrase: &str) -> Option<String> {
+    let words: Vec<&str> = phrase
+        .split_whitespace()
+        .filter(|w| !PALETTE.iter().any(|(c, _)| c.eq_ignore_ascii_case(w)))
+        .collect();
+    (!words.is_empty()).then(|| words.join(" "))
 }
 
 /// The index of the row of `names` `[M, 384]` (unit sentence embeddings) most similar to
@@ -88,7 +99,8 @@ pub fn resolve(
     own: &[f32],
 ) -> Result<Option<(NearestName, Vec<f32>)>> {
     let known = frame.branch.config().named_categories();
-    let (Some(phrase), true) = (name_phrase(instruction, known), frame.boxes()? > 0) else {
+    let phrase = name_phrase(instruction, known).and_then(|p| uncoloured(&p));
+    let (Some(phrase), true) = (phrase, frame.boxes()? > 0) else {
         return Ok(None);
     };
     let vectors = names.get(frame.text, known)?;
@@ -122,6 +134,14 @@ pub fn resolve(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn colour_words_are_left_out_of_the_phrase() {
+        assert_eq!(uncoloured("orange pen").as_deref(), Some("pen"));
+        assert_eq!(uncoloured("yellow tin can").as_deref(), Some("tin can"));
+        assert_eq!(uncoloured("saucer").as_deref(), Some("saucer"));
+        assert_eq!(uncoloured("red"), None);
+    }
 
     #[test]
     fn the_nearest_name_is_the_most_similar_row() {

@@ -343,7 +343,7 @@ pub struct GroundedGrasps {
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
 /// reasoner doubts that any object fits. It speaks for models whose threshold is off or above it;
-/// the shipped model's (0.2368 since 2026-12-25) refuses every answer it would mark.
+/// the shipped model's (0.236775 since 2026-12-25) refuses every answer it would mark.
 pub const DOUBTFUL_NONE_PROBABILITY: f64 = 0.5;
 
 impl GroundedGrasps {
@@ -543,11 +543,17 @@ impl Grounder {
             _ => None,
         };
         let relation = match (&mut box_probability, self.relations_by_parts) {
-            (Some(p), true) => crate::composition::resolve(&frame, instruction, p, self.colours)?
-                .map(|(parts, joined)| {
-                    *p = joined;
-                    parts
-                }),
+            (Some(p), true) => crate::composition::resolve(
+                &frame,
+                instruction,
+                p,
+                self.nearest_names.then_some(&self.name_vectors),
+                self.colours,
+            )?
+            .map(|(parts, joined)| {
+                *p = joined;
+                parts
+            }),
             _ => None,
         };
         let nearest_name = match (&mut box_probability, self.nearest_names, &relation) {
