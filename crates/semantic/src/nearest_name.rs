@@ -89,9 +89,11 @@ impl NameVectors {
 }
 
 /// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
-/// answer) times its answer for the nearest training category ([`with_own`]); None when the
-/// instruction names its target by a training name or none ([`name_phrase`]), when no training
-/// name is [`MIN_SIMILARITY`] similar, there are no boxes or the branch has no object reasoner.
+/// answer) times its answer for the nearest training category ([`with_own`]), the phrase looked
+/// up without its colour words ([`uncoloured`]: "the orange mug" is asked again as "give me the
+/// mug"); None when the instruction names its target by a training name alone or by none
+/// ([`name_phrase`]), when no training name is [`MIN_SIMILARITY`] similar, there are no boxes or
+/// the branch has no object reasoner.
 pub fn resolve(
     frame: &Asking,
     names: &NameVectors,
