@@ -21,7 +21,9 @@
 //! `ensemble=W1,W2+exclusivity`) answers with mutual exclusivity for unfamiliar target nouns
 //! ([`mmgrasp_semantic::exclusivity`]), as `mmgrasp predict --exclusivity` does. `+unknown-names`
 //! takes the Unknown split's category names as known to the rules (reasoners trained with a root
-//! of `data generate --seen-unknown-per-category`).
+//! of `data generate --seen-unknown-per-category`). `+nearest-parts` (with `+nearest`) also asks
+//! a relation's target and anchor by their nearest training names, and `+nearest-uncoloured` looks
+//! the phrases up without their colour words, as the pipeline has done since 2026-12-25.
 
 use std::path::PathBuf;
 
