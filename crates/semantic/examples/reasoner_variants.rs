@@ -264,11 +264,11 @@ fn main() -> anyhow::Result<()> {
         let with_nearest = |text: &str, p: Vec<f32>| -> mmgrasp_semantic::Result<Vec<f32>> {
             let (Some(tau), Some(phrase)) = (
                 nearest,
-                mmgrasp_synth::instructions::name_phrase(text, known).and_then(|p| {
+                mmgrasp_synth::instructions::name_phrase(text, known).and_then(|phrase| {
                     if uncoloured {
-                        nearest_name::uncoloured(&p)
+                        nearest_name::uncoloured(&phrase)
                     } else {
-                        Some(p)
+                        Some(phrase)
                     }
                 }),
             ) else {

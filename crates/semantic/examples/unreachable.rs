@@ -16,6 +16,11 @@ use mmgrasp_semantic::boxes::object_boxes_split;
 use mmgrasp_semantic::samples::{label_object_at, majority};
 use mmgrasp_synth::instructions::{instructions_for, Phrasing};
 
+/// A fitted plane this far from the dataset's table, in angle (deg) or at the table's origin (m),
+/// counts as wrong.
+const WRONG_TABLE_DEG: f64 = 5.0;
+const WRONG_TABLE_M: f64 = 0.01;
+
 #[path = "common/bench_args.rs"]
 mod bench_args;
 
@@ -24,8 +29,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let bench = bench_args::Bench::from_args(&args, "usage: unreachable BENCH", (100, 189))?;
     let (lo, hi) = bench.scenes;
     let limit: f64 = args.get(2).map_or(Ok(0.2), |s| s.parse())?;
-    let (mut instructions, mut unreachable, mut wrong_tables) = (0usize, 0usize, 0usize);
-    let mut wrong_full = 0usize;
+    let (mut instructions, mut unreachable) = (0usize, 0usize);
+    // Frames whose plane is off the dataset's table: refitted on the workspace, on the whole cloud.
+    let mut wrong_tables = [0usize; 2];
     // Class -> (objects, their points in view), and merged objects by (own, host) category.
     let mut classes: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     let mut merged_with: BTreeMap<(String, String), usize> = BTreeMap::new();
@@ -42,7 +48,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &bench.ds, bench.cam, scene, frame,
         )?;
         let true_normal = mmgrasp_geometry::Vector3::new(m[(2, 0)], m[(2, 1)], m[(2, 2)]);
-        for (t, name) in [(&refitted, "workspace"), (&table, "full cloud")] {
+        for (i, (t, name)) in [(&refitted, "workspace"), (&table, "full cloud")]
+            .into_iter()
+            .enumerate()
+        {
             let Some(t) = t else { continue };
             let angle = t
                 .normal
@@ -52,12 +61,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .to_degrees();
             let on_table = Point3::from(-true_normal * m[(2, 3)]);
             let off = t.height(&on_table).abs();
-            if angle > 5.0 || off > 0.01 {
-                if name == "workspace" {
-                    wrong_tables += 1;
-                } else {
-                    wrong_full += 1;
-                }
+            if angle > WRONG_TABLE_DEG || off > WRONG_TABLE_M {
+                wrong_tables[i] += 1;
                 eprintln!("table ({name}): scene {scene} frame {frame} angle {angle:.1} deg, off {off:.3} m");
             }
         }
@@ -113,18 +118,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     }
                 }
                 let boxed: usize = in_box.values().sum();
-                if !mine.is_empty() && high * 2 < mine.len() {
-                    *low_by.entry(category(o)).or_default() += 1;
-                    if std::env::var("UNREACHABLE_DEBUG").is_ok() {
-                        let h: Vec<f64> = mine
-                            .iter()
-                            .filter_map(|&i| table.as_ref().map(|t| t.height(&workspace[i])))
-                            .collect();
-                        let mx = h.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                        let mn = h.iter().copied().fold(f64::INFINITY, f64::min);
-                        eprintln!("low: scene {scene} frame {frame} {} {:?} n {} height {mn:.3}..{mx:.3} table {:?}", category(o), ins.text, mine.len(), table);
-                    }
-                }
                 let class = if mine.is_empty() {
                     "not in view"
                 } else if high * 2 < mine.len() {
@@ -138,6 +131,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     }
                     "merged"
                 };
+                if class == "low" {
+                    *low_by.entry(category(o)).or_default() += 1;
+                    if std::env::var("UNREACHABLE_DEBUG").is_ok() {
+                        let h: Vec<f64> = mine
+                            .iter()
+                            .filter_map(|&i| table.as_ref().map(|t| t.height(&workspace[i])))
+                            .collect();
+                        let mx = h.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        let mn = h.iter().copied().fold(f64::INFINITY, f64::min);
+                        eprintln!("low: scene {scene} frame {frame} {} {:?} n {} height {mn:.3}..{mx:.3} table {:?}", category(o), ins.text, mine.len(), table);
+                    }
+                }
                 let e = classes.entry(class).or_default();
                 e.0 += 1;
                 e.1 += mine.len();
@@ -149,7 +154,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bench.jobs.len(),
         100.0 * unreachable as f64 / instructions.max(1) as f64
     );
-    println!("frames whose fitted table is over 5 deg or 1 cm off the dataset's: {wrong_tables} fitted on the workspace, {wrong_full} on the whole cloud");
+    println!(
+        "frames whose fitted table is over {WRONG_TABLE_DEG} deg or {WRONG_TABLE_M} m off the dataset's: {} fitted on the workspace, {} on the whole cloud",
+        wrong_tables[0], wrong_tables[1]
+    );
+    println!("low, by category: {low_by:?}");
     for (c, (n, pts)) in &classes {
         println!(
             "{c:<12} {n:>6} objects, {:>7.1} points in view each",
@@ -158,7 +167,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut pairs: Vec<_> = merged_with.into_iter().collect();
     pairs.sort_by_key(|p| std::cmp::Reverse(p.1));
-    println!("low, by category: {low_by:?}");
     println!("merged (own category, the box's):");
     for ((a, b), n) in pairs.iter().take(15) {
         println!("  {a:<12} into {b:<12} {n}");

@@ -114,16 +114,23 @@ pub fn resolve(
     else {
         return Ok(None);
     };
-    if let Some(names) = names {
-        if let Some((name, joined)) = nearest_name::resolve(frame, names, &parts.target, &target)? {
-            (parts.target_name, target) = (Some(name), joined);
+    let RelationParts {
+        target: target_text,
+        anchor: anchor_text,
+        target_name,
+        anchor_name,
+        ..
+    } = &mut parts;
+    for (text, answer, nearest) in [
+        (&*target_text, &mut target, target_name),
+        (&*anchor_text, &mut anchor, anchor_name),
+    ] {
+        if let Some(names) = names {
+            if let Some((name, joined)) = nearest_name::resolve(frame, names, text, answer)? {
+                (*nearest, *answer) = (Some(name), joined);
+            }
         }
-        if let Some((name, joined)) = nearest_name::resolve(frame, names, &parts.anchor, &anchor)? {
-            (parts.anchor_name, anchor) = (Some(name), joined);
-        }
-    }
-    if colours {
-        for (text, answer) in [(&parts.target, &mut target), (&parts.anchor, &mut anchor)] {
+        if colours {
             if let Some((_, joined)) = crate::colours::resolve(frame, text, answer)? {
                 *answer = joined;
             }
