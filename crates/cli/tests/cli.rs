@@ -1049,15 +1049,10 @@ fn sample_answers_without_a_grasp_name_why() {
 /// segment label), one naming nothing in view answers "not found" with no grasp. The
 /// instructions are the ones a user tried on this frame (issue 16) and the same kinds for the
 /// other objects; a found object without any grasp on it (the blue plate, flat under the pink
-/// can) is right when it is answered as ungraspable. Not met yet (issue 16): with "not found" on
-/// at the shipped threshold (2026-12-25, thirty-first session) 7 of the 8 pass (the orange mug,
-/// the drill, the white can, the plate, the banana, the yellow object, the nonsense); 5 did on
-/// 2026-12-24 and 2 before. "The pink cylinder" is asked again as "give me the bottle" (its
-/// nearest training name) and goes to the grey spray bottle.
-/// Run it with
-/// `cargo test -p mmgrasp --test cli -- --ignored sample_instructions`.
+/// can) is right when it is answered as ungraspable. All 8 since 2026-12-25 (thirty-second
+/// session: "the pink cylinder" reached the pink can once the colour's floor fell to 1e-4); 7 the
+/// session before, 5 on 2026-12-24 and 2 before.
 #[test]
-#[ignore = "issue 16: 7 of 8 sample instructions right with the shipped reasoners"]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
     let objects: Vec<serde_json::Value> =

@@ -23,7 +23,9 @@
 //! takes the Unknown split's category names as known to the rules (reasoners trained with a root
 //! of `data generate --seen-unknown-per-category`). `+nearest-parts` (with `+nearest`) also asks
 //! a relation's target and anchor by their nearest training names, and `+nearest-uncoloured` looks
-//! the phrases up without their colour words, as the pipeline has done since 2026-12-25.
+//! the phrases up without their colour words, as the pipeline has done since 2026-12-25;
+//! `+nearest-product` joins a nearest name's answer by the plain product, "none" included, as the
+//! pipeline did until then, instead of [`mmgrasp_semantic::nearest_name::with_nearest`].
 
 use std::path::PathBuf;
 
@@ -67,6 +69,9 @@ fn main() -> anyhow::Result<()> {
     let nearest_parts = flags.iter().any(|f| f == "nearest-parts");
     // `nearest-uncoloured`: the phrase's colour words left out of its nearest-name lookup.
     let uncoloured = flags.iter().any(|f| f == "nearest-uncoloured");
+    // `nearest-product`: the two answers joined by their plain product, "none" included (the
+    // rule until 2026-12-25), instead of [`nearest_name::with_nearest`].
+    let product = flags.iter().any(|f| f == "nearest-product");
     // Colours named with a target or an anchor also asked by themselves
     // ([`mmgrasp_semantic::colours`]).
     // `colours=F`: with F instead of the rule's floor.
@@ -283,7 +288,10 @@ fn main() -> anyhow::Result<()> {
             }
             let q = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, c.label()))?;
             let other = mean(&ReasonerInput { text: &q, ..x })?;
-            Ok(composition::with_own(&other, &p))
+            Ok(match product {
+                true => composition::with_own(&other, &p),
+                false => nearest_name::with_nearest(&other, &p),
+            })
         };
         if !(relation && parts) && n > 0 {
             p = with_nearest(&s.instruction.text, p)?;

@@ -19,8 +19,11 @@ pub const COLOUR_TEMPLATE: &str = "grasp a";
 
 /// Added to every box's weight, so that a colour the reasoner finds on no box (its answer all
 /// "none") leaves the name's answer as it was, and a box the colour answer misses can still win
-/// on its name.
-pub const OFF_COLOUR_FLOOR: f32 = 0.001;
+/// on its name when that is very much surer. 1e-4 since 2026-12-25 (0.001 before): "the pink
+/// cylinder" ("cylinder" asked again as "bottle", similarity 0.47) put 2 000 times more on the
+/// grey spray bottle than on the pink can, which outweighed 0.001 but not 1e-4; on the test scenes
+/// the change moved 5 of 27 711 answers, 4 of them to the right object.
+pub const OFF_COLOUR_FLOOR: f32 = 1e-4;
 
 /// The rule as applied to one answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

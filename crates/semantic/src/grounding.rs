@@ -29,7 +29,7 @@ pub fn logits(net: &ObjectReasoner, set: &GroundingSet, s: &GroundingSample) -> 
 }
 
 /// The reasoner's inputs for a sample: its words, its frame's objects.
-fn input<'a>(set: &'a GroundingSet, s: &'a GroundingSample) -> ReasonerInput<'a> {
+pub(crate) fn input<'a>(set: &'a GroundingSet, s: &'a GroundingSample) -> ReasonerInput<'a> {
     let f = &set.frames[s.frame];
     ReasonerInput {
         text: &s.text,

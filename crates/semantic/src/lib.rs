@@ -26,6 +26,7 @@ pub mod grounding_set;
 pub mod hold;
 pub mod image_encoder;
 pub mod nearest_name;
+pub mod object_matcher;
 pub mod objects;
 pub mod pipeline;
 pub mod ranking;

@@ -1,6 +1,7 @@
 //! A name the reasoner never read, asked again by the nearest name it did read: "hand me the
 //! saucer" is also asked as "give me the plate" when the text encoder puts "saucer" nearest a
-//! plate's training name, and the two answers are multiplied.
+//! plate's training name, and the two answers are joined: the boxes by their product, "none" as
+//! the nearest name's answer says ([`with_nearest`]).
 //!
 //! Why: the reasoner reads training names well and their synonyms badly (held-out names on the
 //! test scenes, 2026-12-22: "saucer" 16 %, "carton" 28 %, "tin can" 42 %, against 71-77 % for
@@ -12,8 +13,7 @@ use mmgrasp_synth::instructions::{name_phrase, training_synonyms};
 use mmgrasp_synth::objects::{Category, PALETTE};
 use serde::{Deserialize, Serialize};
 
-use crate::asking::Asking;
-use crate::composition::with_own;
+use crate::asking::{reweighted, Asking};
 use crate::Result;
 
 /// The template the nearest category is asked by ("give me the plate").
@@ -89,7 +89,7 @@ impl NameVectors {
 }
 
 /// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
-/// answer) times its answer for the nearest training category ([`with_own`]), the phrase looked
+/// answer) joined with its answer for the nearest training category ([`with_nearest`]), the phrase looked
 /// up without its colour words ([`uncoloured`]: "the orange mug" is asked again as "give me the
 /// mug"); None when the instruction names its target by a training name alone or by none
 /// ([`name_phrase`]), when no training name is [`MIN_SIMILARITY`] similar, there are no boxes or
@@ -129,8 +129,19 @@ pub fn resolve(
             label: category.label().to_owned(),
             similarity,
         },
-        with_own(&other, own),
+        with_nearest(&other, own),
     )))
+}
+
+/// The nearest name's answer `nearest` and the reasoner's own `own` (both over "none" and the
+/// boxes, `[1 + N_b]`) joined: each box by their product, "none" as `nearest` says.
+///
+/// Why not the plain product: the reasoner's own "none" for a word it never read says that the
+/// word is unfamiliar, not that its object is absent, and it refused objects that were there
+/// ("carton", "saucer": 49 and 70 of the test's held-out names, 2026-12-25). The training name was
+/// trained with absent objects, so its "none" is the calibrated one.
+pub fn with_nearest(nearest: &[f32], own: &[f32]) -> Vec<f32> {
+    reweighted(nearest, &own[1..])
 }
 
 #[cfg(test)]
@@ -143,6 +154,21 @@ mod tests {
         assert_eq!(uncoloured("yellow tin can").as_deref(), Some("tin can"));
         assert_eq!(uncoloured("saucer").as_deref(), Some("saucer"));
         assert_eq!(uncoloured("red"), None);
+    }
+
+    #[test]
+    fn none_is_the_nearest_names_and_the_boxes_are_both_answers() {
+        // The reasoner doubts the unfamiliar word (none 0.9) but leans to box 2; the training
+        // name finds boxes 1 and 2 alike and none unlikely.
+        let q = with_nearest(&[0.1, 0.45, 0.45], &[0.9, 0.02, 0.08]);
+        assert!((q[0] - 0.1).abs() < 1e-6, "{q:?}");
+        assert!(
+            (q[2] - 0.72).abs() < 1e-5 && (q[1] - 0.18).abs() < 1e-5,
+            "{q:?}"
+        );
+        // The training name's "none" stands, whatever the reasoner's own says.
+        let q = with_nearest(&[0.8, 0.1, 0.1], &[0.0, 0.5, 0.5]);
+        assert!((q[0] - 0.8).abs() < 1e-6, "{q:?}");
     }
 
     #[test]

@@ -383,7 +383,7 @@ pub struct Grounder {
     /// target's name and the anchor's, joined by where the boxes stand ([`crate::composition`]).
     pub relations_by_parts: bool,
     /// Whether a name that is no training name ("saucer") is also asked by the nearest training
-    /// category's label ("plate"), the answers multiplied ([`crate::nearest_name`]).
+    /// category's label ("plate"), the answers joined ([`crate::nearest_name::with_nearest`]).
     pub nearest_names: bool,
     /// The training names' embeddings for [`Self::nearest_names`], computed on first use.
     pub name_vectors: crate::nearest_name::NameVectors,

@@ -1,0 +1,152 @@
+//! The grounding table's baselines ([`mmgrasp_semantic::object_matcher`]): the cascaded
+//! baseline's box matcher and its text-blind copy, trained on a run's cached grounding sets as the
+//! run's reasoners were (its training set and extra roots, rephrased alike, the same schedule) and
+//! scored on its test scenes by split, phrasing and kind, ignoring "none", beside the reasoner's
+//! rows of `reasoner_variants`.
+//!
+//! `cargo run --release -p mmgrasp-semantic --example grounding_baselines -- SETS [EPOCHS]`
+//! (SETS: a `train --stage 2 --reasoner-only` run's `grounding/` folder; EPOCHS: default the run's)
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, D};
+use mmgrasp_semantic::grounding::{score_by, summarise, Scored, TEST_SPLITS};
+use mmgrasp_semantic::grounding_set::GroundingSet;
+use mmgrasp_semantic::object_matcher::{self, ObjectMatcher, ObjectMatcherConfig};
+use mmgrasp_semantic::reasoner::ReasonerInput;
+use mmgrasp_semantic::stage2::Schedule;
+use mmgrasp_synth::instructions::{Phrasing, Rephrasing};
+
+/// Channels of the matcher's shared box-text space: the cascade's own
+/// ([`mmgrasp_semantic::cascade::MatcherConfig`]).
+const MATCHER_DIM: usize = 64;
+
+/// The run's training set: `train` and every `train-extra*` root beside it.
+fn training_set(sets: &Path, dev: &Device) -> anyhow::Result<GroundingSet> {
+    let mut set = GroundingSet::load(&sets.join("train"), dev)?;
+    let mut extras: Vec<PathBuf> = std::fs::read_dir(sets)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "safetensors")
+                && p.file_stem()
+                    .is_some_and(|s| s.to_string_lossy().starts_with("train-extra"))
+        })
+        .collect();
+    extras.sort();
+    for p in extras {
+        set.extend(GroundingSet::load(&p.with_extension(""), dev)?)?;
+    }
+    Ok(set)
+}
+
+/// The test rows by split and phrasing, as `reasoner_variants` prints them.
+fn print_rows(label: &str, test: &GroundingSet, scored: &[(Phrasing, Vec<Scored>)]) {
+    for (name, scenes) in TEST_SPLITS {
+        for (phrasing, rows) in scored {
+            let on_split: Vec<Scored> = test
+                .samples
+                .iter()
+                .filter(|s| s.instruction.phrasing == *phrasing)
+                .zip(rows)
+                .filter(|(s, _)| scenes.contains(&test.frames[s.frame].scene))
+                .map(|(_, r)| *r)
+                .collect();
+            let s = summarise(&on_split, 1.0);
+            let kinds: Vec<String> = s
+                .by_kind
+                .iter()
+                .map(|(k, (_, r))| format!("{k} {:.0}", 100.0 * r))
+                .collect();
+            println!(
+                "| {label} | {name} | {phrasing:?} | {} | {:.1} % | {} |",
+                s.answerable,
+                100.0 * s.grounded_ignoring_none,
+                kinds.join(", ")
+            );
+        }
+    }
+    for (phrasing, rows) in scored {
+        let s = summarise(rows, 1.0);
+        let kinds: Vec<String> = s
+            .by_kind
+            .iter()
+            .map(|(k, (_, r))| format!("{k} {:.1}", 100.0 * r))
+            .collect();
+        println!(
+            "| {label} | all test | {phrasing:?} | {} | {:.1} % | {} |",
+            s.answerable,
+            100.0 * s.grounded_ignoring_none,
+            kinds.join(", ")
+        );
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let sets = PathBuf::from(args.next().expect("SETS"));
+    let dev = Device::Cpu;
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sets.join("reasoner.json"))?)?;
+    let mut schedule: Schedule = serde_json::from_value(info["schedule"].clone())?;
+    if let Some(e) = args.next() {
+        schedule.epochs = e.parse()?;
+    }
+    let mut train_set = training_set(&sets, &dev)?;
+    let test = GroundingSet::load(&sets.join("test"), &dev)?;
+    if info["rephrased"].as_bool().unwrap_or(false) {
+        // As the run did (`train --stage 2` rephrases its training set after loading it).
+        let home = mmgrasp_semantic::assets::ModelHome::from_env();
+        let text = mmgrasp_semantic::text::TextEncoder::load(&home.text_model(), &dev)?;
+        let how = Rephrasing {
+            modifiers: info["modifiers"].as_bool().unwrap_or(false),
+            synonyms: info["synonyms"].as_bool().unwrap_or(false),
+        };
+        let n = train_set.rephrase_with(&text, schedule.seed, |i, r| how.apply(i, r))?;
+        println!(
+            "rephrased {n} of {} training instructions, as the run",
+            train_set.samples.len()
+        );
+    }
+    println!("| chooser | split | phrasing | answerable | ignoring none | by kind |");
+    println!("|---|---|---|---|---|---|");
+    for text_blind in [false, true] {
+        let label = if text_blind {
+            "text-blind matcher"
+        } else {
+            "cascaded matcher"
+        };
+        let cfg = ObjectMatcherConfig {
+            dim: MATCHER_DIM,
+            text_blind,
+        };
+        let (map, net) = object_matcher::init(&cfg, schedule.seed, &dev)?;
+        object_matcher::train(&net, &map, &train_set, schedule, |log, _| {
+            eprintln!(
+                "{label}: epoch {} loss {:.3} ({:.0} s)",
+                log.epoch, log.loss, log.seconds
+            );
+            Ok(())
+        })?;
+        let answer = |s: &mmgrasp_semantic::grounding_set::GroundingSample| {
+            let f = &test.frames[s.frame];
+            probabilities(
+                &net,
+                &ReasonerInput {
+                    text: &s.text,
+                    objects: &f.descriptors,
+                    appearance: &f.appearance,
+                },
+            )
+        };
+        let scored = [Phrasing::Seen, Phrasing::Unseen]
+            .into_iter()
+            .map(|phrasing| Ok((phrasing, score_by(&test, phrasing, answer)?)))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        print_rows(label, &test, &scored);
+    }
+    Ok(())
+}
+
+fn probabilities(net: &ObjectMatcher, x: &ReasonerInput) -> mmgrasp_semantic::Result<Vec<f32>> {
+    Ok(candle_nn::ops::softmax(&net.forward(x)?, D::Minus1)?.to_vec1()?)
+}
