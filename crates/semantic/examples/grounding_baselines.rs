@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::{Device, D};
-use mmgrasp_semantic::grounding::{score_by, summarise, Scored, TEST_SPLITS};
+use mmgrasp_semantic::grounding::{score_by, summarise, summarise_by_split, Scored, TEST_SPLITS};
 use mmgrasp_semantic::grounding_set::GroundingSet;
 use mmgrasp_semantic::object_matcher::{self, ObjectMatcher, ObjectMatcherConfig};
 use mmgrasp_semantic::reasoner::ReasonerInput;
@@ -39,44 +39,31 @@ fn training_set(sets: &Path, dev: &Device) -> anyhow::Result<GroundingSet> {
     Ok(set)
 }
 
-/// The test rows by split and phrasing, as `reasoner_variants` prints them.
+/// The test rows by split and phrasing, then over the whole test, as `reasoner_variants` prints
+/// them.
 fn print_rows(label: &str, test: &GroundingSet, scored: &[(Phrasing, Vec<Scored>)]) {
-    for (name, scenes) in TEST_SPLITS {
-        for (phrasing, rows) in scored {
-            let on_split: Vec<Scored> = test
-                .samples
-                .iter()
-                .filter(|s| s.instruction.phrasing == *phrasing)
-                .zip(rows)
-                .filter(|(s, _)| scenes.contains(&test.frames[s.frame].scene))
-                .map(|(_, r)| *r)
-                .collect();
-            let s = summarise(&on_split, 1.0);
-            let kinds: Vec<String> = s
-                .by_kind
-                .iter()
-                .map(|(k, (_, r))| format!("{k} {:.0}", 100.0 * r))
-                .collect();
+    let by_split: Vec<_> = scored
+        .iter()
+        .map(|(phrasing, rows)| (phrasing, summarise_by_split(test, *phrasing, rows)))
+        .collect();
+    for i in 0..TEST_SPLITS.len() {
+        for (phrasing, rows) in &by_split {
+            let (name, s) = &rows[i];
             println!(
                 "| {label} | {name} | {phrasing:?} | {} | {:.1} % | {} |",
                 s.answerable,
                 100.0 * s.grounded_ignoring_none,
-                kinds.join(", ")
+                s.kinds_line(0)
             );
         }
     }
     for (phrasing, rows) in scored {
         let s = summarise(rows, 1.0);
-        let kinds: Vec<String> = s
-            .by_kind
-            .iter()
-            .map(|(k, (_, r))| format!("{k} {:.1}", 100.0 * r))
-            .collect();
         println!(
             "| {label} | all test | {phrasing:?} | {} | {:.1} % | {} |",
             s.answerable,
             100.0 * s.grounded_ignoring_none,
-            kinds.join(", ")
+            s.kinds_line(1)
         );
     }
 }

@@ -31,8 +31,8 @@ use std::path::PathBuf;
 
 use candle_core::{DType, Device, D};
 use mmgrasp_semantic::grounding::{
-    choose_threshold, init_reasoner, load_trained, score, score_by, summarise, train,
-    MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
+    choose_threshold, init_reasoner, load_trained, score, score_by, summarise, summarise_by_split,
+    train, MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
 };
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
@@ -364,24 +364,18 @@ fn main() -> anyhow::Result<()> {
     };
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");
-    for (name, scenes) in TEST_SPLITS {
-        for (phrasing, scored) in &scored_test {
-            let on_split: Vec<_> = samples_of(*phrasing)
-                .zip(scored)
-                .filter(|(s, _)| scenes.contains(&test.frames[s.frame].scene))
-                .map(|(_, r)| *r)
-                .collect();
-            let s = summarise(&on_split, 1.0);
-            let kinds: Vec<String> = s
-                .by_kind
-                .iter()
-                .map(|(k, (_, r))| format!("{k} {:.0}", 100.0 * r))
-                .collect();
+    let by_split: Vec<_> = scored_test
+        .iter()
+        .map(|(phrasing, scored)| (phrasing, summarise_by_split(&test, *phrasing, scored)))
+        .collect();
+    for i in 0..TEST_SPLITS.len() {
+        for (phrasing, rows) in &by_split {
+            let (name, s) = &rows[i];
             println!(
                 "| {name} | {phrasing:?} | {} | {:.1} % | {} |",
                 s.answerable,
                 100.0 * s.grounded_ignoring_none,
-                kinds.join(", ")
+                s.kinds_line(0)
             );
         }
     }

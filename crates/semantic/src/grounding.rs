@@ -190,6 +190,29 @@ pub fn score_by(
     Ok(out)
 }
 
+/// `scored` (the samples of `phrasing` in `set`, in its order, as [`score_by`] returns them) on
+/// each of the [`TEST_SPLITS`], summarised ignoring "none".
+pub fn summarise_by_split(
+    set: &GroundingSet,
+    phrasing: Phrasing,
+    scored: &[Scored],
+) -> Vec<(&'static str, Summary)> {
+    TEST_SPLITS
+        .iter()
+        .map(|(name, scenes)| {
+            let on_split: Vec<Scored> = set
+                .samples
+                .iter()
+                .filter(|s| s.instruction.phrasing == phrasing)
+                .zip(scored)
+                .filter(|(s, _)| scenes.contains(&set.frames[s.frame].scene))
+                .map(|(_, r)| *r)
+                .collect();
+            (*name, summarise(&on_split, 1.0))
+        })
+        .collect()
+}
+
 /// Rates over scored samples, with "not found" answered when p(none) ≥ the threshold.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -219,6 +242,18 @@ fn kind_name(k: InstructionKind) -> String {
         .ok()
         .and_then(|v| v.as_str().map(str::to_owned))
         .unwrap_or_default()
+}
+
+impl Summary {
+    /// The rates by kind in percent, `decimals` places: "affordance 99, attribute 98, …".
+    pub fn kinds_line(&self, decimals: usize) -> String {
+        let kinds: Vec<String> = self
+            .by_kind
+            .iter()
+            .map(|(k, (_, r))| format!("{k} {:.*}", decimals, 100.0 * r))
+            .collect();
+        kinds.join(", ")
+    }
 }
 
 /// The rates of `scored` at `threshold`.

@@ -185,39 +185,23 @@ mod tests {
     #[test]
     fn the_text_blind_copy_answers_alike_whatever_is_asked() {
         let dev = Device::Cpu;
-        let cfg = ObjectMatcherConfig {
-            dim: 16,
-            text_blind: true,
-        };
-        let (_, net) = init(&cfg, 4, &dev).unwrap();
         let (a, objects, appearance) = sample_input(&dev, 3);
         let (b, _, _) = sample_input(&dev, 3);
-        let answer = |text: &Tensor| -> Vec<f32> {
-            net.forward(&ReasonerInput {
-                text,
-                objects: &objects,
-                appearance: &appearance,
-            })
-            .unwrap()
-            .to_vec1()
-            .unwrap()
-        };
-        assert_eq!(answer(&a), answer(&b));
-        let cfg = ObjectMatcherConfig {
-            dim: 16,
-            text_blind: false,
-        };
-        let (_, net) = init(&cfg, 4, &dev).unwrap();
-        let answer = |text: &Tensor| -> Vec<f32> {
-            net.forward(&ReasonerInput {
-                text,
-                objects: &objects,
-                appearance: &appearance,
-            })
-            .unwrap()
-            .to_vec1()
-            .unwrap()
-        };
-        assert_ne!(answer(&a), answer(&b));
+        for text_blind in [true, false] {
+            let cfg = ObjectMatcherConfig {
+                dim: 16,
+                text_blind,
+            };
+            let (_, net) = init(&cfg, 4, &dev).unwrap();
+            let answer = |text: &Tensor| -> Vec<f32> {
+                let x = ReasonerInput {
+                    text,
+                    objects: &objects,
+                    appearance: &appearance,
+                };
+                net.forward(&x).unwrap().to_vec1().unwrap()
+            };
+            assert_eq!(answer(&a) == answer(&b), text_blind);
+        }
     }
 }
