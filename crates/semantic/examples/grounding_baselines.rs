@@ -17,10 +17,6 @@ use mmgrasp_semantic::reasoner::ReasonerInput;
 use mmgrasp_semantic::stage2::Schedule;
 use mmgrasp_synth::instructions::{Phrasing, Rephrasing};
 
-/// Channels of the matcher's shared box-text space: the cascade's own
-/// ([`mmgrasp_semantic::cascade::MatcherConfig`]).
-const MATCHER_DIM: usize = 64;
-
 /// The run's training set: `train` and every `train-extra*` root beside it.
 fn training_set(sets: &Path, dev: &Device) -> anyhow::Result<GroundingSet> {
     let mut set = GroundingSet::load(&sets.join("train"), dev)?;
@@ -103,7 +99,8 @@ fn main() -> anyhow::Result<()> {
             "cascaded matcher"
         };
         let cfg = ObjectMatcherConfig {
-            dim: MATCHER_DIM,
+            // The cascade's own width.
+            dim: mmgrasp_semantic::cascade::MatcherConfig::default().dim,
             text_blind,
         };
         let (map, net) = object_matcher::init(&cfg, schedule.seed, &dev)?;
