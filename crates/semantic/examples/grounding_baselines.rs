@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::{Device, D};
-use mmgrasp_semantic::grounding::{score_by, summarise, summarise_by_split, Scored, TEST_SPLITS};
+use mmgrasp_semantic::grounding::{input, score_by, summarise, summarise_by_split, Scored};
 use mmgrasp_semantic::grounding_set::GroundingSet;
 use mmgrasp_semantic::object_matcher::{self, ObjectMatcher, ObjectMatcherConfig};
 use mmgrasp_semantic::reasoner::ReasonerInput;
@@ -38,20 +38,13 @@ fn training_set(sets: &Path, dev: &Device) -> anyhow::Result<GroundingSet> {
 /// The test rows by split and phrasing, then over the whole test, as `reasoner_variants` prints
 /// them.
 fn print_rows(label: &str, test: &GroundingSet, scored: &[(Phrasing, Vec<Scored>)]) {
-    let by_split: Vec<_> = scored
-        .iter()
-        .map(|(phrasing, rows)| (phrasing, summarise_by_split(test, *phrasing, rows)))
-        .collect();
-    for i in 0..TEST_SPLITS.len() {
-        for (phrasing, rows) in &by_split {
-            let (name, s) = &rows[i];
-            println!(
-                "| {label} | {name} | {phrasing:?} | {} | {:.1} % | {} |",
-                s.answerable,
-                100.0 * s.grounded_ignoring_none,
-                s.kinds_line(0)
-            );
-        }
+    for (name, phrasing, s) in summarise_by_split(test, scored) {
+        println!(
+            "| {label} | {name} | {phrasing:?} | {} | {:.1} % | {} |",
+            s.answerable,
+            100.0 * s.grounded_ignoring_none,
+            s.kinds_line(0)
+        );
     }
     for (phrasing, rows) in scored {
         let s = summarise(rows, 1.0);
@@ -112,15 +105,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         })?;
         let answer = |s: &mmgrasp_semantic::grounding_set::GroundingSample| {
-            let f = &test.frames[s.frame];
-            probabilities(
-                &net,
-                &ReasonerInput {
-                    text: &s.text,
-                    objects: &f.descriptors,
-                    appearance: &f.appearance,
-                },
-            )
+            probabilities(&net, &input(&test, s))
         };
         let scored = [Phrasing::Seen, Phrasing::Unseen]
             .into_iter()

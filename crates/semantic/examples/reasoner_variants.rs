@@ -32,7 +32,7 @@ use std::path::PathBuf;
 use candle_core::{DType, Device, D};
 use mmgrasp_semantic::grounding::{
     choose_threshold, init_reasoner, load_trained, score, score_by, summarise, summarise_by_split,
-    train, MAX_ANSWERABLE_REFUSED, TEST_SPLITS,
+    train, MAX_ANSWERABLE_REFUSED,
 };
 use mmgrasp_semantic::grounding_set::{GroundingSample, GroundingSet};
 use mmgrasp_semantic::reasoner::{ObjectReasoner, ReasonerConfig, ReasonerInput};
@@ -364,20 +364,13 @@ fn main() -> anyhow::Result<()> {
     };
     println!("| split | phrasing | answerable | ignoring none | by kind |");
     println!("|---|---|---|---|---|");
-    let by_split: Vec<_> = scored_test
-        .iter()
-        .map(|(phrasing, scored)| (phrasing, summarise_by_split(&test, *phrasing, scored)))
-        .collect();
-    for i in 0..TEST_SPLITS.len() {
-        for (phrasing, rows) in &by_split {
-            let (name, s) = &rows[i];
-            println!(
-                "| {name} | {phrasing:?} | {} | {:.1} % | {} |",
-                s.answerable,
-                100.0 * s.grounded_ignoring_none,
-                s.kinds_line(0)
-            );
-        }
+    for (name, phrasing, s) in summarise_by_split(&test, &scored_test) {
+        println!(
+            "| {name} | {phrasing:?} | {} | {:.1} % | {} |",
+            s.answerable,
+            100.0 * s.grounded_ignoring_none,
+            s.kinds_line(0)
+        );
     }
     // Every test answer, one JSON line each, for offline analysis ("not found" thresholds).
     if let Ok(path) = std::env::var("MMGRASP_VARIANTS_DUMP") {

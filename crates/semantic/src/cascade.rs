@@ -63,9 +63,8 @@ impl BoxMatcher {
 
     /// Scores of the boxes `[N_b]` (logits of a softmax over the boxes).
     pub fn forward(&self, x: &MatcherInput) -> Result<Tensor> {
-        let sentence = x.text.mean_keepdim(0)?; // [1, 384]: the mask is all ones for one sentence
-        let sentence = sentence.broadcast_div(&sentence.sqr()?.sum_keepdim(1)?.sqrt()?)?;
-        let t = self.text.forward(&sentence)?; // [1, D]
+        // [1, 384]: the mask is all ones for one sentence.
+        let t = self.text.forward(&crate::text::sentence_of(&x.text)?)?; // [1, D]
         let roi = self.image.forward(&roi_pool(&x.image, x.grid, &x.boxes)?)?; // [N_b, D]
         let b = self.boxes_b.forward(
             &self

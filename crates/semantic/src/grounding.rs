@@ -29,7 +29,7 @@ pub fn logits(net: &ObjectReasoner, set: &GroundingSet, s: &GroundingSample) -> 
 }
 
 /// The reasoner's inputs for a sample: its words, its frame's objects.
-pub(crate) fn input<'a>(set: &'a GroundingSet, s: &'a GroundingSample) -> ReasonerInput<'a> {
+pub fn input<'a>(set: &'a GroundingSet, s: &'a GroundingSample) -> ReasonerInput<'a> {
     let f = &set.frames[s.frame];
     ReasonerInput {
         text: &s.text,
@@ -190,27 +190,28 @@ pub fn score_by(
     Ok(out)
 }
 
-/// `scored` (the samples of `phrasing` in `set`, in its order, as [`score_by`] returns them) on
-/// each of the [`TEST_SPLITS`], summarised ignoring "none".
+/// Each phrasing's `scored` samples (those of that phrasing in `set`, in its order, as
+/// [`score_by`] returns them) on each of the [`TEST_SPLITS`], summarised ignoring "none": one row
+/// per split and phrasing, split by split.
 pub fn summarise_by_split(
     set: &GroundingSet,
-    phrasing: Phrasing,
-    scored: &[Scored],
-) -> Vec<(&'static str, Summary)> {
-    TEST_SPLITS
-        .iter()
-        .map(|(name, scenes)| {
+    scored: &[(Phrasing, Vec<Scored>)],
+) -> Vec<(&'static str, Phrasing, Summary)> {
+    let mut rows = Vec::new();
+    for (name, scenes) in &TEST_SPLITS {
+        for (phrasing, scored) in scored {
             let on_split: Vec<Scored> = set
                 .samples
                 .iter()
-                .filter(|s| s.instruction.phrasing == phrasing)
+                .filter(|s| s.instruction.phrasing == *phrasing)
                 .zip(scored)
                 .filter(|(s, _)| scenes.contains(&set.frames[s.frame].scene))
                 .map(|(_, r)| *r)
                 .collect();
-            (*name, summarise(&on_split, 1.0))
-        })
-        .collect()
+            rows.push((*name, *phrasing, summarise(&on_split, 1.0)));
+        }
+    }
+    rows
 }
 
 /// Rates over scored samples, with "not found" answered when p(none) ≥ the threshold.

@@ -78,11 +78,7 @@ impl ObjectMatcher {
     /// Logits over "none" and the boxes `[1 + N_b]`, "none" at [`NO_NONE_LOGIT`].
     pub fn forward(&self, x: &ReasonerInput) -> Result<Tensor> {
         let q = match &self.query {
-            Query::Text(w) => {
-                let sentence = x.text.mean_keepdim(0)?; // [1, 384]
-                let sentence = sentence.broadcast_div(&sentence.sqr()?.sum_keepdim(1)?.sqrt()?)?;
-                w.forward(&sentence)? // [1, D]
-            }
+            Query::Text(w) => w.forward(&crate::text::sentence_of(x.text)?)?, // [1, D]
             Query::Learned(q) => q.clone(),
         };
         let a = self.appearance.forward(x.appearance)?; // [N_b, D]

@@ -150,9 +150,7 @@ impl ObjectReasoner {
         let n = x.objects.dim(0)?;
         let mut words = self.text.forward(x.text)?;
         if let Some(sentence) = &self.sentence {
-            let mean = x.text.mean_keepdim(0)?; // [1, 384]
-            let unit =
-                mean.broadcast_div(&mean.sqr()?.sum_keepdim(1)?.sqrt()?.clamp(1e-6, f64::MAX)?)?;
+            let unit = crate::text::sentence_of(x.text)?; // [1, 384]
             words = Tensor::cat(&[words, sentence.forward(&unit)?], 0)?;
         }
         let t = words.dim(0)?; // the instruction's tokens

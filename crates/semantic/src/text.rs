@@ -18,6 +18,22 @@ pub const MAX_TOKENS: usize = 128;
 /// Width of the token features.
 pub const TEXT_CHANNELS: usize = 384;
 
+/// The smallest norm a mean of token features is divided by (an all-zero mean stays zero).
+const MIN_SENTENCE_NORM: f64 = 1e-12;
+
+/// The sentence embedding of one instruction's token features `[T, 384]` (every row a real token,
+/// as one encoded sentence has): their mean, L2-normalised, `[1, 384]`. [`TextFeatures::sentence`]
+/// holds the same for a batch, with the padding masked out.
+pub fn sentence_of(tokens: &Tensor) -> candle_core::Result<Tensor> {
+    let mean = tokens.mean_keepdim(0)?;
+    let norm = mean
+        .sqr()?
+        .sum_keepdim(1)?
+        .sqrt()?
+        .clamp(MIN_SENTENCE_NORM, f64::MAX)?;
+    mean.broadcast_div(&norm)
+}
+
 /// Encoded instructions. `B` instructions, `T` tokens (the longest in the batch, with [CLS] / [SEP]).
 #[derive(Debug, Clone)]
 pub struct TextFeatures {
@@ -130,7 +146,7 @@ impl TextEncoder {
             .sqr()?
             .sum_keepdim(D::Minus1)?
             .sqrt()?
-            .clamp(1e-12, f64::MAX)?;
+            .clamp(MIN_SENTENCE_NORM, f64::MAX)?;
         Ok(TextFeatures {
             tokens,
             mask,
@@ -143,5 +159,26 @@ fn bad(text: &str, reason: impl ToString) -> Error {
     Error::BadInstruction {
         text: text.to_string(),
         reason: reason.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sentence_is_the_unit_mean_of_its_tokens() {
+        let dev = Device::Cpu;
+        let tokens = Tensor::new(&[[3f32, 0.0], [1.0, 4.0]], &dev).unwrap();
+        let s: Vec<Vec<f32>> = sentence_of(&tokens).unwrap().to_vec2().unwrap();
+        // The mean (2, 2) over its norm.
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        assert!(
+            (s[0][0] - h).abs() < 1e-6 && (s[0][1] - h).abs() < 1e-6,
+            "{s:?}"
+        );
+        // An all-zero mean stays zero instead of dividing by zero.
+        let zero = sentence_of(&Tensor::zeros((2, 2), DType::F32, &dev).unwrap()).unwrap();
+        assert_eq!(zero.to_vec2::<f32>().unwrap(), vec![vec![0.0, 0.0]]);
     }
 }
