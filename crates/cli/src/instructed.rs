@@ -94,6 +94,7 @@ pub fn grounder_for(geometric: &TrainedModel, policy: Option<&Path>) -> Result<G
         nearest_names: true,
         name_vectors: Default::default(),
         colours: true,
+        training_verbs: true,
     })
 }
 

@@ -89,6 +89,11 @@ pub struct InstructionOut {
     /// ("grasp a white object"), whose answer weighted the objects' probabilities.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub colour: Option<mmgrasp_semantic::colours::ColourPart>,
+    /// The instruction as also asked with a training verb ("give me the drill" for "hand me the
+    /// drill"), when its request verb was one no training instruction used: the two answers
+    /// joined into the objects' probabilities, `none_probability` as the training verb's says.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub training_verb: Option<String>,
 }
 
 /// One object box found in the frame, as the grounding saw it.

@@ -1078,6 +1078,13 @@ fn sample_instructions_go_to_their_object_or_are_not_found() {
     let mut wrong = Vec::new();
     for (text, want) in &cases {
         let r = ask_sample(text);
+        // A held-out request verb is also asked with a training one (`mmgrasp_semantic::request`).
+        let verb = r["instruction"]["training_verb"].as_str();
+        assert_eq!(
+            verb,
+            (*text == "hand me the drill").then_some("give me the drill"),
+            "{text}"
+        );
         let not_found = r["instruction"]["not_found"].as_bool().unwrap();
         // An object found without any grasp on it is answered as that object, with no grasp.
         let got = match r["instruction"]["ungraspable"].as_bool().unwrap() {

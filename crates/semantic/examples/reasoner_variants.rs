@@ -25,7 +25,9 @@
 //! a relation's target and anchor by their nearest training names, and `+nearest-uncoloured` looks
 //! the phrases up without their colour words, as the pipeline has done since 2026-12-25;
 //! `+nearest-product` joins a nearest name's answer by the plain product, "none" included, as the
-//! pipeline did until then, instead of [`mmgrasp_semantic::nearest_name::with_nearest`].
+//! pipeline did until then, instead of [`mmgrasp_semantic::nearest_name::with_nearest`]; `+verb`
+//! also asks an instruction whose request verb is a held-out one with a training verb
+//! ([`mmgrasp_semantic::request`]).
 
 use std::path::PathBuf;
 
@@ -72,6 +74,9 @@ fn main() -> anyhow::Result<()> {
     // `nearest-product`: the two answers joined by their plain product, "none" included (the
     // rule until 2026-12-25), instead of [`nearest_name::with_nearest`].
     let product = flags.iter().any(|f| f == "nearest-product");
+    // `verb`: an instruction with a held-out request verb also asked with a training one
+    // ([`mmgrasp_semantic::request`]).
+    let verb = flags.iter().any(|f| f == "verb");
     // Colours named with a target or an anchor also asked by themselves
     // ([`mmgrasp_semantic::colours`]).
     // `colours=F`: with F instead of the rule's floor.
@@ -294,7 +299,15 @@ fn main() -> anyhow::Result<()> {
             })
         };
         if !(relation && parts) && n > 0 {
+            let own = p.clone();
             p = with_nearest(&s.instruction.text, p)?;
+            // As [`mmgrasp_semantic::request::resolve`] does, when no nearest name was asked.
+            let asked = mmgrasp_semantic::request::with_training_verb(&s.instruction.text);
+            if let (true, true, Some(asked)) = (verb, p == own, asked) {
+                let q = encode(&asked)?;
+                let other = mean(&ReasonerInput { text: &q, ..x })?;
+                p = nearest_name::with_nearest(&other, &p);
+            }
         }
         // As [`mmgrasp_semantic::colours::resolve`] does.
         let with_colour = |text: &str, p: Vec<f32>| -> mmgrasp_semantic::Result<Vec<f32>> {

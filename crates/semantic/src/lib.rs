@@ -33,6 +33,7 @@ pub mod ranking;
 pub mod reasoner;
 pub mod reference;
 pub mod relations;
+pub mod request;
 pub mod samples;
 pub mod square_up;
 pub mod stage2;

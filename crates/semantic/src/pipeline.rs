@@ -339,6 +339,10 @@ pub struct GroundedGrasps {
     /// With [`Grounder::colours`]: the target's colour as asked by itself ([`crate::colours`]; a
     /// relation's parts are weighted by their colours without it being reported here).
     pub colour: Option<ColourPart>,
+    /// With [`Grounder::training_verbs`]: the instruction as also asked with a training verb, when
+    /// its request verb was a held-out one ([`crate::request`]); [`Self::box_probabilities`] and
+    /// [`Self::none_probability`] are then the joined ones.
+    pub training_verb: Option<String>,
 }
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
@@ -391,6 +395,10 @@ pub struct Grounder {
     /// asked by itself ("grasp a white object"), the boxes weighted by that answer
     /// ([`crate::colours`]).
     pub colours: bool,
+    /// Whether an instruction whose request verb no training instruction used ("hand me the
+    /// drill") is also asked with a training verb ("give me the drill"), "none" as that answer
+    /// says ([`crate::request`]), when no nearest name was asked.
+    pub training_verbs: bool,
 }
 
 /// How [`Grounder::rank`] orders the candidates.
@@ -507,6 +515,7 @@ impl Grounder {
                 relation: None,
                 nearest_name: None,
                 colour: None,
+                training_verb: None,
             });
         }
         let out = self.policy.forward_all(&SemanticInput {
@@ -564,6 +573,20 @@ impl Grounder {
                         name
                     },
                 )
+            }
+            _ => None,
+        };
+        let training_verb = match (
+            &mut box_probability,
+            self.training_verbs,
+            &relation,
+            &nearest_name,
+        ) {
+            (Some(p), true, None, None) => {
+                crate::request::resolve(&frame, instruction, p)?.map(|(asked, joined)| {
+                    *p = joined;
+                    asked
+                })
             }
             _ => None,
         };
@@ -637,6 +660,7 @@ impl Grounder {
             relation,
             nearest_name,
             colour,
+            training_verb,
         })
     }
 }
@@ -660,6 +684,7 @@ mod tests {
             relation: None,
             nearest_name: None,
             colour: None,
+            training_verb: None,
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

@@ -172,6 +172,24 @@ fn extra_training_verbs(kind: InstructionKind) -> &'static [&'static str] {
     }
 }
 
+/// Every verb a training instruction may start with: each template's training verbs and
+/// [`extra_training_verbs`] (the held-out phrasings' verbs are none of them, a test checks it).
+pub fn training_verbs() -> Vec<&'static str> {
+    use InstructionKind as K;
+    let mut all: Vec<&'static str> = [K::Name, K::Class, K::Attribute, K::Affordance]
+        .into_iter()
+        .flat_map(|k| {
+            verbs(k, Phrasing::Seen)
+                .iter()
+                .chain(extra_training_verbs(k))
+                .copied()
+        })
+        .collect();
+    all.sort_unstable();
+    all.dedup();
+    all
+}
+
 /// A training instruction with its verb drawn again from the training verbs and
 /// [`extra_training_verbs`] of its template (the same instruction when its text does not start
 /// with a training verb, e.g. a held-out one). Training on many verbs keeps the object reasoner

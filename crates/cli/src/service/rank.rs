@@ -142,6 +142,7 @@ impl Predictor {
             relation: g.relation.clone(),
             nearest_name: g.nearest_name.clone(),
             colour: g.colour.clone(),
+            training_verb: g.training_verb.clone(),
         };
         if let Some((index, p)) = ungraspable_grounded_object(&instruction) {
             let o = &instruction.objects[index];
@@ -234,6 +235,7 @@ mod tests {
             relation: None,
             nearest_name: None,
             colour: None,
+            training_verb: None,
         };
         assert_eq!(ungraspable_grounded_object(&i), Some((1, 0.98)));
         i.objects[1].candidates = 2;
