@@ -911,6 +911,22 @@ mod tests {
     }
 
     #[test]
+    fn the_training_verbs_hold_every_templates_and_no_held_out_one() {
+        let training = training_verbs();
+        for k in KINDS {
+            for v in verbs(k, Phrasing::Seen)
+                .iter()
+                .chain(extra_training_verbs(k))
+            {
+                assert!(training.contains(v), "{v}");
+            }
+            for v in verbs(k, Phrasing::Unseen) {
+                assert!(!training.contains(v), "{v}");
+            }
+        }
+    }
+
+    #[test]
     fn held_out_phrasings_share_no_verb_or_synonym_with_training_ones() {
         let seen = instructions_for(&scene(), Phrasing::Seen, 1);
         let unseen = instructions_for(&scene(), Phrasing::Unseen, 1);
