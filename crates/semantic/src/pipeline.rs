@@ -347,7 +347,8 @@ pub struct GroundedGrasps {
 
 /// At or above this probability of none, an answer that is not refused carries a warning: the
 /// reasoner doubts that any object fits. It speaks for models whose threshold is off or above it;
-/// the shipped model's (0.236775 since 2026-12-25) refuses every answer it would mark.
+/// the shipped model's (0.201654 since the thirty-third session) refuses every answer it would
+/// mark.
 pub const DOUBTFUL_NONE_PROBABILITY: f64 = 0.5;
 
 impl GroundedGrasps {
