@@ -27,7 +27,9 @@
 //! `+nearest-product` joins a nearest name's answer by the plain product, "none" included, as the
 //! pipeline did until then, instead of [`mmgrasp_semantic::nearest_name::with_nearest`]; `+verb`
 //! also asks an instruction whose request verb is a held-out one with a training verb
-//! ([`mmgrasp_semantic::request`]).
+//! ([`mmgrasp_semantic::request`]); `+nearest-two=D` (with `+nearest`) also asks the best other
+//! category when its similarity is within D of the nearest one's, and keeps the answer of the two
+//! whose "none" is lower (measured 2026-12-25, not in the pipeline).
 
 use std::path::PathBuf;
 
@@ -77,6 +79,11 @@ fn main() -> anyhow::Result<()> {
     // `verb`: an instruction with a held-out request verb also asked with a training one
     // ([`mmgrasp_semantic::request`]).
     let verb = flags.iter().any(|f| f == "verb");
+    let two: Option<f32> = flags
+        .iter()
+        .find_map(|f| f.strip_prefix("nearest-two="))
+        .map(str::parse)
+        .transpose()?;
     // Colours named with a target or an anchor also asked by themselves
     // ([`mmgrasp_semantic::colours`]).
     // `colours=F`: with F instead of the rule's floor.
@@ -260,6 +267,8 @@ fn main() -> anyhow::Result<()> {
     };
     let mapped: std::cell::RefCell<std::collections::BTreeMap<String, (&str, f32)>> =
         Default::default();
+    let seconds: std::cell::RefCell<std::collections::BTreeMap<String, (&str, f32)>> =
+        Default::default();
     let answer = |set: &GroundingSet, s: &GroundingSample| -> mmgrasp_semantic::Result<Vec<f32>> {
         let f = &set.frames[s.frame];
         let x = ReasonerInput {
@@ -292,7 +301,26 @@ fn main() -> anyhow::Result<()> {
                 return Ok(p);
             }
             let q = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, c.label()))?;
-            let other = mean(&ReasonerInput { text: &q, ..x })?;
+            let mut other = mean(&ReasonerInput { text: &q, ..x })?;
+            // `nearest-two=D`: the best other category too when within D of the nearest; the
+            // answer of the two whose "none" is lower.
+            if let Some(d) = two {
+                let v = sentence(&phrase)?;
+                let second = training_names
+                    .iter()
+                    .zip(&name_vectors)
+                    .filter(|((k, _), _)| *k != c)
+                    .map(|((k, _), n)| (*k, v.iter().zip(n).map(|(a, b)| a * b).sum::<f32>()))
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((k, s2)) = second.filter(|(_, s2)| sim - s2 <= d && *s2 >= tau) {
+                    seconds.borrow_mut().insert(phrase.clone(), (k.label(), s2));
+                    let q2 = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, k.label()))?;
+                    let alt = mean(&ReasonerInput { text: &q2, ..x })?;
+                    if alt[0] < other[0] {
+                        other = alt;
+                    }
+                }
+            }
             Ok(match product {
                 true => composition::with_own(&other, &p),
                 false => nearest_name::with_nearest(&other, &p),
@@ -438,6 +466,12 @@ fn main() -> anyhow::Result<()> {
             .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
             .collect();
         println!("nearest training names: {}", row.join(", "));
+        let row: Vec<String> = seconds
+            .borrow()
+            .iter()
+            .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
+            .collect();
+        println!("second nearest categories asked: {}", row.join(", "));
     }
     // "Not found" at the threshold the CLI would choose on the validation scenes.
     let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;
