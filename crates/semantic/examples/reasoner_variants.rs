@@ -29,7 +29,8 @@
 //! also asks an instruction whose request verb is a held-out one with a training verb
 //! ([`mmgrasp_semantic::request`]); `+nearest-two=D` (with `+nearest`) also asks the best other
 //! category when its similarity is within D of the nearest one's, and keeps the answer of the two
-//! whose "none" is lower (measured 2026-12-25, not in the pipeline).
+//! whose "none" is lower, `+nearest-mix=D` their boxes summed and "none" the lower (measured
+//! 2026-12-25, not in the pipeline).
 
 use std::path::PathBuf;
 
@@ -79,9 +80,14 @@ fn main() -> anyhow::Result<()> {
     // `verb`: an instruction with a held-out request verb also asked with a training one
     // ([`mmgrasp_semantic::request`]).
     let verb = flags.iter().any(|f| f == "verb");
+    // `nearest-mix=D`: as `nearest-two=D`, the two answers' boxes summed, "none" the lower.
+    let mix = flags.iter().any(|f| f.starts_with("nearest-mix="));
     let two: Option<f32> = flags
         .iter()
-        .find_map(|f| f.strip_prefix("nearest-two="))
+        .find_map(|f| {
+            f.strip_prefix("nearest-two=")
+                .or_else(|| f.strip_prefix("nearest-mix="))
+        })
         .map(str::parse)
         .transpose()?;
     // Colours named with a target or an anchor also asked by themselves
@@ -316,7 +322,19 @@ fn main() -> anyhow::Result<()> {
                     seconds.borrow_mut().insert(phrase.clone(), (k.label(), s2));
                     let q2 = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, k.label()))?;
                     let alt = mean(&ReasonerInput { text: &q2, ..x })?;
-                    if alt[0] < other[0] {
+                    if mix {
+                        // The boxes of both meanings, "none" the lower one.
+                        let none = other[0].min(alt[0]);
+                        let boxes: Vec<f32> = other[1..]
+                            .iter()
+                            .zip(&alt[1..])
+                            .map(|(a, b)| a + b)
+                            .collect();
+                        let total: f32 = boxes.iter().sum();
+                        other = std::iter::once(none)
+                            .chain(boxes.iter().map(|b| b / total * (1.0 - none)))
+                            .collect();
+                    } else if alt[0] < other[0] {
                         other = alt;
                     }
                 }
