@@ -299,8 +299,8 @@ fn main() -> anyhow::Result<()> {
             ) else {
                 return Ok(p);
             };
-            let (i, sim) =
-                nearest_name::nearest(&sentence(&phrase)?, &name_vectors).expect("names");
+            let v = sentence(&phrase)?;
+            let (i, sim) = nearest_name::nearest(&v, &name_vectors).expect("names");
             let c = training_names[i].0;
             mapped.borrow_mut().insert(phrase.clone(), (c.label(), sim));
             if sim < tau {
@@ -311,13 +311,13 @@ fn main() -> anyhow::Result<()> {
             // `nearest-two=D`: the best other category too when within D of the nearest; the
             // answer of the two whose "none" is lower.
             if let Some(d) = two {
-                let v = sentence(&phrase)?;
-                let second = training_names
+                let (others, vectors): (Vec<Category>, Vec<Vec<f32>>) = training_names
                     .iter()
                     .zip(&name_vectors)
                     .filter(|((k, _), _)| *k != c)
-                    .map(|((k, _), n)| (*k, v.iter().zip(n).map(|(a, b)| a * b).sum::<f32>()))
-                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                    .map(|((k, _), n)| (*k, n.clone()))
+                    .unzip();
+                let second = nearest_name::nearest(&v, &vectors).map(|(j, s2)| (others[j], s2));
                 if let Some((k, s2)) = second.filter(|(_, s2)| sim - s2 <= d && *s2 >= tau) {
                     seconds.borrow_mut().insert(phrase.clone(), (k.label(), s2));
                     let q2 = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, k.label()))?;
@@ -478,18 +478,18 @@ fn main() -> anyhow::Result<()> {
         println!("names, {phrasing:?}, ignoring none: {}", row.join(", "));
     }
     if nearest.is_some() {
-        let row: Vec<String> = mapped
-            .borrow()
-            .iter()
-            .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
-            .collect();
-        println!("nearest training names: {}", row.join(", "));
-        let row: Vec<String> = seconds
-            .borrow()
-            .iter()
-            .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
-            .collect();
-        println!("second nearest categories asked: {}", row.join(", "));
+        let line = |m: &std::collections::BTreeMap<String, (&str, f32)>| {
+            let row: Vec<String> = m
+                .iter()
+                .map(|(p, (c, sim))| format!("{p} -> {c} ({sim:.2})"))
+                .collect();
+            row.join(", ")
+        };
+        println!("nearest training names: {}", line(&mapped.borrow()));
+        println!(
+            "second nearest categories asked: {}",
+            line(&seconds.borrow())
+        );
     }
     // "Not found" at the threshold the CLI would choose on the validation scenes.
     let validated = score_by(&validation, Phrasing::Seen, |x| answer(&validation, x))?;

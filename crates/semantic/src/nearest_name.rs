@@ -90,8 +90,8 @@ impl NameVectors {
 
 /// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
 /// answer) joined with its answer for the nearest training category ([`with_nearest`]), the
-/// phrase looked up without its colour words ([`uncoloured`]: "the orange mug" is asked again as "give me the
-/// mug"); None when the instruction names its target by a training name alone or by none
+/// phrase looked up without its colour words ([`uncoloured`]: "the orange mug" is asked again as
+/// "give me the mug"); None when the instruction names its target by a training name alone or by none
 /// ([`name_phrase`]), when no training name is [`MIN_SIMILARITY`] similar, there are no boxes or
 /// the branch has no object reasoner.
 pub fn resolve(

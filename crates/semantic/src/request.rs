@@ -5,9 +5,8 @@
 //!
 //! Why: the verb asks for the object, it does not choose it, yet the reasoner's "none" was
 //! calibrated on training verbs only. With a held-out verb it said "none" less for absent objects
-//! ("hand me the drill" on a scene without one: 65 % refused against 77-87 % for the training
-//! verbs, the test scenes, 2026-12-25), so the verb moved the answer the "not found" threshold
-//! reads.
+//! (absent names asked "hand me the …": 65 % refused, against 77-87 % for each training verb,
+//! the test scenes, 2026-12-25), so the verb moved the answer the "not found" threshold reads.
 
 use mmgrasp_synth::instructions::training_verbs;
 
@@ -67,7 +66,7 @@ pub fn with_training_verb(text: &str) -> Option<String> {
 /// The answer over "none" and the boxes `[1 + N_b]` for `instruction`, `own` (the reasoner's
 /// answer) joined with its answer to the instruction with a training verb
 /// ([`with_training_verb`]); None when its verb is a training one, there are no boxes or the
-/// branch has no object reasoner. The second element is the instruction asked.
+/// branch has no object reasoner. The answer comes with the instruction asked.
 pub fn resolve(
     frame: &Asking,
     instruction: &str,
@@ -89,26 +88,18 @@ mod tests {
 
     #[test]
     fn a_held_out_verb_is_swapped_for_a_training_one() {
-        assert_eq!(
-            with_training_verb("Hand me the red drill").as_deref(),
-            Some("give me the red drill")
-        );
-        assert_eq!(
-            with_training_verb("could you fetch the cup left of the box").as_deref(),
-            Some("give me the cup left of the box")
-        );
-        assert_eq!(
-            with_training_verb("I am looking for a tool").as_deref(),
-            Some("bring me a tool")
-        );
-        assert_eq!(
-            with_training_verb("please take an orange object").as_deref(),
-            Some("bring me a orange object")
-        );
-        assert_eq!(
-            with_training_verb("I would like something to eat").as_deref(),
-            Some("get something to eat")
-        );
+        for (text, asked) in [
+            ("Hand me the red drill", "give me the red drill"),
+            (
+                "could you fetch the cup left of the box",
+                "give me the cup left of the box",
+            ),
+            ("I am looking for a tool", "bring me a tool"),
+            ("please take an orange object", "bring me a orange object"),
+            ("I would like something to eat", "get something to eat"),
+        ] {
+            assert_eq!(with_training_verb(text).as_deref(), Some(asked), "{text}");
+        }
     }
 
     #[test]
