@@ -106,6 +106,16 @@ pub fn doubt(g: &GroundedGrasps, instruction: &str) -> String {
     )
 }
 
+/// A warning when an unfamiliar name was answered by its second nearest category: the nearest
+/// one found nothing, so the object grasped is what the phrase's second meaning names.
+pub fn second_meaning(n: &mmgrasp_semantic::nearest_name::NearestName) -> Option<String> {
+    let s = n.second.as_ref().filter(|s| s.used)?;
+    Some(format!(
+        "{:?} is no training name and no {} (its nearest, similarity {:.2}) was found; answered as a {} (similarity {:.2})",
+        n.phrase, n.label, n.similarity, s.label, s.similarity
+    ))
+}
+
 /// Prints the result of an instructed prediction.
 pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
     if !g.unknown_words.is_empty() {
@@ -129,6 +139,9 @@ pub fn print_grounded(g: &GroundedGrasps, instruction: &str) {
     }
     if g.doubtful() {
         println!("warning: {}", doubt(g, instruction));
+    }
+    if let Some(w) = g.nearest_name.as_ref().and_then(second_meaning) {
+        println!("warning: {w}");
     }
     let Some(best) = g.chosen() else {
         println!("no grasp candidate in this scene");
@@ -195,4 +208,35 @@ pub fn draw_grounded(g: &GroundedGrasps, rgb: &RgbImage, k: &Intrinsics, out: &P
         .map(|(i, r)| (r.grasp, if i == 0 { [255, 230, 0] } else { [0, 200, 255] }))
         .collect();
     crate::show::draw_on_image(rgb, k, &rects, &grasps, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_answered_by_its_second_meaning_is_warned_of() {
+        use mmgrasp_semantic::nearest_name::{NearestName, SecondName};
+        let mut n = NearestName {
+            phrase: "dish".into(),
+            name: "dinner plate".into(),
+            label: "plate".into(),
+            similarity: 0.62,
+            second: None,
+        };
+        assert_eq!(second_meaning(&n), None);
+        let bowl = |used| SecondName {
+            label: "bowl".into(),
+            similarity: 0.52,
+            used,
+        };
+        n.second = Some(bowl(false));
+        assert_eq!(second_meaning(&n), None);
+        n.second = Some(bowl(true));
+        let w = second_meaning(&n).unwrap();
+        assert!(
+            w.contains("\"dish\"") && w.contains("no plate") && w.contains("as a bowl"),
+            "{w}"
+        );
+    }
 }

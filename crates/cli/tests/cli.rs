@@ -1051,7 +1051,8 @@ fn sample_answers_without_a_grasp_name_why() {
 /// other objects; a found object without any grasp on it (the blue plate, flat under the pink
 /// can) is right when it is answered as ungraspable. All 8 since 2026-12-25 (thirty-second
 /// session: "the pink cylinder" reached the pink can once the colour's floor fell to 1e-4); 7 the
-/// session before, 5 on 2026-12-24 and 2 before.
+/// session before, 5 on 2026-12-24 and 2 before. "give me the pen" joined in the thirty-fourth
+/// session, with the second nearest category's rule.
 #[test]
 fn sample_instructions_go_to_their_object_or_are_not_found() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/sample");
@@ -1072,6 +1073,9 @@ fn sample_instructions_go_to_their_object_or_are_not_found() {
         ("pick up the white can", Some(label("can", "white"))),
         ("hand me the drill", Some(label("drill", "green"))),
         ("give me the banana", None),
+        // No marker in view; its second nearest category, mug (0.42), is below
+        // `nearest_name::SECOND_MIN_SIMILARITY`, so it is not asked.
+        ("give me the pen", None),
         ("grasp a yellow object", None),
         ("xyzzy frobnicate", None),
     ];

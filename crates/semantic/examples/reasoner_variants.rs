@@ -30,7 +30,11 @@
 //! ([`mmgrasp_semantic::request`]); `+nearest-two=D` (with `+nearest`) also asks the best other
 //! category when its similarity is within D of the nearest one's, and keeps the answer of the two
 //! whose "none" is lower, `+nearest-mix=D` their boxes summed and "none" the lower (measured
-//! 2026-12-25, not in the pipeline).
+//! 2026-12-25, not in the pipeline); `+nearest-fallback=T` asks the second nearest category only
+//! where the nearest one's "none" is at least T and keeps its answer where its own is below, as
+//! the pipeline does at its model's threshold T since 2026-12-25 (from similarity
+//! `nearest_name::SECOND_MIN_SIMILARITY`, `+nearest-second-floor=F` for another; `+nearest-two=D`
+//! for a margin, the pipeline's is `nearest_name::SECOND_MARGIN`).
 
 use std::path::PathBuf;
 
@@ -82,6 +86,23 @@ fn main() -> anyhow::Result<()> {
     let verb = flags.iter().any(|f| f == "verb");
     // `nearest-mix=D`: as `nearest-two=D`, the two answers' boxes summed, "none" the lower.
     let mix = flags.iter().any(|f| f.starts_with("nearest-mix="));
+    // `nearest-fallback=T`: the second nearest category asked where the nearest one's "none" is
+    // at least T (the model's threshold) and its answer kept where its own is below, as
+    // [`nearest_name::resolve`] does (within `nearest-two=D` of the nearest, if given).
+    let fallback: Option<f64> = flags
+        .iter()
+        .find_map(|f| f.strip_prefix("nearest-fallback="))
+        .map(str::parse)
+        .transpose()?;
+    // `nearest-second-floor=F`: the second nearest category asked from similarity F (with
+    // `nearest-fallback`; else [`nearest_name::SECOND_MIN_SIMILARITY`], and `nearest`'s
+    // threshold without it).
+    let second_floor: Option<f32> = flags
+        .iter()
+        .find_map(|f| f.strip_prefix("nearest-second-floor="))
+        .map(str::parse)
+        .transpose()?
+        .or(fallback.map(|_| nearest_name::SECOND_MIN_SIMILARITY));
     let two: Option<f32> = flags
         .iter()
         .find_map(|f| {
@@ -263,6 +284,7 @@ fn main() -> anyhow::Result<()> {
             .to_vec1()?)
     };
     let training_names = nearest_name::training_names(known);
+    let categories: Vec<Category> = training_names.iter().map(|(c, _)| *c).collect();
     let name_vectors: Vec<Vec<f32>> = if nearest.is_some() {
         training_names
             .iter()
@@ -310,15 +332,16 @@ fn main() -> anyhow::Result<()> {
             let mut other = mean(&ReasonerInput { text: &q, ..x })?;
             // `nearest-two=D`: the best other category too when within D of the nearest; the
             // answer of the two whose "none" is lower.
-            if let Some(d) = two {
-                let (others, vectors): (Vec<Category>, Vec<Vec<f32>>) = training_names
-                    .iter()
-                    .zip(&name_vectors)
-                    .filter(|((k, _), _)| *k != c)
-                    .map(|((k, _), n)| (*k, n.clone()))
-                    .unzip();
-                let second = nearest_name::nearest(&v, &vectors).map(|(j, s2)| (others[j], s2));
-                if let Some((k, s2)) = second.filter(|(_, s2)| sim - s2 <= d && *s2 >= tau) {
+            let asked_second = match fallback {
+                Some(t) => f64::from(other[0]) >= t && training_names[i].1 != phrase,
+                None => two.is_some(),
+            };
+            if asked_second {
+                let d = two.unwrap_or(f32::INFINITY);
+                let second = nearest_name::second_nearest(&v, &name_vectors, &categories, c)
+                    .map(|(j, s2)| (training_names[j].0, s2));
+                let floor = second_floor.unwrap_or(tau);
+                if let Some((k, s2)) = second.filter(|(_, s2)| sim - s2 <= d && *s2 >= floor) {
                     seconds.borrow_mut().insert(phrase.clone(), (k.label(), s2));
                     let q2 = encode(&format!("{} {}", nearest_name::NAME_TEMPLATE, k.label()))?;
                     let alt = mean(&ReasonerInput { text: &q2, ..x })?;
@@ -334,6 +357,10 @@ fn main() -> anyhow::Result<()> {
                         other = std::iter::once(none)
                             .chain(boxes.iter().map(|b| b / total * (1.0 - none)))
                             .collect();
+                    } else if let Some(t) = fallback {
+                        if nearest_name::second_asked(&other, &alt, t) {
+                            other = alt;
+                        }
                     } else if alt[0] < other[0] {
                         other = alt;
                     }

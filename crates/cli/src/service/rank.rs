@@ -163,6 +163,13 @@ impl Predictor {
         if g.doubtful() {
             warnings.push(crate::instructed::doubt(&g, text));
         }
+        if let Some(w) = g
+            .nearest_name
+            .as_ref()
+            .and_then(crate::instructed::second_meaning)
+        {
+            warnings.push(w);
+        }
         if g.nothing_to_ground {
             warnings.push(format!(
                 "not found: {text:?} names no object, class, use, colour or shape the instruction models know; no grasp returned"
