@@ -75,6 +75,7 @@ fn main() {
             poses: &poses,
             world: &world,
             arm: HOME,
+            actions_left: mmgrasp_sim::episode::MAX_ACTIONS,
         });
         let mut line = Vec::new();
         let mut done = 0;

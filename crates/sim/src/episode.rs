@@ -38,7 +38,8 @@ pub enum Protocol {
     Seed,
     /// One attempt, nothing removed: success only when the first choice is right. The same as
     /// the seed protocol's first action (same scene, same observation), so a seed-protocol run
-    /// reports both.
+    /// reports both, except for a policy that plans by [`Decision::actions_left`] (the oracle
+    /// clears nothing on its last attempt).
     Strict,
 }
 
@@ -63,6 +64,9 @@ pub struct Decision<'a> {
     pub world: &'a World,
     /// The arm's joints now (where the next attempt starts planning from).
     pub arm: crate::ur5::Joints,
+    /// Attempts the trial still allows, this one included (1: the last, every attempt of the
+    /// strict protocol).
+    pub actions_left: usize,
 }
 
 /// A grasping policy: ranked grasps (base frame) for the instruction.
@@ -250,6 +254,7 @@ pub fn run_trial_recorded(
             poses: &poses,
             world: &world,
             arm,
+            actions_left: protocol.max_actions() - actions.len(),
         });
         let before = positions(&world, &objects);
         let mut tried = None;

@@ -3,7 +3,8 @@
 //! the normal approximation (mean ± 1.96 · s / √n).
 //!
 //! Success in one action is the strict protocol's success ([`crate::episode::Protocol::Strict`]):
-//! the seed protocol's first action is the strict trial. It and "first choice on a correct object"
+//! the seed protocol's first action is the strict trial (the oracle's excepted, which clears
+//! nothing on its last attempt: [`crate::episode::Decision::actions_left`]). It and "first choice on a correct object"
 //! separate a policy that understands from one that succeeds by elimination (every wrong object
 //! it lifts is removed and it may try again).
 

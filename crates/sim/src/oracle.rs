@@ -1,7 +1,8 @@
 //! The simulator's ceiling: a policy that knows the target and the scene's ground truth. It plans
 //! like a careful person would with perfect knowledge — a target that nothing leans on first, else
 //! one that comes up alone without moving what leans on it (tried in a copy of the world), else
-//! the objects that lean on one cleared away (not what carries it); the target's dense
+//! the objects that lean on one cleared away (not what carries it; never on the last attempt,
+//! every attempt of the strict protocol); the target's dense
 //! force-closure labels (posed by the true pose) ranked by the friction they need, then by how
 //! little they let gravity twist the object, approaches that keep clear of the neighbours first;
 //! and, knowing the physics too, it tries its candidates in a copy of the world and offers first
@@ -474,7 +475,10 @@ impl Policy for Oracle {
         let wanted = self.wanted(d, &targets);
         // Something leans on every target: a target that comes up alone without moving its
         // neighbours (in a copy of the world) is taken first, and they are cleared only if none
-        // does (seeds 0-99: in one action 66 → 83 %, success 94 % either way).
+        // does (seeds 0-99: in one action 66 → 83 %, success 94 % either way). On the last
+        // attempt (the strict protocol's only one) nothing is cleared: lifting another object
+        // can only fail, so the target's grasps are offered whether or not one works.
+        let last = d.actions_left <= 1;
         let direct = (!wanted.iter().any(|i| targets.contains(i)))
             .then(|| {
                 rehearse(
@@ -485,7 +489,7 @@ impl Policy for Oracle {
                     REHEARSALS,
                 )
             })
-            .filter(|r| r.works);
+            .filter(|r| r.works || last);
         let chosen = match direct {
             Some(r) => r,
             None => rehearse(
@@ -752,6 +756,24 @@ mod tests {
         assert_eq!(r.outcome, crate::episode::Outcome::Success);
         assert_eq!(r.actions.len(), 1, "{:?}", r.actions);
         assert!(r.satisfied_by.contains(&r.actions[0].aimed_id.unwrap()));
+    }
+
+    #[test]
+    fn on_its_last_attempt_the_oracle_clears_nothing() {
+        // Trial 2046 of `mmgrasp sim --policy oracle --protocol strict` ("give me the cup"):
+        // something leans on the cup and no grasp on it comes up without moving that, so the
+        // oracle used to clear it first, which the one attempt cannot survive. Now it lifts the
+        // cup (and moves the neighbour: the scene allows no success in one action).
+        let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
+        let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/label-cache");
+        let mut oracle = Oracle::new(0).with_label_cache(cache);
+        let strict = crate::episode::Protocol::Strict;
+        let r = crate::episode::run_trial_recorded(&lib, &mut oracle, 2046, strict, &mut |_| {})
+            .unwrap();
+        assert_eq!(r.actions.len(), 1, "{:?}", r.actions);
+        let a = &r.actions[0];
+        assert!(r.satisfied_by.contains(&a.aimed_id.unwrap()), "{a:?}");
+        assert_eq!(a.lifted_id, a.aimed_id, "{a:?}");
     }
 
     #[test]
