@@ -63,7 +63,7 @@ pub struct NearestName {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SecondName {
     /// Its label ("bowl" for "dish", whose nearest is "plate") and the phrase's similarity to
-    /// its nearest training name.
+    /// that category's nearest training name.
     pub label: String,
     pub similarity: f32,
     /// Whether its answer replaced the nearest one's: it found the object (its "none" below the
@@ -125,8 +125,8 @@ pub fn second_nearest(
 /// `threshold`) and the second does not.
 ///
 /// Why: a word can sit between two training names ("dish": plate 0.62, bowl 0.52; the
-/// benchmark's dishes are bowls), and the nearest then refuses an object that is there (dish
-/// 394 of the test's 642 answerable held-out refusals, 2026-12-25). Asking the second one only
+/// benchmark's dishes are bowls), and the nearest then refuses an object that is there ("dish"
+/// 88 of the test's 642 answerable held-out refusals, 2026-12-25; 75 fewer with this). Asking the second one only
 /// where the first finds nothing leaves every answer the nearest one finds as it was: taking the
 /// lower "none" of the two in every case sent "pen" to mugs (96 → 84 %).
 pub fn second_asked(nearest: &[f32], second: &[f32], threshold: f64) -> bool {
