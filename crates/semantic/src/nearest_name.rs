@@ -183,33 +183,39 @@ pub fn resolve(
     }
     let names = training_names(known);
     let (category, name) = names[i];
-    let Some(mut other) = frame.ask(&format!("{NAME_TEMPLATE} {}", category.label()))? else {
+    let Some(nearest_answer) = frame.ask(&format!("{NAME_TEMPLATE} {}", category.label()))? else {
         return Ok(None);
     };
     // The second nearest category, where the nearest one finds nothing and the phrase is no
-    // training name itself ("the orange mug" means a mug).
-    let mut second = None;
-    let threshold = frame.branch.config().not_found_threshold;
-    let unfamiliar = name != phrase;
-    if let Some(t) = threshold.filter(|t| unfamiliar && f64::from(other[0]) >= *t) {
+    // training name itself ("the orange mug" means a mug): what was asked, and its answer.
+    let ask_second = || -> Result<Option<(SecondName, Vec<f32>)>> {
+        let threshold = frame.branch.config().not_found_threshold;
+        let Some(t) = threshold.filter(|t| name != phrase && f64::from(nearest_answer[0]) >= *t)
+        else {
+            return Ok(None);
+        };
         let categories: Vec<Category> = names.iter().map(|(c, _)| *c).collect();
-        let next = second_nearest(&own_phrase, vectors, &categories, category)
-            .filter(|(_, s)| *s >= SECOND_MIN_SIMILARITY && similarity - s <= SECOND_MARGIN);
-        if let Some((j, s)) = next {
-            let label = names[j].0.label();
-            if let Some(alt) = frame.ask(&format!("{NAME_TEMPLATE} {label}"))? {
-                let used = second_asked(&other, &alt, t);
-                if used {
-                    other = alt;
-                }
-                second = Some(SecondName {
-                    label: label.to_owned(),
-                    similarity: s,
-                    used,
-                });
-            }
-        }
-    }
+        let Some((j, s)) = second_nearest(&own_phrase, vectors, &categories, category)
+            .filter(|(_, s)| *s >= SECOND_MIN_SIMILARITY && similarity - s <= SECOND_MARGIN)
+        else {
+            return Ok(None);
+        };
+        let label = names[j].0.label();
+        let Some(alt) = frame.ask(&format!("{NAME_TEMPLATE} {label}"))? else {
+            return Ok(None);
+        };
+        let used = second_asked(&nearest_answer, &alt, t);
+        let asked = SecondName {
+            label: label.to_owned(),
+            similarity: s,
+            used,
+        };
+        Ok(Some((asked, alt)))
+    };
+    let (second, other) = match ask_second()? {
+        Some((asked, alt)) if asked.used => (Some(asked), alt),
+        asked => (asked.map(|(a, _)| a), nearest_answer),
+    };
     Ok(Some((
         NearestName {
             phrase,

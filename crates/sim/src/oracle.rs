@@ -763,7 +763,7 @@ mod tests {
         // Trial 2046 of `mmgrasp sim --policy oracle --protocol strict` ("give me the cup"):
         // something leans on the cup and no grasp on it comes up without moving that, so the
         // oracle used to clear it first, which the one attempt cannot survive. Now it lifts the
-        // cup (and moves the neighbour: the scene allows no success in one action).
+        // cup (and moves the neighbour, as every grasp it rehearsed on the cup did).
         let lib = ObjectLibrary::generate(&LibraryConfig::default(), 0);
         let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/label-cache");
         let mut oracle = Oracle::new(0).with_label_cache(cache);
