@@ -522,8 +522,9 @@ fn sim_runs_seeded_trials_records_them_and_writes_demonstrations() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("/no/such/cache: no such folder"));
 }
 
-/// `mmgrasp sim --policy mmgrasp`: the shipped models in the loop (instruction, the three cameras'
-/// frame, the semantic branch's choice among candidates the arm's planner accepts), seeded.
+/// `mmgrasp sim --policy mmgrasp`: the shipped models in the loop (instruction, the front
+/// camera's frame, the semantic branch's choice among candidates the arm's planner accepts),
+/// seeded.
 #[test]
 fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
     let tmp = tempfile::tempdir().unwrap();
@@ -544,6 +545,8 @@ fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
     assert_eq!(summary["policy"], "mmgrasp");
     assert_eq!(summary["planned_candidates"], true);
     assert_eq!(summary["candidate_order"], "likely-boxes-by-hold");
+    // The front camera alone by default.
+    assert!(summary.get("all_cameras").is_none(), "{summary}");
     assert_eq!(summary["trials"], 1);
     // Every action aimed at an object of the scene.
     let ids: Vec<&serde_json::Value> = trial["object_ids"].as_array().unwrap().iter().collect();
@@ -566,6 +569,20 @@ fn sim_runs_the_shipped_models_as_its_policy_deterministically() {
     let (_, again) = run(&tmp.path().join("b"));
     assert_eq!(trial["actions"], again["actions"]);
     assert_eq!(trial["outcome"], again["outcome"]);
+    // Every camera asked, their answers fused: it runs, says so, and aims at the scene's objects.
+    let out = tmp.path().join("c");
+    let mut a = sim_args("mmgrasp", &out);
+    a.push("--all-cameras");
+    let o = mmgrasp(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["all_cameras"], true);
+    let fused: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trial_0003.json")).unwrap()).unwrap();
+    for a in fused["actions"].as_array().unwrap() {
+        assert!(ids.contains(&&a["aimed_id"]), "{a}");
+    }
 }
 
 /// `mmgrasp predict` on a robot's files: the sample RGB-D frame with its camera file (base frame,

@@ -103,15 +103,19 @@ pub fn grip_features(
     grasps
         .grasps
         .iter()
-        .map(|g| {
-            let near: Vec<Point3<f64>> = objects
-                .iter()
-                .copied()
-                .filter(|p| (p - g.translation).norm() < GRIP_REACH_M)
-                .collect();
-            GripFeatures::of(g, &near, table)
-        })
+        .map(|g| grip_of(g, &objects, table))
         .collect()
+}
+
+/// What the camera shows between the fingers of `g` among `objects` (object points, the table
+/// removed, the grasp's frame; [`GripFeatures::of`] on those within its reach).
+pub fn grip_of(g: &Grasp, objects: &[Point3<f64>], table: &Plane) -> GripFeatures {
+    let near: Vec<Point3<f64>> = objects
+        .iter()
+        .copied()
+        .filter(|p| (p - g.translation).norm() < GRIP_REACH_M)
+        .collect();
+    GripFeatures::of(g, &near, table)
 }
 
 #[cfg(test)]

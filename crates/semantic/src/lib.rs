@@ -39,5 +39,6 @@ pub mod square_up;
 pub mod stage2;
 pub mod text;
 pub mod torch_legacy;
+pub mod views;
 
 pub use error::{Error, Result};

@@ -9,6 +9,7 @@ use candle_core::{Device, Tensor};
 use mmgrasp_data::image::RgbImage;
 use mmgrasp_data::Intrinsics;
 use mmgrasp_geometry::table_clearance::TableClearance;
+use mmgrasp_geometry::workspace::Plane;
 use mmgrasp_geometry::{Grasp, GraspGroup, Point3};
 use mmgrasp_net::input::workspace_and_input;
 use mmgrasp_net::model::{CandidateChecks, Feasible, GeometricBranch};
@@ -88,6 +89,8 @@ pub struct SceneInputs {
     /// With [`FrameSettings::execution_risks`] and a table found, what the camera shows between
     /// each candidate's fingers ([`mmgrasp_geometry::grip`]); else empty.
     pub grips: Vec<GripFeatures>,
+    /// The table plane the workspace was cropped by (camera frame), if one was found.
+    pub table: Option<Plane>,
     /// Image tokens `[h·w, 1280]` and the map's (rows, columns).
     pub image: Tensor,
     pub grid: (usize, usize),
@@ -280,6 +283,7 @@ pub fn scene_inputs(
         candidate_boxes,
         risks,
         grips,
+        table: frame.table,
         image: f.tokens.squeeze(0)?,
         grid: (gh, gw),
     })
@@ -303,7 +307,7 @@ pub struct RankedGrasp {
 }
 
 /// What an instruction-conditioned prediction returns.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct GroundedGrasps {
     /// The candidates in [`Grounder::order`] (by default the grounded object's first, each
     /// object's most probable first): the first is the chosen grasp.
@@ -312,6 +316,8 @@ pub struct GroundedGrasps {
     pub boxes: Vec<ObjectBox>,
     /// The workspace the boxes' point indices refer to (camera frame, m).
     pub workspace: Arc<Vec<Point3<f64>>>,
+    /// The table plane (camera frame), if the frame showed one.
+    pub table: Option<Plane>,
     /// Words of the instruction the text encoder's vocabulary splits into pieces or does not know.
     pub unknown_words: Vec<String>,
     /// With a grounding head: its probability per box of [`Self::boxes`] (without "none"),
@@ -507,6 +513,7 @@ impl Grounder {
                 ranked: Vec::new(),
                 boxes: x.boxes.clone(),
                 workspace: Arc::clone(&x.workspace),
+                table: x.table,
                 unknown_words,
                 box_probabilities: None,
                 none_probability: None,
@@ -652,6 +659,7 @@ impl Grounder {
             ranked,
             boxes: x.boxes.clone(),
             workspace: Arc::clone(&x.workspace),
+            table: x.table,
             unknown_words,
             box_probabilities,
             none_probability,
@@ -673,19 +681,9 @@ mod tests {
     #[test]
     fn an_answer_is_doubtful_from_half_a_probability_of_none_unless_refused() {
         let answer = |none: Option<f64>, not_found: bool| GroundedGrasps {
-            ranked: Vec::new(),
-            boxes: Vec::new(),
-            workspace: Arc::default(),
-            unknown_words: Vec::new(),
-            box_probabilities: None,
             none_probability: none,
             not_found,
-            nothing_to_ground: false,
-            exclusivity: None,
-            relation: None,
-            nearest_name: None,
-            colour: None,
-            training_verb: None,
+            ..GroundedGrasps::default()
         };
         assert!(!answer(None, false).doubtful());
         assert!(!answer(Some(0.49), false).doubtful());

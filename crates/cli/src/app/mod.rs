@@ -5,5 +5,6 @@ pub mod eval_bench;
 pub mod grounding;
 pub mod plot;
 pub mod scene_list;
+pub mod sim_mmgrasp;
 pub mod simulate;
 pub mod stage2;

@@ -2,8 +2,9 @@
 //! seeded trials with one of four policies, a summary table, per-trial JSON, pictures of chosen
 //! trials, and the oracle's expert demonstrations for Stage 2.
 //!
-//! Policies: `mmgrasp` (the whole pipeline on the front camera's RGB-D frame: geometric branch, K
-//! candidates, semantic branch's choice first); `classical` (the antipodal detector, the target
+//! Policies: `mmgrasp` (the whole pipeline on the front camera's RGB-D frame, or on each camera's
+//! with `--all-cameras`: geometric branch, K candidates, semantic branch's choice first,
+//! [`crate::app::sim_mmgrasp`]); `classical` (the antipodal detector, the target
 //! picked by instruction keywords from the cloud's object boxes: no ground truth); `random`
 //! (antipodal grasps in random order, blind to the instruction); `oracle` (ground-truth target and
 //! labels: the simulator's own ceiling).
@@ -13,255 +14,25 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use mmgrasp_data::camera::{depth_to_cloud, GRASPNET_FACTOR_DEPTH};
-use mmgrasp_data::image::RgbImage;
-use mmgrasp_geometry::{Grasp, Isometry3, Point3};
-use mmgrasp_net::model::Feasible;
-use mmgrasp_semantic::boxes::{object_boxes, ObjectBox};
+use mmgrasp_geometry::{Grasp, Point3};
+use mmgrasp_semantic::boxes::object_boxes;
 use mmgrasp_semantic::demonstrations::{
     FEATURES as DEMONSTRATION_FEATURES, INDEX as DEMONSTRATIONS_FILE,
 };
-use mmgrasp_semantic::pipeline::{CandidateOrder, GroundedGrasps, Grounder};
+use mmgrasp_semantic::pipeline::{CandidateOrder, Grounder};
 use mmgrasp_semantic::reference::ReferenceFrame;
 use mmgrasp_semantic::samples::{labelled_frame, Sample, Stage2Data};
 use mmgrasp_sim::episode::{
     object_points, run_trial_recorded, Decision, Moment, Outcome, Policy, Protocol,
 };
-use mmgrasp_sim::execute::{gripper_overlaps, plan_grasp};
+use mmgrasp_sim::execute::gripper_overlaps;
 use mmgrasp_sim::metrics::{MetricsByAmbiguity, TrialMetrics};
-use mmgrasp_sim::observe::{observe, Observation, INTRINSICS};
+use mmgrasp_sim::observe::{observe, INTRINSICS};
 use mmgrasp_sim::policy::{antipodal_on_cloud, closes_on_others, on_points, Oracle, RandomGrasps};
 use mmgrasp_synth::objects::{LibraryConfig, ObjectLibrary, PALETTE};
 use serde::Serialize;
 
-/// The front camera's frame as the network takes it: its own cloud (camera frame, m) and RGB.
-fn front_frame(obs: &Observation) -> (Vec<Point3<f64>>, &RgbImage) {
-    let (_, frame) = obs.front();
-    let cloud = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
-        .into_iter()
-        .map(|(_, p)| p)
-        .collect();
-    (cloud, &frame.rgb)
-}
-
-/// The grounding head's most probable box: its index, the library id the front camera's label
-/// image shows at its centroid (ground truth, for the debug lines only) and its candidates.
-fn grounded_box(g: &GroundedGrasps, obs: &Observation) -> Option<(usize, Option<u32>, usize)> {
-    let p = g.box_probabilities.as_ref()?;
-    let b = (0..p.len()).max_by(|&i, &j| p[i].total_cmp(&p[j]))?;
-    let candidates = g.ranked.iter().filter(|r| r.object == Some(b)).count();
-    Some((b, object_at(&g.boxes[b], obs), candidates))
-}
-
-/// The object a box shows: its points index the workspace, which the answer does not keep, so the
-/// front camera's point nearest its centroid stands for it.
-fn object_at(b: &ObjectBox, obs: &Observation) -> Option<u32> {
-    let (_, frame) = obs.front();
-    let c = b.centroid;
-    depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
-        .into_iter()
-        .min_by(|a, b| (a.1 - c).norm().total_cmp(&(b.1 - c).norm()))
-        .map(|(i, _)| frame.label.data[i])
-        .filter(|&l| l > 0)
-        .map(|l| u32::from(l) - 1)
-}
-
-/// The whole mmgrasp pipeline as a policy: ranked candidates (camera frame) to the base frame.
-pub struct MmgraspPolicy {
-    pub grounder: Grounder,
-    /// Each object's candidates are its best that the arm's planner accepts from where the arm is
-    /// ([`mmgrasp_sim::execute::plan_grasp`], the test the executor applies), as a robot's own
-    /// motion planner would filter them before the choice.
-    planned: bool,
-    /// The trial running (for `MMGRASP_SIM_DEBUG`'s lines; trials run side by side).
-    trial: u64,
-    debug: bool,
-    /// `MMGRASP_SIM_REHEARSE`: every candidate tried in a copy of the world, one JSON line per
-    /// decision on stderr ([`rehearse_each`]).
-    rehearse: bool,
-}
-
-impl MmgraspPolicy {
-    pub fn new(grounder: Grounder, planned: bool) -> Self {
-        Self {
-            grounder,
-            planned,
-            trial: 0,
-            debug: std::env::var("MMGRASP_SIM_DEBUG").is_ok(),
-            rehearse: std::env::var("MMGRASP_SIM_REHEARSE").is_ok(),
-        }
-    }
-}
-
-impl Policy for MmgraspPolicy {
-    fn name(&self) -> &str {
-        "mmgrasp"
-    }
-
-    fn begin_trial(&mut self, seed: u64) {
-        self.trial = seed;
-    }
-
-    fn grasps(&mut self, d: &Decision) -> Vec<Grasp> {
-        let (cam, _) = d.observation.front();
-        let (cloud, rgb) = front_frame(d.observation);
-        // Spatial words are in the world frame the instructions were written in.
-        let reference = Some(ReferenceFrame::from_base(cam.pose));
-        let plans = |g: &Grasp| plan_grasp(d.world, &g.transformed(&cam.pose), &d.arm).is_ok();
-        match self.grounder.predict_for_robot(
-            &cloud,
-            rgb,
-            &INTRINSICS,
-            reference,
-            self.planned.then_some(Feasible(&plans)),
-            &d.instruction.text,
-        ) {
-            Ok(g) => {
-                if self.debug {
-                    // One line per decision, so that a "not found" threshold and the grounding
-                    // (apart from the candidates it had) can be judged offline.
-                    let grounded = grounded_box(&g, d.observation);
-                    eprintln!(
-                        "trial {}: {:?} p(none) {:?}, not found {}, grounded box {:?} on object {:?} with {} candidates",
-                        self.trial,
-                        d.instruction.text,
-                        g.none_probability,
-                        g.not_found,
-                        grounded.map(|x| x.0),
-                        grounded.and_then(|x| x.1),
-                        grounded.map_or(0, |x| x.2),
-                    );
-                    if let Some(e) = &g.exclusivity {
-                        let objects: Vec<Option<u32>> = (0..g.boxes.len())
-                            .map(|b| object_at(&g.boxes[b], d.observation))
-                            .collect();
-                        eprintln!(
-                            "trial {}: exclusivity {}",
-                            self.trial,
-                            serde_json::json!({
-                                "instruction": d.instruction.text,
-                                "word": e.word,
-                                "objects": objects,
-                                "boxes": g.box_probabilities,
-                                "unnamed": e.unnamed,
-                                "named": e.named,
-                            })
-                        );
-                    }
-                }
-                if self.rehearse {
-                    rehearse_each(d, &g, cam.pose, self.trial);
-                    if let Ok(dir) = std::env::var("MMGRASP_SIM_REHEARSE_CLOUDS") {
-                        dump_cloud_near(d, &g, cam.pose, self.trial, Path::new(&dir));
-                    }
-                }
-                // "Not found": no grasp to try.
-                if g.not_found {
-                    return Vec::new();
-                }
-                g.ranked
-                    .iter()
-                    .map(|r| r.grasp.transformed(&cam.pose))
-                    .collect()
-            }
-            Err(e) => {
-                tracing::warn!("mmgrasp policy: {e:#}");
-                Vec::new()
-            }
-        }
-    }
-}
-
-/// A diagnostic of the candidates' physical quality, apart from the order the policy gives them:
-/// each candidate (base frame, z up, m) is tried in a copy of the world
-/// ([`mmgrasp_sim::oracle::rehearse_attempt`]) and printed with its box, the policy's numbers and how the
-/// attempt ended, one JSON line per decision (`rehearse {...}` on stderr).
-fn rehearse_each(d: &Decision, g: &GroundedGrasps, base_from_camera: Isometry3<f64>, trial: u64) {
-    let grounded = grounded_box(g, d.observation).map(|x| x.0);
-    let candidates: Vec<serde_json::Value> = g
-        .ranked
-        .iter()
-        .enumerate()
-        .map(|(rank, r)| {
-            let b = r.grasp.transformed(&base_from_camera);
-            let aimed = mmgrasp_sim::episode::aimed_at(d.observation, &b);
-            let centroid = r.object.map(|o| base_from_camera * g.boxes[o].centroid);
-            let lever = centroid.map(|c| mmgrasp_sim::oracle::lever_m(&b, &c));
-            let tried = plan_grasp(d.world, &b, &d.arm).ok().map(|plan| {
-                mmgrasp_sim::oracle::rehearse_attempt(d.world, d.objects, &d.arm, &b, plan)
-            });
-            serde_json::json!({
-                "rank": rank,
-                "object": r.object,
-                "crowds_a_neighbour": r.risk.map(|k| k.crowds_a_neighbour),
-                "not_squared_up": r.risk.map(|k| k.not_squared_up),
-                "grip": r.grip.map(|f| f.as_array()),
-                "probability": r.probability,
-                "geometric_rank": r.geometric_rank,
-                "score": b.score,
-                "position_m": [b.translation.x, b.translation.y, b.translation.z],
-                "approach": [b.approach().x, b.approach().y, b.approach().z],
-                "closing": [b.rotation[(0, 1)], b.rotation[(1, 1)], b.rotation[(2, 1)]],
-                "width_m": b.width,
-                "depth_m": b.depth,
-                "centroid_m": centroid.map(|c| [c.x, c.y, c.z]),
-                "lever_m": lever,
-                "aimed_id": aimed,
-                "on_target": aimed.is_some_and(|a| d.instruction.satisfied_by.contains(&a)),
-                "attempt": tried.as_ref().map(|t| format!("{:?}", t.attempt)),
-                "lifted_id": tried.as_ref().and_then(|t| t.lifted_id),
-                "disturbance_m": tried.as_ref().map(|t| t.disturbance_m),
-            })
-        })
-        .collect();
-    eprintln!(
-        "rehearse {}",
-        serde_json::json!({
-            "trial": trial,
-            "instruction": d.instruction.text,
-            "satisfied_by": d.instruction.satisfied_by,
-            "grounded_box": grounded,
-            "boxes": g.box_probabilities,
-            "candidates": candidates,
-        })
-    );
-}
-
-/// `MMGRASP_SIM_REHEARSE_CLOUDS=DIR`: the front camera's points within 15 cm of a candidate
-/// (base frame, m) and the object each shows (label image, 0 = none), `[N, 4]` f32, written to
-/// `DIR/trial_NNNN.npy` beside the rehearsal lines, so that the candidates' geometry can be read
-/// offline against how they ended.
-fn dump_cloud_near(
-    d: &Decision,
-    g: &GroundedGrasps,
-    base_from_camera: Isometry3<f64>,
-    trial: u64,
-    dir: &Path,
-) {
-    const NEAR_M: f64 = 0.15;
-    let (_, frame) = d.observation.front();
-    let centres: Vec<Point3<f64>> = g
-        .ranked
-        .iter()
-        .map(|r| r.grasp.transformed(&base_from_camera).translation)
-        .collect();
-    let rows: Vec<[f32; 4]> = depth_to_cloud(&frame.depth, &INTRINSICS, GRASPNET_FACTOR_DEPTH)
-        .into_iter()
-        .map(|(i, p)| (base_from_camera * p, frame.label.data[i]))
-        .filter(|(p, _)| centres.iter().any(|c| (p - c).norm() < NEAR_M))
-        .map(|(p, l)| [p.x as f32, p.y as f32, p.z as f32, f32::from(l)])
-        .collect();
-    let array =
-        ndarray::Array2::from_shape_vec((rows.len(), 4), rows.into_iter().flatten().collect())
-            .expect("rows of four");
-    let path = dir.join(format!("trial_{trial:04}.npy"));
-    if let Err(e) = std::fs::create_dir_all(dir)
-        .map_err(anyhow::Error::from)
-        .and_then(|()| ndarray_npy::write_npy(&path, &array).map_err(anyhow::Error::from))
-    {
-        tracing::warn!("{}: {e:#}", path.display());
-    }
-}
+use crate::app::sim_mmgrasp::{front_frame, MmgraspPolicy};
 
 /// Colour words and the rule that picks an object box for other keywords.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -577,6 +348,8 @@ pub struct SimRequest {
     /// Seeds mmgrasp's geometric branch chooses per frame
     /// ([`mmgrasp_semantic::pipeline::FrameSettings::seeds`]).
     pub seeds: Option<usize>,
+    /// mmgrasp asks every camera and fuses their answers ([`mmgrasp_semantic::views`]).
+    pub all_cameras: bool,
 }
 
 /// The summary written to `summary.json` and printed.
@@ -604,6 +377,9 @@ pub struct SimSummary {
     pub nearest_names: bool,
     /// mmgrasp's named colours also asked by themselves (others ignore it).
     pub colours: bool,
+    /// mmgrasp asked every camera and fused their answers (others ignore it).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub all_cameras: bool,
     /// mmgrasp's geometric seeds per frame, if not the model's own (others ignore it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seeds: Option<usize>,
@@ -659,7 +435,11 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         None => Oracle::new(req.seed),
     };
     let mut policy: Box<dyn Policy> = match (req.policy, &req.demonstrations) {
-        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(load()?, req.planned_candidates)),
+        (PolicyKind::Mmgrasp, _) => Box::new(MmgraspPolicy::new(
+            load()?,
+            req.planned_candidates,
+            req.all_cameras,
+        )),
         (PolicyKind::Classical, _) => Box::new(ClassicalPolicy { seed: req.seed }),
         (PolicyKind::Random, _) => Box::new(RandomGrasps { seed: req.seed }),
         (PolicyKind::Oracle, None) => Box::new(oracle()),
@@ -743,6 +523,7 @@ pub fn run(req: &SimRequest) -> Result<SimSummary> {
         relations_by_parts: req.relations_by_parts,
         nearest_names: req.nearest_names,
         colours: req.colours,
+        all_cameras: req.all_cameras,
         seeds: req.seeds,
         trials: req.trials,
         first_seed: req.seed,

@@ -119,6 +119,15 @@ pub struct SimArgs {
     /// same 58 of 100 in one action on seeds 0-99 with the strict protocol (2026-12-24).
     #[arg(long, default_value_t = 0)]
     seeds: usize,
+    /// --policy mmgrasp asking all three cameras, each on its own frame, and fusing their
+    /// answers (`mmgrasp_semantic::views`: an object's probability the cameras' mean, a
+    /// gripper's sweep checked against every camera's other objects, its hold judged by every
+    /// camera that sees its object, "not found" when most say so), instead of the front camera
+    /// alone. Strict protocol, in one action: 67 / 67 / 54 of seeds 2000 / 2100 / 2200-2299
+    /// against 59 / 62 / 58; the first two blocks chose among its variants, the third lost, so
+    /// it is not the default (docs/simulation.md, thirty-fifth session).
+    #[arg(long)]
+    all_cameras: bool,
 }
 
 /// Runs `mmgrasp sim`.
@@ -144,6 +153,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         exact_names,
         colours_in_names,
         seeds,
+        all_cameras,
     } = args;
     if demonstrations.is_some() && policy != crate::app::simulate::PolicyKind::Oracle {
         bail!("--demonstrations records the oracle's choices: use it with --policy oracle");
@@ -189,6 +199,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         nearest_names: !exact_names,
         colours: !colours_in_names,
         seeds: (seeds > 0).then_some(seeds),
+        all_cameras,
     })?;
     crate::app::simulate::print_summary(&summary);
     println!("wrote {}", out.join("summary.json").display());
