@@ -13,15 +13,15 @@
 //!   own camera's alone ([`HoldFrom::OwnCamera`]);
 //! - **"not found"**: when most cameras answer it.
 //!
+//! The order then follows [`crate::ranking::likely_boxes_by_score`]'s: the candidates on objects at
+//! least [`LIKELY_BOX_FRACTION`] as probable as the most probable one first, the least risky and
+//! then the likeliest to hold first; then the others, the most probable object first.
+//!
 //! Measured in the simulation (strict protocol, one attempt; docs/simulation.md, thirty-fifth
 //! session): each camera alone succeeds in about as many trials (59 / 59 / 52 of seeds
 //! 2000-2099, front / left / right) but in different ones (78 by at least one). Fused, 188 of
 //! seeds 2000-2299 against 179 for the front camera alone, though 54 against 58 on the block that
 //! chose nothing; the fused pool holds a candidate that works in 84 of 100 decisions.
-//!
-//! The order then follows [`crate::ranking::likely_boxes_by_score`]'s: the candidates on objects at
-//! least [`LIKELY_BOX_FRACTION`] as probable as the most probable one first, the least risky and
-//! then the likeliest to hold first; then the others, the most probable object first.
 
 use std::collections::{HashMap, HashSet};
 
