@@ -2,8 +2,7 @@
 `MMGRASP_SIM_REHEARSE=1 mmgrasp sim --all-cameras --protocol strict`): for each order, in how many
 decisions its first candidate the arm can plan works. Usage:
     python3 scripts/fused_orders.py data/rehearsals/fused-strict-seeds-2000-2099.log.gz
-(docs/simulation.md, thirty-fifth session). The lines there were written by a build whose policy
-judged the hold by the candidate's own camera (`hold`) and every camera (`hold_every`)."""
+(docs/simulation.md, thirty-fifth session)."""
 import gzip
 import json
 import sys
@@ -38,9 +37,14 @@ def first_works(d, key):
 
 def main():
     decisions = [d for p in sys.argv[1:] for d in load(p)]
-    every = lambda c: c.get("hold_every") or c["hold"]
+    # Lines from builds whose policy judged the hold by the candidate's own camera carry
+    # `hold` and `hold_every`; those from the shipped `--all-cameras` carry `hold` (every
+    # camera's) and `hold_own`.
+    every = lambda c: c["hold_every"] if "hold_every" in c else c["hold"]
+    own = lambda c: c["hold_own"] if "hold_own" in c else c["hold"]
     orders = {
         "risk, then hold (the policy's)": lambda c: (c["crowds"], c["not_squared_up"], -c["hold"]),
+        "risk, then its own camera's hold": lambda c: (c["crowds"], c["not_squared_up"], -own(c)),
         "risk, then every camera's hold": lambda c: (c["crowds"], c["not_squared_up"], -every(c)),
         "own camera's risk, then hold": lambda c: (bool(c["crowds_own"]), c["not_squared_up"], -c["hold"]),
         "hold alone": lambda c: -c["hold"],

@@ -19,9 +19,10 @@
 //!
 //! Measured in the simulation (strict protocol, one attempt; docs/simulation.md, thirty-fifth
 //! session): each camera alone succeeds in about as many trials (59 / 59 / 52 of seeds
-//! 2000-2099, front / left / right) but in different ones (78 by at least one). Fused, 188 of
-//! seeds 2000-2299 against 179 for the front camera alone, though 54 against 58 on the block that
-//! chose nothing; the fused pool holds a candidate that works in 84 of 100 decisions.
+//! 2000-2099, front / left / right) but in different ones (78 by at least one). Fused, 250 of
+//! seeds 2000-2399 against 238 for the front camera alone, but level (116 against 117) on the
+//! two blocks that chose nothing; the fused pool holds a candidate that works in 80-84 of 100
+//! decisions.
 
 use std::collections::{HashMap, HashSet};
 

@@ -123,9 +123,10 @@ pub struct SimArgs {
     /// answers (`mmgrasp_semantic::views`: an object's probability the cameras' mean, a
     /// gripper's sweep checked against every camera's other objects, its hold judged by every
     /// camera that sees its object, "not found" when most say so), instead of the front camera
-    /// alone. Strict protocol, in one action: 67 / 67 / 54 of seeds 2000 / 2100 / 2200-2299
-    /// against 59 / 62 / 58; the first two blocks chose among its variants, the third lost, so
-    /// it is not the default (docs/simulation.md, thirty-fifth session).
+    /// alone. Strict protocol, in one action: 67 / 67 / 54 / 62 of seeds 2000 / 2100 / 2200 /
+    /// 2300 (100 each) against 59 / 62 / 58 / 59; the first two blocks chose among its variants
+    /// and the last two are level, so it is not the default (docs/simulation.md, thirty-fifth
+    /// session).
     #[arg(long)]
     all_cameras: bool,
 }
