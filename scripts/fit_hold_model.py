@@ -23,10 +23,14 @@ Needs numpy only.
 """
 import gzip
 import json
+import os
 import sys
 from collections import namedtuple
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from rehearsal_lines import holds  # noqa: E402
 
 # One candidate: its grip measures, whether it held, whether the arm could plan it, whether it
 # aims at a correct object, whether it lies on a likely box, its rank as run, its decision, and its
@@ -35,19 +39,6 @@ Row = namedtuple("Row", "grip holds planned on_target likely rank decision risk"
 
 L2_CHOICES = (1.0, 10.0, 100.0, 1000.0)
 LIKELY_BOX_FRACTION = 0.1  # crate::ranking::LIKELY_BOX_FRACTION
-DISTURBED_M = 0.02
-
-
-def holds(c):
-    a = c["attempt"]
-    return (
-        a is not None
-        and a.startswith("Lifted")
-        and "held: true" in a
-        and c["aimed_id"] is not None
-        and c["lifted_id"] == c["aimed_id"]
-        and (c["disturbance_m"] or 0.0) < DISTURBED_M
-    )
 
 
 def decisions(path):

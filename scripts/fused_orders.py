@@ -5,21 +5,16 @@ decisions its first candidate the arm can plan works. Usage:
 (docs/simulation.md, thirty-fifth session)."""
 import gzip
 import json
+import os
 import sys
 
-DISTURBED_M = 0.02  # as scripts/fit_hold_model.py
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from rehearsal_lines import holds as lifts_alone  # noqa: E402
 
 
 def holds(c):
-    a = c["attempt"]
-    return (
-        a is not None
-        and a.startswith("Lifted")
-        and "held: true" in a
-        and c["on_target"]
-        and c["lifted_id"] == c["aimed_id"]
-        and (c["disturbance_m"] or 0.0) < DISTURBED_M
-    )
+    """It lifts an object the instruction fits, keeps it and moves nothing else: the trial's test."""
+    return c["on_target"] and lifts_alone(c)
 
 
 def load(path):

@@ -166,12 +166,13 @@ impl BaseBoxes {
         set
     }
 
-    /// For each of `self`'s boxes, the boxes of `other` that share at least
-    /// [`MIN_SHARED_POINTS`] with it (pieces of one object a camera split), the most shared first.
-    fn matches(&self, other: &BaseBoxes) -> Vec<Vec<usize>> {
-        (0..self.points.len())
-            .map(|b| {
-                let around = self.voxels_around(b);
+    /// For each of `self`'s boxes (its voxels `around`, [`Self::voxels_around`]), the boxes of
+    /// `other` that share at least [`MIN_SHARED_POINTS`] with it (pieces of one object a camera
+    /// split), the most shared first.
+    fn matches(around: &[HashSet<[i64; 3]>], other: &BaseBoxes) -> Vec<Vec<usize>> {
+        around
+            .iter()
+            .map(|around| {
                 let mut shared: Vec<(usize, usize)> = other
                     .points
                     .iter()
@@ -203,10 +204,26 @@ fn voxel(p: &Point3<f64>) -> [i64; 3] {
 /// Fuses the cameras' answers (each its candidates in its own frame) into one base-frame ranking.
 pub fn fuse(views: &[ViewAnswer], hold_from: HoldFrom) -> FusedGrasps {
     let bases: Vec<BaseBoxes> = views.iter().map(BaseBoxes::of).collect();
-    // matches[v][w][b]: camera w's boxes showing camera v's box b's object, the likeliest first.
+    // matches[v][w][b]: camera w's boxes showing camera v's box b's object, the likeliest first
+    // (empty for w = v, where a candidate's box is its own).
     let matches: Vec<Vec<Vec<Vec<usize>>>> = bases
         .iter()
-        .map(|a| bases.iter().map(|b| a.matches(b)).collect())
+        .enumerate()
+        .map(|(v, a)| {
+            let around: Vec<HashSet<[i64; 3]>> =
+                (0..a.points.len()).map(|b| a.voxels_around(b)).collect();
+            bases
+                .iter()
+                .enumerate()
+                .map(|(w, b)| {
+                    if w == v {
+                        Vec::new()
+                    } else {
+                        BaseBoxes::matches(&around, b)
+                    }
+                })
+                .collect()
+        })
         .collect();
     let sweep = ApproachSweep::default();
     // Neighbour points per (camera, own boxes), gathered once.
@@ -233,11 +250,14 @@ pub fn fuse(views: &[ViewAnswer], hold_from: HoldFrom) -> FusedGrasps {
                     .and_then(|&b| base.probabilities.get(b))
                     .copied()
                     .unwrap_or(0.0);
-                let points = neighbours
-                    .entry((w, own.clone()))
-                    .or_insert_with(|| base.others(&own));
-                // The sweep is checked in the base frame: it is rigid, so any frame serves.
-                crowds |= sweep.crowds(&grasp, points, 0.0);
+                // The pipeline checked the own camera's sweep already, where it took risks.
+                if w != v || r.risk.is_none() {
+                    let points = neighbours
+                        .entry((w, own.clone()))
+                        .or_insert_with(|| base.others(&own));
+                    // The sweep is checked in the base frame: it is rigid, so any frame serves.
+                    crowds |= sweep.crowds(&grasp, points, 0.0);
+                }
                 if let (HoldFrom::EveryCamera, false, false, Some(table)) =
                     (hold_from, w == v, own.is_empty(), base.table)
                 {
